@@ -1,0 +1,29 @@
+# Two commands do everything on a fresh machine: `make setup`, then `make test`.
+PY ?= python3.11
+VENV ?= .venv
+BIN := $(VENV)/bin
+
+.PHONY: setup test lint bench smoke clean
+
+setup: $(BIN)/igps
+
+# torch first and pinned: an unpinned torch (pulled by pytorch-kinematics) would fetch a multi-GB CUDA build.
+$(BIN)/igps: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(BIN)/igps
+
+test: setup
+	$(BIN)/python -m pytest
+
+lint: setup
+	$(BIN)/ruff check igps_cli tests
+	$(BIN)/ruff format --check igps_cli tests
+
+bench: setup
+	$(BIN)/python -m igps_cli.bench
+
+clean:
+	rm -rf $(VENV) .pytest_cache

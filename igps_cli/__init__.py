@@ -1,0 +1,1 @@
+"""igps: simulated iGPS feedback experiments on a UR5."""

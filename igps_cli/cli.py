@@ -1,0 +1,211 @@
+"""The ``igps`` command line: a thin skin over the library (parse, call one function, render, exit code).
+
+Exit codes: 0 ok, 1 an expectation failed, 2 bad input, 130/143 interrupted (SIGINT/SIGTERM).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from igps_cli import config as C
+from igps_cli.errors import IgpsError
+
+app = typer.Typer(
+    help="Simulated experiments on end-effector (iGPS) feedback for a UR5: run, compare, tune, batch.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+ConfigArg = Annotated[Path, typer.Argument(help="Scenario YAML file.", show_default=False)]
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="Override a key by dotted path, e.g. sensors.igps.rate_hz=20."),
+]
+OutOpt = Annotated[Path | None, typer.Option("--out", help="Parent folder of run folders (default: runs/).")]
+SeedOpt = Annotated[int | None, typer.Option("--seed", help="Shortcut for --set seed=N.")]
+StrategyOpt = Annotated[str | None, typer.Option("--strategy", help="Shortcut for --set strategy=S.")]
+QuietOpt = Annotated[bool, typer.Option("--quiet", help="No progress bar.")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")]
+
+
+def _fail(message: str, code: int = 2) -> typer.Exit:
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, markup=True, soft_wrap=True)
+    return typer.Exit(code)
+
+
+def _overrides(sets: list[str] | None, seed: int | None = None, strategy: str | None = None) -> dict:
+    out: dict = {}
+    for item in sets or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise C.ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. sensors.igps.rate_hz=20")
+        out[key.strip()] = C.parse_value(value)
+    if seed is not None:
+        out["seed"] = seed
+    if strategy is not None:
+        out["strategy"] = strategy
+    return out
+
+
+def _load(path: Path, sets, seed=None, strategy=None) -> C.ScenarioConfig:
+    return C.load_config(path, _overrides(sets, seed, strategy))
+
+
+def metrics_table(title: str, rows: list[tuple[str, str]]) -> Table:
+    """A two-column table of named numbers."""
+    table = Table(title=title, title_justify="left")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for name, value in rows:
+        table.add_row(name, value)
+    return table
+
+
+def _summary_rows(summary: dict) -> list[tuple[str, str]]:
+    m = summary.get("metrics", {})
+    rows = [
+        ("path error max (mm)", f"{m['path_max_mm']:.3f}"),
+        ("path error RMS (mm)", f"{m['path_rms_mm']:.3f}"),
+        ("path error RMS x / y / z (mm)", " / ".join(f"{v:.3f}" for v in m["path_rms_axis_mm"])),
+        ("tracking error max (mm)", f"{m['tracking_max_mm']:.3f}"),
+        ("tracking error RMS (mm)", f"{m['tracking_rms_mm']:.3f}"),
+    ]
+    if m.get("target_position_mm"):
+        rows.append(("target error max (mm)", f"{m['target_error_max_mm']:.3f}"))
+        rows.append(("target orientation max (deg)", f"{max(m['target_orientation_deg']):.4f}"))
+    tr = summary.get("trajectory", {})
+    rows += [
+        ("trajectory duration (s)", f"{tr.get('duration_s', 0):.2f}"),
+        (
+            "planning + parametrization (s)",
+            f"{tr.get('planning_time_s', 0) + tr.get('parametrization_time_s', 0):.2f}",
+        ),
+        (
+            "simulated (s) / wall (s)",
+            f"{summary.get('sim_duration_s', 0):.2f} / {summary['wall_time_s']:.2f}",
+        ),
+    ]
+    s = summary.get("sensors", {})
+    rows.append(("iGPS readings (dropped)", f"{s.get('igps_readings', 0)} ({s.get('igps_dropped', 0)})"))
+    return rows
+
+
+class _SignalGuard:
+    """Turn SIGINT/SIGTERM into an exception inside the simulation loop, so files are finalized."""
+
+    def __enter__(self):
+        from igps_cli.runner import Interrupted
+
+        def handler(signum, frame):
+            raise Interrupted(signum)
+
+        self._old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+@app.command()
+def run(
+    scenario: ConfigArg,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    seed: SeedOpt = None,
+    strategy: StrategyOpt = None,
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
+) -> None:
+    """Run one scenario and print its end-effector error summary."""
+    from igps_cli.runner import Interrupted, run_scenario
+
+    try:
+        cfg = _load(scenario, set_, seed, strategy)
+        show = not quiet and not json_ and sys.stderr.isatty()
+        with _SignalGuard(), _progress(show, f"{cfg.name} ({cfg.strategy})") as tick:
+            result = run_scenario(cfg, out_dir=out, progress=tick)
+    except Interrupted as e:
+        raise _fail(f"interrupted ({e}); the run folder is marked incomplete", 128 + e.signum) from None
+    except IgpsError as e:
+        raise _fail(str(e)) from None
+    if json_:
+        print(json.dumps(result.summary))
+    else:
+        console.print(
+            metrics_table(
+                f"{cfg.name}: strategy {cfg.strategy}, seed {cfg.seed}", _summary_rows(result.summary)
+            )
+        )
+        console.print(f"run folder: {result.run_dir}", highlight=False)
+    failed = result.summary.get("expectations_failed", [])
+    for line in failed:
+        err_console.print(f"[bold red]expectation failed:[/] {line}", highlight=False)
+    if failed:
+        raise typer.Exit(1)
+
+
+class _progress:
+    """A rich progress bar over simulated time (off when not a TTY or with --quiet)."""
+
+    def __init__(self, show: bool, label: str) -> None:
+        self.show = show
+        self.label = label
+
+    def __enter__(self):
+        if not self.show:
+            return None
+        from rich.progress import Progress, TextColumn, TimeElapsedColumn
+
+        self._p = Progress(
+            TextColumn("{task.description}"),
+            TextColumn("sim {task.completed:.1f} s"),
+            TimeElapsedColumn(),
+            console=err_console,
+            transient=True,
+        )
+        self._p.start()
+        task = self._p.add_task(self.label, total=None)
+        return lambda t: self._p.update(task, completed=t)
+
+    def __exit__(self, *exc):
+        if self.show:
+            self._p.stop()
+
+
+@app.command()
+def validate(scenario: ConfigArg, set_: SetOpt = None) -> None:
+    """Check a scenario file without running it."""
+    try:
+        cfg = _load(scenario, set_)
+    except IgpsError as e:
+        raise _fail(str(e)) from None
+    console.print(
+        f"{scenario}: valid ({cfg.trajectory.mode}, strategy {cfg.strategy}, seed {cfg.seed})",
+        highlight=False,
+    )
+
+
+@app.command()
+def schema() -> None:
+    """Print the JSON Schema of scenario files (for editors' YAML autocompletion)."""
+    print(json.dumps(C.json_schema(), indent=2))
+
+
+def main() -> None:
+    """Console-script entry point."""
+    # Bullet and ur-analytic-ik write warnings to C-level stdout; keep our stdout for tables and JSON.
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    app()

@@ -1,0 +1,504 @@
+"""Scenario schema: the YAML a user writes, validated once at the edge.
+
+Every model forbids unknown keys (a typo in YAML must not vanish silently) and is frozen; variants are made by
+re-validating a merged dict (``with_overrides``), never by copying without validation. Defaults describe a
+UR5 with the thesis's iGPS set-up (encoder 125 Hz, iGPS 40 Hz, joint control 125 Hz, R_encoder 1e-9,
+R_igps 1e-6, Q 1e-6). Units are in the field names; SI unless the name says otherwise.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from igps_cli.errors import ConfigError
+
+HOME = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
+STRATEGIES = ("none", "pre_plan", "joint_traj", "joint_loop")
+KF_MODELS = ("thesis", "constant_velocity", "bias")
+N_JOINTS = 6
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_URDF = REPO_ROOT / "robots" / "ur5.urdf"
+#: UR5 joint velocity limits, thesis Table 4.1 (rad/s).
+UR5_VELOCITY_LIMITS = (3.15, 3.15, 3.15, 3.2, 3.2, 3.2)
+#: Conservative joint acceleration limits (rad/s^2); UR's own planner default is of this order.
+UR5_ACCELERATION_LIMITS = (4.0, 4.0, 4.0, 8.0, 8.0, 8.0)
+MAX_LIST = 10_000
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+Joints = Annotated[list[Finite], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
+JointsNonNeg = Annotated[list[NonNeg], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
+JointsPositive = Annotated[list[Positive], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --------------------------------------------------------------------------------------------- robot
+class ErrorModelConfig(_Model):
+    """How the simulated ("true") UR5 differs from the nominal URDF the controller knows.
+
+    Joint flexibility is a passive spring-damper after each gearbox: gravity, payload and motion deflect the
+    link side, the motor-side encoders cannot see it. Kinematic errors perturb the joint origins, as an
+    uncalibrated arm differs from its DH model.
+    """
+
+    #: per joint; null (or the whole list null) makes that joint rigid. The spring is integrated explicitly
+    #: at the physics rate, so a joint moving a tiny inertia cannot be very stiff (checked at build).
+    stiffness_nm_per_rad: (
+        Annotated[list[Positive | None], Field(min_length=N_JOINTS, max_length=N_JOINTS)] | None
+    ) = None
+    damping_nms_per_rad: JointsNonNeg = Field(default_factory=lambda: [60.0, 60.0, 30.0, 4.0, 4.0, 4.0])
+    rotor_inertia_kgm2: JointsPositive = Field(default_factory=lambda: [0.2, 0.2, 0.1, 0.02, 0.02, 0.02])
+    backlash_rad: JointsNonNeg = Field(default_factory=lambda: [0.0] * N_JOINTS)
+    origin_offset_mm: Annotated[list[Vec3], Field(min_length=N_JOINTS, max_length=N_JOINTS)] | None = None
+    origin_offset_deg: Annotated[list[Vec3], Field(min_length=N_JOINTS, max_length=N_JOINTS)] | None = None
+    origin_sigma_mm: NonNeg = 0.0
+    origin_sigma_deg: NonNeg = 0.0
+
+
+class RobotConfig(_Model):
+    """The nominal model and the true robot's deviations from it."""
+
+    urdf: Path = DEFAULT_URDF
+    payload_kg: Annotated[float, Field(ge=0.0, le=20.0, allow_inf_nan=False)] = 0.0
+    payload_com_m: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.05])
+    errors: ErrorModelConfig = Field(default_factory=ErrorModelConfig)
+
+
+# ---------------------------------------------------------------------------------------- trajectory
+class ObstacleConfig(_Model):
+    """A static obstacle in the world and in the planning scene (robot base frame)."""
+
+    kind: Literal["box", "sphere", "cylinder"]
+    position_m: Vec3
+    quat_xyzw: Annotated[list[Finite], Field(min_length=4, max_length=4)] = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0, 1.0]
+    )
+    size_m: Annotated[list[Positive], Field(min_length=1, max_length=3)]
+    name: str = ""
+
+    @model_validator(mode="after")
+    def _size_matches_kind(self) -> ObstacleConfig:
+        need = {"box": 3, "sphere": 1, "cylinder": 2}[self.kind]
+        if len(self.size_m) != need:
+            raise ValueError(f"a {self.kind} needs size_m with {need} values, got {len(self.size_m)}")
+        return self
+
+
+class PlannerConfig(_Model):
+    """OMPL joint-space planning for `joints` and `poses` moves."""
+
+    name: str = "RRTConnect"
+    time_limit_s: Annotated[float, Field(gt=0.0, le=600.0)] = 2.0
+    simplify: bool = True
+    resolution_rad: Annotated[float, Field(gt=0.0, le=0.5)] = 0.01
+
+
+Pose = Annotated[list[Finite], Field(min_length=6, max_length=7)]
+
+
+class TrajectoryConfig(_Model):
+    """What the robot is asked to do.
+
+    Poses are ``[x, y, z, qx, qy, qz, qw]`` (metres, unit quaternion, robot base frame = the URDF's
+    ``base_link``) or ``[x, y, z, roll, pitch, yaw]`` (radians, fixed-axis XYZ).
+    """
+
+    mode: Literal["joints", "poses", "waypoints"] = "waypoints"
+    #: rad; null in a pose mode starts at the first pose (IK nearest to ``HOME``)
+    start_joints: Joints | None = None
+    joints: Annotated[list[Joints], Field(max_length=MAX_LIST)] = Field(default_factory=list)
+    waypoints: Annotated[list[Pose], Field(max_length=MAX_LIST)] = Field(default_factory=list)
+    poses_file: Path | None = None
+    eef_step_m: Annotated[float, Field(gt=0.0, le=0.1)] = 0.002
+    jump_threshold: NonNeg = 0.0
+    max_joint_step_rad: Positive = 0.2
+    speed_scale: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
+    velocity_limits_rad_s: JointsPositive = Field(default_factory=lambda: list(UR5_VELOCITY_LIMITS))
+    acceleration_limits_rad_s2: JointsPositive = Field(default_factory=lambda: list(UR5_ACCELERATION_LIMITS))
+    max_tool_speed_m_s: Positive | None = None
+    settle_s: Annotated[float, Field(ge=0.0, le=60.0)] = 0.5
+    start_settle_s: Annotated[float, Field(ge=0.0, le=60.0)] = 1.0
+    ik: Literal["analytic", "numeric"] = "analytic"
+    planner: PlannerConfig = Field(default_factory=PlannerConfig)
+    obstacles: Annotated[list[ObstacleConfig], Field(max_length=100)] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _targets_for_mode(self) -> TrajectoryConfig:
+        if self.mode == "joints" and not self.joints:
+            raise ValueError("mode 'joints' needs a non-empty 'joints' list")
+        if self.mode != "joints" and not self.waypoints and self.poses_file is None:
+            raise ValueError(f"mode '{self.mode}' needs 'waypoints' or 'poses_file'")
+        return self
+
+
+# ------------------------------------------------------------------------------------------- sensors
+class EncoderConfig(_Model):
+    """Motor-side joint encoders, sampled with the controller."""
+
+    rate_hz: Positive = 125.0
+    noise_rad: NonNeg = 2.0e-5
+    velocity_noise_rad_s: NonNeg = 1.0e-3
+    quantization_rad: NonNeg = 0.0
+    latency_s: NonNeg = 0.0
+
+
+IGPS_PRESETS: dict[str, dict[str, Any]] = {
+    # thesis Table 5.1 and section 2.1.3: 40-50 Hz, 0.2 mm RMS static, ~0.3 ms latency.
+    "igps": {"rate_hz": 40.0, "position_noise_mm": 0.2, "orientation_noise_deg": 0.01, "latency_s": 0.0003},
+    # thesis Table 5.1: Kinect with ViSP tracking, 10-30 Hz, 7.9 mm RMS; a frame of latency is typical.
+    "kinect": {"rate_hz": 20.0, "position_noise_mm": 7.9, "orientation_noise_deg": 1.0, "latency_s": 0.05},
+}
+
+
+class DropoutConfig(_Model):
+    """A line-of-sight loss: no readings taken in [start_s, end_s)."""
+
+    start_s: NonNeg
+    end_s: NonNeg
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DropoutConfig:
+        if self.end_s <= self.start_s:
+            raise ValueError("end_s must be after start_s")
+        return self
+
+
+class IgpsConfig(_Model):
+    """The external tool-pose sensor (iGPS by default; `preset: kinect` for the thesis's camera)."""
+
+    preset: Literal["igps", "kinect"] = "igps"
+    rate_hz: Positive = 40.0
+    position_noise_mm: NonNeg = 0.2
+    orientation_noise_deg: NonNeg = 0.01
+    latency_s: NonNeg = 0.0003
+    ik_delay_s: NonNeg = 0.002
+    #: pose of the iGPS world frame in the robot base frame: [x, y, z] m and [roll, pitch, yaw] deg.
+    frame_position_m: Vec3 = Field(default_factory=lambda: [2.0, -1.0, -0.5])
+    frame_rpy_deg: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 30.0])
+    #: error of the calibrated iGPS->robot transform the controller uses (the truth is exact).
+    calibration_error_mm: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    calibration_error_deg: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    dropouts: Annotated[list[DropoutConfig], Field(max_length=1000)] = Field(default_factory=list)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_preset(cls, data: Any) -> Any:
+        if isinstance(data, Mapping):
+            preset = data.get("preset", "igps")
+            if isinstance(preset, str) and preset in IGPS_PRESETS:
+                return {**IGPS_PRESETS[preset], **data}
+        return data
+
+
+class SensorsConfig(_Model):
+    """All sensors of the set-up."""
+
+    encoder: EncoderConfig = Field(default_factory=EncoderConfig)
+    igps: IgpsConfig = Field(default_factory=IgpsConfig)
+
+
+# ------------------------------------------------------------------------------- estimation, control
+class KfConfig(_Model):
+    """Kalman filter fusing encoders and iGPS-IK joint angles (thesis 3.4, Table 5.6)."""
+
+    model: Literal["thesis", "constant_velocity", "bias"] = "thesis"
+    q: Positive | JointsPositive = 1.0e-6
+    q_bias: Positive = 1.0e-9
+    r_encoder: Positive | JointsPositive = 1.0e-9
+    r_igps: Positive | JointsPositive = 1.0e-6
+    p0: Positive = 1.0e-4
+    history_s: Annotated[float, Field(gt=0.0, le=10.0)] = 0.5
+    gate_igps: Positive | None = None
+
+
+class PrePlanConfig(_Model):
+    """Correction before motion planning (thesis 3.1, Eq. 3.2-3.3 in the form that cancels the error)."""
+
+    settle_s: Annotated[float, Field(ge=0.0, le=30.0)] = 0.5
+    average_window_s: Annotated[float, Field(gt=0.0, le=30.0)] = 0.25
+    error_frame: Literal["world", "tool"] = "world"
+
+
+class JointTrajConfig(_Model):
+    """Correction in the joint trajectory (thesis 3.2, Eq. 3.4-3.5 in the converging form)."""
+
+    setpoint_hz: Positive = 10.0
+    gain: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
+    reference: Literal["sensor_offset", "desired_minus_measured"] = "sensor_offset"
+
+
+class ControllerConfig(_Model):
+    """Joint controller at ``rate_hz`` over the joint drives.
+
+    Every period it takes the set-point and the feedback signal (encoders, or the fused estimate for
+    ``joint_loop``), integrates their difference, and hands the drives a motor set-point with a
+    computed-torque feed-forward of the nominal model. The drives close a motor-side PD loop at the
+    physics rate (as UR's joint drives do inside the 125 Hz interface), tuned to ``servo_bandwidth_hz``.
+    """
+
+    rate_hz: Positive = 125.0
+    servo_bandwidth_hz: Annotated[float, Field(gt=0.0, le=100.0)] = 15.0
+    servo_damping_ratio: Annotated[float, Field(gt=0.0, le=5.0)] = 0.7
+    integral_time_s: Positive | None = 0.3
+    feedback_gain: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.0
+
+
+class SimConfig(_Model):
+    """Physics settings."""
+
+    physics_hz: Annotated[float, Field(gt=0.0, le=20000.0)] = 1000.0
+    solver_iterations: Annotated[int, Field(ge=1, le=1000)] = 50
+    max_duration_s: Annotated[float, Field(gt=0.0, le=3600.0)] = 120.0
+
+
+class OutputConfig(_Model):
+    """Where runs go and what they log."""
+
+    dir: Path = Path("runs")
+    log: bool = True
+
+
+class Bound(_Model):
+    """An expectation on one metric."""
+
+    max: Finite | None = None
+    min: Finite | None = None
+
+
+class ExpectConfig(_Model):
+    """Bounds a CI job checks; `igps run` exits 1 when one fails."""
+
+    path_rms_mm: Bound | None = None
+    path_max_mm: Bound | None = None
+    tracking_rms_mm: Bound | None = None
+    target_error_mm: Bound | None = None
+
+
+# ---------------------------------------------------------------------------------------- scenario
+class ScenarioConfig(_Model):
+    """One experiment: robot, trajectory, sensors, strategy, filter, controller, physics, output."""
+
+    name: Annotated[str, Field(min_length=1, max_length=100)] = "scenario"
+    seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
+    strategy: Literal["none", "pre_plan", "joint_traj", "joint_loop"] = "none"
+    robot: RobotConfig = Field(default_factory=RobotConfig)
+    trajectory: TrajectoryConfig = Field(default_factory=lambda: TrajectoryConfig(waypoints=[DEFAULT_POSE]))
+    sensors: SensorsConfig = Field(default_factory=SensorsConfig)
+    kf: KfConfig = Field(default_factory=KfConfig)
+    pre_plan: PrePlanConfig = Field(default_factory=PrePlanConfig)
+    joint_traj: JointTrajConfig = Field(default_factory=JointTrajConfig)
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    sim: SimConfig = Field(default_factory=SimConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
+    expect: ExpectConfig | None = None
+
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, v: str) -> str:
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", v) or ".." in v:
+            raise ValueError(
+                "name may hold letters, digits, '_', '-' and '.', must start with a letter or digit"
+            )
+        return v
+
+    @model_validator(mode="after")
+    def _rates(self) -> ScenarioConfig:
+        physics = self.sim.physics_hz
+        if not float(physics).is_integer():
+            raise ValueError("sim.physics_hz must be a whole number of Hz")
+        for path, rate in (
+            ("controller.rate_hz", self.controller.rate_hz),
+            ("sensors.encoder.rate_hz", self.sensors.encoder.rate_hz),
+            ("sensors.igps.rate_hz", self.sensors.igps.rate_hz),
+        ):
+            if rate > physics:
+                raise ValueError(
+                    f"{path} = {rate:g} Hz is faster than the physics (sim.physics_hz = {physics:g})"
+                )
+        ratio = physics / self.controller.rate_hz
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(
+                f"controller.rate_hz = {self.controller.rate_hz:g} must divide sim.physics_hz = {physics:g}"
+            )
+        enc = self.controller.rate_hz / self.sensors.encoder.rate_hz
+        if abs(enc - round(enc)) > 1e-9:
+            raise ValueError(
+                "sensors.encoder.rate_hz must divide controller.rate_hz (the encoder feeds the loop)"
+            )
+        return self
+
+
+DEFAULT_POSE = [0.40, -0.20, 0.30, 1.0, 0.0, 0.0, 0.0]
+
+
+# ---------------------------------------------------------------------------------------- loading
+def _format_loc(loc: tuple[Any, ...]) -> str:
+    parts: list[str] = []
+    for item in loc:
+        if isinstance(item, int):
+            parts.append(f"[{item}]")
+        elif item in ("function-after", "function-before") or str(item).startswith(("function-", "list[")):
+            continue
+        else:
+            parts.append(("." if parts else "") + str(item))
+    return "".join(parts) or "(top level)"
+
+
+def _validation_message(source: str, err: ValidationError) -> str:
+    lines = []
+    for e in err.errors()[:8]:
+        loc = _format_loc(tuple(x for x in e["loc"] if not str(x).startswith(("float", "list[", "int"))))
+        msg = e["msg"].removeprefix("Value error, ")
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        lines.append(f"{source}: {loc}: {msg}")
+    more = len(err.errors()) - 8
+    if more > 0:
+        lines.append(f"{source}: ... and {more} more problems")
+    return "\n".join(lines)
+
+
+def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
+    """Make config-relative paths absolute, against the YAML's folder (never the working directory)."""
+    robot = data.get("robot")
+    if isinstance(robot, dict) and isinstance(robot.get("urdf"), str):
+        robot["urdf"] = str((base / robot["urdf"]).resolve())
+    traj = data.get("trajectory")
+    if isinstance(traj, dict) and isinstance(traj.get("poses_file"), str):
+        traj["poses_file"] = str((base / traj["poses_file"]).resolve())
+    return data
+
+
+def parse_value(text: str) -> Any:
+    """Parse a ``--set`` value as YAML (``20`` -> int, ``[1, 2]`` -> list, ``none`` stays a string)."""
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    return text if value is None and text.strip().lower() not in ("null", "~") else value
+
+
+def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Set dotted keys (``sensors.igps.rate_hz``) in a nested dict; returns a new dict."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for dotted, value in overrides.items():
+        keys = dotted.split(".")
+        if not all(keys):
+            raise ConfigError(f"--set {dotted}: empty key in dotted path")
+        node = out
+        for key in keys[:-1]:
+            child = node.get(key)
+            if child is None:
+                child = node[key] = {}
+            if not isinstance(child, dict):
+                raise ConfigError(f"--set {dotted}: '{key}' is not a section")
+            node = child
+        node[keys[-1]] = value
+    return out
+
+
+MAX_CONFIG_BYTES = 2_000_000
+
+
+def read_yaml(path: Path) -> dict[str, Any]:
+    """Read a scenario file with the safe loader; every failure is a ConfigError naming the file."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{path}: file is larger than {MAX_CONFIG_BYTES} bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    if text.count("*") > 200 and text.count("&") > 20:
+        # Guard against alias bombs: a handful of anchors referenced many times explode in memory.
+        raise ConfigError(f"{path}: too many YAML aliases")
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        raise ConfigError(f"{path}: malformed YAML{where}: {getattr(e, 'problem', e)}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of sections, got {type(data).__name__}")
+    return data
+
+
+def validate_dict(data: dict[str, Any], source: str) -> ScenarioConfig:
+    """Validate a scenario dict; errors name the source and the dotted field."""
+    try:
+        return ScenarioConfig.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(_validation_message(source, e)) from None
+    except RecursionError:
+        raise ConfigError(f"{source}: document nested too deeply") from None
+
+
+def load_config(path: Path | str, overrides: Mapping[str, Any] | None = None) -> ScenarioConfig:
+    """Load, override and validate a scenario file; paths inside resolve against the file's folder."""
+    path = Path(path)
+    data = read_yaml(path)
+    data = apply_overrides(data, overrides or {})
+    data = _resolve_paths(data, path.resolve().parent)
+    cfg = validate_dict(data, str(path))
+    check_files(cfg, str(path))
+    return cfg
+
+
+def check_files(cfg: ScenarioConfig, source: str) -> None:
+    """Files the scenario names must exist before anything runs."""
+    if not cfg.robot.urdf.is_file():
+        raise ConfigError(f"{source}: robot.urdf: no such file: {cfg.robot.urdf}")
+    pf = cfg.trajectory.poses_file
+    if pf is not None and not pf.is_file():
+        raise ConfigError(f"{source}: trajectory.poses_file: no such file: {pf}")
+
+
+def with_overrides(
+    cfg: ScenarioConfig, overrides: Mapping[str, Any], source: str = "override"
+) -> ScenarioConfig:
+    """A validated variant of a scenario (used by compare, tune-kf and batch)."""
+    # Only what was set explicitly: defaults (and presets) are derived again from the new values.
+    data = apply_overrides(cfg.model_dump(mode="json", exclude_unset=True), overrides)
+    return validate_dict(data, source)
+
+
+def to_dict(cfg: ScenarioConfig) -> dict[str, Any]:
+    """The resolved scenario as plain data (paths as strings), e.g. for scenario.yaml in a run folder."""
+    return cfg.model_dump(mode="json")
+
+
+def to_yaml(cfg: ScenarioConfig) -> str:
+    """The resolved scenario as YAML text."""
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+
+
+def json_schema() -> dict[str, Any]:
+    """JSON Schema of the scenario file, for editors' YAML autocompletion."""
+    return ScenarioConfig.model_json_schema()

@@ -1,0 +1,416 @@
+"""Kinematics of the nominal robot: FK from the URDF in float64, IK by two solvers behind one interface.
+
+FK is evaluated here from the URDF's joint origins in float64 numpy (exact, no float32 parse as in
+pytorch-kinematics, and no torch import for a plain run). IK is either ``analytic`` (ur-analytic-ik, closed
+form, microseconds: the per-reading IK of the control loop) or ``numeric`` (pytorch-kinematics on any URDF,
+seeded, with restarts; torch is imported only when it is chosen). Both return the solution closest to the
+seed within the URDF's joint limits ("distance" mode of trac_ik, as the thesis used).
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from igps_cli.errors import ConfigError, PlanningError
+
+# ----------------------------------------------------------------------------------- rotations
+
+
+def rot_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rotation matrix of URDF fixed-axis roll-pitch-yaw, R = Rz(yaw) Ry(pitch) Rx(roll); shape (3, 3)."""
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def rot_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues' rotation about a unit axis; shape (3, 3)."""
+    x, y, z = axis
+    c, s = math.cos(angle), math.sin(angle)
+    C = 1.0 - c
+    return np.array(
+        [
+            [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+            [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+            [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
+        ]
+    )
+
+
+def matrix_from_quat(quat_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w), normalised first; shape (3, 3)."""
+    x, y, z, w = np.asarray(quat_xyzw, dtype=float) / np.linalg.norm(quat_xyzw)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def quat_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Quaternion (x, y, z, w) with w >= 0 of a rotation matrix (Shepperd's method, stable for all R)."""
+    m = R
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
+    out = np.array(q)
+    return -out if out[3] < 0 else out
+
+
+def transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Homogeneous 4x4 transform from rotation (3, 3) and translation (3,)."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def pose_from_list(values: list[float] | np.ndarray) -> np.ndarray:
+    """4x4 pose from ``[x, y, z, qx, qy, qz, qw]`` or ``[x, y, z, roll, pitch, yaw]`` (m, rad)."""
+    v = np.asarray(values, dtype=float)
+    if v.shape == (7,):
+        if not 0.5 < np.linalg.norm(v[3:]) < 1.5:
+            raise ConfigError(f"pose {v.tolist()}: quaternion (qx, qy, qz, qw) is far from unit length")
+        return transform(matrix_from_quat(v[3:]), v[:3])
+    if v.shape == (6,):
+        return transform(rot_rpy(*v[3:]), v[:3])
+    raise ConfigError(f"pose {v.tolist()}: expected 7 values (x y z qx qy qz qw) or 6 (x y z roll pitch yaw)")
+
+
+def orthonormalize(R: np.ndarray) -> np.ndarray:
+    """Nearest rotation matrix (SVD); ur-analytic-ik drops every solution if R is off by more than 1e-9."""
+    U, _, Vt = np.linalg.svd(R)
+    Rn = U @ Vt
+    if np.linalg.det(Rn) < 0:
+        U[:, -1] *= -1
+        Rn = U @ Vt
+    return Rn
+
+
+def rotation_angle_deg(R: np.ndarray) -> float:
+    """Angle of a rotation matrix in degrees (used for orientation errors)."""
+    c = (np.trace(R) - 1.0) / 2.0
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Axis times angle (rad) of a rotation matrix; small-angle safe."""
+    angle = math.acos(max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0)))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-9:
+        return 0.5 * w
+    return w * (angle / (2.0 * math.sin(angle))) if angle < math.pi - 1e-6 else _rotvec_near_pi(R)
+
+
+def _rotvec_near_pi(R: np.ndarray) -> np.ndarray:
+    vals, vecs = np.linalg.eigh((R + R.T) / 2.0)
+    axis = vecs[:, np.argmax(vals)]
+    return axis * math.pi
+
+
+def matrix_from_rotvec(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix of an axis-angle vector (rad)."""
+    angle = float(np.linalg.norm(w))
+    if angle < 1e-12:
+        return np.eye(3)
+    return rot_axis_angle(np.asarray(w) / angle, angle)
+
+
+# --------------------------------------------------------------------------------------- chain
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A serial chain read from a URDF: the fixed transform before each joint, its axis, and the tip."""
+
+    joint_names: tuple[str, ...]
+    origins: tuple[np.ndarray, ...]  # 4x4 per joint: fixed transform from the previous joint frame
+    axes: tuple[np.ndarray, ...]  # (3,) unit axis per joint, in the joint frame
+    tip: np.ndarray  # 4x4 from the last joint frame to the tip link
+    limits: np.ndarray  # (n, 2) rad
+    velocity_limits: np.ndarray  # (n,) rad/s
+    effort_limits: np.ndarray  # (n,) N m
+    base_link: str
+    tip_link: str
+
+    @property
+    def n(self) -> int:
+        """Number of actuated joints."""
+        return len(self.joint_names)
+
+
+def _origin(el: ET.Element | None) -> np.ndarray:
+    if el is None:
+        return np.eye(4)
+    xyz = [float(v) for v in el.get("xyz", "0 0 0").split()]
+    rpy = [float(v) for v in el.get("rpy", "0 0 0").split()]
+    return transform(rot_rpy(*rpy), np.array(xyz))
+
+
+def load_chain(urdf: Path, base_link: str = "base_link", tip_link: str = "tool0") -> Chain:
+    """Parse the serial chain from ``base_link`` to ``tip_link``; fixed joints fold into the origins."""
+    try:
+        root = ET.parse(urdf).getroot()
+    except (OSError, ET.ParseError) as e:
+        raise ConfigError(f"{urdf}: cannot read URDF ({e})") from None
+    by_child = {j.find("child").get("link"): j for j in root.findall("joint")}  # type: ignore[union-attr]
+    chain: list[ET.Element] = []
+    link = tip_link
+    while link != base_link:
+        joint = by_child.get(link)
+        if joint is None:
+            raise ConfigError(
+                f"{urdf}: no joint chain from '{base_link}' to '{tip_link}' (stuck at '{link}')"
+            )
+        chain.append(joint)
+        link = joint.find("parent").get("link")  # type: ignore[union-attr]
+    chain.reverse()
+    names, origins, axes, lims, vels, effs = [], [], [], [], [], []
+    pending = np.eye(4)
+    for j in chain:
+        T = pending @ _origin(j.find("origin"))
+        if j.get("type") == "fixed":
+            pending = T
+            continue
+        if j.get("type") not in ("revolute", "continuous"):
+            raise ConfigError(f"{urdf}: joint '{j.get('name')}' of type {j.get('type')} is not supported")
+        axis_el = j.find("axis")
+        axis = np.array([float(v) for v in (axis_el.get("xyz") if axis_el is not None else "1 0 0").split()])
+        lim = j.find("limit")
+        lo = float(lim.get("lower", -math.pi)) if lim is not None else -math.pi
+        hi = float(lim.get("upper", math.pi)) if lim is not None else math.pi
+        names.append(j.get("name"))
+        origins.append(T)
+        axes.append(axis / np.linalg.norm(axis))
+        lims.append((lo, hi))
+        vels.append(float(lim.get("velocity", "3.0")) if lim is not None else 3.0)
+        effs.append(float(lim.get("effort", "100")) if lim is not None else 100.0)
+        pending = np.eye(4)
+    return Chain(
+        joint_names=tuple(names),
+        origins=tuple(origins),
+        axes=tuple(axes),
+        tip=pending,
+        limits=np.array(lims),
+        velocity_limits=np.array(vels),
+        effort_limits=np.array(effs),
+        base_link=base_link,
+        tip_link=tip_link,
+    )
+
+
+def fk(chain: Chain, q: np.ndarray) -> np.ndarray:
+    """Tip pose in the base frame for joint angles q (rad), shape (4, 4)."""
+    T = np.eye(4)
+    for origin, axis, qi in zip(chain.origins, chain.axes, q, strict=True):
+        J = np.eye(4)
+        J[:3, :3] = rot_axis_angle(axis, float(qi))
+        T = T @ origin @ J
+    return T @ chain.tip
+
+
+def fk_batch(chain: Chain, Q: np.ndarray) -> np.ndarray:
+    """Tip poses for many configurations at once, Q shape (N, n) -> (N, 4, 4); vectorised over N."""
+    Q = np.atleast_2d(Q)
+    N = Q.shape[0]
+    T = np.broadcast_to(np.eye(4), (N, 4, 4)).copy()
+    for i, (origin, axis) in enumerate(zip(chain.origins, chain.axes, strict=True)):
+        c, s = np.cos(Q[:, i]), np.sin(Q[:, i])
+        x, y, z = axis
+        C = 1.0 - c
+        J = np.zeros((N, 4, 4))
+        J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = c + x * x * C, x * y * C - z * s, x * z * C + y * s
+        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = y * x * C + z * s, c + y * y * C, y * z * C - x * s
+        J[:, 2, 0], J[:, 2, 1], J[:, 2, 2] = z * x * C - y * s, z * y * C + x * s, c + z * z * C
+        J[:, 3, 3] = 1.0
+        T = T @ origin @ J
+    return T @ chain.tip
+
+
+def jacobian(chain: Chain, q: np.ndarray) -> np.ndarray:
+    """Geometric Jacobian (6, n) of the tip, rows [v; w] in the base frame, reference point = tip origin."""
+    T = np.eye(4)
+    z_axes, points = [], []
+    for origin, axis, qi in zip(chain.origins, chain.axes, q, strict=True):
+        T = T @ origin
+        z_axes.append(T[:3, :3] @ axis)
+        points.append(T[:3, 3].copy())
+        J = np.eye(4)
+        J[:3, :3] = rot_axis_angle(axis, float(qi))
+        T = T @ J
+    p_tip = (T @ chain.tip)[:3, 3]
+    Jac = np.zeros((6, chain.n))
+    for i, (z, p) in enumerate(zip(z_axes, points, strict=True)):
+        Jac[:3, i] = np.cross(z, p_tip - p)
+        Jac[3:, i] = z
+    return Jac
+
+
+# ------------------------------------------------------------------------------------------ IK
+
+#: T(base_link -> tool0) = RZ_PI @ DH_FK(q): ROS's base_link is the UR controller's base turned by pi.
+RZ_PI = np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+#: The solver returns angles in [-pi, pi]; one turn either way covers joint limits up to +-2 pi.
+_SHIFTS = np.array([-2 * math.pi, 0.0, 2 * math.pi])
+
+
+class IkSolver:
+    """IK returning the joint solution closest to a seed, within the joint limits.
+
+    ``analytic`` needs a chain with the UR5's DH kinematics (checked at construction); ``numeric`` works for
+    any URDF chain (pytorch-kinematics' damped pseudo-inverse with restarts around the seed).
+    """
+
+    def __init__(self, chain: Chain, urdf: Path, kind: Literal["analytic", "numeric"] = "analytic") -> None:
+        self.chain = chain
+        self.kind = kind
+        self.failures = 0
+        if kind == "analytic":
+            from ur_analytic_ik import ur5
+
+            self._ur5 = ur5
+            rng = np.random.default_rng(1)
+            for q in rng.uniform(-math.pi, math.pi, (5, chain.n)):
+                if np.abs(fk(chain, q) - RZ_PI @ ur5.forward_kinematics(*q)).max() > 1e-9:
+                    raise ConfigError(
+                        f"{urdf}: trajectory.ik 'analytic' needs the UR5's DH kinematics; use 'numeric'"
+                    )
+        else:
+            self._pk_chain = None
+            self._urdf = urdf
+
+    def solve(self, T: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
+        """Joint angles reaching tip pose T (4x4, base frame) closest to ``seed``, or None if unreachable."""
+        if self.kind == "analytic":
+            return self._solve_analytic(T, seed)
+        return self._solve_numeric(T[None], seed[None])[0]
+
+    def solve_many(self, Ts: np.ndarray, seed: np.ndarray) -> list[np.ndarray | None]:
+        """Solve a sequence of poses, each seeded with the previous solution (a continuous path)."""
+        out: list[np.ndarray | None] = []
+        s = np.asarray(seed, dtype=float)
+        for T in Ts:
+            q = self.solve(T, s)
+            out.append(q)
+            if q is not None:
+                s = q
+        return out
+
+    def _solve_analytic(self, T: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
+        T_dh = RZ_PI @ T  # RZ_PI is its own inverse
+        R = T_dh[:3, :3]
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-12:
+            T_dh[:3, :3] = orthonormalize(R)
+        sols = self._ur5.inverse_kinematics(T_dh)
+        if not sols:
+            self.failures += 1
+            return None
+        # Every 2-pi shift of every joint of every branch, vectorised: (3 shifts, k branches, n joints).
+        S = np.asarray(sols, dtype=float)[None] + _SHIFTS[:, None, None]
+        lo, hi = self.chain.limits[:, 0] - 1e-9, self.chain.limits[:, 1] + 1e-9
+        dist = np.where((S >= lo) & (S <= hi), np.abs(S - seed), np.inf)
+        pick = np.argmin(dist, axis=0)  # best shift per branch and joint
+        cand = np.take_along_axis(S, pick[None], axis=0)[0]
+        d = np.take_along_axis(dist, pick[None], axis=0)[0]
+        ok = np.isfinite(d).all(axis=1)
+        if not ok.any():
+            self.failures += 1
+            return None
+        cost = np.where(ok, np.sum(np.where(np.isfinite(d), d, 0.0) ** 2, axis=1), np.inf)
+        return cand[int(np.argmin(cost))].copy()
+
+    def _solve_numeric(self, Ts: np.ndarray, seeds: np.ndarray) -> list[np.ndarray | None]:
+        import pytorch_kinematics as pk
+        import torch
+
+        if self._pk_chain is None:
+            chain = pk.build_serial_chain_from_urdf(
+                self._urdf.read_bytes(),
+                end_link_name=self.chain.tip_link,
+                root_link_name=self.chain.base_link,
+            )
+            self._pk_chain = chain.to(dtype=torch.float64)
+        lim = torch.tensor(self.chain.limits, dtype=torch.float64)
+        rng = np.random.default_rng(0)
+        out: list[np.ndarray | None] = []
+        for T, seed in zip(Ts, seeds, strict=True):
+            restarts = np.vstack([seed, seed + rng.normal(0, 0.3, (7, self.chain.n))])
+            restarts = np.clip(restarts, self.chain.limits[:, 0], self.chain.limits[:, 1])
+            ik = pk.PseudoInverseIK(
+                self._pk_chain,
+                max_iterations=100,
+                retry_configs=torch.tensor(restarts, dtype=torch.float64),
+                joint_limits=lim,
+                early_stopping_any_converged=True,
+                pos_tolerance=1e-5,
+                rot_tolerance=1e-4,
+            )
+            goal = pk.Transform3d(matrix=torch.tensor(T[None], dtype=torch.float64))
+            sol = ik.solve(goal)
+            conv = sol.converged[0].numpy()
+            cands = sol.solutions[0].numpy()[conv]
+            if len(cands) == 0:
+                self.failures += 1
+                out.append(None)
+                continue
+            # Polish with the exact float64 FK (pk keeps joint origins from a float32 parse: ~2e-7 m off).
+            best = min(cands, key=lambda q, s=seed: float(np.sum((q - s) ** 2)))
+            out.append(_polish(self.chain, T, best))
+        return out
+
+
+def _polish(chain: Chain, T: np.ndarray, q: np.ndarray, iterations: int = 5) -> np.ndarray:
+    """A few damped Gauss-Newton steps on the exact FK, so numeric IK is as exact as the analytic one."""
+    q = q.copy()
+    for _ in range(iterations):
+        Tc = fk(chain, q)
+        err = np.concatenate([T[:3, 3] - Tc[:3, 3], rotvec_from_matrix(T[:3, :3] @ Tc[:3, :3].T)])
+        if np.abs(err).max() < 1e-12:
+            break
+        J = jacobian(chain, q)
+        q += np.linalg.solve(J.T @ J + 1e-12 * np.eye(chain.n), J.T @ err)
+    return np.clip(q, chain.limits[:, 0], chain.limits[:, 1])
+
+
+def require_ik(solver: IkSolver, T: np.ndarray, seed: np.ndarray, what: str) -> np.ndarray:
+    """Solve or raise a PlanningError naming the pose (``what``)."""
+    q = solver.solve(T, seed)
+    if q is None:
+        p = T[:3, 3]
+        raise PlanningError(
+            f"{what}: pose at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m is out of reach "
+            f"(no IK solution within the joint limits)"
+        )
+    return q

@@ -1,0 +1,109 @@
+"""Error metrics of a run (DESIGN.md "Metrics"), pure functions of arrays, in millimetres and degrees.
+
+- Path error: distance from the true tool position to the nearest point of the desired Cartesian path
+  (nominal FK of the desired trajectory, a polyline through its control-rate samples). Ignores lag along
+  the path, as the thesis's "error in trajectory" does.
+- Tracking error: distance between true and desired tool position at the same instant.
+- Target error: at each target after settling, position (mm) and orientation (deg) error.
+The same functions serve the runner and ``igps report``, which recomputes them from the log alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+
+def nearest_on_polyline(points: np.ndarray, path: np.ndarray, k: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """For each point (N, 3), the nearest point on the polyline ``path`` (M, 3) and the difference vector.
+
+    The k nearest vertices (KD-tree) and the segments on either side of each are searched; exact for a
+    polyline whose segments are short next to their distance from other parts of the path.
+    """
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=float)
+    path = np.asarray(path, dtype=float)
+    if len(path) == 1:
+        nearest = np.broadcast_to(path[0], points.shape).copy()
+        return nearest, points - nearest
+    k = min(k, len(path))
+    _, idx = cKDTree(path).query(points, k=k)
+    idx = np.atleast_2d(idx).reshape(len(points), k)
+    best = np.full(len(points), np.inf)
+    nearest = np.zeros_like(points)
+    for start in (idx - 1, idx):
+        a_i = np.clip(start, 0, len(path) - 2)
+        a = path[a_i]  # (N, k, 3)
+        b = path[a_i + 1]
+        ab = b - a
+        denom = np.maximum(np.einsum("nki,nki->nk", ab, ab), 1e-30)
+        t = np.clip(np.einsum("nki,nki->nk", points[:, None, :] - a, ab) / denom, 0.0, 1.0)
+        c = a + t[..., None] * ab
+        d = np.linalg.norm(points[:, None, :] - c, axis=2)
+        j = np.argmin(d, axis=1)
+        dj = d[np.arange(len(points)), j]
+        better = dj < best
+        best = np.where(better, dj, best)
+        nearest[better] = c[np.arange(len(points)), j][better]
+    return nearest, points - nearest
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(math.sqrt(np.mean(np.square(x)))) if len(x) else 0.0
+
+
+@dataclass(frozen=True)
+class ErrorMetrics:
+    """Headline numbers of a run (mm, deg)."""
+
+    path_max_mm: float
+    path_rms_mm: float
+    path_rms_axis_mm: list[float]
+    tracking_max_mm: float
+    tracking_rms_mm: float
+    target_position_mm: list[float] = field(default_factory=list)
+    target_orientation_deg: list[float] = field(default_factory=list)
+    target_error_max_mm: float | None = None
+    target_error_rms_mm: float | None = None
+    samples: int = 0
+
+    def to_dict(self) -> dict:
+        """Plain data for summary.json."""
+        return asdict(self)
+
+
+def error_metrics(
+    p_true: np.ndarray,
+    p_desired: np.ndarray,
+    path: np.ndarray,
+    target_position_mm: list[float] | None = None,
+    target_orientation_deg: list[float] | None = None,
+) -> ErrorMetrics:
+    """Path and tracking errors over the motion samples, plus the target errors measured after settling.
+
+    Args:
+        p_true: true tool positions at the motion ticks, shape (N, 3), m.
+        p_desired: desired tool positions at the same ticks, shape (N, 3), m.
+        path: the desired path polyline, shape (M, 3), m.
+        target_position_mm: position error at each target (already measured), mm.
+        target_orientation_deg: orientation error at each target, deg.
+    """
+    _, vec = nearest_on_polyline(p_true, path)
+    dist_mm = np.linalg.norm(vec, axis=1) * 1e3
+    track_mm = np.linalg.norm(p_true - p_desired, axis=1) * 1e3
+    tp = list(target_position_mm or [])
+    return ErrorMetrics(
+        path_max_mm=float(dist_mm.max()) if len(dist_mm) else 0.0,
+        path_rms_mm=_rms(dist_mm),
+        path_rms_axis_mm=[_rms(vec[:, i] * 1e3) for i in range(3)],
+        tracking_max_mm=float(track_mm.max()) if len(track_mm) else 0.0,
+        tracking_rms_mm=_rms(track_mm),
+        target_position_mm=tp,
+        target_orientation_deg=list(target_orientation_deg or []),
+        target_error_max_mm=max(tp) if tp else None,
+        target_error_rms_mm=_rms(np.array(tp)) if tp else None,
+        samples=len(dist_mm),
+    )

@@ -1,0 +1,921 @@
+"""Fast MCAP logging in the ROS 2 profile, plus small readers for the logs it writes.
+
+Why hand-written CDR: a run logs about ten topics at the control rate, and mcap-ros2's generic Python
+encoder (about 30 k messages/s) would make logging cost more than simulating. The handful of message
+types used here have fixed layouts, so each payload is one ``struct.pack`` call with a format string
+that is built once per (type, frame ids, names, array lengths) and cached.
+
+CDR rules implemented (XCDR1, little endian, as ROS 2 / Fast-CDR write it):
+
+* every payload starts with the encapsulation header ``00 01 00 00``; alignment is measured from the
+  first byte *after* it;
+* a primitive of size n is aligned to n (float64 to 8, int32/uint32 to 4);
+* a string is a uint32 length that counts the NUL terminator, then the UTF-8 bytes and a NUL;
+* a sequence is a uint32 count, then its elements, each aligned to its own size (an empty float64
+  sequence therefore adds no padding).
+
+The readers deliberately decode with mcap-ros2's own ``DecoderFactory`` rather than with the inverse of
+the encoder here, so that tests reading logs back double as an independent check of the encoder. They
+also read files cut short by a crash (no summary, no footer) by falling back to a streaming read that
+keeps every complete chunk.
+
+Only this module imports ``mcap``; the rest of the package deals with :class:`Recorder`,
+:class:`NullRecorder` and the ``read_*`` helpers.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from mcap_ros2.decoder import DecoderFactory
+
+__all__ = [
+    "JointStateSeries",
+    "NullRecorder",
+    "PoseSeries",
+    "Recorder",
+    "Vector3Series",
+    "read_joint_states",
+    "read_metadata",
+    "read_poses",
+    "read_vector3",
+    "topic_counts",
+]
+
+# --------------------------------------------------------------------------------------------------
+# Message definitions (ROS 2 Humble+ text, fields only) and the ros2msg schema texts built from them.
+
+_SEPARATOR = "=" * 80
+
+_MSG_TEXT: dict[str, str] = {
+    "builtin_interfaces/Time": "int32 sec\nuint32 nanosec\n",
+    "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
+    "std_msgs/String": "string data\n",
+    "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z\n",
+    "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z\n",
+    "geometry_msgs/Quaternion": "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+    "geometry_msgs/Pose": "Point position\nQuaternion orientation\n",
+    "geometry_msgs/PoseStamped": "std_msgs/Header header\nPose pose\n",
+    "geometry_msgs/Vector3Stamped": "std_msgs/Header header\nVector3 vector\n",
+    "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation\n",
+    "geometry_msgs/TransformStamped": (
+        "std_msgs/Header header\nstring child_frame_id\nTransform transform\n"
+    ),
+    "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
+    "sensor_msgs/JointState": (
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
+    ),
+}
+
+# Dependencies in the depth-first, first-seen order rosbag2 uses when it concatenates definitions.
+_DEPENDENCIES: dict[str, tuple[str, ...]] = {
+    "sensor_msgs/JointState": ("std_msgs/Header", "builtin_interfaces/Time"),
+    "geometry_msgs/PoseStamped": (
+        "std_msgs/Header",
+        "builtin_interfaces/Time",
+        "geometry_msgs/Pose",
+        "geometry_msgs/Point",
+        "geometry_msgs/Quaternion",
+    ),
+    "geometry_msgs/Vector3Stamped": ("std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/Vector3"),
+    "tf2_msgs/TFMessage": (
+        "geometry_msgs/TransformStamped",
+        "std_msgs/Header",
+        "builtin_interfaces/Time",
+        "geometry_msgs/Transform",
+        "geometry_msgs/Vector3",
+        "geometry_msgs/Quaternion",
+    ),
+    "std_msgs/String": (),
+}
+
+
+def _schema_text(short_name: str) -> str:
+    """Concatenate a message definition with its dependencies in the rosbag2 ``ros2msg`` form.
+
+    The ``MSG:`` lines use ``pkg/Type`` without ``/msg/``: Foxglove's parser rejects the ``/msg/`` form
+    for fields declared as ``std_msgs/Header``, while mcap-ros2 accepts both.
+    """
+    parts = [_MSG_TEXT[short_name]]
+    for dep in _DEPENDENCIES[short_name]:
+        parts.append(f"{_SEPARATOR}\nMSG: {dep}\n{_MSG_TEXT[dep]}")
+    return "".join(parts)
+
+
+_JOINT_STATE = "sensor_msgs/msg/JointState"
+_POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+_VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
+_TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+_STRING = "std_msgs/msg/String"
+
+_SCHEMAS: dict[str, bytes] = {
+    name: _schema_text(name.replace("/msg/", "/")).encode()
+    for name in (_JOINT_STATE, _POSE_STAMPED, _VECTOR3_STAMPED, _TF_MESSAGE, _STRING)
+}
+
+# --------------------------------------------------------------------------------------------------
+# CDR layout helpers: run once per cache miss, never per message.
+
+_ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, options 0
+_NS_PER_S = 1_000_000_000
+_MAX_STAMP_NS = (2**31) * _NS_PER_S  # header.stamp.sec is an int32
+_MAX_LOG_NS = 2**64  # MCAP log_time / publish_time are uint64
+_CACHE_SIZE = 1024
+
+
+class _Layout:
+    """Accumulates a little-endian struct format while tracking the CDR offset for alignment.
+
+    The offset starts at 0 right after the encapsulation header, which is where CDR alignment is
+    measured from. The format itself begins with ``4s`` for that header.
+    """
+
+    __slots__ = ("fmt", "offset")
+
+    def __init__(self) -> None:
+        self.fmt = ["<4s"]
+        self.offset = 0
+
+    def align(self, size: int) -> None:
+        pad = -self.offset % size
+        if pad:
+            self.fmt.append(f"{pad}x")
+            self.offset += pad
+
+    def prim(self, code: str, size: int, count: int = 1) -> None:
+        """Append ``count`` primitives of one type, aligned to their size (nothing when count is 0)."""
+        if count:
+            self.align(size)
+            self.fmt.append(f"{count}{code}")
+            self.offset += size * count
+
+    def string(self, encoded_with_nul: bytes) -> None:
+        """Append a CDR string: uint32 length (including NUL) then the bytes; both are pack arguments."""
+        self.prim("I", 4)
+        self.fmt.append(f"{len(encoded_with_nul)}s")
+        self.offset += len(encoded_with_nul)
+
+    def raw(self, nbytes: int) -> None:
+        """Append an opaque, already encoded run of bytes passed as one pack argument."""
+        self.fmt.append(f"{nbytes}s")
+        self.offset += nbytes
+
+    def struct(self) -> struct.Struct:
+        return struct.Struct("".join(self.fmt))
+
+
+def _nul(text: str) -> bytes:
+    """Encode a string for CDR: UTF-8 plus the NUL terminator that ROS 2 counts in the length."""
+    if not isinstance(text, str):
+        raise ValueError(f"expected a str, got {type(text).__name__}")
+    return text.encode("utf-8") + b"\0"
+
+
+def _header_layout(frame: bytes) -> _Layout:
+    """Layout of a std_msgs/Header at the start of a payload: int32 sec, uint32 nanosec, frame_id."""
+    lay = _Layout()
+    lay.prim("i", 4)
+    lay.prim("I", 4)
+    lay.string(frame)
+    return lay
+
+
+@lru_cache(maxsize=_CACHE_SIZE)
+def _names_block(frame_id: str, names: tuple[str, ...]) -> tuple[bytes, int]:
+    """Encode the constant part of a JointState after the stamp: frame_id and the name sequence.
+
+    Returns the bytes and the CDR offset at which they end, which fixes the alignment of the numeric
+    arrays that follow.
+    """
+    frame = _nul(frame_id)
+    encoded = [_nul(n) for n in names]
+    lay = _header_layout(frame)
+    lay.prim("I", 4)
+    for e in encoded:
+        lay.string(e)
+    full = lay.struct().pack(_ENCAPSULATION, 0, 0, len(frame), frame, len(encoded), *_interleave(encoded))
+    return full[12:], lay.offset  # drop encapsulation (4) and stamp (8)
+
+
+def _interleave(encoded: list[bytes]) -> list[Any]:
+    out: list[Any] = []
+    for e in encoded:
+        out.append(len(e))
+        out.append(e)
+    return out
+
+
+@lru_cache(maxsize=_CACHE_SIZE)
+def _joint_state_struct(block_len: int, block_end: int, n_pos: int, n_vel: int, n_eff: int) -> struct.Struct:
+    """Struct for a whole JointState: header stamp, the pre-encoded names block, then three arrays."""
+    lay = _Layout()
+    lay.prim("i", 4)
+    lay.prim("I", 4)
+    lay.raw(block_len)
+    assert lay.offset == block_end
+    for n in (n_pos, n_vel, n_eff):
+        lay.prim("I", 4)
+        lay.prim("d", 8, n)
+    return lay.struct()
+
+
+@lru_cache(maxsize=_CACHE_SIZE)
+def _stamped_struct(frame_id: str, n_doubles: int) -> tuple[struct.Struct, bytes]:
+    """Struct for Header + n float64 (PoseStamped: 7, Vector3Stamped: 3) and the encoded frame_id."""
+    frame = _nul(frame_id)
+    lay = _header_layout(frame)
+    lay.prim("d", 8, n_doubles)
+    return lay.struct(), frame
+
+
+@lru_cache(maxsize=_CACHE_SIZE)
+def _tf_struct(frames: tuple[tuple[str, str], ...]) -> tuple[struct.Struct, tuple[tuple[bytes, bytes], ...]]:
+    """Struct for a TFMessage with the given (parent, child) frame pairs, and their encoded names."""
+    encoded = tuple((_nul(p), _nul(c)) for p, c in frames)
+    lay = _Layout()
+    lay.prim("I", 4)
+    for parent, child in encoded:
+        lay.prim("i", 4)
+        lay.prim("I", 4)
+        lay.string(parent)
+        lay.string(child)
+        lay.prim("d", 8, 7)
+    return lay.struct(), encoded
+
+
+_STRING_HEAD = struct.Struct("<4sI")
+
+# --------------------------------------------------------------------------------------------------
+# Input checks shared by the write methods.
+
+
+def _split_stamp(stamp_ns: Any, log_ns: Any) -> tuple[int, int, int]:
+    """Validate both times and split the stamp into (sec, nanosec); returns (sec, nanosec, log_ns).
+
+    Times must be integers (Python or numpy) because a float nanosecond count has already lost
+    precision at run time scales; bools are refused as they are always a caller bug.
+    """
+    if type(stamp_ns) is not int:
+        stamp_ns = _as_time(stamp_ns, "stamp_ns")
+    if type(log_ns) is not int:
+        log_ns = _as_time(log_ns, "log_ns")
+    if not 0 <= stamp_ns < _MAX_STAMP_NS:
+        raise ValueError(f"stamp_ns must be in [0, 2**31 s) to fit header.stamp, got {stamp_ns}")
+    if not 0 <= log_ns < _MAX_LOG_NS:
+        raise ValueError(f"log_ns must be a non-negative uint64, got {log_ns}")
+    sec, nanosec = divmod(stamp_ns, _NS_PER_S)
+    return sec, nanosec, log_ns
+
+
+def _as_time(value: Any, what: str) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{what} must be an int number of nanoseconds, got {type(value).__name__}")
+    return int(value)
+
+
+def _floats(values: Any, what: str) -> Sequence[Any]:
+    """Return something ``struct.pack`` can splat as float64s (numpy arrays become lists, fast path)."""
+    if isinstance(values, np.ndarray):
+        if values.ndim != 1:
+            raise ValueError(f"{what} must be one-dimensional, got shape {values.shape}")
+        return values.tolist()
+    return values
+
+
+def _fixed(values: Any, n: int, what: str) -> Sequence[Any]:
+    values = _floats(values, what)
+    if len(values) != n:
+        raise ValueError(f"{what} must have {n} elements, got {len(values)}")
+    return values
+
+
+# --------------------------------------------------------------------------------------------------
+# Writer.
+
+
+class _Channel:
+    """Per-topic state: MCAP channel id, message type, next sequence number and encode caches."""
+
+    __slots__ = ("id", "schema", "seq", "names_key", "block", "block_end")
+
+    def __init__(self, channel_id: int, schema: str) -> None:
+        self.id = channel_id
+        self.schema = schema
+        self.seq = 0
+        self.names_key: tuple[tuple[str, ...], str] | None = None  # (names, frame_id) of `block`
+        self.block = b""
+        self.block_end = 0
+
+
+class Recorder:
+    """Writes one MCAP file in the ROS 2 profile; use as a context manager.
+
+    ``__exit__`` always finishes the file, also when the body raises (KeyboardInterrupt included), so an
+    aborted run still leaves a complete, indexed log. Chunks are small (256 KiB before zstd) so that a
+    process killed outright loses at most about one chunk and the rest stays readable by a streaming
+    reader.
+
+    Every write method takes ``stamp_ns`` (when the sample was taken; becomes ``header.stamp``) and
+    ``log_ns`` (when it became available; becomes the MCAP log_time and publish_time), both int
+    nanoseconds. Channels are registered on the first write to a topic; reusing a topic with another
+    message type raises ValueError. Non-finite floats are written as given.
+
+    Args:
+        path: File to create (overwritten if it exists).
+        metadata: Metadata records written at the start of the file, name -> {key: value}.
+    """
+
+    CHUNK_SIZE = 256 * 1024
+
+    def __init__(
+        self, path: str | os.PathLike[str], *, metadata: dict[str, dict[str, str]] | None = None
+    ) -> None:
+        self.path = Path(path)
+        self._file: IO[bytes] | None = open(self.path, "wb")  # closed in finish()
+        try:
+            self._writer = Writer(self._file, chunk_size=self.CHUNK_SIZE, compression=CompressionType.ZSTD)
+            self._writer.start(profile="ros2", library=f"igps-recorder {LIBRARY_IDENTIFIER}")
+            self._schemas: dict[str, int] = {}
+            self._channels: dict[str, _Channel] = {}
+            for name, data in (metadata or {}).items():
+                self.add_metadata(name, data)
+        except BaseException:
+            self._file.close()
+            self._file = None
+            raise
+
+    # -- context manager ---------------------------------------------------------------------------
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.finish()
+
+    # -- lifecycle ---------------------------------------------------------------------------------
+
+    def finish(self) -> None:
+        """Write the summary (schemas, channels, statistics, chunk and metadata indexes) and close.
+
+        Idempotent, so ``finish()`` inside a ``with`` block is harmless.
+        """
+        if self._file is None:
+            return
+        try:
+            self._writer.finish()
+        finally:
+            self._file.close()
+            self._file = None
+
+    @property
+    def finished(self) -> bool:
+        """Whether the file has been finished (no more writes accepted)."""
+        return self._file is None
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Write an MCAP Metadata record (e.g. ``scenario``, ``igps``); keys and values must be str."""
+        self._check_open()
+        if not isinstance(name, str):
+            raise ValueError(f"metadata name must be a str, got {type(name).__name__}")
+        for key, value in data.items():
+            if not isinstance(key, str) or not isinstance(value, str):
+                raise ValueError(f"metadata {name!r}: keys and values must be str, got {key!r}: {value!r}")
+        self._writer.add_metadata(name, dict(data))
+
+    # -- messages ----------------------------------------------------------------------------------
+
+    def joint_state(
+        self,
+        topic: str,
+        stamp_ns: int,
+        log_ns: int,
+        names: Sequence[str],
+        position: Sequence[float] | np.ndarray,
+        velocity: Sequence[float] | np.ndarray = (),
+        effort: Sequence[float] | np.ndarray = (),
+        *,
+        frame_id: str = "",
+    ) -> None:
+        """Log a sensor_msgs/msg/JointState.
+
+        Args:
+            topic: MCAP channel topic.
+            stamp_ns: Sample time, int ns (header.stamp).
+            log_ns: Availability time, int ns (MCAP log_time and publish_time).
+            names: Joint names; position/velocity/effort are each empty or of this length, as ROS
+                requires.
+            position: Joint positions (rad or m).
+            velocity: Joint velocities, or empty.
+            effort: Joint efforts, or empty.
+            frame_id: header.frame_id, usually empty for joint states.
+        """
+        sec, nanosec, log_ns = _split_stamp(stamp_ns, log_ns)
+        ch = self._channel(topic, _JOINT_STATE)
+        key = (names if type(names) is tuple else tuple(names), frame_id)
+        if key != ch.names_key:
+            ch.block, ch.block_end = _names_block(frame_id, key[0])
+            ch.names_key = key
+        k = len(key[0])
+        position = _floats(position, "position")
+        velocity = _floats(velocity, "velocity")
+        effort = _floats(effort, "effort")
+        n_pos, n_vel, n_eff = len(position), len(velocity), len(effort)
+        if (n_pos and n_pos != k) or (n_vel and n_vel != k) or (n_eff and n_eff != k):
+            raise ValueError(
+                f"{topic}: position/velocity/effort must be empty or have {k} elements (one per name), "
+                f"got {n_pos}/{n_vel}/{n_eff}"
+            )
+        st = _joint_state_struct(len(ch.block), ch.block_end, n_pos, n_vel, n_eff)
+        try:
+            data = st.pack(
+                _ENCAPSULATION, sec, nanosec, ch.block, n_pos, *position, n_vel, *velocity, n_eff, *effort
+            )
+        except struct.error as err:
+            raise ValueError(f"{topic}: joint values must be real numbers ({err})") from err
+        self._write(ch, log_ns, data)
+
+    def pose(
+        self,
+        topic: str,
+        stamp_ns: int,
+        log_ns: int,
+        frame_id: str,
+        position: Sequence[float] | np.ndarray,
+        quat_xyzw: Sequence[float] | np.ndarray,
+    ) -> None:
+        """Log a geometry_msgs/msg/PoseStamped.
+
+        Args:
+            topic: MCAP channel topic.
+            stamp_ns: Sample time, int ns (header.stamp).
+            log_ns: Availability time, int ns (MCAP log_time and publish_time).
+            frame_id: Frame the pose is expressed in.
+            position: x, y, z in metres.
+            quat_xyzw: Orientation quaternion in ROS order x, y, z, w (not normalised here).
+        """
+        sec, nanosec, log_ns = _split_stamp(stamp_ns, log_ns)
+        ch = self._channel(topic, _POSE_STAMPED)
+        st, frame = _stamped_struct(frame_id, 7)
+        p = _fixed(position, 3, "position")
+        q = _fixed(quat_xyzw, 4, "quat_xyzw")
+        try:
+            data = st.pack(_ENCAPSULATION, sec, nanosec, len(frame), frame, *p, *q)
+        except struct.error as err:
+            raise ValueError(f"{topic}: pose values must be real numbers ({err})") from err
+        self._write(ch, log_ns, data)
+
+    def vector3(
+        self, topic: str, stamp_ns: int, log_ns: int, frame_id: str, xyz: Sequence[float] | np.ndarray
+    ) -> None:
+        """Log a geometry_msgs/msg/Vector3Stamped.
+
+        Args:
+            topic: MCAP channel topic.
+            stamp_ns: Sample time, int ns (header.stamp).
+            log_ns: Availability time, int ns (MCAP log_time and publish_time).
+            frame_id: Frame the vector is expressed in.
+            xyz: The vector's x, y, z.
+        """
+        sec, nanosec, log_ns = _split_stamp(stamp_ns, log_ns)
+        ch = self._channel(topic, _VECTOR3_STAMPED)
+        st, frame = _stamped_struct(frame_id, 3)
+        v = _fixed(xyz, 3, "xyz")
+        try:
+            data = st.pack(_ENCAPSULATION, sec, nanosec, len(frame), frame, *v)
+        except struct.error as err:
+            raise ValueError(f"{topic}: vector values must be real numbers ({err})") from err
+        self._write(ch, log_ns, data)
+
+    def tf(
+        self,
+        topic: str,
+        stamp_ns: int,
+        log_ns: int,
+        transforms: Sequence[tuple[str, str, Sequence[float] | np.ndarray, Sequence[float] | np.ndarray]],
+    ) -> None:
+        """Log a tf2_msgs/msg/TFMessage whose transforms all share one stamp.
+
+        Args:
+            topic: MCAP channel topic (``/tf`` or ``/tf_static``).
+            stamp_ns: Sample time, int ns (every transform's header.stamp).
+            log_ns: Availability time, int ns (MCAP log_time and publish_time).
+            transforms: (parent frame, child frame, translation (3,), rotation quaternion xyzw (4,)).
+        """
+        sec, nanosec, log_ns = _split_stamp(stamp_ns, log_ns)
+        ch = self._channel(topic, _TF_MESSAGE)
+        st, encoded = _tf_struct(tuple((parent, child) for parent, child, _, _ in transforms))
+        args: list[Any] = [_ENCAPSULATION, len(encoded)]
+        for (parent, child), (_, _, translation, rotation) in zip(encoded, transforms, strict=True):
+            args += (sec, nanosec, len(parent), parent, len(child), child)
+            args += _fixed(translation, 3, "translation")
+            args += _fixed(rotation, 4, "rotation")
+        try:
+            data = st.pack(*args)
+        except struct.error as err:
+            raise ValueError(f"{topic}: transform values must be real numbers ({err})") from err
+        self._write(ch, log_ns, data)
+
+    def string(self, topic: str, stamp_ns: int, log_ns: int, text: str) -> None:
+        """Log a std_msgs/msg/String (e.g. the URDF on ``/robot_description``).
+
+        std_msgs/String has no header, so ``stamp_ns`` is only validated; ``log_ns`` is the log time.
+        """
+        _, _, log_ns = _split_stamp(stamp_ns, log_ns)
+        ch = self._channel(topic, _STRING)
+        encoded = _nul(text)
+        self._write(ch, log_ns, _STRING_HEAD.pack(_ENCAPSULATION, len(encoded)) + encoded)
+
+    # -- internals ---------------------------------------------------------------------------------
+
+    def _check_open(self) -> None:
+        if self._file is None:
+            raise RuntimeError(f"recorder for {self.path} is already finished")
+
+    def _channel(self, topic: str, schema: str) -> _Channel:
+        ch = self._channels.get(topic)
+        if ch is None:
+            return self._register(topic, schema)
+        if ch.schema != schema:
+            raise ValueError(f"topic {topic!r} already carries {ch.schema}, cannot log {schema} on it")
+        return ch
+
+    def _register(self, topic: str, schema: str) -> _Channel:
+        self._check_open()
+        if not isinstance(topic, str) or not topic:
+            raise ValueError(f"topic must be a non-empty str, got {topic!r}")
+        schema_id = self._schemas.get(schema)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(name=schema, encoding="ros2msg", data=_SCHEMAS[schema])
+            self._schemas[schema] = schema_id
+        # The ros2 profile lists offered_qos_profiles as required channel metadata; empty = defaults.
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=schema_id, metadata={"offered_qos_profiles": ""}
+        )
+        ch = self._channels[topic] = _Channel(channel_id, schema)
+        return ch
+
+    def _write(self, ch: _Channel, log_ns: int, data: bytes) -> None:
+        if self._file is None:
+            self._check_open()
+        self._writer.add_message(ch.id, log_ns, data, log_ns, ch.seq)
+        ch.seq = (ch.seq + 1) & 0xFFFFFFFF  # MCAP sequence is a uint32
+
+
+class NullRecorder:
+    """Drop-in for :class:`Recorder` that writes nothing, for sweeps that do not keep logs."""
+
+    path: Path | None = None
+
+    def __enter__(self) -> NullRecorder:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        return None
+
+    @property
+    def finished(self) -> bool:
+        """Always False: there is nothing to finish."""
+        return False
+
+    def finish(self) -> None:
+        """Do nothing."""
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Do nothing."""
+
+    def joint_state(
+        self,
+        topic: str,
+        stamp_ns: int,
+        log_ns: int,
+        names: Sequence[str],
+        position: Sequence[float] | np.ndarray,
+        velocity: Sequence[float] | np.ndarray = (),
+        effort: Sequence[float] | np.ndarray = (),
+        *,
+        frame_id: str = "",
+    ) -> None:
+        """Do nothing."""
+
+    def pose(
+        self,
+        topic: str,
+        stamp_ns: int,
+        log_ns: int,
+        frame_id: str,
+        position: Sequence[float] | np.ndarray,
+        quat_xyzw: Sequence[float] | np.ndarray,
+    ) -> None:
+        """Do nothing."""
+
+    def vector3(
+        self, topic: str, stamp_ns: int, log_ns: int, frame_id: str, xyz: Sequence[float] | np.ndarray
+    ) -> None:
+        """Do nothing."""
+
+    def tf(
+        self,
+        topic: str,
+        stamp_ns: int,
+        log_ns: int,
+        transforms: Sequence[tuple[str, str, Sequence[float] | np.ndarray, Sequence[float] | np.ndarray]],
+    ) -> None:
+        """Do nothing."""
+
+    def string(self, topic: str, stamp_ns: int, log_ns: int, text: str) -> None:
+        """Do nothing."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Readers.
+
+# What a stream cut short can raise while reading its last, partial record: the library's EndOfFile
+# (an McapError), struct.error on a partially read length field, or ValueError-family decode errors.
+_TRUNCATION_ERRORS = (McapError, struct.error, ValueError, EOFError)
+_MAGIC = b"\x89MCAP0\r\n"
+
+
+@dataclass(frozen=True, eq=False)
+class JointStateSeries:
+    """All messages of one JointState topic, in log-time order.
+
+    Attributes:
+        stamp_ns: (N,) int64 header stamps.
+        log_ns: (N,) int64 MCAP log times.
+        names: Joint names (identical in every message).
+        position: (N, k) float64.
+        velocity: (N, k) float64, or (N, 0) when the messages carry no velocities.
+        effort: (N, k) float64, or (N, 0).
+    """
+
+    stamp_ns: np.ndarray
+    log_ns: np.ndarray
+    names: tuple[str, ...]
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.stamp_ns.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class PoseSeries:
+    """All messages of one PoseStamped topic, in log-time order.
+
+    Attributes:
+        stamp_ns: (N,) int64 header stamps.
+        log_ns: (N,) int64 MCAP log times.
+        frame_id: The (single) header.frame_id; empty when N == 0.
+        position: (N, 3) float64.
+        quat_xyzw: (N, 4) float64, ROS order x, y, z, w.
+    """
+
+    stamp_ns: np.ndarray
+    log_ns: np.ndarray
+    frame_id: str
+    position: np.ndarray
+    quat_xyzw: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.stamp_ns.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class Vector3Series:
+    """All messages of one Vector3Stamped topic, in log-time order.
+
+    Attributes:
+        stamp_ns: (N,) int64 header stamps.
+        log_ns: (N,) int64 MCAP log times.
+        frame_id: The (single) header.frame_id; empty when N == 0.
+        xyz: (N, 3) float64.
+    """
+
+    stamp_ns: np.ndarray
+    log_ns: np.ndarray
+    frame_id: str
+    xyz: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.stamp_ns.shape[0])
+
+
+_Decoded = tuple[Message, Any]
+
+
+def _seeking_summary(f: IO[bytes]) -> SeekingReader | None:
+    """Return a seeking reader when the file is complete (trailing magic and a readable summary).
+
+    A crashed run leaves neither, and the seeking reader would then parse whatever bytes happen to sit
+    where the footer should be, so the trailing magic is checked first.
+    """
+    f.seek(0, os.SEEK_END)
+    if f.tell() < 8 + 8 + 8:
+        return None
+    f.seek(-8, os.SEEK_END)
+    if f.read(8) != _MAGIC:
+        return None
+    f.seek(0)
+    try:
+        reader = SeekingReader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+    except (*_TRUNCATION_ERRORS, OSError):
+        return None
+    return reader if summary is not None else None
+
+
+def _stream_records(f: IO[bytes]) -> Iterator[Any]:
+    """Yield records in file order, stopping quietly at a truncated tail (complete chunks are kept)."""
+    f.seek(0)
+    records = StreamReader(f).records
+    while True:
+        try:
+            record = next(records)
+        except StopIteration:
+            return
+        except _TRUNCATION_ERRORS:
+            return
+        yield record
+
+
+def _messages(path: str | os.PathLike[str], topic: str, schema_name: str) -> list[_Decoded]:
+    """Decode every message of ``topic`` in file order, checking that it carries ``schema_name``."""
+    with open(path, "rb") as f:
+        reader = _seeking_summary(f)
+        if reader is not None:
+            items = [
+                (schema, message, decoded)
+                for schema, _, message, decoded in reader.iter_decoded_messages(
+                    topics=[topic], log_time_order=False
+                )
+            ]
+        else:
+            items = list(_stream_decoded(_stream_records(f), topic))
+    for schema, _, _ in items[:1]:
+        got = schema.name if schema is not None else "no schema"
+        if got != schema_name:
+            raise ValueError(f"topic {topic!r} carries {got}, not {schema_name}")
+    return [(message, decoded) for _, message, decoded in items]
+
+
+def _stream_decoded(records: Iterator[Any], topic: str) -> Iterator[tuple[Schema | None, Message, Any]]:
+    """Decode the messages of one topic from a record stream, as the seeking reader would."""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    decoders: dict[int, Callable[[bytes], Any]] = {}
+    factory = DecoderFactory()
+    for record in records:
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Message):
+            channel = channels.get(record.channel_id)
+            if channel is None or channel.topic != topic:
+                continue
+            schema = schemas.get(channel.schema_id)
+            decoder = decoders.get(channel.id)
+            if decoder is None:
+                decoder = factory.decoder_for(channel.message_encoding, schema)
+                if decoder is None:
+                    raise ValueError(f"topic {topic!r}: no ROS 2 decoder for its encoding/schema")
+                decoders[channel.id] = decoder
+            yield schema, record, decoder(record.data)
+
+
+def _order(log_ns: np.ndarray) -> np.ndarray:
+    """Stable log-time order, the same whether the file was read by index or streamed."""
+    return np.argsort(log_ns, kind="stable")
+
+
+def _times(msgs: list[_Decoded]) -> tuple[np.ndarray, np.ndarray]:
+    stamp = np.array(
+        [m.header.stamp.sec * _NS_PER_S + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64
+    )
+    log = np.array([message.log_time for message, _ in msgs], dtype=np.int64)
+    return stamp, log
+
+
+def _single_frame(msgs: list[_Decoded], topic: str) -> str:
+    frames = {m.header.frame_id for _, m in msgs}
+    if len(frames) > 1:
+        raise ValueError(f"topic {topic!r} mixes frame ids {sorted(frames)}")
+    return frames.pop() if frames else ""
+
+
+def _stack(rows: list[Any], width: int, what: str, topic: str) -> np.ndarray:
+    if not rows:
+        return np.zeros((0, width))
+    lengths = {len(r) for r in rows}
+    if lengths == {0}:
+        return np.zeros((len(rows), 0))
+    if lengths != {width}:
+        raise ValueError(f"topic {topic!r}: {what} lengths {sorted(lengths)} do not all match {width} names")
+    return np.array(rows, dtype=np.float64).reshape(len(rows), width)
+
+
+def read_joint_states(path: str | os.PathLike[str], topic: str) -> JointStateSeries:
+    """Read every JointState of ``topic`` into arrays (also from a file cut short by a crash).
+
+    Raises:
+        ValueError: if the joint names or array lengths change between messages, or the topic holds
+            another message type.
+    """
+    msgs = _messages(path, topic, _JOINT_STATE)
+    names = tuple(msgs[0][1].name) if msgs else ()
+    for _, m in msgs:
+        if tuple(m.name) != names:
+            raise ValueError(f"topic {topic!r}: joint names change from {names} to {tuple(m.name)}")
+    stamp, log = _times(msgs)
+    k = len(names)
+    position = _stack([m.position for _, m in msgs], k, "position", topic)
+    velocity = _stack([m.velocity for _, m in msgs], k, "velocity", topic)
+    effort = _stack([m.effort for _, m in msgs], k, "effort", topic)
+    idx = _order(log)
+    return JointStateSeries(stamp[idx], log[idx], names, position[idx], velocity[idx], effort[idx])
+
+
+def read_poses(path: str | os.PathLike[str], topic: str) -> PoseSeries:
+    """Read every PoseStamped of ``topic`` into arrays (also from a file cut short by a crash).
+
+    Raises:
+        ValueError: if the messages use more than one frame_id, or the topic holds another type.
+    """
+    msgs = _messages(path, topic, _POSE_STAMPED)
+    stamp, log = _times(msgs)
+    position = np.array(
+        [[p.position.x, p.position.y, p.position.z] for p in (m.pose for _, m in msgs)], dtype=np.float64
+    )
+    quat = np.array([[o.x, o.y, o.z, o.w] for o in (m.pose.orientation for _, m in msgs)], dtype=np.float64)
+    idx = _order(log)
+    return PoseSeries(
+        stamp[idx],
+        log[idx],
+        _single_frame(msgs, topic),
+        position.reshape(-1, 3)[idx],
+        quat.reshape(-1, 4)[idx],
+    )
+
+
+def read_vector3(path: str | os.PathLike[str], topic: str) -> Vector3Series:
+    """Read every Vector3Stamped of ``topic`` into arrays (also from a file cut short by a crash).
+
+    Raises:
+        ValueError: if the messages use more than one frame_id, or the topic holds another type.
+    """
+    msgs = _messages(path, topic, _VECTOR3_STAMPED)
+    stamp, log = _times(msgs)
+    xyz = np.array([[m.vector.x, m.vector.y, m.vector.z] for _, m in msgs], dtype=np.float64)
+    idx = _order(log)
+    return Vector3Series(stamp[idx], log[idx], _single_frame(msgs, topic), xyz.reshape(-1, 3)[idx])
+
+
+def topic_counts(path: str | os.PathLike[str]) -> dict[str, int]:
+    """Number of messages per topic, from the summary statistics or, if absent, by streaming."""
+    counts: dict[str, int] = {}
+    with open(path, "rb") as f:
+        reader = _seeking_summary(f)
+        summary = reader.get_summary() if reader is not None else None
+        if summary is not None and summary.statistics is not None:
+            for channel_id, n in summary.statistics.channel_message_counts.items():
+                topic = summary.channels[channel_id].topic
+                counts[topic] = counts.get(topic, 0) + n
+            return counts
+        channels: dict[int, str] = {}
+        for record in _stream_records(f):
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Message):
+                topic = channels[record.channel_id]
+                counts[topic] = counts.get(topic, 0) + 1
+    return counts
+
+
+def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
+    """All Metadata records, name -> {key: value} (a later record of the same name wins)."""
+    out: dict[str, dict[str, str]] = {}
+    with open(path, "rb") as f:
+        reader = _seeking_summary(f)
+        records = reader.iter_metadata() if reader is not None else _stream_records(f)
+        for record in records:
+            if isinstance(record, Metadata):
+                out[record.name] = dict(record.metadata)
+    return out

@@ -1,0 +1,566 @@
+"""Run one scenario end to end: the only module that knows the order of operations.
+
+One clock: integer physics ticks ``k`` (t = k / physics_hz); the joint controller runs every
+``physics_hz / controller.rate_hz`` ticks; sensors take readings on their own integer schedules and their
+readings become available after their latency. The true world is touched only here and by the metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import platform
+import secrets
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from igps_cli import config as C
+from igps_cli.errors import OutputError, PlanningError, SimulationError
+from igps_cli.kinematics import (
+    IkSolver,
+    fk,
+    fk_batch,
+    load_chain,
+    orthonormalize,
+    pose_from_list,
+    quat_from_matrix,
+    require_ik,
+    rotation_angle_deg,
+)
+from igps_cli.metrics import ErrorMetrics, error_metrics
+from igps_cli.sensors import Encoder, PoseTracker
+from igps_cli.strategies import Move, make_strategy
+from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
+
+logger = logging.getLogger(__name__)
+
+PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
+JOINT_NAMES = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+
+
+class Interrupted(Exception):  # noqa: N818 - it is a signal, not an error
+    """SIGINT/SIGTERM arrived during a run; the run stops cleanly and the log is finalized."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What one run produced."""
+
+    config: C.ScenarioConfig
+    metrics: ErrorMetrics
+    summary: dict
+    run_dir: Path | None
+    status: str = "complete"
+
+
+@dataclass
+class _Trace:
+    """Per-control-tick arrays for the metrics (appended during motion ticks only)."""
+
+    p_true: list = field(default_factory=list)
+    p_desired: list = field(default_factory=list)
+    path: list = field(default_factory=list)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the libraries that make the numbers, for summary.json."""
+    out = {"python": platform.python_version()}
+    for name in ("igps", *PACKAGES):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def make_run_dir(parent: Path, name: str, strategy: str) -> Path:
+    """A fresh, unique run folder; exclusive mkdir makes concurrent runs never share one."""
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"output folder {parent}: cannot create ({e.strerror})") from None
+    if not os.access(parent, os.W_OK):
+        raise OutputError(f"output folder {parent}: not writable")
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    for _ in range(100):
+        d = parent / f"{name}-{strategy}-{stamp}-{secrets.token_hex(2)}"
+        try:
+            d.mkdir()
+        except FileExistsError:
+            continue
+        except OSError as e:
+            raise OutputError(f"output folder {parent}: cannot create a run folder ({e.strerror})") from None
+        # Probe the disk now, not after minutes of simulation.
+        try:
+            (d / ".write-test").write_bytes(b"x" * 4096)
+            (d / ".write-test").unlink()
+        except OSError as e:
+            raise OutputError(f"run folder {d}: cannot write ({e.strerror})") from None
+        return d
+    raise OutputError(f"output folder {parent}: could not make a unique run folder")
+
+
+def _ns(tick: int, physics_hz: int) -> int:
+    return tick * 1_000_000_000 // physics_hz
+
+
+def target_poses(cfg: C.ScenarioConfig) -> list[np.ndarray]:
+    """The scenario's tool poses (4x4, base frame), from ``waypoints`` or the thesis's poses file."""
+    traj = cfg.trajectory
+    rows: list[list[float]] = [list(w) for w in traj.waypoints]
+    if traj.poses_file is not None:
+        rows += read_poses_file(traj.poses_file)
+    return [pose_from_list(r) for r in rows]
+
+
+def read_poses_file(path: Path) -> list[list[float]]:
+    """Poses in the thesis's text format: one ``x y z rx ry rz w`` per line (quaternion), # comments."""
+    out = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        try:
+            vals = [float(v) for v in line.replace(",", " ").split()]
+        except ValueError:
+            raise C.ConfigError(f"{path}: line {n}: expected 7 numbers 'x y z rx ry rz w'") from None
+        if len(vals) != 7 or not all(math.isfinite(v) for v in vals):
+            raise C.ConfigError(f"{path}: line {n}: expected 7 finite numbers 'x y z rx ry rz w'")
+        out.append(vals)
+    if not out:
+        raise C.ConfigError(f"{path}: no poses in the file")
+    return out
+
+
+class Simulation:
+    """The closed loop of one run: world, sensors, controller, strategy, recorder."""
+
+    def __init__(
+        self, cfg: C.ScenarioConfig, recorder, progress: Callable[[float], None] | None = None
+    ) -> None:
+        from igps_cli.world import NominalDynamics, World, sample_kinematic_errors
+
+        self.cfg = cfg
+        self.rec = recorder
+        self.progress = progress
+        physics_hz = int(cfg.sim.physics_hz)
+        self.physics_hz = physics_hz
+        self.cpt = round(physics_hz / cfg.controller.rate_hz)  # physics ticks per control tick
+        self.dt_c = self.cpt / physics_hz
+        seeds = np.random.SeedSequence(cfg.seed).spawn(4)
+        self.rng_errors, rng_enc, rng_igps, self.rng_strategy = (np.random.default_rng(s) for s in seeds)
+        self.chain = load_chain(cfg.robot.urdf)
+        self.ik = IkSolver(self.chain, cfg.robot.urdf, cfg.trajectory.ik)
+        self.errors = sample_kinematic_errors(cfg.robot.errors, self.rng_errors)
+        self.world = World(cfg.robot.urdf, cfg.robot, self.errors, physics_hz, cfg.sim.solver_iterations)
+        self.nominal = NominalDynamics(cfg.robot.urdf)
+        self.max_ticks = int(cfg.sim.max_duration_s * physics_hz)
+        self.encoder = Encoder(cfg.sensors.encoder, physics_hz, rng_enc)
+        self.enc_every = round(cfg.controller.rate_hz / cfg.sensors.encoder.rate_hz)
+        self.tracker = PoseTracker(cfg.sensors.igps, physics_hz, self.max_ticks, rng_igps)
+        self.igps_ticks = set(self.tracker.ticks)
+        self.strategy = make_strategy(cfg, self.chain, self.ik, self.tracker, self.dt_c, self.rng_strategy)
+        self.k = 0
+        self.trace = _Trace()
+        self.counts = {"encoder": 0, "igps": 0, "igps_dropped": 0}
+        self._pending_poses: list = []
+        self._recent_poses: list[tuple[int, np.ndarray]] = []
+        self.integ = np.zeros(6)
+        self.last_enc = None
+        self.target_pos_mm: list[float] = []
+        self.target_rot_deg: list[float] = []
+        self.planning_time_s = 0.0
+        self.parametrization_time_s = 0.0
+        self.trajectory_duration_s = 0.0
+        self.peak_velocity = np.zeros(6)
+        self.planners: list[str] = []
+        self.path_length_rad = 0.0
+
+    # ---------------------------------------------------------------------------------- set-up
+    def close(self) -> None:
+        """Release the physics clients."""
+        self.world.close()
+        self.nominal.close()
+
+    def start(self, poses: list[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Start configuration and the poses still to visit.
+
+        Without ``start_joints`` a pose mode starts at its first pose (IK nearest to HOME), as the thesis's
+        runs began on the path; a joints mode starts at HOME.
+        """
+        given = self.cfg.trajectory.start_joints
+        if given is not None:
+            return np.array(given, dtype=float), poses
+        home = np.array(C.HOME)
+        if self.cfg.trajectory.mode == "joints" or not poses:
+            return home, poses
+        return require_ik(self.ik, poses[0], home, "waypoint 0"), poses[1:]
+
+    def _servo_gains(self, q: np.ndarray) -> None:
+        import pybullet as p
+
+        M = np.array(
+            p.calculateMassMatrix(self.nominal.body, q.tolist(), physicsClientId=self.nominal.client)
+        ).diagonal()
+        J = M + np.array(self.cfg.robot.errors.rotor_inertia_kgm2)
+        w = 2 * math.pi * self.cfg.controller.servo_bandwidth_hz
+        z = self.cfg.controller.servo_damping_ratio
+        self.world.set_servo_gains(J * w * w, 2 * z * J * w, self.chain.effort_limits)
+
+    # ---------------------------------------------------------------------------------- planning
+    def plan_move(self, q_from: np.ndarray, move: Move) -> JointTrajectory:
+        """Joint path and trajectory for one move, timed into planning and parametrization."""
+        tcfg = self.cfg.trajectory
+        t0 = time.perf_counter()
+        if move.kind == "cartesian":
+            path = cartesian_path(
+                self.ik,
+                q_from,
+                move.poses,
+                eef_step_m=tcfg.eef_step_m,
+                jump_threshold=tcfg.jump_threshold,
+                max_joint_step_rad=tcfg.max_joint_step_rad,
+                first_index=move.index,
+            ).q
+            self.planners.append("cartesian")
+        else:
+            q_goal = move.q_goal
+            if q_goal is None:
+                q_goal = require_ik(self.ik, move.poses[-1], q_from, f"target {move.index}")
+            path = self.plan_joints(q_from, q_goal, move.index)
+        self.planning_time_s += time.perf_counter() - t0
+        self.path_length_rad += float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+        t1 = time.perf_counter()
+        traj = retime(
+            path,
+            velocity_limits=np.array(tcfg.velocity_limits_rad_s),
+            acceleration_limits=np.array(tcfg.acceleration_limits_rad_s2),
+            speed_scale=tcfg.speed_scale,
+            dt_s=self.dt_c,
+            chain=self.chain,
+            max_tool_speed_m_s=tcfg.max_tool_speed_m_s,
+        )
+        self.parametrization_time_s += time.perf_counter() - t1
+        self.trajectory_duration_s += traj.duration_s
+        self.peak_velocity = np.maximum(self.peak_velocity, np.abs(traj.qd).max(axis=0))
+        return traj
+
+    def plan_joints(self, q_from: np.ndarray, q_goal: np.ndarray, index: int) -> np.ndarray:
+        """Joint-space path (OMPL when obstacles are in the way; the straight segment otherwise)."""
+        lo, hi = self.chain.limits[:, 0], self.chain.limits[:, 1]
+        bad = np.nonzero((q_goal < lo - 1e-9) | (q_goal > hi + 1e-9))[0]
+        if len(bad):
+            raise PlanningError(
+                f"target {index}: joint {JOINT_NAMES[bad[0]]} = {q_goal[bad[0]]:.3f} rad is outside "
+                f"its limits [{lo[bad[0]]:.3f}, {hi[bad[0]]:.3f}]"
+            )
+        self.planners.append("direct")
+        return np.vstack([q_from, q_goal])
+
+    # ---------------------------------------------------------------------------------- loop
+    def run(self) -> ErrorMetrics:
+        """Execute the scenario; returns the metrics."""
+        cfg = self.cfg
+        q0, poses = self.start(target_poses(cfg) if cfg.trajectory.mode != "joints" else [])
+        moves = self.strategy.moves(self.chain, poses)
+        self._servo_gains(q0)
+        g = self.nominal.inverse_dynamics(q0, np.zeros(6), np.zeros(6))
+        # Start at the static deflection gravity causes, so the hold phase settles quickly.
+        stiff = cfg.robot.errors.stiffness_nm_per_rad or [None] * 6
+        defl = np.array([-g[i] / s if s else 0.0 for i, s in enumerate(stiff)])
+        self.world.reset(q0, defl)
+        self.integ = np.zeros(6)
+        self._log_static()
+        self.hold(q0, cfg.trajectory.start_settle_s, in_motion=False)
+        q_cmd_end = q0
+        for move in moves:
+            move = self.strategy.goal(move, self)
+            traj = self.plan_move(q_cmd_end, move)
+            self._log_plan(traj)
+            self.follow(traj, move.reference)
+            q_cmd_end = traj.q[-1]
+            self.hold(q_cmd_end, cfg.trajectory.settle_s, in_motion=True, reference=move.reference)
+            if move.target is not None:
+                self.measure_target(move)
+            self.strategy.after_move(move, self)
+        tr = self.trace
+        if not tr.p_true:
+            raise PlanningError("the scenario has no motion (no targets or waypoints)")
+        return error_metrics(
+            np.array(tr.p_true),
+            np.array(tr.p_desired),
+            np.array(tr.path),
+            self.target_pos_mm,
+            self.target_rot_deg,
+        )
+
+    def average_igps(self, window_s: float) -> np.ndarray | None:
+        """Mean iGPS pose (base frame) over the last ``window_s``: mean position, projected mean rotation."""
+        since = self.k - round(window_s * self.physics_hz)
+        Ts = [T for tick, T in self._recent_poses if tick >= since]
+        if not Ts:
+            return None
+        T = np.eye(4)
+        T[:3, 3] = np.mean([t[:3, 3] for t in Ts], axis=0)
+        T[:3, :3] = orthonormalize(np.mean([t[:3, :3] for t in Ts], axis=0))
+        return T
+
+    def measure_target(self, move: Move) -> None:
+        """Target error after settling: true tool pose against the (uncorrected) target pose."""
+        T = self.world.tool_pose()
+        Td = move.target
+        self.target_pos_mm.append(float(np.linalg.norm(T[:3, 3] - Td[:3, 3]) * 1e3))
+        self.target_rot_deg.append(rotation_angle_deg(Td[:3, :3].T @ T[:3, :3]))
+
+    def follow(self, traj: JointTrajectory, reference: np.ndarray | None = None) -> None:
+        """Execute a trajectory sample by sample (one sample per control tick).
+
+        ``reference`` maps the commanded tool path back onto the user's (pre_plan plans a corrected path;
+        the error is measured against the path the user asked for).
+        """
+        X = fk_batch(self.chain, traj.q)
+        if reference is not None:
+            X = reference @ X
+        for i in range(traj.n):
+            self.control_tick(traj.q[i], traj.qd[i], traj.qdd[i], X[i], in_motion=True)
+
+    def hold(
+        self, q: np.ndarray, duration_s: float, *, in_motion: bool, reference: np.ndarray | None = None
+    ) -> None:
+        """Hold a configuration (settling after a move counts as motion for the path error)."""
+        X = fk(self.chain, q)
+        if reference is not None:
+            X = reference @ X
+        z = np.zeros(6)
+        for _ in range(round(duration_s / self.dt_c)):
+            self.control_tick(q, z, z, X, in_motion=in_motion)
+
+    def control_tick(
+        self, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, X_d: np.ndarray, *, in_motion: bool
+    ) -> None:
+        """One controller period: sensors in, strategy, controller out, then physics until the next."""
+        k = self.k
+        if k >= self.max_ticks:
+            raise SimulationError(
+                f"sim.max_duration_s = {self.cfg.sim.max_duration_s:g} s reached before the scenario ended"
+            )
+        ns = _ns(k, self.physics_hz)
+        w = self.world
+        q_m, dq_m = w.motor_state()
+        if not (np.isfinite(q_m).all() and np.isfinite(dq_m).all()):
+            raise SimulationError(
+                f"the simulation diverged at t = {k / self.physics_hz:.3f} s: non-finite joint state"
+            )
+        vmax = self.chain.velocity_limits * 2.0 + 0.5
+        fast = np.nonzero(np.abs(dq_m) > vmax)[0]
+        if len(fast):
+            j = fast[0]
+            raise SimulationError(
+                f"the simulation diverged at t = {k / self.physics_hz:.3f} s: {JOINT_NAMES[j]} turns at "
+                f"{dq_m[j]:.1f} rad/s (limit {self.chain.velocity_limits[j]:.2f}); check the stiffness, "
+                f"gains and physics rate"
+            )
+        ctick = k // self.cpt
+        if ctick % self.enc_every == 0:
+            self.last_enc = self.encoder.read(k, q_m, dq_m)
+            self.counts["encoder"] += 1
+            self.rec.joint_state(
+                "/joint_states/encoder", ns, ns, JOINT_NAMES, self.last_enc.q, self.last_enc.dq
+            )
+        enc = self.last_enc
+        # iGPS readings that have arrived by now (taken on the physics ticks since the last control tick).
+        arrived = [r for r in self._pending_poses if r.arrival_tick <= k]
+        self._pending_poses = [r for r in self._pending_poses if r.arrival_tick > k]
+        for r in arrived:
+            self._recent_poses.append((r.taken_tick, self.tracker.to_base(r)))
+            self.rec.pose(
+                "/igps/pose",
+                _ns(r.taken_tick, self.physics_hz),
+                _ns(r.arrival_tick, self.physics_hz),
+                "igps",
+                r.T_sensor[:3, 3],
+                quat_from_matrix(r.T_sensor[:3, :3]),
+            )
+        del self._recent_poses[:-400]
+        q_cmd, qd_cmd = self.strategy.setpoint(k, q_d, qd_d, enc, arrived, self)
+        q_fb, dq_fb = self.strategy.feedback(k, enc, arrived, self)
+        # Joint controller: integral action on the feedback signal, computed-torque feed-forward of the
+        # nominal model, the drives' servo tracks the resulting motor set-point.
+        e = q_cmd - q_fb
+        if self.cfg.controller.integral_time_s is not None:
+            self.integ = np.clip(
+                self.integ + e * (self.dt_c / self.cfg.controller.integral_time_s), -0.05, 0.05
+            )
+        theta_set = q_cmd + self.cfg.controller.feedback_gain * e + self.integ
+        tau_ff = self.nominal.inverse_dynamics(q_cmd, qd_cmd, qdd_d)
+        w.command(theta_set, qd_cmd, tau_ff)
+        # Truth, for the log and the metrics only.
+        T_true = w.tool_pose()
+        q_link = w.link_angles()
+        rec = self.rec
+        rec.joint_state("/joint_states/desired", ns, ns, JOINT_NAMES, q_d, qd_d, qdd_d)
+        rec.joint_state("/joint_states/command", ns, ns, JOINT_NAMES, q_cmd, qd_cmd, tau_ff)
+        rec.joint_state("/joint_states/true", ns, ns, JOINT_NAMES, q_link, dq_m)
+        rec.pose("/ee/desired", ns, ns, "base", X_d[:3, 3], quat_from_matrix(X_d[:3, :3]))
+        rec.pose("/ee/true", ns, ns, "base", T_true[:3, 3], quat_from_matrix(T_true[:3, :3]))
+        if in_motion:
+            self.trace.p_true.append(T_true[:3, 3].copy())
+            self.trace.p_desired.append(X_d[:3, 3].copy())
+            if not self.trace.path or np.any(self.trace.path[-1] != X_d[:3, 3]):
+                self.trace.path.append(X_d[:3, 3].copy())
+            rec.pose("/ee/motion", ns, ns, "base", X_d[:3, 3], quat_from_matrix(X_d[:3, :3]))
+        if ctick % 5 == 0:
+            rec.tf("/tf", ns, ns, [("base", "tool0", T_true[:3, 3], quat_from_matrix(T_true[:3, :3]))])
+        for _ in range(self.cpt):
+            if k in self.igps_ticks:
+                r = self.tracker.read(k, w.tool_pose())
+                if r is None:
+                    self.counts["igps_dropped"] += 1
+                else:
+                    self.counts["igps"] += 1
+                    self._pending_poses.append(r)
+            w.step()
+            k += 1
+        self.k = k
+        if self.progress is not None and ctick % 25 == 0:
+            self.progress(k / self.physics_hz)
+
+    def _log_static(self) -> None:
+        rec = self.rec
+        rec.string("/robot_description", 0, 0, self.cfg.robot.urdf.read_text())
+        T = self.tracker.T_base_sensor
+        rec.tf(
+            "/tf_static",
+            0,
+            0,
+            [
+                ("world", "base", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])),
+                ("base", "igps", T[:3, 3], quat_from_matrix(T[:3, :3])),
+            ],
+        )
+
+    def _log_plan(self, traj: JointTrajectory) -> None:
+        ns = _ns(self.k, self.physics_hz)
+        for q in traj.q[:: max(1, traj.n // 200)]:
+            self.rec.joint_state("/planning/path", ns, ns, JOINT_NAMES, q)
+
+
+def run_scenario(
+    cfg: C.ScenarioConfig,
+    *,
+    out_dir: Path | None = None,
+    write: bool = True,
+    progress: Callable[[float], None] | None = None,
+) -> RunResult:
+    """Simulate one scenario end to end and summarize its errors.
+
+    Args:
+        cfg: the validated scenario.
+        out_dir: parent folder of the run folder (default: the scenario's ``output.dir``).
+        write: False runs without a run folder (sweeps that keep only the numbers).
+        progress: called with the simulated time now and then.
+
+    Returns:
+        The metrics, the summary dict (as written to summary.json) and the run folder.
+    """
+    from igps_cli.recorder import NullRecorder, Recorder
+
+    wall0 = time.perf_counter()
+    run_dir = make_run_dir(Path(out_dir or cfg.output.dir), cfg.name, cfg.strategy) if write else None
+    if run_dir is not None:
+        (run_dir / "scenario.yaml").write_text(C.to_yaml(cfg))
+    rec_meta = {"scenario": {"yaml": C.to_yaml(cfg)}, "igps": {"seed": str(cfg.seed), **package_versions()}}
+    recorder = (
+        Recorder(run_dir / "log.mcap", metadata=rec_meta)
+        if run_dir is not None and cfg.output.log
+        else NullRecorder()
+    )
+    sim = None
+    status, error, metrics = "complete", None, None
+    try:
+        with recorder:
+            sim = Simulation(cfg, recorder, progress)
+            try:
+                metrics = sim.run()
+            finally:
+                sim.close()
+    except Interrupted:
+        status = "interrupted"
+        raise
+    except BaseException as e:
+        status = "failed"
+        error = str(e)
+        raise
+    finally:
+        summary = _summary(cfg, sim, metrics, status, error, time.perf_counter() - wall0)
+        if run_dir is not None:
+            _write_json(run_dir / "summary.json", summary)
+    return RunResult(config=cfg, metrics=metrics, summary=summary, run_dir=run_dir, status=status)
+
+
+def _summary(cfg, sim, metrics, status, error, wall_s) -> dict:
+    out: dict = {"status": status, "name": cfg.name, "strategy": cfg.strategy, "seed": cfg.seed}
+    if error:
+        out["error"] = error
+    if sim is not None:
+        out["sim_time_reached_s"] = sim.k / sim.physics_hz
+    if metrics is not None:
+        out["metrics"] = metrics.to_dict()
+    if sim is not None:
+        out["trajectory"] = {
+            "duration_s": sim.trajectory_duration_s,
+            "planning_time_s": sim.planning_time_s,
+            "parametrization_time_s": sim.parametrization_time_s,
+            "planners": sim.planners,
+            "path_length_rad": sim.path_length_rad,
+            "peak_joint_velocity_rad_s": sim.peak_velocity.tolist(),
+        }
+        out["sensors"] = {
+            "encoder_readings": sim.counts["encoder"],
+            "igps_readings": sim.counts["igps"],
+            "igps_dropped": sim.counts["igps_dropped"],
+            **sim.strategy.counts(),
+        }
+        out["sim_duration_s"] = sim.k / sim.physics_hz
+    out["wall_time_s"] = wall_s
+    out["versions"] = package_versions()
+    return out
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    try:
+        tmp.write_text(json.dumps(data, indent=2, allow_nan=False if _finite(data) else True))
+        tmp.replace(path)
+    except OSError as e:
+        raise OutputError(f"{path}: cannot write ({e.strerror})") from None
+
+
+def _finite(data) -> bool:
+    if isinstance(data, float):
+        return math.isfinite(data)
+    if isinstance(data, dict):
+        return all(_finite(v) for v in data.values())
+    if isinstance(data, list | tuple):
+        return all(_finite(v) for v in data)
+    return True

@@ -1,0 +1,227 @@
+"""Joint paths from Cartesian waypoints, and their time-optimal parametrization with toppra.
+
+A Cartesian path is a straight line in position (and a slerp in orientation) between consecutive poses,
+interpolated at ``eef_step_m`` and solved by IK seeded with the previous step, as MoveIt's
+computeCartesianPath does; a joint jump (an IK branch flip) stops the path and is an error naming the
+waypoint. ``retime`` makes a trajectory under joint velocity/acceleration limits and an optional tool-speed
+limit, sampled at the control rate.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from igps_cli.errors import PlanningError
+from igps_cli.kinematics import Chain, IkSolver, fk, jacobian, matrix_from_rotvec, rotvec_from_matrix
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """A time-parametrized joint trajectory sampled at a fixed rate; sample k is at ``k * dt_s``."""
+
+    dt_s: float
+    q: np.ndarray  # (N, 6) rad
+    qd: np.ndarray  # (N, 6) rad/s
+    qdd: np.ndarray  # (N, 6) rad/s^2
+    duration_s: float
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return self.q.shape[0]
+
+
+@dataclass(frozen=True)
+class CartesianPath:
+    """Joint path of a Cartesian path and how much of it was achieved (1.0 = all)."""
+
+    q: np.ndarray  # (M, 6)
+    fraction: float
+
+
+def interpolate_poses(
+    T0: np.ndarray, T1: np.ndarray, eef_step_m: float, rot_step_rad: float = 0.02
+) -> np.ndarray:
+    """Poses on the straight line T0 -> T1 (excluding T0, including T1); shape (K, 4, 4)."""
+    dp = T1[:3, 3] - T0[:3, 3]
+    w = rotvec_from_matrix(T1[:3, :3] @ T0[:3, :3].T)
+    steps = max(1, math.ceil(max(np.linalg.norm(dp) / eef_step_m, np.linalg.norm(w) / rot_step_rad) - 1e-9))
+    out = np.empty((steps, 4, 4))
+    for i in range(1, steps + 1):
+        s = i / steps
+        T = np.eye(4)
+        T[:3, :3] = matrix_from_rotvec(s * w) @ T0[:3, :3]
+        T[:3, 3] = T0[:3, 3] + s * dp
+        out[i - 1] = T
+    return out
+
+
+def cartesian_path(
+    ik: IkSolver,
+    q_start: np.ndarray,
+    poses: list[np.ndarray],
+    *,
+    eef_step_m: float,
+    jump_threshold: float = 0.0,
+    max_joint_step_rad: float = 0.2,
+    first_index: int = 0,
+) -> CartesianPath:
+    """Joint path through straight lines from FK(q_start) to each pose in turn.
+
+    Raises:
+        PlanningError: naming the waypoint whose segment could not be completed (unreachable or a jump).
+    """
+    chain = ik.chain
+    q = np.asarray(q_start, dtype=float)
+    rows = [q]
+    T_prev = fk(chain, q)
+    total = sum(
+        np.linalg.norm(b[:3, 3] - a[:3, 3]) for a, b in zip([T_prev, *poses[:-1]], poses, strict=True)
+    )
+    done = 0.0
+    for w, T_goal in enumerate(poses):
+        for T in interpolate_poses(T_prev, T_goal, eef_step_m):
+            q_next = ik.solve(T, q)
+            reason = None
+            if q_next is None:
+                reason = "a point on the line is out of reach"
+            elif np.abs(q_next - q).max() > max_joint_step_rad:
+                reason = f"joint jump of {np.abs(q_next - q).max():.3f} rad (IK branch flip or singularity)"
+            elif jump_threshold > 0 and len(rows) > 2:
+                steps = np.linalg.norm(np.diff(np.array(rows), axis=0), axis=1)
+                if np.linalg.norm(q_next - q) > jump_threshold * max(float(steps.mean()), 1e-12):
+                    reason = f"joint step exceeds jump_threshold {jump_threshold:g} x the mean step"
+            if reason is not None:
+                frac = (done + float(np.linalg.norm(T[:3, 3] - T_prev[:3, 3]))) / total if total > 0 else 0.0
+                p = T[:3, 3]
+                raise PlanningError(
+                    f"Cartesian path: waypoint {first_index + w} cannot be reached along a straight line: "
+                    f"{reason} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m; "
+                    f"{100 * frac:.1f} % of the path achieved"
+                )
+            q = q_next
+            rows.append(q)
+        done += float(np.linalg.norm(T_goal[:3, 3] - T_prev[:3, 3]))
+        T_prev = T_goal
+    return CartesianPath(q=np.array(rows), fraction=1.0)
+
+
+def _dedupe(path: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    keep = [0]
+    for i in range(1, len(path)):
+        if np.abs(path[i] - path[keep[-1]]).max() > tol:
+            keep.append(i)
+    return path[keep]
+
+
+def retime(
+    path: np.ndarray,
+    *,
+    velocity_limits: np.ndarray,
+    acceleration_limits: np.ndarray,
+    speed_scale: float,
+    dt_s: float,
+    chain: Chain | None = None,
+    max_tool_speed_m_s: float | None = None,
+) -> JointTrajectory:
+    """Time-optimal trajectory along a joint path (toppra), at rest at both ends, sampled every dt_s.
+
+    Velocity and acceleration limits are scaled by ``speed_scale`` and by 0.95 (toppra imposes them at its
+    gridpoints only; the margin keeps the sampled trajectory inside the limits). A tool-speed limit becomes
+    a path-dependent joint velocity limit: |J_v(q) q'(s)| s_dot <= v_max, spread over the joints in
+    proportion to |q_i'(s)|, which bounds s_dot exactly as the Cartesian limit does.
+    """
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    ta.setup_logging("ERROR")
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    path = _dedupe(np.asarray(path, dtype=float))
+    if len(path) < 2:
+        q = path[:1]
+        z = np.zeros_like(q)
+        return JointTrajectory(dt_s=dt_s, q=q, qd=z, qdd=z, duration_s=0.0)
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s /= s[-1]
+    spline = ta.SplineInterpolator(s, path) if len(path) > 2 else _LinearPath(path)
+    vlim = np.asarray(velocity_limits) * speed_scale * 0.95
+    alim = np.asarray(acceleration_limits) * speed_scale * 0.95
+    constraints: list = [
+        constraint.JointVelocityConstraint(vlim),
+        constraint.JointAccelerationConstraint(alim),
+    ]
+    if max_tool_speed_m_s is not None and chain is not None:
+        v_tool = max_tool_speed_m_s * 0.95
+
+        def tool_vlim(si: float) -> np.ndarray:
+            q = spline(si)
+            dq = spline(si, 1)
+            speed_per_s = float(np.linalg.norm(jacobian(chain, q)[:3] @ dq))
+            lim = np.abs(dq) * v_tool / max(speed_per_s, 1e-12) + 1e-9
+            lim = np.minimum(lim, vlim)
+            return np.stack([-lim, lim], axis=1)
+
+        constraints.append(constraint.JointVelocityConstraintVarying(tool_vlim))
+    grid = np.linspace(0.0, 1.0, int(np.clip(2 * len(path), 100, 1000)))
+    inst = algo.TOPPRA(constraints, spline, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    traj = inst.compute_trajectory(0.0, 0.0)
+    if traj is None:
+        raise PlanningError(f"time parametrization failed (toppra: {inst.problem_data.return_code})")
+    T = float(traj.duration)
+    n = int(math.ceil(T / dt_s - 1e-9)) + 1
+    ts = np.minimum(np.arange(n) * dt_s, T)  # toppra extrapolates silently beyond [0, T]
+    q = traj(ts)
+    qd = traj(ts, 1)
+    qdd = traj(ts, 2)
+    q[-1], qd[-1], qdd[-1] = path[-1], 0.0, 0.0
+    return JointTrajectory(dt_s=dt_s, q=q, qd=qd, qdd=qdd, duration_s=T)
+
+
+class _LinearPath:
+    """A straight joint segment with toppra's interpolator interface (a 2-point spline is ill-posed)."""
+
+    def __init__(self, path: np.ndarray) -> None:
+        self.a, self.b = path[0], path[-1]
+        self.duration = 1.0
+        self.path_interval = np.array([0.0, 1.0])
+        self.dof = path.shape[1]
+
+    def __call__(self, s, order: int = 0):  # noqa: D102 - toppra's interface
+        s = np.asarray(s, dtype=float)
+        d = self.b - self.a
+        if order == 0:
+            return self.a + np.multiply.outer(s, d)
+        if order == 1:
+            return np.broadcast_to(d, (*s.shape, self.dof)).copy()
+        return np.zeros((*s.shape, self.dof))
+
+
+def trapezoid_duration(
+    path: np.ndarray, velocity_limits: np.ndarray, acceleration_limits: np.ndarray, speed_scale: float
+) -> float:
+    """Duration of a naive parametrization: each segment a synchronised trapezoid, stopping at every vertex.
+
+    Used as the reference toppra must beat (it may not be slower than stopping at every point).
+    """
+    total = 0.0
+    vl = np.asarray(velocity_limits) * speed_scale
+    al = np.asarray(acceleration_limits) * speed_scale
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        d = np.abs(b - a)
+        t = 0.0
+        for di, v, acc in zip(d, vl, al, strict=True):
+            if di <= v * v / acc:
+                ti = 2 * math.sqrt(di / acc)
+            else:
+                ti = di / v + v / acc
+            t = max(t, ti)
+        total += t
+    return total

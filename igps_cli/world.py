@@ -1,0 +1,362 @@
+"""The simulated true world (PyBullet) and the nominal rigid-body dynamics the controller knows.
+
+The true UR5 is the nominal URDF plus an error model: each actuated joint becomes a motor joint (the
+encoder sits here, with the rotor's reflected inertia) followed by a passive flexible joint (a spring-damper
+standing for the gearbox and link compliance, optionally with backlash), the joint origins are perturbed
+(kinematic errors), and a payload hangs at the tool. Only this module and ``scene.py`` import pybullet.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from igps_cli.config import ErrorModelConfig, RobotConfig
+from igps_cli.errors import SimulationError
+from igps_cli.kinematics import quat_from_matrix, rot_rpy, transform
+
+ARM_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+TOOL_LINK = "tool0"
+
+
+@contextmanager
+def _quiet_stdout():
+    """Bullet prints b3Warnings to C-level stdout; keep machine-readable stdout clean."""
+    try:
+        fd = os.dup(1)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            yield
+    finally:
+        os.dup2(fd, 1)
+        os.close(fd)
+
+
+@dataclass(frozen=True)
+class KinematicErrors:
+    """Per-joint perturbation of the joint origins: translation (m) and rotation (rad, roll-pitch-yaw)."""
+
+    offset_m: np.ndarray  # (6, 3)
+    offset_rad: np.ndarray  # (6, 3)
+
+
+def sample_kinematic_errors(cfg: ErrorModelConfig, rng: np.random.Generator) -> KinematicErrors:
+    """Given offsets plus seeded Gaussian ones (sigma per component); the same seed gives the same robot."""
+    off_m = np.array(cfg.origin_offset_mm, dtype=float) * 1e-3 if cfg.origin_offset_mm else np.zeros((6, 3))
+    off_r = (
+        np.radians(np.array(cfg.origin_offset_deg, dtype=float))
+        if cfg.origin_offset_deg
+        else np.zeros((6, 3))
+    )
+    # Draw both always, so changing one sigma does not reshuffle the other.
+    draw_m = rng.normal(0.0, 1.0, (6, 3))
+    draw_r = rng.normal(0.0, 1.0, (6, 3))
+    return KinematicErrors(
+        offset_m=off_m + draw_m * cfg.origin_sigma_mm * 1e-3,
+        offset_rad=off_r + draw_r * math.radians(cfg.origin_sigma_deg),
+    )
+
+
+def _fmt(v: np.ndarray | list[float]) -> str:
+    return " ".join(f"{float(x):.17g}" for x in v)
+
+
+def _rpy_from_matrix(R: np.ndarray) -> np.ndarray:
+    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    if abs(math.cos(pitch)) > 1e-9:
+        roll = math.atan2(R[2, 1], R[2, 2])
+        yaw = math.atan2(R[1, 0], R[0, 0])
+    else:
+        roll, yaw = math.atan2(-R[1, 2], R[1, 1]), 0.0
+    return np.array([roll, pitch, yaw])
+
+
+def build_true_urdf(nominal: Path, robot: RobotConfig, errors: KinematicErrors) -> str:
+    """URDF text of the true robot: nominal + kinematic errors + flexible joints + payload."""
+    tree = ET.parse(nominal)
+    root = tree.getroot()
+    stiffness = robot.errors.stiffness_nm_per_rad or [None] * 6
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    for i, name in enumerate(ARM_JOINTS):
+        joint = joints.get(name)
+        if joint is None:
+            raise SimulationError(f"{nominal}: joint '{name}' not found (igps drives a UR5-like 6R arm)")
+        origin = joint.find("origin")
+        if origin is None:
+            origin = ET.SubElement(joint, "origin")
+        xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
+        rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()]
+        T = transform(rot_rpy(*rpy), xyz) @ transform(rot_rpy(*errors.offset_rad[i]), errors.offset_m[i])
+        origin.set("xyz", _fmt(T[:3, 3]))
+        origin.set("rpy", _fmt(_rpy_from_matrix(T[:3, :3])))
+        dyn = joint.find("dynamics")
+        if dyn is not None:
+            joint.remove(dyn)
+        child = joint.find("child")
+        axis = joint.find("axis")
+        axis_xyz = axis.get("xyz", "1 0 0") if axis is not None else "1 0 0"
+        a = np.array([float(v) for v in axis_xyz.split()])
+        a = a / np.linalg.norm(a)
+        J = robot.errors.rotor_inertia_kgm2[i]
+        # Rotor: its reflected inertia about the axis. A rigid body must satisfy the triangle inequality
+        # (pybullet zeroes the tensor otherwise), so it gets a disk's J/2 (+1 %) across the axis as well.
+        I_r = J * np.outer(a, a) + 0.505 * J * (np.eye(3) - np.outer(a, a))
+        rotor = ET.SubElement(root, "link", name=f"{name}_rotor")
+        inertial = ET.SubElement(rotor, "inertial")
+        ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
+        ET.SubElement(inertial, "mass", value="0.01")
+        ET.SubElement(
+            inertial,
+            "inertia",
+            ixx=f"{I_r[0, 0]:.9g}",
+            ixy=f"{I_r[0, 1]:.9g}",
+            ixz=f"{I_r[0, 2]:.9g}",
+            iyy=f"{I_r[1, 1]:.9g}",
+            iyz=f"{I_r[1, 2]:.9g}",
+            izz=f"{I_r[2, 2]:.9g}",
+        )
+        link_name = child.get("link")
+        child.set("link", rotor.get("name"))
+        # A rigid joint keeps its rotor, fixed to the link; a flexible one gets the spring joint after it.
+        rigid = stiffness[i] is None
+        flex = ET.SubElement(root, "joint", name=f"{name}_flex", type="fixed" if rigid else "continuous")
+        ET.SubElement(flex, "parent", link=rotor.get("name"))
+        ET.SubElement(flex, "child", link=link_name)
+        ET.SubElement(flex, "origin", xyz="0 0 0", rpy="0 0 0")
+        if not rigid:
+            ET.SubElement(flex, "axis", xyz=axis_xyz)
+    if robot.payload_kg > 0:
+        payload = ET.SubElement(root, "link", name="payload")
+        inertial = ET.SubElement(payload, "inertial")
+        ET.SubElement(inertial, "origin", xyz=_fmt(robot.payload_com_m), rpy="0 0 0")
+        ET.SubElement(inertial, "mass", value=f"{robot.payload_kg:.9g}")
+        # A 10 cm solid sphere of that mass: enough inertia to be physical, small next to the arm's.
+        i = 0.4 * robot.payload_kg * 0.05**2
+        ET.SubElement(
+            inertial, "inertia", ixx=f"{i:.9g}", ixy="0", ixz="0", iyy=f"{i:.9g}", iyz="0", izz=f"{i:.9g}"
+        )
+        fixed = ET.SubElement(root, "joint", name="tool0-payload", type="fixed")
+        ET.SubElement(fixed, "parent", link=TOOL_LINK)
+        ET.SubElement(fixed, "child", link="payload")
+        ET.SubElement(fixed, "origin", xyz="0 0 0", rpy="0 0 0")
+    return ET.tostring(root, encoding="unicode")
+
+
+def _load(p, client: int, urdf_text: str, flags: int) -> int:
+    # pybullet caches URDFs by path within a connection: always load from a fresh, unique file.
+    fd, path = tempfile.mkstemp(prefix="igps-", suffix=".urdf")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(urdf_text)
+        with _quiet_stdout():
+            return p.loadURDF(path, useFixedBase=True, flags=flags, physicsClientId=client)
+    finally:
+        os.unlink(path)
+
+
+class World:
+    """The true robot in its own PyBullet DIRECT client, stepped at the physics rate with explicit torques."""
+
+    def __init__(
+        self,
+        nominal_urdf: Path,
+        robot: RobotConfig,
+        errors: KinematicErrors,
+        physics_hz: float,
+        solver_iterations: int = 50,
+    ) -> None:
+        import pybullet as p
+
+        self._p = p
+        self.client = p.connect(p.DIRECT)
+        self.dt_s = 1.0 / physics_hz
+        p.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt_s,
+            numSolverIterations=solver_iterations,
+            numSubSteps=0,
+            physicsClientId=self.client,
+        )
+        self.urdf_text = build_true_urdf(nominal_urdf, robot, errors)
+        self.body = _load(p, self.client, self.urdf_text, p.URDF_USE_INERTIA_FROM_FILE)
+        index = {}
+        for j in range(p.getNumJoints(self.body, physicsClientId=self.client)):
+            info = p.getJointInfo(self.body, j, physicsClientId=self.client)
+            index[info[1].decode()] = j
+            index["link:" + info[12].decode()] = j
+        self.motor_ids = [index[n] for n in ARM_JOINTS]
+        stiffness = robot.errors.stiffness_nm_per_rad or [None] * 6
+        #: which arm joints have a spring, and the pybullet ids of those springs
+        self.flex_axes = [i for i in range(6) if stiffness[i] is not None]
+        self.flex_ids = [index[ARM_JOINTS[i] + "_flex"] for i in self.flex_axes]
+        self.flexible = bool(self.flex_axes)
+        self.all_ids = self.motor_ids + self.flex_ids
+        self.tool_link = index["link:" + TOOL_LINK]
+        self.stiffness = [float(stiffness[i]) for i in self.flex_axes]
+        self.damping = [robot.errors.damping_nms_per_rad[i] for i in self.flex_axes]
+        self.half_backlash = [robot.errors.backlash_rad[i] / 2.0 for i in self.flex_axes]
+        for link in range(-1, p.getNumJoints(self.body, physicsClientId=self.client)):
+            # pybullet's default link damping would be an unmodelled drag; the damping here is explicit.
+            p.changeDynamics(
+                self.body,
+                link,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                jointDamping=0.0,
+                physicsClientId=self.client,
+            )
+        # The default velocity motors hold the arm; torque control needs them off.
+        p.setJointMotorControlArray(
+            self.body,
+            self.all_ids,
+            p.VELOCITY_CONTROL,
+            forces=[0.0] * len(self.all_ids),
+            physicsClientId=self.client,
+        )
+        self._tau = [0.0] * len(self.all_ids)
+        self.set_servo_gains(np.zeros(6), np.zeros(6), np.full(6, 1e9))
+        self.command(np.zeros(6), np.zeros(6), np.zeros(6))
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        if self.client is not None:
+            self._p.disconnect(physicsClientId=self.client)
+            self.client = None
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def reset(self, q: np.ndarray, deflection: np.ndarray | None = None) -> None:
+        """Teleport the arm to motor angles q (rad) with the given spring deflection, at rest."""
+        for i, j in enumerate(self.motor_ids):
+            self._p.resetJointState(self.body, j, float(q[i]), 0.0, physicsClientId=self.client)
+        for i, j in zip(self.flex_axes, self.flex_ids, strict=True):
+            d = 0.0 if deflection is None else float(deflection[i])
+            self._p.resetJointState(self.body, j, d, 0.0, physicsClientId=self.client)
+
+    def set_servo_gains(self, kp: np.ndarray, kd: np.ndarray, effort_limits: np.ndarray) -> None:
+        """Gains of the joint drives' motor-side servo (N m/rad, N m s/rad) and their torque limits (N m)."""
+        self._kp, self._kd, self._effort = kp.copy(), kd.copy(), effort_limits.copy()
+
+    def command(self, theta_set: np.ndarray, dtheta_set: np.ndarray, tau_ff: np.ndarray) -> None:
+        """New set-point for the drives, from the joint controller: held (with velocity) until the next."""
+        self._set_q, self._set_dq, self._tau_ff = theta_set.copy(), dtheta_set.copy(), tau_ff.copy()
+        self._set_age = 0
+
+    def step(self) -> np.ndarray:
+        """One physics step. Returns the motor torques applied (N m).
+
+        The drives close a motor-side PD loop at the physics rate around the controller's set-point (held
+        with its velocity: first-order hold), as a UR joint drive does inside the 125 Hz interface; the
+        spring-damper torques of the flexible joints are recomputed every step.
+        """
+        p = self._p
+        tau = self._tau
+        st = p.getJointStates(self.body, self.all_ids, physicsClientId=self.client)
+        h = self._set_age * self.dt_s
+        self._set_age += 1
+        for i in range(6):
+            x, v = st[i][0], st[i][1]
+            t = (
+                self._tau_ff[i]
+                + self._kp[i] * (self._set_q[i] + self._set_dq[i] * h - x)
+                + self._kd[i] * (self._set_dq[i] - v)
+            )
+            lim = self._effort[i]
+            tau[i] = lim if t > lim else (-lim if t < -lim else t)
+        if self.flexible:
+            for i in range(len(self.flex_ids)):
+                x, v = st[6 + i][0], st[6 + i][1]
+                hb = self.half_backlash[i]
+                # Dead band of the gearbox: no spring torque inside +-backlash/2.
+                dz = x - hb if x > hb else (x + hb if x < -hb else 0.0)
+                tau[6 + i] = -self.stiffness[i] * dz - self.damping[i] * v
+        p.setJointMotorControlArray(
+            self.body, self.all_ids, p.TORQUE_CONTROL, forces=tau, physicsClientId=self.client
+        )
+        p.stepSimulation(physicsClientId=self.client)
+        return np.array(tau[:6])
+
+    def motor_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Motor-side angles and velocities (what ideal encoders read), rad and rad/s."""
+        st = self._p.getJointStates(self.body, self.motor_ids, physicsClientId=self.client)
+        return np.array([s[0] for s in st]), np.array([s[1] for s in st])
+
+    def link_angles(self) -> np.ndarray:
+        """Link-side joint angles: motor angle plus spring deflection (the arm's true configuration)."""
+        q, _ = self.motor_state()
+        return q + self.deflection()
+
+    def deflection(self) -> np.ndarray:
+        """Spring deflection per joint (rad); zeros for a rigid robot."""
+        out = np.zeros(6)
+        if self.flexible:
+            st = self._p.getJointStates(self.body, self.flex_ids, physicsClientId=self.client)
+            out[self.flex_axes] = [s[0] for s in st]
+        return out
+
+    def tool_pose(self) -> np.ndarray:
+        """True tool0 pose in the base frame (4x4), fresh forward kinematics."""
+        ls = self._p.getLinkState(
+            self.body, self.tool_link, computeForwardKinematics=1, physicsClientId=self.client
+        )
+        T = np.eye(4)
+        T[:3, :3] = np.array(self._p.getMatrixFromQuaternion(ls[5])).reshape(3, 3)
+        T[:3, 3] = ls[4]
+        return T
+
+    def contacts_with(self, bodies: list[int]) -> int:
+        """Number of contact points between the robot and the given bodies after the last step."""
+        return sum(len(self._p.getContactPoints(self.body, b, physicsClientId=self.client)) for b in bodies)
+
+
+class NominalDynamics:
+    """Rigid-body inverse dynamics of the NOMINAL model (what the controller believes), own client."""
+
+    def __init__(self, nominal_urdf: Path) -> None:
+        import pybullet as p
+
+        self._p = p
+        self.client = p.connect(p.DIRECT)
+        p.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        self.body = _load(p, self.client, nominal_urdf.read_text(), p.URDF_USE_INERTIA_FROM_FILE)
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """Joint torques (N m) of the rigid nominal model: M(q) ddq + C(q, dq) dq + g(q)."""
+        # Lists only: pybullet's inverse dynamics segfaults on numpy arrays.
+        tau = self._p.calculateInverseDynamics(
+            self.body, q.tolist(), dq.tolist(), ddq.tolist(), physicsClientId=self.client
+        )
+        return np.array(tau)
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        if self.client is not None:
+            self._p.disconnect(physicsClientId=self.client)
+            self.client = None
+
+
+def pose_quat(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position (3,) and quaternion xyzw (4,) of a 4x4 pose."""
+    return T[:3, 3].copy(), quat_from_matrix(T[:3, :3])
