@@ -162,9 +162,22 @@ class EncoderConfig(_Model):
 
 IGPS_PRESETS: dict[str, dict[str, Any]] = {
     # thesis Table 5.1 and section 2.1.3: 40-50 Hz, 0.2 mm RMS static, ~0.3 ms latency.
-    "igps": {"rate_hz": 40.0, "position_noise_mm": 0.2, "orientation_noise_deg": 0.01, "latency_s": 0.0003},
+    # Tracking degrades with speed (3-4 mm at 1 m/s): modelled as extra noise proportional to tool speed.
+    "igps": {
+        "rate_hz": 40.0,
+        "position_noise_mm": 0.2,
+        "orientation_noise_deg": 0.01,
+        "latency_s": 0.0003,
+        "speed_noise_mm_per_m_s": 3.3,
+    },
     # thesis Table 5.1: Kinect with ViSP tracking, 10-30 Hz, 7.9 mm RMS; a frame of latency is typical.
-    "kinect": {"rate_hz": 20.0, "position_noise_mm": 7.9, "orientation_noise_deg": 1.0, "latency_s": 0.05},
+    "kinect": {
+        "rate_hz": 20.0,
+        "position_noise_mm": 7.9,
+        "orientation_noise_deg": 1.0,
+        "latency_s": 0.05,
+        "speed_noise_mm_per_m_s": 0.0,
+    },
 }
 
 
@@ -189,6 +202,8 @@ class IgpsConfig(_Model):
     position_noise_mm: NonNeg = 0.2
     orientation_noise_deg: NonNeg = 0.01
     latency_s: NonNeg = 0.0003
+    #: extra RMS position noise per m/s of tool speed (the iGPS loses accuracy when the probe moves fast)
+    speed_noise_mm_per_m_s: NonNeg = 3.3
     ik_delay_s: NonNeg = 0.002
     #: pose of the iGPS world frame in the robot base frame: [x, y, z] m and [roll, pitch, yaw] deg.
     frame_position_m: Vec3 = Field(default_factory=lambda: [2.0, -1.0, -0.5])

@@ -175,6 +175,7 @@ class Simulation:
         self.world = World(cfg.robot.urdf, cfg.robot, self.errors, physics_hz, cfg.sim.solver_iterations)
         self.nominal = NominalDynamics(cfg.robot.urdf)
         self.max_ticks = int(cfg.sim.max_duration_s * physics_hz)
+        self.rotor_inertia = np.array(cfg.robot.errors.rotor_inertia_kgm2)
         self.encoder = Encoder(cfg.sensors.encoder, physics_hz, rng_enc)
         self.enc_every = round(cfg.controller.rate_hz / cfg.sensors.encoder.rate_hz)
         self.tracker = PoseTracker(cfg.sensors.igps, physics_hz, self.max_ticks, rng_igps)
@@ -222,10 +223,14 @@ class Simulation:
         M = np.array(
             p.calculateMassMatrix(self.nominal.body, q.tolist(), physicsClientId=self.nominal.client)
         ).diagonal()
-        J = M + np.array(self.cfg.robot.errors.rotor_inertia_kgm2)
+        rotor = np.array(self.cfg.robot.errors.rotor_inertia_kgm2)
+        J = M + rotor
         w = 2 * math.pi * self.cfg.controller.servo_bandwidth_hz
         z = self.cfg.controller.servo_damping_ratio
-        self.world.set_servo_gains(J * w * w, 2 * z * J * w, self.chain.effort_limits)
+        # At high frequency a motor behind a spring moves only its rotor; a rigid joint moves the link too.
+        stiff = self.cfg.robot.errors.stiffness_nm_per_rad or [None] * 6
+        hf = np.where([s is None for s in stiff], J, rotor)
+        self.world.set_servo_gains(J * w * w, 2 * z * J * w, self.chain.effort_limits, hf)
 
     # ---------------------------------------------------------------------------------- planning
     def plan_move(self, q_from: np.ndarray, move: Move) -> JointTrajectory:
@@ -412,7 +417,8 @@ class Simulation:
                 self.integ + e * (self.dt_c / self.cfg.controller.integral_time_s), -0.05, 0.05
             )
         theta_set = q_cmd + self.cfg.controller.feedback_gain * e + self.integ
-        tau_ff = self.nominal.inverse_dynamics(q_cmd, qd_cmd, qdd_d)
+        # The drives know their own rotors' inertia; the arm's flexibility, payload and errors they do not.
+        tau_ff = self.nominal.inverse_dynamics(q_cmd, qd_cmd, qdd_d) + self.rotor_inertia * qdd_d
         w.command(theta_set, qd_cmd, tau_ff)
         # Truth, for the log and the metrics only.
         T_true = w.tool_pose()

@@ -90,6 +90,7 @@ class PoseTracker:
         self._sigma_p = cfg.position_noise_mm * 1e-3 / math.sqrt(3.0)
         self._sigma_r = math.radians(cfg.orientation_noise_deg) / math.sqrt(3.0)
         self.dropped = 0
+        self._last: tuple[int, np.ndarray] | None = None
 
     def in_dropout(self, tick: int) -> bool:
         """Whether line of sight is lost at this tick."""
@@ -98,8 +99,17 @@ class PoseTracker:
 
     def read(self, tick: int, T_base_tool: np.ndarray) -> PoseReading | None:
         """A reading of the true tool pose taken now, or None during a dropout."""
+        speed = 0.0
+        if self._last is not None and tick > self._last[0]:
+            speed = (
+                float(np.linalg.norm(T_base_tool[:3, 3] - self._last[1]))
+                * self.physics_hz
+                / (tick - self._last[0])
+            )
+        self._last = (tick, T_base_tool[:3, 3].copy())
+        sigma_p = self._sigma_p + self.cfg.speed_noise_mm_per_m_s * 1e-3 * speed / math.sqrt(3.0)
         # Draw the noise even when the reading is lost, so a dropout does not shift later noise samples.
-        dp = self.rng.normal(0.0, self._sigma_p, 3)
+        dp = self.rng.normal(0.0, 1.0, 3) * sigma_p
         dr = self.rng.normal(0.0, self._sigma_r, 3)
         if self.in_dropout(tick):
             self.dropped += 1

@@ -255,9 +255,20 @@ class World:
             d = 0.0 if deflection is None else float(deflection[i])
             self._p.resetJointState(self.body, j, d, 0.0, physicsClientId=self.client)
 
-    def set_servo_gains(self, kp: np.ndarray, kd: np.ndarray, effort_limits: np.ndarray) -> None:
-        """Gains of the joint drives' motor-side servo (N m/rad, N m s/rad) and their torque limits (N m)."""
+    def set_servo_gains(
+        self, kp: np.ndarray, kd: np.ndarray, effort_limits: np.ndarray, hf_inertia: np.ndarray | None = None
+    ) -> None:
+        """Gains of the joint drives' motor-side servo (N m/rad, N m s/rad) and their torque limits (N m).
+
+        ``hf_inertia`` (kg m^2) is what each motor moves at high frequency (its rotor, when a spring decouples
+        the link). The servo is evaluated in the stable-PD form (Tan, Liu and Turk 2011): position and
+        velocity errors are taken one step ahead, which divides the PD torque by 1 + kd dt / J. A real
+        drive's current and velocity loops run at many kHz; an explicit PD sampled at the physics rate on a
+        light rotor would chatter or diverge instead.
+        """
         self._kp, self._kd, self._effort = kp.copy(), kd.copy(), effort_limits.copy()
+        J = np.full(6, np.inf) if hf_inertia is None else np.asarray(hf_inertia, dtype=float)
+        self._spd = 1.0 / (1.0 + kd * self.dt_s / J)
 
     def command(self, theta_set: np.ndarray, dtheta_set: np.ndarray, tau_ff: np.ndarray) -> None:
         """New set-point for the drives, from the joint controller: held (with velocity) until the next."""
@@ -274,15 +285,14 @@ class World:
         p = self._p
         tau = self._tau
         st = p.getJointStates(self.body, self.all_ids, physicsClientId=self.client)
-        h = self._set_age * self.dt_s
+        h = (self._set_age + 1) * self.dt_s  # the stable-PD form compares the state one step ahead
         self._set_age += 1
         for i in range(6):
             x, v = st[i][0], st[i][1]
-            t = (
-                self._tau_ff[i]
-                + self._kp[i] * (self._set_q[i] + self._set_dq[i] * h - x)
-                + self._kd[i] * (self._set_dq[i] - v)
+            pd = self._kp[i] * (self._set_q[i] + self._set_dq[i] * h - x - self.dt_s * v) + self._kd[i] * (
+                self._set_dq[i] - v
             )
+            t = self._tau_ff[i] + pd * self._spd[i]
             lim = self._effort[i]
             tau[i] = lim if t > lim else (-lim if t < -lim else t)
         if self.flexible:

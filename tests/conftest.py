@@ -1,0 +1,52 @@
+"""Shared fixtures: short real scenarios (real PyBullet, toppra, MCAP; nothing mocked)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = ROOT / "configs"
+URDF = ROOT / "robots" / "ur5.urdf"
+IGPS = [sys.executable, "-m", "igps_cli"]
+
+#: A 0.2 m line at 0.1 m/s, the flexible robot with payload: a run takes about a second.
+SHORT = {
+    "name": "short",
+    "seed": 3,
+    "robot": {
+        "urdf": str(URDF),
+        "payload_kg": 1.0,
+        "errors": {"stiffness_nm_per_rad": [2.0e4, 2.0e4, 1.0e4, 3.0e3, None, None]},
+    },
+    "trajectory": {
+        "waypoints": [[0.45, -0.10, 0.25, 1.0, 0.0, 0.0, 0.0], [0.45, 0.10, 0.25, 1.0, 0.0, 0.0, 0.0]],
+        "max_tool_speed_m_s": 0.1,
+        "start_settle_s": 0.5,
+        "settle_s": 0.3,
+    },
+    "kf": {"model": "bias"},
+}
+
+
+def write_yaml(path: Path, data: dict) -> Path:
+    """Write a scenario dict as YAML and return the path."""
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+@pytest.fixture
+def short_yaml(tmp_path: Path) -> Path:
+    """The short scenario as a file."""
+    return write_yaml(tmp_path / "short.yaml", SHORT)
+
+
+def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run the igps CLI in a fresh process (as a user would)."""
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    return subprocess.run([*IGPS, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env)

@@ -1,0 +1,132 @@
+"""The URDF's kinematics against an independent implementation, and both IK solvers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+from conftest import URDF
+from ur_analytic_ik import ur5
+
+from igps_cli.errors import ConfigError, PlanningError
+from igps_cli.kinematics import (
+    RZ_PI,
+    IkSolver,
+    fk,
+    fk_batch,
+    jacobian,
+    load_chain,
+    pose_from_list,
+    quat_from_matrix,
+    matrix_from_quat,
+    require_ik,
+)
+
+CHAIN = load_chain(URDF)
+RNG = np.random.default_rng(2345)
+Q = RNG.uniform(-np.pi, np.pi, (500, 6))
+
+
+def test_urdf_fk_matches_ur_analytic_ik():
+    # ur-analytic-ik uses the UR controller's `base` frame; ROS's base_link is it turned by pi about z.
+    err = max(np.abs(fk(CHAIN, q) - RZ_PI @ ur5.forward_kinematics(*q)).max() for q in Q)
+    assert err < 1e-6
+    assert CHAIN.joint_names[0] == "shoulder_pan_joint" and CHAIN.n == 6
+
+
+def test_pybullet_reads_the_same_urdf_kinematics():
+    cid = p.connect(p.DIRECT)
+    try:
+        body = p.loadURDF(str(URDF), useFixedBase=True, physicsClientId=cid)
+        tool = [
+            j
+            for j in range(p.getNumJoints(body, physicsClientId=cid))
+            if p.getJointInfo(body, j, physicsClientId=cid)[12] == b"tool0"
+        ][0]
+        for q in Q[:100]:
+            for i in range(6):
+                p.resetJointState(body, i + 1, q[i], physicsClientId=cid)
+            ls = p.getLinkState(body, tool, computeForwardKinematics=1, physicsClientId=cid)
+            assert np.abs(np.array(ls[4]) - fk(CHAIN, q)[:3, 3]).max() < 1e-6
+    finally:
+        p.disconnect(cid)
+
+
+def test_batch_fk_and_jacobian():
+    np.testing.assert_allclose(fk_batch(CHAIN, Q[:50]), np.array([fk(CHAIN, q) for q in Q[:50]]), atol=1e-14)
+    q = Q[0]
+    dq = RNG.normal(0, 1e-7, 6)
+    np.testing.assert_allclose(
+        fk(CHAIN, q + dq)[:3, 3] - fk(CHAIN, q)[:3, 3], jacobian(CHAIN, q)[:3] @ dq, atol=1e-12
+    )
+
+
+def test_published_masses_and_limits():
+    cid = p.connect(p.DIRECT)
+    try:
+        body = p.loadURDF(
+            str(URDF), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid
+        )
+        masses = [p.getDynamicsInfo(body, j, physicsClientId=cid)[0] for j in range(1, 7)]
+        # Fixed frames must be massless (pybullet would give them 1 kg without an explicit inertial).
+        fixed = [p.getDynamicsInfo(body, j, physicsClientId=cid)[0] for j in (7, 8, 9)]
+    finally:
+        p.disconnect(cid)
+    np.testing.assert_allclose(masses, [3.7, 8.393, 2.275, 1.219, 1.219, 0.1879])
+    assert fixed == [0.0, 0.0, 0.0]
+    np.testing.assert_allclose(CHAIN.velocity_limits, [3.15, 3.15, 3.15, 3.2, 3.2, 3.2])
+    np.testing.assert_allclose(CHAIN.effort_limits, [150, 150, 150, 28, 28, 28])
+
+
+def test_analytic_ik_round_trip_returns_the_closest_branch():
+    ik = IkSolver(CHAIN, URDF, "analytic")
+    for q in Q[:200]:
+        sol = ik.solve(fk(CHAIN, q), q + 0.01)
+        assert sol is not None
+        np.testing.assert_allclose(sol, q, atol=1e-8)
+
+
+def test_analytic_ik_tolerates_a_slightly_non_orthonormal_rotation():
+    # ur-analytic-ik drops every solution when R is off by > 1e-9; the solver re-orthonormalises first.
+    ik = IkSolver(CHAIN, URDF, "analytic")
+    T = fk(CHAIN, Q[3])
+    T[:3, :3] += 1e-7
+    assert ik.solve(T, Q[3]) is not None
+
+
+def test_numeric_and_analytic_ik_agree():
+    analytic = IkSolver(CHAIN, URDF, "analytic")
+    numeric = IkSolver(CHAIN, URDF, "numeric")
+    for q in Q[:3]:
+        T = fk(CHAIN, q)
+        qa = analytic.solve(T, q + 0.05)
+        qn = numeric.solve(T, q + 0.05)
+        assert qn is not None
+        np.testing.assert_allclose(qn, qa, atol=1e-6)
+        np.testing.assert_allclose(fk(CHAIN, qn), T, atol=1e-9)
+
+
+def test_unreachable_pose_is_an_error_naming_it():
+    ik = IkSolver(CHAIN, URDF, "analytic")
+    T = pose_from_list([2.0, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0])
+    assert ik.solve(T, np.zeros(6)) is None
+    with pytest.raises(PlanningError, match=r"target 4: pose at \(2.000, 0.000, 0.300\) m is out of reach"):
+        require_ik(ik, T, np.zeros(6), "target 4")
+
+
+def test_pose_formats():
+    T = pose_from_list([0.1, 0.2, 0.3, 0.0, 0.0, np.sin(0.25), np.cos(0.25)])
+    T2 = pose_from_list([0.1, 0.2, 0.3, 0.0, 0.0, 0.5])  # roll pitch yaw
+    np.testing.assert_allclose(T, T2, atol=1e-12)
+    q = quat_from_matrix(T[:3, :3])
+    np.testing.assert_allclose(matrix_from_quat(q), T[:3, :3], atol=1e-12)
+    with pytest.raises(ConfigError, match="far from unit length"):
+        pose_from_list([0, 0, 0, 0, 0, 0, 0.1])
+
+
+def test_analytic_solver_refuses_a_non_ur5_chain(tmp_path):
+    text = URDF.read_text().replace('xyz="-0.425 0 0"', 'xyz="-0.5 0 0"')
+    other = tmp_path / "long_arm.urdf"
+    other.write_text(text)
+    with pytest.raises(ConfigError, match="use 'numeric'"):
+        IkSolver(load_chain(other), other, "analytic")

@@ -1,0 +1,92 @@
+"""Cartesian paths and toppra time parametrization, checked on the sampled trajectory."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import URDF
+
+from igps_cli.errors import PlanningError
+from igps_cli.kinematics import IkSolver, fk_batch, jacobian, load_chain, pose_from_list
+from igps_cli.trajectory import cartesian_path, retime, trapezoid_duration
+
+CHAIN = load_chain(URDF)
+IK = IkSolver(CHAIN, URDF)
+VLIM = np.array([3.15, 3.15, 3.15, 3.2, 3.2, 3.2])
+ALIM = np.array([4.0, 4.0, 4.0, 8.0, 8.0, 8.0])
+A = pose_from_list([0.45, -0.25, 0.25, 1.0, 0.0, 0.0, 0.0])
+B = pose_from_list([0.45, 0.25, 0.25, 1.0, 0.0, 0.0, 0.0])
+HOME = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+
+
+def _line():
+    q0 = IK.solve(A, HOME)
+    return cartesian_path(IK, q0, [B], eef_step_m=0.001)
+
+
+def test_cartesian_path_is_straight_and_dense():
+    path = _line()
+    assert path.fraction == 1.0
+    X = fk_batch(CHAIN, path.q)[:, :3, 3]
+    assert len(path.q) == 501  # 0.5 m at 1 mm
+    # Every IK point lies on the line x = 0.45, z = 0.25 to machine precision.
+    assert np.abs(X[:, 0] - 0.45).max() < 1e-9 and np.abs(X[:, 2] - 0.25).max() < 1e-9
+    assert np.all(np.diff(X[:, 1]) > 0)
+
+
+def test_cartesian_path_unreachable_waypoint_is_named():
+    q0 = IK.solve(A, HOME)
+    far = pose_from_list([1.2, 0.0, 0.25, 1.0, 0.0, 0.0, 0.0])
+    with pytest.raises(PlanningError, match=r"waypoint 2 cannot be reached.*out of reach.*% of the path"):
+        cartesian_path(IK, q0, [B, far], eef_step_m=0.005, first_index=1)
+
+
+def test_cartesian_path_rejects_a_joint_jump():
+    q0 = IK.solve(A, HOME)
+    with pytest.raises(PlanningError, match="joint jump"):
+        cartesian_path(IK, q0, [B], eef_step_m=0.001, max_joint_step_rad=1e-4)
+
+
+def test_toppra_respects_limits_and_beats_the_trapezoid():
+    path = _line().q
+    dt = 1 / 125
+    traj = retime(path, velocity_limits=VLIM, acceleration_limits=ALIM, speed_scale=1.0, dt_s=dt)
+    assert np.all(np.abs(traj.qd) <= VLIM + 1e-9)
+    assert np.all(np.abs(traj.qdd) <= ALIM + 1e-9)
+    assert traj.duration_s <= trapezoid_duration(path, VLIM, ALIM, 1.0)
+    np.testing.assert_allclose(traj.q[0], path[0], atol=1e-12)
+    np.testing.assert_allclose(traj.q[-1], path[-1], atol=1e-12)
+    assert np.all(traj.qd[0] == 0) and np.all(traj.qd[-1] == 0)
+    assert traj.n == int(np.ceil(traj.duration_s / dt - 1e-9)) + 1
+
+
+def test_speed_scale_and_tool_speed_limit():
+    path = _line().q
+    fast = retime(path, velocity_limits=VLIM, acceleration_limits=ALIM, speed_scale=1.0, dt_s=0.008)
+    slow = retime(path, velocity_limits=VLIM, acceleration_limits=ALIM, speed_scale=0.25, dt_s=0.008)
+    assert slow.duration_s > 1.5 * fast.duration_s
+    capped = retime(
+        path,
+        velocity_limits=VLIM,
+        acceleration_limits=ALIM,
+        speed_scale=1.0,
+        dt_s=0.008,
+        chain=CHAIN,
+        max_tool_speed_m_s=0.1,
+    )
+    speed = [np.linalg.norm(jacobian(CHAIN, q)[:3] @ qd) for q, qd in zip(capped.q, capped.qd, strict=True)]
+    assert max(speed) <= 0.1
+    assert max(speed) > 0.09  # the cap is reached, not merely respected
+    assert capped.duration_s >= 0.5 / 0.1
+
+
+def test_two_point_joint_move():
+    traj = retime(
+        np.array([HOME, HOME + 0.3]),
+        velocity_limits=VLIM,
+        acceleration_limits=ALIM,
+        speed_scale=0.5,
+        dt_s=0.008,
+    )
+    np.testing.assert_allclose(traj.q[-1], HOME + 0.3)
+    assert np.all(np.abs(traj.qdd) <= ALIM * 0.5 + 1e-9)
