@@ -276,6 +276,33 @@ def jacobian(chain: Chain, q: np.ndarray) -> np.ndarray:
     return Jac
 
 
+def jacobian_batch(chain: Chain, Q: np.ndarray) -> np.ndarray:
+    """Geometric Jacobians (N, 6, n) for many configurations at once (vectorised over N)."""
+    Q = np.atleast_2d(Q)
+    N = Q.shape[0]
+    T = np.broadcast_to(np.eye(4), (N, 4, 4)).copy()
+    z_axes, points = [], []
+    for i, (origin, axis) in enumerate(zip(chain.origins, chain.axes, strict=True)):
+        T = T @ origin
+        z_axes.append(T[:, :3, :3] @ axis)
+        points.append(T[:, :3, 3].copy())
+        c, s = np.cos(Q[:, i]), np.sin(Q[:, i])
+        x, y, z = axis
+        C = 1.0 - c
+        J = np.zeros((N, 4, 4))
+        J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = c + x * x * C, x * y * C - z * s, x * z * C + y * s
+        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = y * x * C + z * s, c + y * y * C, y * z * C - x * s
+        J[:, 2, 0], J[:, 2, 1], J[:, 2, 2] = z * x * C - y * s, z * y * C + x * s, c + z * z * C
+        J[:, 3, 3] = 1.0
+        T = T @ J
+    p_tip = (T @ chain.tip)[:, :3, 3]
+    out = np.zeros((N, 6, chain.n))
+    for i, (z, p) in enumerate(zip(z_axes, points, strict=True)):
+        out[:, :3, i] = np.cross(z, p_tip - p)
+        out[:, 3:, i] = z
+    return out
+
+
 # ------------------------------------------------------------------------------------------ IK
 
 #: T(base_link -> tool0) = RZ_PI @ DH_FK(q): ROS's base_link is the UR controller's base turned by pi.

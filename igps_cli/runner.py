@@ -16,7 +16,7 @@ import secrets
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -286,8 +286,10 @@ class Simulation:
     def run(self) -> ErrorMetrics:
         """Execute the scenario; returns the metrics."""
         cfg = self.cfg
-        q0, poses = self.start(target_poses(cfg) if cfg.trajectory.mode != "joints" else [])
-        moves = self.strategy.moves(self.chain, poses)
+        all_poses = target_poses(cfg) if cfg.trajectory.mode != "joints" else []
+        q0, poses = self.start(all_poses)
+        skipped = len(all_poses) - len(poses)  # the run starts at pose 0: messages count from the file's pose
+        moves = [replace(m, index=m.index + skipped) for m in self.strategy.moves(self.chain, poses)]
         self._servo_gains(q0)
         g = self.nominal.inverse_dynamics(q0, np.zeros(6), np.zeros(6))
         # Start at the static deflection gravity causes, so the hold phase settles quickly.
@@ -545,6 +547,7 @@ def _summary(cfg, sim, metrics, status, error, wall_s) -> dict:
             "encoder_readings": sim.counts["encoder"],
             "igps_readings": sim.counts["igps"],
             "igps_dropped": sim.counts["igps_dropped"],
+            "igps_in_flight_at_end": len(sim._pending_poses),
             **sim.strategy.counts(),
         }
         out["sim_duration_s"] = sim.k / sim.physics_hz

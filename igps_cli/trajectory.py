@@ -14,9 +14,20 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import toppra as ta
+import toppra.algorithm as algo
+import toppra.constraint as constraint
 
 from igps_cli.errors import PlanningError
-from igps_cli.kinematics import Chain, IkSolver, fk, jacobian, matrix_from_rotvec, rotvec_from_matrix
+from igps_cli.kinematics import (
+    Chain,
+    IkSolver,
+    fk,
+    jacobian,
+    jacobian_batch,
+    matrix_from_rotvec,
+    rotvec_from_matrix,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -137,10 +148,6 @@ def retime(
     a path-dependent joint velocity limit: |J_v(q) q'(s)| s_dot <= v_max, spread over the joints in
     proportion to |q_i'(s)|, which bounds s_dot exactly as the Cartesian limit does.
     """
-    import toppra as ta
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
-
     ta.setup_logging("ERROR")
     logging.getLogger("toppra").setLevel(logging.ERROR)
     path = _dedupe(np.asarray(path, dtype=float))
@@ -158,19 +165,29 @@ def retime(
         constraint.JointVelocityConstraint(vlim),
         constraint.JointAccelerationConstraint(alim),
     ]
+    grid = np.linspace(0.0, 1.0, int(np.clip(2 * len(path), 100, 1000)))
     if max_tool_speed_m_s is not None and chain is not None:
         v_tool = max_tool_speed_m_s * 0.95
+        # Tool speed per unit path speed at every gridpoint, in one batch (toppra asks point by point).
+        dq_grid = spline(grid, 1)
+        speed_per_s = np.linalg.norm(
+            np.einsum("nij,nj->ni", jacobian_batch(chain, spline(grid))[:, :3], dq_grid), axis=1
+        )
+        lim_grid = np.minimum(
+            np.abs(dq_grid) * (v_tool / np.maximum(speed_per_s, 1e-12))[:, None] + 1e-9, vlim
+        )
 
         def tool_vlim(si: float) -> np.ndarray:
-            q = spline(si)
-            dq = spline(si, 1)
-            speed_per_s = float(np.linalg.norm(jacobian(chain, q)[:3] @ dq))
-            lim = np.abs(dq) * v_tool / max(speed_per_s, 1e-12) + 1e-9
-            lim = np.minimum(lim, vlim)
+            i = min(int(np.searchsorted(grid, si - 1e-12)), len(grid) - 1)
+            if abs(grid[i] - si) > 1e-9:  # off-grid query: evaluate directly
+                dq = spline(si, 1)
+                sp = float(np.linalg.norm(jacobian(chain, spline(si))[:3] @ dq))
+                lim = np.minimum(np.abs(dq) * v_tool / max(sp, 1e-12) + 1e-9, vlim)
+            else:
+                lim = lim_grid[i]
             return np.stack([-lim, lim], axis=1)
 
         constraints.append(constraint.JointVelocityConstraintVarying(tool_vlim))
-    grid = np.linspace(0.0, 1.0, int(np.clip(2 * len(path), 100, 1000)))
     inst = algo.TOPPRA(constraints, spline, gridpoints=grid, parametrizer="ParametrizeConstAccel")
     traj = inst.compute_trajectory(0.0, 0.0)
     if traj is None:

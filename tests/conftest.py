@@ -50,3 +50,12 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300) -> subpro
     """Run the igps CLI in a fresh process (as a user would)."""
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     return subprocess.run([*IGPS, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env)
+
+
+def far_waypoint_scenario() -> dict:
+    """SHORT with a second waypoint out of the UR5's reach (1.5 m away)."""
+    first = SHORT["trajectory"]["waypoints"][0]
+    return {
+        **SHORT,
+        "trajectory": {**SHORT["trajectory"], "waypoints": [first, [1.5, 0.0, 0.25, 1, 0, 0, 0]]},
+    }

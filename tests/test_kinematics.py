@@ -16,9 +16,9 @@ from igps_cli.kinematics import (
     fk_batch,
     jacobian,
     load_chain,
+    matrix_from_quat,
     pose_from_list,
     quat_from_matrix,
-    matrix_from_quat,
     require_ik,
 )
 

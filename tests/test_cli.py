@@ -1,0 +1,130 @@
+"""What a user sees: exit codes and one clear message naming the file and the field, never a traceback."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+import yaml
+from conftest import CONFIGS, SHORT, far_waypoint_scenario, run_cli, write_yaml
+from typer.testing import CliRunner
+
+from igps_cli.cli import app
+from igps_cli.config import load_config
+
+runner = CliRunner()
+
+
+def _invoke(*args: str):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("**/*.yaml")), ids=lambda p: p.name)
+def test_every_shipped_config_validates(path):
+    r = _invoke("validate", str(path))
+    assert r.exit_code == 0, r.output
+    assert "valid" in r.output
+
+
+def _bad(tmp_path, data=None, text=None):
+    path = tmp_path / "bad.yaml"
+    if text is not None:
+        path.write_text(text)
+    else:
+        write_yaml(path, data)
+    return path
+
+
+CASES = {
+    "unknown key": ({**SHORT, "robot": {**SHORT["robot"], "payload": 1.0}}, r"robot\.payload: unknown key"),
+    "wrong type": ({**SHORT, "seed": "seven"}, r"seed: Input should be a valid integer"),
+    "negative rate": (
+        {**SHORT, "sensors": {"igps": {"rate_hz": -40}}},
+        r"sensors\.igps\.rate_hz: .*greater than 0",
+    ),
+    "faster than physics": (
+        {**SHORT, "sensors": {"igps": {"rate_hz": 5000}}},
+        r"sensors\.igps\.rate_hz = 5000 Hz is faster than the physics",
+    ),
+    "missing urdf": (
+        {**SHORT, "robot": {**SHORT["robot"], "urdf": "nowhere/ur5.urdf"}},
+        r"robot\.urdf: no such file",
+    ),
+    "bad name": ({**SHORT, "name": "../escape"}, r"name: name may hold letters"),
+    "wrong length": (
+        {**SHORT, "trajectory": {**SHORT["trajectory"], "start_joints": [0, 1]}},
+        r"trajectory\.start_joints: List should have at least 6 items",
+    ),
+    "non-finite": ({**SHORT, "robot": {**SHORT["robot"], "payload_kg": float("nan")}}, r"robot\.payload_kg"),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_scenario_exits_2_naming_file_and_field(tmp_path, case):
+    data, pattern = CASES[case]
+    path = _bad(tmp_path, data)
+    r = _invoke("run", str(path), "--out", str(tmp_path / "runs"))
+    assert r.exit_code == 2
+    assert str(path) in r.output
+    assert re.search(pattern, r.output), r.output
+    assert "Traceback" not in r.output
+    assert not (tmp_path / "runs").exists()  # nothing is written before the input is valid
+
+
+def test_missing_and_malformed_files(tmp_path):
+    r = _invoke("run", str(tmp_path / "nope.yaml"))
+    assert r.exit_code == 2 and "no such file" in r.output
+    bad = _bad(tmp_path, text="robot: [unclosed\n")
+    r = _invoke("validate", str(bad))
+    assert r.exit_code == 2 and "malformed YAML (line" in r.output
+    not_utf8 = tmp_path / "latin1.yaml"
+    not_utf8.write_bytes(b"name: caf\xe9\n")
+    r = _invoke("validate", str(not_utf8))
+    assert r.exit_code == 2 and "not UTF-8" in r.output
+    top_list = _bad(tmp_path, text="- 1\n- 2\n")
+    assert _invoke("validate", str(top_list)).exit_code == 2
+
+
+def test_unreachable_waypoint_in_a_real_process(tmp_path):
+    data = far_waypoint_scenario()
+    r = run_cli(
+        "run", str(write_yaml(tmp_path / "far.yaml", data)), "--quiet", "--out", str(tmp_path / "runs")
+    )
+    assert r.returncode == 2
+    assert "waypoint 1 cannot be reached" in r.stderr
+    assert "Traceback" not in r.stderr
+    (d,) = (tmp_path / "runs").iterdir()
+    assert json.loads((d / "summary.json").read_text())["status"] == "failed"
+
+
+def test_set_overrides_and_shortcuts(short_yaml):
+    cfg = load_config(short_yaml, {"sensors.igps.rate_hz": 20, "sensors.igps.preset": "kinect"})
+    assert cfg.sensors.igps.rate_hz == 20 and cfg.sensors.igps.position_noise_mm == 7.9
+    r = _invoke("validate", str(short_yaml), "--set", "sensors.igps.rate_hz=abc")
+    assert r.exit_code == 2 and "sensors.igps.rate_hz" in r.output
+    r = _invoke("validate", str(short_yaml), "--set", "nokey")
+    assert r.exit_code == 2 and "expected KEY=VALUE" in r.output
+
+
+def test_relative_paths_resolve_against_the_config_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    cfg = load_config(CONFIGS / "joint_traj.yaml")
+    assert cfg.robot.urdf == (CONFIGS.parent / "robots" / "ur5.urdf").resolve()
+
+
+def test_schema_is_json_schema_of_the_scenario():
+    r = _invoke("schema")
+    schema = json.loads(r.output)
+    assert {"robot", "trajectory", "sensors", "strategy", "kf", "controller", "sim", "output", "seed"} <= set(
+        schema["properties"]
+    )
+    assert schema["additionalProperties"] is False
+
+
+def test_run_prints_the_table_and_the_folder(short_yaml, tmp_path):
+    r = _invoke("run", str(short_yaml), "--out", str(tmp_path / "runs"), "--quiet")
+    assert r.exit_code == 0, r.output
+    assert "path error RMS (mm)" in r.output and "run folder:" in r.output
+    (d,) = (tmp_path / "runs").iterdir()
+    assert yaml.safe_load((d / "scenario.yaml").read_text())["name"] == "short"

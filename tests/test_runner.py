@@ -1,0 +1,152 @@
+"""One run end to end: the run folder, the MCAP log read back field by field, determinism."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+from conftest import SHORT, URDF, far_waypoint_scenario, run_cli, write_yaml
+
+from igps_cli.config import load_config, validate_dict
+from igps_cli.errors import PlanningError
+from igps_cli.kinematics import fk_batch, load_chain
+from igps_cli.recorder import read_joint_states, read_metadata, read_poses, topic_counts
+from igps_cli.runner import run_scenario
+
+CHAIN = load_chain(URDF)
+CONTRACT_TOPICS = (
+    "/joint_states/desired",
+    "/joint_states/command",
+    "/joint_states/encoder",
+    "/joint_states/true",
+    "/joint_states/estimate",
+    "/igps/pose",
+    "/igps/joints",
+    "/ee/desired",
+    "/ee/true",
+    "/strategy/correction",
+    "/planning/path",
+    "/tf",
+    "/tf_static",
+    "/robot_description",
+)
+
+
+@pytest.fixture(scope="module")
+def joint_traj_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("run")
+    data = {**SHORT, "strategy": "joint_traj", "sensors": {"igps": {"latency_s": 0.02}}}
+    cfg = load_config(write_yaml(tmp / "s.yaml", data))
+    return run_scenario(cfg, out_dir=tmp / "runs")
+
+
+def test_run_folder_holds_log_summary_and_resolved_scenario(joint_traj_run):
+    d = joint_traj_run.run_dir
+    assert d.parent.name == "runs" and d.name.startswith("short-joint_traj-")
+    assert {p.name for p in d.iterdir()} == {"log.mcap", "summary.json", "scenario.yaml"}
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["status"] == "complete"
+    assert summary["metrics"]["path_rms_mm"] == joint_traj_run.metrics.path_rms_mm
+    assert summary["seed"] == 3 and summary["versions"]["pybullet"] == "3.2.7"
+    assert summary["trajectory"]["duration_s"] > 1.9  # 0.2 m at 0.1 m/s
+    # The resolved scenario re-validates to the same configuration (paths are absolute).
+    again = validate_dict(yaml.safe_load((d / "scenario.yaml").read_text()), "scenario.yaml")
+    assert again == joint_traj_run.config
+
+
+def test_log_topics_follow_the_contract(joint_traj_run):
+    log = joint_traj_run.run_dir / "log.mcap"
+    counts = topic_counts(log)
+    s = joint_traj_run.summary
+    for topic in (
+        "/joint_states/desired",
+        "/joint_states/command",
+        "/joint_states/encoder",
+        "/joint_states/true",
+        "/joint_states/estimate",
+        "/igps/pose",
+        "/igps/joints",
+        "/ee/desired",
+        "/ee/true",
+        "/strategy/correction",
+        "/planning/path",
+        "/tf",
+        "/tf_static",
+        "/robot_description",
+    ):
+        assert counts.get(topic, 0) > 0, topic
+    assert counts["/joint_states/encoder"] == s["sensors"]["encoder_readings"]
+    # Readings still in flight when the run ends (20 ms latency) are taken but never delivered.
+    assert counts["/igps/pose"] == s["sensors"]["igps_readings"] - s["sensors"]["igps_in_flight_at_end"]
+    assert s["sensors"]["igps_in_flight_at_end"] <= 1
+    meta = read_metadata(log)
+    assert yaml.safe_load(meta["scenario"]["yaml"])["name"] == "short"
+    assert meta["igps"]["seed"] == "3"
+
+
+def test_log_values_read_back_field_by_field(joint_traj_run):
+    log = joint_traj_run.run_dir / "log.mcap"
+    desired = read_joint_states(log, "/joint_states/desired")
+    assert desired.names == (
+        "shoulder_pan_joint",
+        "shoulder_lift_joint",
+        "elbow_joint",
+        "wrist_1_joint",
+        "wrist_2_joint",
+        "wrist_3_joint",
+    )
+    assert np.all(np.diff(desired.stamp_ns) == 8_000_000)  # the 125 Hz controller clock, exact integers
+    np.testing.assert_array_equal(desired.stamp_ns, desired.log_ns)
+    ee = read_poses(log, "/ee/desired")
+    assert ee.frame_id == "base"
+    # /ee/desired is the nominal FK of /joint_states/desired, sample by sample.
+    np.testing.assert_allclose(ee.position, fk_batch(CHAIN, desired.position)[:, :3, 3], atol=1e-12)
+    # Encoders read the motor side: close to the truth, off by noise and the deflection the springs take.
+    enc = read_joint_states(log, "/joint_states/encoder")
+    true = read_joint_states(log, "/joint_states/true")
+    diff = np.abs(enc.position - true.position)
+    assert diff.max() < 5e-3 and diff[:, 1].mean() > 1e-4  # shoulder sag is invisible to the encoders
+    # iGPS readings: stamped when taken, logged when they arrived (20 ms latency in this scenario).
+    igps = read_poses(log, "/igps/pose")
+    assert igps.frame_id == "igps"
+    np.testing.assert_array_equal(igps.log_ns - igps.stamp_ns, 20_000_000)
+    assert np.all(np.diff(igps.stamp_ns) == 25_000_000)  # 40 Hz on the 1 kHz physics clock
+    ikj = read_joint_states(log, "/igps/joints")
+    assert np.all(ikj.log_ns - ikj.stamp_ns == 22_000_000)  # + 2 ms IK delay
+    np.testing.assert_allclose(np.linalg.norm(igps.quat_xyzw, axis=1), 1.0, atol=1e-12)
+
+
+def test_joint_traj_beats_the_baseline_on_the_same_robot(joint_traj_run, tmp_path):
+    cfg = joint_traj_run.config
+    base = run_scenario(
+        load_config(write_yaml(tmp_path / "b.yaml", {**SHORT, "strategy": "none"})), write=False
+    )
+    assert base.metrics.path_rms_mm > 0.8
+    assert joint_traj_run.metrics.path_rms_mm < 0.25 * base.metrics.path_rms_mm
+    assert cfg.strategy == "joint_traj"
+
+
+def test_same_seed_same_numbers_in_new_processes(short_yaml, tmp_path):
+    outs = []
+    for i in range(2):
+        r = run_cli("run", str(short_yaml), "--json", "--quiet", "--out", str(tmp_path / f"r{i}"))
+        assert r.returncode == 0, r.stderr
+        outs.append(json.loads(r.stdout))
+    assert outs[0]["metrics"] == outs[1]["metrics"]
+    assert outs[0]["sensors"] == outs[1]["sensors"]
+    other = run_cli("run", str(short_yaml), "--json", "--quiet", "--seed", "4", "--out", str(tmp_path / "r2"))
+    assert json.loads(other.stdout)["metrics"] != outs[0]["metrics"]
+
+
+def test_failed_run_is_marked_and_its_log_stays_readable(tmp_path):
+    data = far_waypoint_scenario()
+    cfg = load_config(write_yaml(tmp_path / "bad.yaml", data))
+    with pytest.raises(PlanningError, match="waypoint 1 cannot be reached"):
+        run_scenario(cfg, out_dir=tmp_path / "runs")
+    (d,) = (tmp_path / "runs").iterdir()
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["status"] == "failed" and "waypoint 1" in summary["error"]
+    assert "metrics" not in summary
+    assert topic_counts(d / "log.mcap")["/robot_description"] == 1
