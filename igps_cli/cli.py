@@ -185,6 +185,113 @@ class _progress:
             self._p.stop()
 
 
+def _pm(v: tuple[float, float] | None, n: int, fmt: str = ".3f") -> str:
+    if v is None:
+        return "-"
+    return f"{v[0]:{fmt}}" if n <= 1 else f"{v[0]:{fmt}} ± {v[1]:{fmt}}"
+
+
+@app.command()
+def compare(
+    scenario: ConfigArg,
+    strategies: Annotated[
+        str | None, typer.Option("--strategies", help="Comma-separated subset, e.g. none,joint_traj.")
+    ] = None,
+    seeds: Annotated[int, typer.Option("--seeds", min=1, help="Repeat over N seeds (mean ± std).")] = 1,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", min=1, help="Parallel runs (default: all cores).")
+    ] = None,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    seed: SeedOpt = None,
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
+) -> None:
+    """Run every strategy on the same scenario and seed; one table like thesis Tables 6.1/6.2."""
+    from igps_cli.experiments import compare as run_compare
+    from igps_cli.experiments import compare_to_dict
+    from igps_cli.runner import Interrupted
+
+    try:
+        cfg = _load(scenario, set_, seed)
+        names = [s.strip() for s in strategies.split(",")] if strategies else None
+        total = (len(names or C.STRATEGIES) + (0 if not names or "none" in names else 1)) * seeds
+        show = not quiet and not json_ and sys.stderr.isatty()
+        with _SignalGuard(), _run_progress(show, total) as advance:
+            result = run_compare(
+                cfg, strategies=names, n_seeds=seeds, jobs=jobs, out_dir=out, on_result=advance
+            )
+    except Interrupted as e:
+        raise _fail(f"interrupted ({e}); finished runs are kept", 128 + e.signum) from None
+    except IgpsError as e:
+        raise _fail(str(e)) from None
+    if json_:
+        print(json.dumps(compare_to_dict(result)))
+        return
+    n = len(result.seeds)
+    seeds_txt = f"seed {result.seeds[0]}" if n == 1 else f"seeds {result.seeds[0]}..{result.seeds[-1]}"
+    table = Table(title=f"{cfg.name}: path error by strategy ({seeds_txt})", title_justify="left")
+    for col in (
+        "strategy",
+        "max (mm)",
+        "RMS (mm)",
+        "RMS % of baseline",
+        "target RMS (mm)",
+        "target %",
+        "run time (s)",
+    ):
+        table.add_column(col, justify="left" if col == "strategy" else "right")
+    for row in result.rows:
+        table.add_row(
+            row.strategy,
+            _pm(row.path_max_mm, n),
+            _pm(row.path_rms_mm, n),
+            _pm(row.rms_percent_of_baseline, n, ".1f"),
+            _pm(row.target_rms_mm, n),
+            _pm(row.target_percent_of_baseline, n, ".1f"),
+            f"{row.wall_s:.1f}",
+        )
+    console.print(table)
+    for row in result.rows:
+        for e in row.errors:
+            err_console.print(f"[bold red]{row.strategy} failed:[/] {e}", highlight=False)
+    console.print(
+        f"compare folder: {result.out_dir}  (compare.json, compare.png, one run folder per run)",
+        highlight=False,
+    )
+    if any(row.errors for row in result.rows):
+        raise typer.Exit(1)
+
+
+class _run_progress:
+    """A rich progress bar over runs, with ETA (off when not a TTY or with --quiet)."""
+
+    def __init__(self, show: bool, total: int) -> None:
+        self.show = show
+        self.total = total
+
+    def __enter__(self):
+        if not self.show:
+            return None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self._p = Progress(
+            TextColumn("runs"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            console=err_console,
+            transient=True,
+        )
+        self._p.start()
+        task = self._p.add_task("runs", total=self.total)
+        return lambda _result: self._p.advance(task)
+
+    def __exit__(self, *exc):
+        if self.show:
+            self._p.stop()
+
+
 @app.command()
 def validate(scenario: ConfigArg, set_: SetOpt = None) -> None:
     """Check a scenario file without running it."""

@@ -247,9 +247,18 @@ class KfConfig(_Model):
 class PrePlanConfig(_Model):
     """Correction before motion planning (thesis 3.1, Eq. 3.2-3.3 in the form that cancels the error)."""
 
+    #: time at rest at each target before the iGPS is averaged (the window is the end of it)
     settle_s: Annotated[float, Field(ge=0.0, le=30.0)] = 0.5
     average_window_s: Annotated[float, Field(gt=0.0, le=30.0)] = 0.25
     error_frame: Literal["world", "tool"] = "world"
+    #: a Cartesian path is executed as targets this far apart (the thesis moved through poses on a line)
+    target_spacing_m: Annotated[float, Field(gt=0.0, le=10.0)] = 0.05
+
+    @model_validator(mode="after")
+    def _window_fits(self) -> PrePlanConfig:
+        if self.average_window_s > self.settle_s:
+            raise ValueError("average_window_s must not be longer than settle_s")
+        return self
 
 
 class JointTrajConfig(_Model):

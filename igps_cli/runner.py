@@ -289,7 +289,7 @@ class Simulation:
         all_poses = target_poses(cfg) if cfg.trajectory.mode != "joints" else []
         q0, poses = self.start(all_poses)
         skipped = len(all_poses) - len(poses)  # the run starts at pose 0: messages count from the file's pose
-        moves = [replace(m, index=m.index + skipped) for m in self.strategy.moves(self.chain, poses)]
+        moves = [replace(m, index=m.index + skipped) for m in self.strategy.moves(self.chain, q0, poses)]
         self._servo_gains(q0)
         g = self.nominal.inverse_dynamics(q0, np.zeros(6), np.zeros(6))
         # Start at the static deflection gravity causes, so the hold phase settles quickly.
@@ -306,7 +306,7 @@ class Simulation:
             self._log_plan(traj)
             self.follow(traj, move.reference)
             q_cmd_end = traj.q[-1]
-            self.hold(q_cmd_end, cfg.trajectory.settle_s, in_motion=True, reference=move.reference)
+            self.hold(q_cmd_end, self.strategy.settle_s, in_motion=True, reference=move.reference)
             if move.target is not None:
                 self.measure_target(move)
             self.strategy.after_move(move, self)
@@ -339,25 +339,26 @@ class Simulation:
         self.target_pos_mm.append(float(np.linalg.norm(T[:3, 3] - Td[:3, 3]) * 1e3))
         self.target_rot_deg.append(rotation_angle_deg(Td[:3, :3].T @ T[:3, :3]))
 
-    def follow(self, traj: JointTrajectory, reference: np.ndarray | None = None) -> None:
+    def follow(self, traj: JointTrajectory, reference: tuple[np.ndarray, str] | None = None) -> None:
         """Execute a trajectory sample by sample (one sample per control tick).
 
         ``reference`` maps the commanded tool path back onto the user's (pre_plan plans a corrected path;
         the error is measured against the path the user asked for).
         """
-        X = fk_batch(self.chain, traj.q)
-        if reference is not None:
-            X = reference @ X
+        X = _map_reference(fk_batch(self.chain, traj.q), reference)
         for i in range(traj.n):
             self.control_tick(traj.q[i], traj.qd[i], traj.qdd[i], X[i], in_motion=True)
 
     def hold(
-        self, q: np.ndarray, duration_s: float, *, in_motion: bool, reference: np.ndarray | None = None
+        self,
+        q: np.ndarray,
+        duration_s: float,
+        *,
+        in_motion: bool,
+        reference: tuple[np.ndarray, str] | None = None,
     ) -> None:
         """Hold a configuration (settling after a move counts as motion for the path error)."""
-        X = fk(self.chain, q)
-        if reference is not None:
-            X = reference @ X
+        X = _map_reference(fk(self.chain, q), reference)
         z = np.zeros(6)
         for _ in range(round(duration_s / self.dt_c)):
             self.control_tick(q, z, z, X, in_motion=in_motion)
@@ -471,6 +472,14 @@ class Simulation:
         ns = _ns(self.k, self.physics_hz)
         for q in traj.q[:: max(1, traj.n // 200)]:
             self.rec.joint_state("/planning/path", ns, ns, JOINT_NAMES, q)
+
+
+def _map_reference(X: np.ndarray, reference: tuple[np.ndarray, str] | None) -> np.ndarray:
+    """Commanded tool poses back onto the user's path: E X (world-frame error) or X E (tool frame)."""
+    if reference is None:
+        return X
+    E, frame = reference
+    return E @ X if frame == "world" else X @ E
 
 
 def run_scenario(

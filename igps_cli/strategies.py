@@ -34,8 +34,8 @@ class Move:
     poses: list[np.ndarray] = field(default_factory=list)
     q_goal: np.ndarray | None = None
     target: np.ndarray | None = None  # the user's target pose (for the target error), 4x4
-    #: maps the commanded tool path back onto the user's path (pre_plan's correction), 4x4 (world frame)
-    reference: np.ndarray | None = None
+    #: maps the commanded tool path back onto the user's path (pre_plan's correction E and its frame)
+    reference: tuple[np.ndarray, str] | None = None
 
 
 def build_moves(cfg: ScenarioConfig, chain: Chain, poses: list[np.ndarray], split: bool) -> list[Move]:
@@ -75,9 +75,11 @@ class Strategy:
         self.dt_c = dt_c
         self.corrections = 0
         self.ik_failures = 0
+        #: time held at rest after each move (part of the motion for the path error)
+        self.settle_s = cfg.trajectory.settle_s
 
-    def moves(self, chain: Chain, poses: list[np.ndarray]) -> list[Move]:
-        """The motions to execute."""
+    def moves(self, chain: Chain, q_start: np.ndarray, poses: list[np.ndarray]) -> list[Move]:
+        """The motions to execute from ``q_start``."""
         return build_moves(self.cfg, chain, poses, split=False)
 
     def goal(self, move: Move, sim: Simulation) -> Move:
@@ -243,11 +245,11 @@ class JointTrajCorrection(FusionStrategy):
             jt = self.cfg.joint_traj
             if jt.reference == "sensor_offset":
                 # What the encoders cannot see: (fused arm angles) - (encoder angles) at the same instant.
-                err = -(self.estimate - enc.q) - self.c
+                err = offset_error(self.c, self.estimate - enc.q)
             else:
                 # Thesis Eq. 3.4 with accumulation: q_d - q_a (includes the controller's tracking lag).
                 err = q_d - self.estimate
-            self.c = self.c + jt.gain * err
+            self.c = accumulate_correction(self.c, err, jt.gain)
             self.corrections += 1
             sim.rec.joint_state("/strategy/correction", _ns(k, sim), _ns(k, sim), sim_joint_names(), self.c)
         return q_d + self.c, qd_d
@@ -273,22 +275,27 @@ class PrePlanCorrection(Strategy):
         super().__init__(*args, **kwargs)
         self.E = np.eye(4)
         self.T_cmd: np.ndarray | None = None
-        self.samples: list[np.ndarray] = []
+        self.settle_s = max(self.settle_s, self.cfg.pre_plan.settle_s)
 
-    def moves(self, chain, poses):
-        """One move per target pose, so there is a settled pose to measure before each next one."""
+    def moves(self, chain, q_start, poses):
+        """One move per target pose, so there is a settled pose to measure before each next one.
+
+        A Cartesian path becomes targets ``pre_plan.target_spacing_m`` apart along its lines.
+        """
+        if self.cfg.trajectory.mode == "waypoints":
+            poses = _split_lines(fk(chain, q_start), poses, self.cfg.pre_plan.target_spacing_m)
         return build_moves(self.cfg, chain, poses, split=True)
 
     def goal(self, move, sim):
         """Correct the target pose by the error measured at the previous target."""
         if move.target is None:
             return move
-        world = self.cfg.pre_plan.error_frame == "world"
-        Einv = np.linalg.inv(self.E)
-        self.T_cmd = Einv @ move.target if world else move.target @ Einv
+        self.T_cmd = corrected_target(self.E, move.target, self.cfg.pre_plan.error_frame)
         # Until the first measurement the correction is the identity: a joint target stays as given.
         q_goal = move.q_goal if self.corrections == 0 else None
-        return replace(move, poses=[self.T_cmd], q_goal=q_goal, reference=self.E if world else None)
+        return replace(
+            move, poses=[self.T_cmd], q_goal=q_goal, reference=(self.E, self.cfg.pre_plan.error_frame)
+        )
 
     def after_move(self, move, sim):
         """Measure the settled pose with the iGPS (averaged) and form the error E_i = T_a T_cmd^-1."""
@@ -299,14 +306,48 @@ class PrePlanCorrection(Strategy):
             return  # no line of sight during the window: keep the last correction
         # The robot lands at E T_cmd (world frame) or T_cmd E (tool frame); measured against the corrected
         # command, E is the whole error, so the next command is E^-1 T_d (not T_d E, Eq. 3.3 as printed).
-        if self.cfg.pre_plan.error_frame == "world":
-            self.E = T_a @ np.linalg.inv(self.T_cmd)
-        else:
-            self.E = np.linalg.inv(self.T_cmd) @ T_a
+        self.E = pose_error(T_a, self.T_cmd, self.cfg.pre_plan.error_frame)
         self.corrections += 1
         sim.rec.pose(
             "/strategy/correction", _ns(sim.k, sim), _ns(sim.k, sim), "base", self.E[:3, 3], _quat(self.E)
         )
+
+
+def pose_error(T_a: np.ndarray, T_cmd: np.ndarray, frame: str = "world") -> np.ndarray:
+    """E with T_a = E T_cmd (world frame) or T_a = T_cmd E (tool frame): thesis Eq. 3.2 made explicit."""
+    return T_a @ np.linalg.inv(T_cmd) if frame == "world" else np.linalg.inv(T_cmd) @ T_a
+
+
+def corrected_target(E: np.ndarray, T_d: np.ndarray, frame: str = "world") -> np.ndarray:
+    """The command that lands on T_d under the error E: E^-1 T_d (world) or T_d E^-1 (tool).
+
+    Thesis Eq. 3.3 as printed, T_d E, multiplies by the error instead of its inverse and doubles a
+    constant error; this is the form that cancels it (DESIGN.md).
+    """
+    Einv = np.linalg.inv(E)
+    return Einv @ T_d if frame == "world" else T_d @ Einv
+
+
+def offset_error(c: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """How far the correction c is from cancelling a measured link-minus-motor offset (want c = -offset)."""
+    return -offset - c
+
+
+def accumulate_correction(c: np.ndarray, err: np.ndarray, gain: float) -> np.ndarray:
+    """c_i+1 = c_i + k err_i: the converging form of thesis Eq. 3.4-3.5 (k = 1 cancels a constant error)."""
+    return c + gain * err
+
+
+def _split_lines(T0: np.ndarray, poses: list[np.ndarray], spacing_m: float) -> list[np.ndarray]:
+    """Target poses at most ``spacing_m`` apart on the straight lines T0 -> poses[0] -> poses[1] ..."""
+    from igps_cli.trajectory import interpolate_poses
+
+    out: list[np.ndarray] = []
+    prev = T0
+    for T in poses:
+        out.extend(interpolate_poses(prev, T, spacing_m, rot_step_rad=math.radians(5.0)))
+        prev = T
+    return out
 
 
 def _quat(T: np.ndarray) -> np.ndarray:

@@ -1,0 +1,265 @@
+"""Many runs of one scenario: ``compare`` across strategies and seeds, on a pool of worker processes.
+
+Every run is a plain, picklable job (the scenario as validated data plus where to write), executed by
+``run_job`` in a worker; the same job gives the same numbers in any process, so results do not depend on
+the executor or the number of workers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from igps_cli import config as C
+from igps_cli.errors import IgpsError, OutputError
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run: a key for the results, the scenario as data, and the parent folder of its run folder."""
+
+    key: str
+    scenario: dict
+    out_dir: str | None
+    source: str = "job"
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """The summary of a finished run, or the error that stopped it."""
+
+    key: str
+    summary: dict | None
+    error: str | None
+    run_dir: str | None
+    wall_s: float
+
+
+def run_job(job: Job) -> JobResult:
+    """Run one job (in a worker process): validate, run, summarize. Domain errors become results."""
+    from igps_cli.runner import run_scenario
+
+    t0 = time.perf_counter()
+    try:
+        cfg = C.validate_dict(job.scenario, job.source)
+        r = run_scenario(
+            cfg, out_dir=Path(job.out_dir) if job.out_dir else None, write=job.out_dir is not None
+        )
+        return JobResult(
+            job.key, r.summary, None, str(r.run_dir) if r.run_dir else None, time.perf_counter() - t0
+        )
+    except IgpsError as e:
+        return JobResult(job.key, None, str(e), None, time.perf_counter() - t0)
+
+
+def default_jobs() -> int:
+    """All cores of the machine."""
+    import os
+
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def run_local(jobs: list[Job], workers: int) -> Iterator[JobResult]:
+    """Run jobs on a local process pool, yielding results as they finish (any order)."""
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield run_job(job)
+        return
+    # spawn, not fork: pybullet and OMPL hold process-wide state that a fork would share.
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+        pending: set[Future] = {pool.submit(run_job, j) for j in jobs}
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    yield f.result()
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            raise
+
+
+# --------------------------------------------------------------------------------------- compare
+
+
+@dataclass(frozen=True)
+class StrategyStats:
+    """One row of the compare table: a strategy over the seeds."""
+
+    strategy: str
+    runs: int
+    path_max_mm: tuple[float, float]  # mean, std over seeds
+    path_rms_mm: tuple[float, float]
+    rms_percent_of_baseline: tuple[float, float] | None
+    target_rms_mm: tuple[float, float] | None
+    target_percent_of_baseline: tuple[float, float] | None
+    wall_s: float
+    errors: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class CompareResult:
+    """Everything ``igps compare`` prints and writes."""
+
+    name: str
+    seeds: tuple[int, ...]
+    rows: tuple[StrategyStats, ...]
+    results: tuple[JobResult, ...]
+    out_dir: Path
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    a = np.asarray(values, dtype=float)
+    return float(a.mean()), float(a.std(ddof=1)) if len(a) > 1 else 0.0
+
+
+def compare_jobs(
+    cfg: C.ScenarioConfig, strategies: Iterable[str], seeds: Iterable[int], out_dir: Path
+) -> list[Job]:
+    """One job per strategy and seed, all on the same scenario."""
+    jobs = []
+    base = cfg.model_dump(mode="json", exclude_unset=True)
+    for seed in seeds:
+        for strategy in strategies:
+            data = C.apply_overrides(base, {"strategy": strategy, "seed": seed})
+            jobs.append(
+                Job(f"{strategy}/s{seed}", data, str(out_dir), source=f"{cfg.name} ({strategy}, seed {seed})")
+            )
+    return jobs
+
+
+def compare(
+    cfg: C.ScenarioConfig,
+    *,
+    strategies: list[str] | None = None,
+    n_seeds: int = 1,
+    jobs: int | None = None,
+    out_dir: Path | None = None,
+    on_result: Callable[[JobResult], None] | None = None,
+    execute: Callable[[list[Job], int], Iterator[JobResult]] = run_local,
+) -> CompareResult:
+    """Run every strategy (or the ones named) on the same scenario and seeds; write compare.json and plots."""
+    strategies = list(strategies or C.STRATEGIES)
+    for s in strategies:
+        if s not in C.STRATEGIES:
+            raise C.ConfigError(
+                f"--strategies: unknown strategy '{s}' (choose from {', '.join(C.STRATEGIES)})"
+            )
+    seeds = tuple(cfg.seed + i for i in range(n_seeds))
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    folder = Path(out_dir or cfg.output.dir) / f"compare-{cfg.name}-{stamp}"
+    try:
+        folder.mkdir(parents=True, exist_ok=False)
+    except OSError as e:
+        raise OutputError(f"{folder}: cannot create ({e.strerror})") from None
+    # The baseline is needed for the percentages even when not asked for.
+    run_strategies = strategies if "none" in strategies else ["none", *strategies]
+    results: dict[str, JobResult] = {}
+    for r in execute(compare_jobs(cfg, run_strategies, seeds, folder), jobs or default_jobs()):
+        results[r.key] = r
+        if on_result is not None:
+            on_result(r)
+    rows = tuple(_stats(s, seeds, results) for s in strategies)
+    out = CompareResult(cfg.name, seeds, rows, tuple(results[k] for k in sorted(results)), folder)
+    (folder / "compare.json").write_text(json.dumps(compare_to_dict(out), indent=2))
+    plot_compare(out, folder / "compare.png")
+    return out
+
+
+def _stats(strategy: str, seeds: tuple[int, ...], results: dict[str, JobResult]) -> StrategyStats:
+    mine = [results[f"{strategy}/s{s}"] for s in seeds]
+    base = [results[f"none/s{s}"] for s in seeds]
+    ok = [(r, b) for r, b in zip(mine, base, strict=True) if r.summary and b.summary]
+    errors = tuple(r.error for r in mine if r.error)
+    if not ok:
+        nan = (math.nan, math.nan)
+        return StrategyStats(strategy, 0, nan, nan, None, None, None, sum(r.wall_s for r in mine), errors)
+    m = [r.summary["metrics"] for r, _ in ok]
+    bm = [b.summary["metrics"] for _, b in ok]
+    pct = [100 * a["path_rms_mm"] / b["path_rms_mm"] for a, b in zip(m, bm, strict=True)]
+    has_targets = all(a.get("target_error_rms_mm") is not None for a in m)
+    return StrategyStats(
+        strategy=strategy,
+        runs=len(ok),
+        path_max_mm=_mean_std([a["path_max_mm"] for a in m]),
+        path_rms_mm=_mean_std([a["path_rms_mm"] for a in m]),
+        rms_percent_of_baseline=_mean_std(pct),
+        target_rms_mm=_mean_std([a["target_error_rms_mm"] for a in m]) if has_targets else None,
+        target_percent_of_baseline=_mean_std(
+            [100 * a["target_error_rms_mm"] / b["target_error_rms_mm"] for a, b in zip(m, bm, strict=True)]
+        )
+        if has_targets and all(b.get("target_error_rms_mm") for b in bm)
+        else None,
+        wall_s=sum(r.wall_s for r, _ in ok),
+        errors=errors,
+    )
+
+
+def compare_to_dict(res: CompareResult) -> dict:
+    """compare.json: the table rows and every run's summary."""
+    return {
+        "name": res.name,
+        "seeds": list(res.seeds),
+        "rows": [row.__dict__ for row in res.rows],
+        "runs": {r.key: {"summary": r.summary, "error": r.error, "run_dir": r.run_dir} for r in res.results},
+    }
+
+
+def plot_compare(res: CompareResult, path: Path) -> None:
+    """Path error along the path and tool position along the axes for each strategy (first seed), as PNG.
+
+    Like thesis Figs. 5.10-5.13: read from each run's log, so the plot shows what the log records.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from igps_cli.metrics import nearest_on_polyline
+    from igps_cli.recorder import read_poses
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    (ax_err, ax_x), (ax_y, ax_z) = axes
+    seed = res.seeds[0]
+    drawn_desired = False
+    for r in res.results:
+        strategy, s = r.key.split("/")
+        if s != f"s{seed}" or not r.run_dir:
+            continue
+        log = Path(r.run_dir) / "log.mcap"
+        true = read_poses(log, "/ee/true")
+        motion = read_poses(log, "/ee/motion")
+        in_motion = np.isin(true.stamp_ns, motion.stamp_ns)
+        p_true = true.position[in_motion]
+        t = (true.stamp_ns[in_motion] - true.stamp_ns[in_motion][0]) * 1e-9
+        _, vec = nearest_on_polyline(p_true, _dedupe_rows(motion.position))
+        ax_err.plot(t, np.linalg.norm(vec, axis=1) * 1e3, label=strategy, lw=1)
+        for ax, i in ((ax_x, 0), (ax_y, 1), (ax_z, 2)):
+            ax.plot(t, p_true[:, i] * 1e3, label=strategy, lw=1)
+            if not drawn_desired:
+                ax.plot(t, motion.position[:, i] * 1e3, "k--", lw=0.8, label="desired")
+        drawn_desired = True
+    ax_err.set(title="path error", xlabel="time in motion (s)", ylabel="mm")
+    for ax, n in ((ax_x, "x"), (ax_y, "y"), (ax_z, "z")):
+        ax.set(title=f"tool position {n}", xlabel="time in motion (s)", ylabel="mm")
+    ax_err.legend(fontsize=8)
+    ax_x.legend(fontsize=8)
+    fig.suptitle(f"igps compare: {res.name} (seed {seed})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _dedupe_rows(a: np.ndarray) -> np.ndarray:
+    keep = np.ones(len(a), dtype=bool)
+    keep[1:] = np.any(a[1:] != a[:-1], axis=1)
+    return a[keep]
