@@ -484,12 +484,42 @@ def validate_dict(data: dict[str, Any], source: str) -> ScenarioConfig:
         raise ConfigError(f"{source}: document nested too deeply") from None
 
 
+def deep_merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    """``top`` over ``base``, section by section (lists and values are replaced, mappings merged)."""
+    out = dict(base)
+    for key, value in top.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def read_scenario(path: Path, _depth: int = 0) -> dict[str, Any]:
+    """A scenario file as data, with ``extends: other.yaml`` merged in and paths resolved.
+
+    ``extends`` names a preset (relative to this file) whose sections this file overrides, so a scenario
+    can say only what differs from, e.g., ``physical_like.yaml``.
+    """
+    data = _resolve_paths(read_yaml(path), path.resolve().parent)
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str):
+        raise ConfigError(f"{path}: extends: expected a file name, got {type(parent).__name__}")
+    if _depth >= 5:
+        raise ConfigError(f"{path}: extends: more than 5 levels (a cycle?)")
+    base_path = (path.resolve().parent / parent).resolve()
+    if not base_path.is_file():
+        raise ConfigError(f"{path}: extends: no such file: {base_path}")
+    return deep_merge(read_scenario(base_path, _depth + 1), data)
+
+
 def load_config(path: Path | str, overrides: Mapping[str, Any] | None = None) -> ScenarioConfig:
     """Load, override and validate a scenario file; paths inside resolve against the file's folder."""
     path = Path(path)
-    data = read_yaml(path)
+    data = read_scenario(path)
     data = apply_overrides(data, overrides or {})
-    data = _resolve_paths(data, path.resolve().parent)
     cfg = validate_dict(data, str(path))
     check_files(cfg, str(path))
     return cfg
