@@ -151,10 +151,12 @@ def run(
             )
         )
         console.print(f"run folder: {result.run_dir}", highlight=False)
-    failed = result.summary.get("expectations_failed", [])
-    for line in failed:
-        err_console.print(f"[bold red]expectation failed:[/] {line}", highlight=False)
-    if failed:
+    for e in result.summary.get("expectations", []):
+        if e["ok"]:
+            console.print(f"[green]expectation holds:[/] {e['message']}", highlight=False)
+        else:
+            err_console.print(f"[bold red]expectation failed:[/] {e['message']}", highlight=False)
+    if result.summary.get("expectations_failed"):
         raise typer.Exit(1)
 
 

@@ -308,12 +308,17 @@ class Bound(_Model):
 
 
 class ExpectConfig(_Model):
-    """Bounds a CI job checks; `igps run` exits 1 when one fails."""
+    """Bounds a CI job checks; `igps run` exits 1 when one fails.
+
+    ``target_error_mm`` bounds the largest target error; ``rms_ratio_to_baseline`` runs the baseline
+    (strategy ``none``, same seed) as well and bounds path RMS / baseline path RMS.
+    """
 
     path_rms_mm: Bound | None = None
     path_max_mm: Bound | None = None
     tracking_rms_mm: Bound | None = None
     target_error_mm: Bound | None = None
+    rms_ratio_to_baseline: Bound | None = None
 
 
 # ---------------------------------------------------------------------------------------- scenario

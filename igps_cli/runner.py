@@ -530,9 +530,61 @@ def run_scenario(
         raise
     finally:
         summary = _summary(cfg, sim, metrics, status, error, time.perf_counter() - wall0)
-        if run_dir is not None:
+        if run_dir is not None and status != "complete":
             _write_json(run_dir / "summary.json", summary)
+    if cfg.expect is not None:
+        summary["expectations"] = check_expectations(cfg, summary)
+        summary["expectations_failed"] = [e["message"] for e in summary["expectations"] if not e["ok"]]
+    if run_dir is not None:
+        _write_json(run_dir / "summary.json", summary)
     return RunResult(config=cfg, metrics=metrics, summary=summary, run_dir=run_dir, status=status)
+
+
+def check_expectations(cfg: C.ScenarioConfig, summary: dict) -> list[dict]:
+    """Each bound of ``expect:`` against the measured value: metric, value, bound, ok, message."""
+    m = summary["metrics"]
+    values: dict[str, float | None] = {
+        "path_rms_mm": m["path_rms_mm"],
+        "path_max_mm": m["path_max_mm"],
+        "tracking_rms_mm": m["tracking_rms_mm"],
+        "target_error_mm": m["target_error_max_mm"],
+    }
+    exp = cfg.expect
+    if exp.rms_ratio_to_baseline is not None:
+        base_cfg = C.with_overrides(cfg, {"strategy": "none", "expect": None}, f"{cfg.name} (baseline)")
+        base = run_scenario(base_cfg, write=False)
+        values["rms_ratio_to_baseline"] = m["path_rms_mm"] / base.metrics.path_rms_mm
+        summary["baseline_path_rms_mm"] = base.metrics.path_rms_mm
+    out = []
+    for name, bound in exp:
+        if bound is None:
+            continue
+        v = values.get(name)
+        if v is None:
+            out.append(
+                {
+                    "metric": name,
+                    "value": None,
+                    "bound": bound.model_dump(),
+                    "ok": False,
+                    "message": f"{name}: no value (the scenario has no targets)",
+                }
+            )
+            continue
+        ok = (bound.max is None or v <= bound.max) and (bound.min is None or v >= bound.min)
+        limits = " and ".join(
+            f"{k} {b:g}" for k, b in (("<=", bound.max), (">=", bound.min)) if b is not None
+        )
+        out.append(
+            {
+                "metric": name,
+                "value": v,
+                "bound": bound.model_dump(),
+                "ok": ok,
+                "message": f"{name} = {v:.4g}, expected {limits}",
+            }
+        )
+    return out
 
 
 def _summary(cfg, sim, metrics, status, error, wall_s) -> dict:
