@@ -20,7 +20,10 @@ def _invoke(*args: str):
     return runner.invoke(app, list(args), catch_exceptions=False)
 
 
-@pytest.mark.parametrize("path", sorted(CONFIGS.glob("**/*.yaml")), ids=lambda p: p.name)
+SCENARIOS = sorted(p for p in CONFIGS.glob("**/*.yaml") if not p.name.startswith("kf_"))  # kf_*: igps kf-test
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
 def test_every_shipped_config_validates(path):
     r = _invoke("validate", str(path))
     assert r.exit_code == 0, r.output
@@ -128,3 +131,19 @@ def test_run_prints_the_table_and_the_folder(short_yaml, tmp_path):
     assert "path error RMS (mm)" in r.output and "run folder:" in r.output
     (d,) = (tmp_path / "runs").iterdir()
     assert yaml.safe_load((d / "scenario.yaml").read_text())["name"] == "short"
+
+
+def test_extends_merges_a_preset_and_reports_bad_links(tmp_path):
+    child = write_yaml(
+        tmp_path / "child.yaml",
+        {"extends": str(CONFIGS / "physical_like.yaml"), "name": "child", "robot": {"payload_kg": 3.0}},
+    )
+    cfg = load_config(child)
+    assert cfg.name == "child" and cfg.robot.payload_kg == 3.0
+    assert cfg.robot.errors.origin_offset_mm[0] == [2.17, -1.34, 1.10]  # kept from the preset
+    loop = write_yaml(tmp_path / "loop.yaml", {"extends": "loop.yaml"})
+    r = _invoke("validate", str(loop))
+    assert r.exit_code == 2 and "more than 5 levels" in r.output
+    missing = write_yaml(tmp_path / "m.yaml", {"extends": "nope.yaml"})
+    r = _invoke("validate", str(missing))
+    assert r.exit_code == 2 and "extends: no such file" in r.output
