@@ -11,8 +11,8 @@ dim: 1
 true_signal: {kind: random_walk, q: 1.0e-2}
 q: 1.0e-2                    # Q = q I (Table 5.2)
 p0: 1.0
-sensors:
-  - {name: sensor_1, rate_hz: 100, r: 1.0e-2, delay_steps: 0}    # f_o
-  - {name: sensor_2, rate_hz: 50, r: 1.0e-2, delay_steps: 0}     # 0.5 f_o
-  - {name: sensor_3, rate_hz: 25, r: 1.0e-2, delay_steps: 0}     # 0.25 f_o
+sensors:                     # unnamed: sensor_<i>, logged on /kf/sensor_<i>
+  - {rate_hz: 100, r: 1.0e-2, delay_steps: 0}    # sensor_0 (thesis sensor 1): f_o
+  - {rate_hz: 50, r: 1.0e-2, delay_steps: 0}     # sensor_1 (thesis sensor 2): 0.5 f_o
+  - {rate_hz: 25, r: 1.0e-2, delay_steps: 0}     # sensor_2 (thesis sensor 3): 0.25 f_o
 output: {dir: runs}

@@ -11,6 +11,6 @@ dim: 1
 true_signal: {kind: random_walk, q: 1.0e-2}
 q: 1.0e-2                    # Q = q I (Table 5.2)
 p0: 1.0
-sensors:
-  - {name: sensor_1, rate_hz: 100, r: 1.0e-2, delay_steps: 0}    # Table 5.3: f_o, delta = 0
+sensors:                     # unnamed: sensor_<i>, logged on /kf/sensor_<i>
+  - {rate_hz: 100, r: 1.0e-2, delay_steps: 0}    # sensor_0 (thesis sensor 1), Table 5.3: f_o, delta = 0
 output: {dir: runs}

@@ -308,6 +308,44 @@ def validate(scenario: ConfigArg, set_: SetOpt = None) -> None:
     )
 
 
+KfConfigArg = Annotated[
+    Path, typer.Argument(help="kf-test YAML file, e.g. configs/kf_delayed.yaml.", show_default=False)
+]
+
+
+@app.command("kf-test")
+def kf_test(
+    config: KfConfigArg, set_: SetOpt = None, seed: SeedOpt = None, out: OutOpt = None, json_: JsonOpt = False
+) -> None:
+    """The thesis's Kalman-filter tests (section 5.2): RMS error of each sensor and of the fused output."""
+    from igps_cli.kftest import load_kf_test, run_kf_test
+
+    try:
+        result = run_kf_test(load_kf_test(config, _overrides(set_, seed)), out_dir=out)
+    except IgpsError as e:
+        raise _fail(str(e)) from None
+    if json_:
+        print(json.dumps(result.summary))
+        return
+    cfg = result.config
+    table = Table(
+        title=f"{cfg.name}: f_o = {cfg.output_rate_hz:g} Hz, {cfg.duration_s:g} s, seed {cfg.seed}",
+        title_justify="left",
+    )
+    for column in ("sensor", "rate (Hz)", "delay (s)", "RMS error"):
+        table.add_column(column, justify="left" if column == "sensor" else "right")
+    for name, rate_hz, delay_s, rms in result.rows():
+        table.add_row(name, f"{rate_hz:g}", f"{delay_s:g}", f"{rms:.4f}")
+    console.print(table)
+    console.print(
+        f"after all readings arrived: RMS {result.rms_final:.4f}; the filter predicts {result.rms_predicted:.4f}",
+        highlight=False,
+    )
+    for line in result.warnings:
+        err_console.print(f"[yellow]warning:[/] {line}", highlight=False)
+    console.print(f"run folder: {result.run_dir}", highlight=False)
+
+
 @app.command()
 def schema() -> None:
     """Print the JSON Schema of scenario files (for editors' YAML autocompletion)."""

@@ -119,34 +119,8 @@ class FusionStrategy(Strategy):
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
+        model = kf_model_for(self.cfg, self.dt_c)
         kf = self.cfg.kf
-        n = 6
-        q0 = np.zeros(n)  # replaced by the first encoder reading
-        if kf.model == "thesis":
-            model = E.thesis_model(n, kf.q, kf.r_encoder, kf.r_igps, kf.p0, q0, gate_igps=kf.gate_igps)
-        elif kf.model == "bias":
-            model = E.bias_model(
-                n,
-                kf.q,
-                kf.q_bias,
-                kf.r_encoder,
-                kf.r_igps,
-                kf.p0,
-                1e-4,
-                np.concatenate([q0, np.zeros(n)]),
-                gate_igps=kf.gate_igps,
-            )
-        else:
-            model = E.constant_velocity_model(
-                n,
-                self.dt_c,
-                kf.q,
-                kf.r_encoder,
-                kf.r_igps,
-                kf.p0,
-                np.concatenate([q0, np.zeros(n)]),
-                gate_igps=kf.gate_igps,
-            )
         igps = self.cfg.sensors.igps
         delay_s = igps.latency_s + igps.ik_delay_s
         self.history = max(2, math.ceil(kf.history_s / self.dt_c))
@@ -155,7 +129,7 @@ class FusionStrategy(Strategy):
         self.ik_delay_ticks = round(igps.ik_delay_s * self.cfg.sim.physics_hz)
         self._ik_pending: list[tuple[int, int, np.ndarray]] = []  # (available tick, taken tick, q_ik)
         self._enc_hist: list[tuple[int, np.ndarray]] = []
-        self.estimate = q0.copy()
+        self.estimate = np.zeros(6)  # replaced once the first encoder reading arrives
         self.started = False
         self._last_step = -1
 
@@ -311,6 +285,31 @@ class PrePlanCorrection(Strategy):
         sim.rec.pose(
             "/strategy/correction", _ns(sim.k, sim), _ns(sim.k, sim), "base", self.E[:3, 3], _quat(self.E)
         )
+
+
+def kf_model_for(cfg: ScenarioConfig, dt_s: float, x0: np.ndarray | None = None) -> E.KFModel:
+    """The scenario's Kalman-filter model (``kf`` section), joint state starting at ``x0`` (default zeros).
+
+    Raises:
+        ConfigError: a covariance that is not positive semi-definite or of the wrong size.
+    """
+    from igps_cli.errors import ConfigError
+
+    kf = cfg.kf
+    n = 6
+    q0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
+    try:
+        if kf.model == "thesis":
+            return E.thesis_model(n, kf.q, kf.r_encoder, kf.r_igps, kf.p0, q0, gate_igps=kf.gate_igps)
+        if kf.model == "bias":
+            return E.bias_model(
+                n, kf.q, kf.q_bias, kf.r_encoder, kf.r_igps, kf.p0, 1e-4, q0, gate_igps=kf.gate_igps
+            )
+        return E.constant_velocity_model(
+            n, dt_s, kf.q, kf.r_encoder, kf.r_igps, kf.p0, q0, gate_igps=kf.gate_igps
+        )
+    except ValueError as e:
+        raise ConfigError(f"kf: {e}") from None
 
 
 def pose_error(T_a: np.ndarray, T_cmd: np.ndarray, frame: str = "world") -> np.ndarray:
