@@ -308,6 +308,136 @@ def validate(scenario: ConfigArg, set_: SetOpt = None) -> None:
     )
 
 
+SweepOpt = Annotated[str | None, typer.Option(help="List a,b,c or log range lo:hi:n, e.g. 1e-9:1e-3:13.")]
+
+
+@app.command("tune-kf")
+def tune_kf(
+    scenario: ConfigArg,
+    q: SweepOpt = None,
+    q_bias: SweepOpt = None,
+    r_encoder: SweepOpt = None,
+    r_igps: SweepOpt = None,
+    model: Annotated[str | None, typer.Option(help="Filter models to sweep, e.g. thesis,bias.")] = None,
+    seeds: Annotated[int | None, typer.Option(min=1, help="Runs per point over N seeds (mean).")] = None,
+    search: Annotated[
+        int | None, typer.Option(min=1, help="N trials of an Optuna search instead of the grid.")
+    ] = None,
+    measure_r: Annotated[
+        bool, typer.Option("--measure-r", help="Hold still and measure R of both sensors.")
+    ] = False,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", min=1, help="Parallel runs (default: all cores).")
+    ] = None,
+    set_: SetOpt = None,
+    strategy: StrategyOpt = None,
+    out: OutOpt = None,
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
+) -> None:
+    """Sweep (or search) the Kalman-filter tuning on the closed loop; recommend the best setting."""
+    from igps_cli import tuning
+    from igps_cli.runner import Interrupted
+
+    try:
+        cfg = _load(scenario, set_, None, strategy)
+        if measure_r:
+            r = tuning.measure_r(cfg)
+            if json_:
+                print(json.dumps(r))
+                return
+            table = Table(
+                title=f"{cfg.name}: measured R (static, {r['encoder_readings'][0]} encoder and "
+                f"{r['igps_readings'][0]} iGPS-IK readings)",
+                title_justify="left",
+            )
+            table.add_column("joint")
+            table.add_column("R_encoder (rad^2)", justify="right")
+            table.add_column("R_igps (rad^2)", justify="right")
+            for i, (a, b) in enumerate(zip(r["encoder_var_rad2"], r["igps_ik_var_rad2"], strict=True)):
+                table.add_row(str(i + 1), f"{a:.3e}", f"{b:.3e}")
+            console.print(table)
+            enc = ", ".join(f"{v:.2e}" for v in r["encoder_var_rad2"])
+            ik = ", ".join(f"{v:.2e}" for v in r["igps_ik_var_rad2"])
+            console.print(
+                f"paste into the scenario:\nkf:\n  r_encoder: [{enc}]\n  r_igps: [{ik}]", highlight=False
+            )
+            return
+        grid = tuning.make_grid(
+            cfg, {"q": q, "q_bias": q_bias, "r_encoder": r_encoder, "r_igps": r_igps}, model, seeds
+        )
+        n_runs = (search or len(grid.points()) + 1) * len(grid.seeds)
+        show = not quiet and not json_ and sys.stderr.isatty()
+        with _SignalGuard(), _run_progress(show, n_runs) as advance:
+            if search:
+                best, n_trials, folder = tuning.tune_search(
+                    cfg, grid, search, out_dir=out, jobs=jobs, on_result=advance
+                )
+                result = None
+            else:
+                result = tuning.tune_grid(cfg, grid, out_dir=out, jobs=jobs, on_result=advance)
+    except Interrupted as e:
+        raise _fail(
+            f"interrupted ({e}); finished points are kept, run the same command to resume", 128 + e.signum
+        ) from None
+    except IgpsError as e:
+        raise _fail(str(e)) from None
+    if search:
+        if json_:
+            print(json.dumps({"best": best.__dict__, "trials": n_trials, "folder": str(folder)}, default=str))
+            return
+        console.print(
+            f"best of {n_trials} trials: {_params(best.params)}: path RMS {best.path_rms_mm:.3f} mm, "
+            f"max {best.path_max_mm:.3f} mm",
+            highlight=False,
+        )
+        console.print(f"study: {folder / 'optuna.db'}", highlight=False)
+        return
+    if json_:
+        print((result.out_dir / "tune.json").read_text())
+        return
+    table = Table(
+        title=f"{cfg.name}: {cfg.strategy}, {len(result.points)} points, seeds {list(grid.seeds)}",
+        title_justify="left",
+    )
+    for col in (
+        "",
+        "setting",
+        "path RMS (mm)",
+        "path max (mm)",
+        "output std (rad)",
+        "response (s)",
+        "offset response (s)",
+    ):
+        table.add_column(col, justify="left" if col in ("", "setting") else "right", no_wrap=col == "setting")
+
+    def cells(p) -> tuple[str, ...]:
+        return (
+            f"{p.path_rms_mm:.3f}",
+            f"{p.path_max_mm:.3f}",
+            f"{p.output_std_rad:.2e}",
+            f"{p.response_time_s:.3f}",
+            f"{p.offset_response_s:.3f}",
+        )
+
+    for i, p in enumerate(result.points):
+        table.add_row("best" if i == 0 else str(i + 1), _params(p.params), *cells(p))
+    b = result.baseline
+    table.add_row("ref", _params(b.params) + " (scenario)", *cells(b), style="dim")
+    console.print(table)
+    console.print(
+        f"{result.computed} runs computed, the rest resumed from {result.out_dir} "
+        f"(tune.json, tune.csv, tune.png)",
+        highlight=False,
+    )
+
+
+def _params(p: dict) -> str:
+    """``bias q=1e-08 q_bias=1e-07``: the model, then the swept values."""
+    rest = " ".join(f"{k}={v:g}" for k, v in p.items() if k != "model")
+    return f"{p.get('model', '')} {rest}".strip()
+
+
 KfConfigArg = Annotated[
     Path, typer.Argument(help="kf-test YAML file, e.g. configs/kf_delayed.yaml.", show_default=False)
 ]

@@ -321,6 +321,20 @@ class ExpectConfig(_Model):
     rms_ratio_to_baseline: Bound | None = None
 
 
+Sweep = Annotated[list[Positive], Field(min_length=1, max_length=1000)] | str
+
+
+class TuneConfig(_Model):
+    """What ``igps tune-kf`` sweeps when the command line does not say: lists or ``"lo:hi:n"`` log ranges."""
+
+    q: Sweep | None = None
+    q_bias: Sweep | None = None
+    r_encoder: Sweep | None = None
+    r_igps: Sweep | None = None
+    model: Annotated[list[Literal["thesis", "constant_velocity", "bias"]], Field(min_length=1)] | None = None
+    seeds: Annotated[int, Field(ge=1, le=100)] = 1
+
+
 # ---------------------------------------------------------------------------------------- scenario
 class ScenarioConfig(_Model):
     """One experiment: robot, trajectory, sensors, strategy, filter, controller, physics, output."""
@@ -338,6 +352,7 @@ class ScenarioConfig(_Model):
     sim: SimConfig = Field(default_factory=SimConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
     expect: ExpectConfig | None = None
+    tune: TuneConfig | None = None
 
     @field_validator("name")
     @classmethod

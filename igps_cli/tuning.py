@@ -1,0 +1,514 @@
+"""Kalman-filter tuning (thesis 5.2.4): measure R, sweep Q/R/model on the closed loop, or search them.
+
+Each point of a sweep is a full closed-loop run of the scenario's strategy, plus two properties of the
+filter alone, computed from its model with the same parameters:
+
+- **steady output deviation**: the standard deviation of the filter's output (the arm's joint angles) when
+  the arm stands still and the sensors deliver noise of their R, after the filter has converged; the
+  largest over the joints, rad.
+- **response time**: after a unit step of the true joint angle at t = 0, seen by every sensor at its rate
+  and delay (noise-free), the time until the output stays within 5 % of the step; the slowest joint, s.
+  This is the thesis's notion (both sensors measure the same angle).
+- **offset response**: the same for a step that only the end-effector sensor sees (the arm deflects, the
+  motors do not move): how fast the filter takes up what the encoders cannot see. The thesis's model never
+  does (inf: the fused value stays on the encoders); the ``bias`` model does, at a pace set by q_bias.
+
+The thesis's finding: smaller Q lowers the output deviation but slows the response; larger R does the same.
+Points are kept as files in the output folder as they finish, so an interrupted sweep resumes where it
+stopped when the same command runs again.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from igps_cli import config as C
+from igps_cli import estimator as E
+from igps_cli.errors import ConfigError, OutputError
+from igps_cli.executors import Job, JobResult, default_jobs, run_local
+from igps_cli.strategies import kf_model_for
+
+PARAMS = ("q", "q_bias", "r_encoder", "r_igps")
+KF_STRATEGIES = ("joint_traj", "joint_loop")
+
+
+def parse_sweep(text: str | list[float], what: str) -> list[float]:
+    """A sweep: a list, ``a,b,c``, or ``lo:hi:n`` (n values log-spaced from lo to hi, inclusive)."""
+    if isinstance(text, list):
+        values = [float(v) for v in text]
+    elif ":" in text:
+        parts = text.split(":")
+        try:
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+        except (ValueError, IndexError):
+            raise ConfigError(f"{what}: expected lo:hi:n, e.g. 1e-9:1e-3:13, got '{text}'") from None
+        if len(parts) != 3 or n < 1:
+            raise ConfigError(f"{what}: expected lo:hi:n with n >= 1, got '{text}'")
+        if lo <= 0 or hi <= 0:
+            raise ConfigError(f"{what}: a covariance range must be positive, got '{text}'")
+        values = list(np.geomspace(lo, hi, n)) if n > 1 else [lo]
+    else:
+        try:
+            values = [float(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise ConfigError(f"{what}: expected numbers, got '{text}'") from None
+    if not values:
+        raise ConfigError(f"{what}: the range is empty")
+    bad = [v for v in values if not (math.isfinite(v) and v > 0)]
+    if bad:
+        raise ConfigError(f"{what}: covariances must be positive and finite, got {bad[0]:g}")
+    return [float(f"{v:.6g}") for v in values]
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The swept values; a parameter not swept keeps the scenario's value."""
+
+    values: dict[str, list[float]]
+    models: list[str]
+    seeds: tuple[int, ...]
+
+    def points(self) -> list[dict]:
+        """The full grid: one dict of kf overrides per point (model first, then Q, R ...)."""
+        out: list[dict] = []
+        for model in self.models:
+            # q_bias means nothing to a model without the offset state: do not run duplicates of it.
+            names = [n for n in self.values if model == "bias" or n != "q_bias"]
+            for combo in itertools.product(*(self.values[n] for n in names)):
+                point = {"model": model, **dict(zip(names, combo, strict=True))}
+                if point not in out:
+                    out.append(point)
+        return out
+
+
+def make_grid(
+    cfg: C.ScenarioConfig, cli: dict[str, str | None], models: str | None, seeds: int | None
+) -> Grid:
+    """Grid from the command line, else the scenario's ``tune:`` section; validated before any run."""
+    if cfg.strategy not in KF_STRATEGIES:
+        raise ConfigError(
+            f"strategy '{cfg.strategy}' runs no Kalman filter: tune-kf needs {' or '.join(KF_STRATEGIES)} "
+            f"(use --strategy)"
+        )
+    tune = cfg.tune or C.TuneConfig()
+    values: dict[str, list[float]] = {}
+    for name in PARAMS:
+        given = cli.get(name)
+        src = given if given is not None else getattr(tune, name)
+        if src is not None:
+            values[name] = parse_sweep(
+                src, f"--{name.replace('_', '-')}" if given is not None else f"tune.{name}"
+            )
+    model_list = [m.strip() for m in models.split(",")] if models else list(tune.model or [cfg.kf.model])
+    for m in model_list:
+        if m not in C.KF_MODELS:
+            raise ConfigError(
+                f"--model: unknown Kalman-filter model '{m}' (choose from {', '.join(C.KF_MODELS)})"
+            )
+    if not values and len(model_list) == 1:
+        raise ConfigError(
+            "nothing to sweep: give --q, --q-bias, --r-encoder, --r-igps or --model (or a tune: section)"
+        )
+    n_seeds = seeds or tune.seeds
+    return Grid(values, model_list, tuple(cfg.seed + i for i in range(n_seeds)))
+
+
+def point_config(cfg: C.ScenarioConfig, point: dict) -> C.ScenarioConfig:
+    """The scenario with the point's filter settings (re-validated)."""
+    return C.with_overrides(cfg, {f"kf.{k}": v for k, v in point.items()}, f"tune point {point}")
+
+
+# ------------------------------------------------------------------------------- filter properties
+
+
+def _sensor_schedule(cfg: C.ScenarioConfig, dt_s: float) -> dict[str, tuple[int, int]]:
+    """Per sensor: (every how many filter steps it reads, its delay in steps)."""
+    igps = cfg.sensors.igps
+    return {
+        "encoder": (max(1, round(1 / (cfg.sensors.encoder.rate_hz * dt_s))), 0),
+        "igps": (max(1, round(1 / (igps.rate_hz * dt_s))), round((igps.latency_s + igps.ik_delay_s) / dt_s)),
+    }
+
+
+def _drive(
+    model: E.KFModel, schedule: dict, steps: int, truth: Callable[[int, str], np.ndarray], history: int
+) -> np.ndarray:
+    """Outputs (steps, 6) of the filter fed by readings ``truth(k, sensor)`` at their rates and delays."""
+    est = E.Estimator(model, history_steps=history)
+    arrivals: dict[int, list[tuple[str, int, np.ndarray]]] = {}
+    out = np.zeros((steps, 6))
+    for k in range(steps):
+        for name, (every, delay) in schedule.items():
+            if k % every == 0:
+                arrivals.setdefault(k + delay, []).append((name, k, truth(k, name)))
+        est.advance(k)
+        for name, taken, z in arrivals.pop(k, []):
+            est.add(name, taken, z)
+        out[k] = est.output()[0][:6]
+    return out
+
+
+def filter_properties(cfg: C.ScenarioConfig, seed: int = 0) -> dict[str, float]:
+    """Steady output deviation (rad) and the two 5 % response times (s) of the scenario's filter."""
+    dt = 1.0 / cfg.controller.rate_hz
+    model = kf_model_for(cfg, dt)
+    schedule = _sensor_schedule(cfg, dt)
+    history = max(2, max(d for _, d in schedule.values()) + 2)
+    r = {"encoder": np.broadcast_to(cfg.kf.r_encoder, 6), "igps": np.broadcast_to(cfg.kf.r_igps, 6)}
+    rng = np.random.default_rng(seed)
+    n_static = int(8.0 / dt)
+    noise = {s: rng.normal(0.0, 1.0, (n_static, 6)) * np.sqrt(r[s]) for s in r}
+    static = _drive(model, schedule, n_static, lambda k, s: noise[s][k], history)
+    deviation = float(static[n_static // 2 :].std(axis=0).max())
+    # Steps from a converged filter: 5 s at rest first, so the initial covariance plays no part.
+    n_warm, n_step = int(5.0 / dt), int(10.0 / dt)
+    zero = replace(model, x0=np.zeros(model.n))
+
+    def step(k: int, sensor: str, only: str | None = None) -> np.ndarray:
+        on = k >= n_warm and (only is None or sensor == only)
+        return np.ones(6) if on else np.zeros(6)
+
+    both = _drive(zero, schedule, n_warm + n_step, step, history)[n_warm:]
+    only_ee = _drive(zero, schedule, n_warm + n_step, lambda k, s: step(k, s, "igps"), history)[n_warm:]
+    return {
+        "output_std_rad": deviation,
+        "response_time_s": _settle_time(both, dt),
+        "offset_response_s": _settle_time(only_ee, dt),
+    }
+
+
+def _settle_time(y: np.ndarray, dt: float, band: float = 0.05) -> float:
+    """Time after which every joint's output stays within ``band`` of the unit step (inf: never, in 10 s)."""
+    outside = np.nonzero(np.abs(y - 1.0).max(axis=1) > band)[0]
+    if not len(outside):
+        return 0.0
+    if outside[-1] == len(y) - 1:
+        return math.inf
+    return float((outside[-1] + 1) * dt)
+
+
+# ---------------------------------------------------------------------------------------- sweeping
+
+
+@dataclass(frozen=True)
+class TunePoint:
+    """One grid point's numbers (means over the seeds)."""
+
+    key: str
+    params: dict
+    path_rms_mm: float
+    path_max_mm: float
+    output_std_rad: float
+    response_time_s: float
+    offset_response_s: float
+    runs: int
+    errors: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """A finished (or resumed) sweep."""
+
+    points: tuple[TunePoint, ...]  # sorted by path RMS, best first
+    out_dir: Path
+    computed: int  # runs executed now (the rest came from the folder)
+    baseline: TunePoint | None  # the scenario's own filter settings, for comparison
+
+
+def _key(point: dict, seed: int) -> str:
+    text = json.dumps({**point, "seed": seed}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def tune_folder(cfg: C.ScenarioConfig, out_dir: Path | None) -> Path:
+    """A stable folder per scenario name, so running the same command again resumes."""
+    folder = Path(out_dir or cfg.output.dir) / f"tune-{cfg.name}"
+    try:
+        (folder / "points").mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{folder}: cannot create ({e.strerror})") from None
+    return folder
+
+
+def run_points(
+    cfg: C.ScenarioConfig,
+    points: list[dict],
+    seeds: tuple[int, ...],
+    folder: Path,
+    *,
+    jobs: int | None = None,
+    execute: Callable[[list[Job], int], Iterator[JobResult]] = run_local,
+    on_result: Callable[[JobResult], None] | None = None,
+) -> tuple[dict[str, dict], int]:
+    """Closed-loop runs for every point and seed; results stored as files, finished ones not recomputed."""
+    done: dict[str, dict] = {}
+    todo: list[Job] = []
+    for point in points:
+        pcfg = point_config(cfg, point)
+        for seed in seeds:
+            key = _key(point, seed)
+            path = folder / "points" / f"{key}.json"
+            if path.is_file():
+                try:
+                    done[key] = json.loads(path.read_text())
+                    continue
+                except (OSError, json.JSONDecodeError):
+                    pass  # a point cut short while being written: run it again
+            data = C.apply_overrides(pcfg.model_dump(mode="json", exclude_unset=True), {"seed": seed})
+            todo.append(Job(key, data, None, source=f"tune point {point}"))
+    for r in execute(todo, jobs or default_jobs()):
+        rec = {"summary": r.summary, "error": r.error, "wall_s": r.wall_s}
+        tmp = folder / "points" / f"{r.key}.json.tmp"
+        tmp.write_text(json.dumps(rec))
+        tmp.replace(folder / "points" / f"{r.key}.json")
+        done[r.key] = rec
+        if on_result is not None:
+            on_result(r)
+    return done, len(todo)
+
+
+def _cached_properties(cfg: C.ScenarioConfig, point: dict, folder: Path) -> dict[str, float]:
+    """Filter properties of a point, kept in the sweep folder (they do not depend on the seed)."""
+    path = folder / "points" / f"filter-{_key(point, -1)}.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        props = filter_properties(point_config(cfg, point))
+        path.write_text(json.dumps(props))
+        return props
+
+
+def _summarize_point(
+    cfg: C.ScenarioConfig, point: dict, seeds: tuple[int, ...], done: dict[str, dict], folder: Path
+) -> TunePoint:
+    recs = [done[_key(point, s)] for s in seeds]
+    ok = [r["summary"]["metrics"] for r in recs if r.get("summary")]
+    props = _cached_properties(cfg, point, folder)
+    nan = math.nan
+    return TunePoint(
+        key=_key(point, seeds[0]),
+        params=point,
+        path_rms_mm=float(np.mean([m["path_rms_mm"] for m in ok])) if ok else nan,
+        path_max_mm=float(np.mean([m["path_max_mm"] for m in ok])) if ok else nan,
+        output_std_rad=props["output_std_rad"],
+        response_time_s=props["response_time_s"],
+        offset_response_s=props["offset_response_s"],
+        runs=len(ok),
+        errors=tuple(r["error"] for r in recs if r.get("error")),
+    )
+
+
+def tune_grid(
+    cfg: C.ScenarioConfig,
+    grid: Grid,
+    *,
+    out_dir: Path | None = None,
+    jobs: int | None = None,
+    execute: Callable[[list[Job], int], Iterator[JobResult]] = run_local,
+    on_result: Callable[[JobResult], None] | None = None,
+) -> TuneResult:
+    """Sweep the grid (plus the scenario's own setting as the reference); write tune.json/csv/png."""
+    folder = tune_folder(cfg, out_dir)
+    points = grid.points()
+    reference = {"model": cfg.kf.model, **{p: getattr(cfg.kf, p) for p in grid.values}}
+    all_points = points + ([reference] if reference not in points else [])
+    done, computed = run_points(
+        cfg, all_points, grid.seeds, folder, jobs=jobs, execute=execute, on_result=on_result
+    )
+    rows = [_summarize_point(cfg, p, grid.seeds, done, folder) for p in points]
+    rows.sort(key=lambda r: (math.isnan(r.path_rms_mm), r.path_rms_mm))
+    base = _summarize_point(cfg, reference, grid.seeds, done, folder)
+    result = TuneResult(tuple(rows), folder, computed, base)
+    write_tune(result, grid)
+    return result
+
+
+def write_tune(result: TuneResult, grid: Grid) -> None:
+    """tune.json, tune.csv and tune.png in the sweep folder."""
+    folder = result.out_dir
+    data = {
+        "seeds": list(grid.seeds),
+        "swept": {**grid.values, "model": grid.models},
+        "best": asdict(result.points[0]) if result.points else None,
+        "reference": asdict(result.baseline) if result.baseline else None,
+        "points": [asdict(p) for p in result.points],
+    }
+    (folder / "tune.json").write_text(json.dumps(data, indent=2, default=str))
+    with open(folder / "tune.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            ["rank", "model", *PARAMS, "path_rms_mm", "path_max_mm", "output_std_rad", "response_time_s"]
+        )
+        for i, p in enumerate(result.points, 1):
+            w.writerow(
+                [
+                    i,
+                    p.params["model"],
+                    *(p.params.get(k, "") for k in PARAMS),
+                    p.path_rms_mm,
+                    p.path_max_mm,
+                    p.output_std_rad,
+                    p.response_time_s,
+                ]
+            )
+    plot_tune(result, grid, folder / "tune.png")
+
+
+def plot_tune(result: TuneResult, grid: Grid, path: Path) -> None:
+    """Path RMS and response time against Q, one curve per R (and model)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(15, 4.2))
+    xname = "q" if "q" in grid.values else next(iter(grid.values), None)
+    if xname is not None:
+        curves: dict[str, list[TunePoint]] = {}
+        for p in result.points:
+            if xname not in p.params:
+                continue  # e.g. q_bias for the thesis model
+            label = ", ".join(
+                f"{k}={v:g}" if isinstance(v, float) else f"{v}" for k, v in p.params.items() if k != xname
+            )
+            curves.setdefault(label, []).append(p)
+        for label, pts in sorted(curves.items()):
+            pts.sort(key=lambda p: p.params[xname])
+            x = [p.params[xname] for p in pts]
+            a1.plot(x, [p.path_rms_mm for p in pts], "o-", label=label, ms=3)
+            a2.plot(x, [p.output_std_rad for p in pts], "o-", label=label, ms=3)
+            a3.plot(x, [p.response_time_s for p in pts], "o-", label=label, ms=3)
+            a3.plot(x, [p.offset_response_s for p in pts], "x--", label=f"{label} (offset)", ms=3)
+        for a in (a1, a2, a3):
+            a.set_xscale("log")
+            a.set_xlabel(xname)
+        if all(p.output_std_rad > 0 for p in result.points):
+            a2.set_yscale("log")
+    a1.set(title="path error RMS", ylabel="mm")
+    a2.set(title="steady output std", ylabel="rad")
+    a3.set(title="filter response time (5 %)", ylabel="s")
+    a1.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------ search
+
+
+def tune_search(
+    cfg: C.ScenarioConfig,
+    grid: Grid,
+    trials: int,
+    *,
+    out_dir: Path | None = None,
+    jobs: int | None = None,
+    execute: Callable[[list[Job], int], Iterator[JobResult]] = run_local,
+    on_result: Callable[[JobResult], None] | None = None,
+) -> tuple[TunePoint, int, Path]:
+    """Optuna TPE search over the grid's ranges (log-uniform between each sweep's ends).
+
+    The study lives in ``optuna.db`` (SQLite) in the sweep folder, so a search can be continued (the same
+    command adds ``trials`` more) and inspected (``optuna-dashboard sqlite:///.../optuna.db``). Trials are
+    asked ``jobs`` at a time and run in parallel; each is a closed-loop run like a grid point.
+    """
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    folder = tune_folder(cfg, out_dir)
+    storage = f"sqlite:///{(folder / 'optuna.db').resolve()}"
+    sampler = optuna.samplers.TPESampler(seed=cfg.seed)
+    study = optuna.create_study(
+        study_name=cfg.name, storage=storage, load_if_exists=True, sampler=sampler, direction="minimize"
+    )
+    workers = jobs or default_jobs()
+    remaining = trials
+    while remaining > 0:
+        batch = [study.ask() for _ in range(min(workers, remaining))]
+        points = []
+        for trial in batch:
+            point = {
+                "model": trial.suggest_categorical("model", grid.models)
+                if len(grid.models) > 1
+                else grid.models[0]
+            }
+            for name, vals in grid.values.items():
+                lo, hi = min(vals), max(vals)
+                v = trial.suggest_float(name, lo, hi, log=True) if hi > lo else lo
+                point[name] = float(f"{v:.6g}")
+            points.append(point)
+        done, _ = run_points(
+            cfg, points, grid.seeds, folder, jobs=workers, execute=execute, on_result=on_result
+        )
+        for trial, point in zip(batch, points, strict=True):
+            recs = [done[_key(point, s)] for s in grid.seeds]
+            vals = [r["summary"]["metrics"]["path_rms_mm"] for r in recs if r.get("summary")]
+            if vals:
+                study.tell(trial, float(np.mean(vals)))
+            else:
+                study.tell(trial, state=optuna.trial.TrialState.FAIL)
+        remaining -= len(batch)
+    best = study.best_trial
+    point = {"model": best.params.get("model", grid.models[0])}
+    for name, vals in grid.values.items():
+        point[name] = float(f"{best.params.get(name, min(vals)):.6g}")
+    done, _ = run_points(cfg, [point], grid.seeds, folder, jobs=1, execute=execute)
+    return _summarize_point(cfg, point, grid.seeds, done, folder), len(study.trials), folder
+
+
+# ---------------------------------------------------------------------------------------- measure R
+
+
+def measure_r(cfg: C.ScenarioConfig, duration_s: float = 10.0) -> dict[str, list[float]]:
+    """Hold the robot still and measure the variance per joint of the encoder and iGPS-IK angles (rad^2).
+
+    As the thesis did (5.2.4): in a static configuration, what the two sensors deliver to the filter.
+    """
+    from igps_cli.recorder import NullRecorder
+    from igps_cli.runner import Simulation
+    from igps_cli.strategies import Strategy
+
+    class _Recording(Strategy):
+        def __init__(self, base: Strategy) -> None:
+            self.__dict__.update(base.__dict__)
+            self.enc: list[np.ndarray] = []
+            self.ik_q: list[np.ndarray] = []
+
+        def setpoint(self, k, q_d, qd_d, enc, arrived, sim):
+            self.enc.append(enc.q)
+            for r in arrived:
+                q = self.ik.solve(self.tracker.to_base(r), enc.q)
+                if q is not None:
+                    self.ik_q.append(q)
+            return q_d, qd_d
+
+    static = C.with_overrides(cfg, {"strategy": "none"}, "measure-r")
+    sim = Simulation(static, NullRecorder())
+    try:
+        q0, _ = sim.start([])
+        rec = _Recording(sim.strategy)
+        sim.strategy = rec
+        sim._servo_gains(q0)
+        sim.world.reset(q0)
+        sim.hold(q0, 1.0, in_motion=False)  # settle first
+        rec.enc.clear()
+        rec.ik_q.clear()
+        sim.hold(q0, duration_s, in_motion=False)
+    finally:
+        sim.close()
+    enc, ik = np.array(rec.enc), np.array(rec.ik_q)
+    return {
+        "encoder_var_rad2": enc.var(axis=0, ddof=1).tolist(),
+        "igps_ik_var_rad2": ik.var(axis=0, ddof=1).tolist(),
+        "encoder_readings": [len(enc)],
+        "igps_readings": [len(ik)],
+    }

@@ -1,0 +1,121 @@
+"""igps tune-kf: sweep parsing, the filter's properties, grid runs that resume, search, measuring R."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import SHORT, write_yaml
+from typer.testing import CliRunner
+
+from igps_cli.cli import app
+from igps_cli.config import load_config
+from igps_cli.errors import ConfigError
+from igps_cli.tuning import (
+    filter_properties,
+    make_grid,
+    measure_r,
+    parse_sweep,
+    point_config,
+    tune_grid,
+    tune_search,
+)
+
+runner = CliRunner()
+TUNE = {**SHORT, "strategy": "joint_loop", "kf": {"model": "bias"}}
+
+
+def test_parse_sweep_forms():
+    assert parse_sweep("1e-9:1e-3:7", "q") == [1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3]
+    assert parse_sweep("1e-6,2e-6", "q") == [1e-6, 2e-6]
+    assert parse_sweep([3e-7], "q") == [3e-7]
+    for bad, msg in (
+        ("1e-9:1e-3:0", "n >= 1"),
+        ("", "empty"),
+        ("-1e-6", "positive"),
+        ("1e-9:-1:3", "positive"),
+        ("a:b:c", "expected lo:hi:n"),
+        ("nan", "positive and finite"),
+    ):
+        with pytest.raises(ConfigError, match=msg):
+            parse_sweep(bad, "--q")
+
+
+def test_lower_q_lowers_output_deviation_and_slows_the_response(tmp_path):
+    # The thesis's finding (5.2.4), on the filter alone.
+    cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))
+    props = [filter_properties(point_config(cfg, {"model": "thesis", "q": q})) for q in (1e-10, 1e-8, 1e-6)]
+    std = [p["output_std_rad"] for p in props]
+    resp = [p["response_time_s"] for p in props]
+    assert std[0] < std[1] < std[2]
+    assert resp[0] > resp[1] >= resp[2]
+    # Larger R (for a fixed Q) does the same.
+    wide = filter_properties(point_config(cfg, {"model": "thesis", "q": 1e-8, "r_encoder": 1e-8}))
+    assert wide["response_time_s"] > resp[1]
+    # The thesis model never takes up what only the iGPS sees; the bias model does, faster with larger q_bias.
+    assert all(math.isinf(p["offset_response_s"]) for p in props)
+    slow = filter_properties(point_config(cfg, {"model": "bias", "q_bias": 1e-9}))["offset_response_s"]
+    fast = filter_properties(point_config(cfg, {"model": "bias", "q_bias": 1e-7}))["offset_response_s"]
+    assert 0 < fast < slow < 5
+
+
+def test_grid_sweep_writes_results_and_resumes(tmp_path):
+    cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))
+    grid = make_grid(cfg, {"q_bias": "1e-9:1e-7:3"}, "bias,thesis", None)
+    assert len(grid.points()) == 4  # q_bias is not swept for the thesis model (no duplicates)
+    res = tune_grid(cfg, grid, out_dir=tmp_path / "out", jobs=2)
+    assert res.computed == 4  # the scenario's own setting (bias, q_bias 1e-9) is a grid point: not run twice
+    rms = [p.path_rms_mm for p in res.points]
+    assert rms == sorted(rms)
+    assert res.points[0].params["model"] == "bias"
+    assert res.points[-1].params["model"] == "thesis"
+    assert res.points[0].path_rms_mm <= res.baseline.path_rms_mm
+    for name in ("tune.json", "tune.csv", "tune.png"):
+        assert (res.out_dir / name).stat().st_size > 100
+    data = json.loads((res.out_dir / "tune.json").read_text())
+    assert data["best"]["params"] == res.points[0].params
+    again = tune_grid(cfg, grid, out_dir=tmp_path / "out", jobs=2)
+    assert again.computed == 0  # finished points are kept, not recomputed
+    assert [p.path_rms_mm for p in again.points] == rms
+
+
+def test_bad_tune_input_exits_2_before_any_run(tmp_path):
+    path = write_yaml(tmp_path / "t.yaml", TUNE)
+    out = tmp_path / "out"
+    for args, msg in (
+        (["--q", "1e-3:1e-1:0"], "n >= 1"),
+        (["--r-igps", "-1e-6"], "positive"),
+        (["--model", "kalman"], "unknown Kalman-filter model"),
+        (["--q", "1e-6", "--strategy", "none"], "runs no Kalman filter"),
+        (["--q", "1e-6", "--strategy", "pre_plan"], "runs no Kalman filter"),
+        ([], "nothing to sweep"),
+    ):
+        r = runner.invoke(app, ["tune-kf", str(path), "--out", str(out), *args])
+        assert r.exit_code == 2, (args, r.output)
+        assert msg in r.output
+    assert not out.exists()
+
+
+def test_search_keeps_its_study_and_continues(tmp_path):
+    cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))
+    grid = make_grid(cfg, {"q_bias": "1e-9:1e-7:3"}, None, None)
+    best, n, folder = tune_search(cfg, grid, 3, out_dir=tmp_path / "out", jobs=1)
+    assert n == 3 and (folder / "optuna.db").is_file()
+    assert 1e-9 <= best.params["q_bias"] <= 1e-7 and best.path_rms_mm > 0
+    _, n2, _ = tune_search(cfg, grid, 2, out_dir=tmp_path / "out", jobs=1)
+    assert n2 == 5
+
+
+def test_measure_r_matches_the_sensor_models(tmp_path):
+    cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))
+    r = measure_r(cfg, duration_s=4.0)
+    enc = np.array(r["encoder_var_rad2"])
+    # The encoders' noise is 2e-5 rad (variance 4e-10); what they see at rest adds the drives' own jitter.
+    noise = cfg.sensors.encoder.noise_rad**2
+    assert np.all(enc > 0.7 * noise) and np.all(enc < 3 * noise)
+    ik = np.array(r["igps_ik_var_rad2"])
+    assert r["igps_readings"][0] >= 150
+    assert np.all(ik > 10 * enc)  # the IK of a 0.2 mm sensor is far noisier than the encoders
+    assert np.all(ik < 1e-4)
