@@ -174,6 +174,11 @@ class Simulation:
         self.errors = sample_kinematic_errors(cfg.robot.errors, self.rng_errors)
         self.world = World(cfg.robot.urdf, cfg.robot, self.errors, physics_hz, cfg.sim.solver_iterations)
         self.nominal = NominalDynamics(cfg.robot.urdf)
+        self.scene = make_scene(cfg)
+        # The same obstacles stand in the true world; contacts with them are counted, never planned on.
+        self.obstacle_bodies = self.scene.add_to_world(self.world.client) if self.scene.obstacles else []
+        self.obstacle_contacts = 0
+        self.first_contact_s: float | None = None
         self.max_ticks = int(cfg.sim.max_duration_s * physics_hz)
         self.rotor_inertia = np.array(cfg.robot.errors.rotor_inertia_kgm2)
         self.encoder = Encoder(cfg.sensors.encoder, physics_hz, rng_enc)
@@ -202,6 +207,7 @@ class Simulation:
         """Release the physics clients."""
         self.world.close()
         self.nominal.close()
+        self.scene.close()
 
     def start(self, poses: list[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
         """Start configuration and the poses still to visit.
@@ -266,21 +272,41 @@ class Simulation:
             max_tool_speed_m_s=tcfg.max_tool_speed_m_s,
         )
         self.parametrization_time_s += time.perf_counter() - t1
+        self.check_trajectory(traj, move.index)
         self.trajectory_duration_s += traj.duration_s
         self.peak_velocity = np.maximum(self.peak_velocity, np.abs(traj.qd).max(axis=0))
         return traj
 
     def plan_joints(self, q_from: np.ndarray, q_goal: np.ndarray, index: int) -> np.ndarray:
-        """Joint-space path (OMPL when obstacles are in the way; the straight segment otherwise)."""
-        lo, hi = self.chain.limits[:, 0], self.chain.limits[:, 1]
-        bad = np.nonzero((q_goal < lo - 1e-9) | (q_goal > hi + 1e-9))[0]
-        if len(bad):
-            raise PlanningError(
-                f"target {index}: joint {JOINT_NAMES[bad[0]]} = {q_goal[bad[0]]:.3f} rad is outside "
-                f"its limits [{lo[bad[0]]:.3f}, {hi[bad[0]]:.3f}]"
-            )
-        self.planners.append("direct")
-        return np.vstack([q_from, q_goal])
+        """Joint-space path: the straight segment when it is collision-free, else OMPL around obstacles."""
+        from igps_cli.planning import plan_joint_path
+
+        pc = self.cfg.trajectory.planner
+        plan = plan_joint_path(
+            self.scene,
+            q_from,
+            q_goal,
+            planner=pc.name,
+            time_limit_s=pc.time_limit_s,
+            simplify=pc.simplify,
+            seed=self.cfg.seed * 1000 + index + 1,
+            resolution_rad=pc.resolution_rad,
+            target=f"target {index}",
+        )
+        self.planners.append(plan.planner)
+        path = plan.path if len(plan.path) > 1 else np.vstack([plan.path, plan.path])
+        # Dense rows: the spline toppra fits then follows the checked polyline closely.
+        return densify(path, 0.02)
+
+    def check_trajectory(self, traj: JointTrajectory, index: int) -> None:
+        """The sampled trajectory (not only the planned polyline) must be collision-free."""
+        if not self.scene.obstacles and self.cfg.trajectory.mode == "waypoints":
+            return
+        bad = self.scene.first_invalid(traj.q, self.cfg.trajectory.planner.resolution_rad)
+        if bad is not None:
+            q = traj.q[min(bad + 1, traj.n - 1)]
+            what = "; ".join(self.scene.collisions(q)) or "joint limits"
+            raise PlanningError(f"target {index}: the trajectory collides at t = {bad * self.dt_c:.2f} s ({what})")
 
     # ---------------------------------------------------------------------------------- loop
     def run(self) -> ErrorMetrics:
@@ -290,6 +316,9 @@ class Simulation:
         q0, poses = self.start(all_poses)
         skipped = len(all_poses) - len(poses)  # the run starts at pose 0: messages count from the file's pose
         moves = [replace(m, index=m.index + skipped) for m in self.strategy.moves(self.chain, q0, poses)]
+        if not self.scene.is_valid(q0):
+            what = "; ".join(self.scene.collisions(q0) + self.scene.limit_violations(q0))
+            raise PlanningError(f"the start state is not free: {what}")
         self._servo_gains(q0)
         g = self.nominal.inverse_dynamics(q0, np.zeros(6), np.zeros(6))
         # Start at the static deflection gravity causes, so the hold phase settles quickly.
@@ -440,6 +469,11 @@ class Simulation:
             rec.pose("/ee/motion", ns, ns, "base", X_d[:3, 3], quat_from_matrix(X_d[:3, :3]))
         if ctick % 5 == 0:
             rec.tf("/tf", ns, ns, [("base", "tool0", T_true[:3, 3], quat_from_matrix(T_true[:3, :3]))])
+        if self.obstacle_bodies:
+            n = w.contacts_with(self.obstacle_bodies)
+            if n and self.first_contact_s is None:
+                self.first_contact_s = k / self.physics_hz
+            self.obstacle_contacts += n
         for _ in range(self.cpt):
             if k in self.igps_ticks:
                 r = self.tracker.read(k, w.tool_pose())
@@ -472,6 +506,26 @@ class Simulation:
         ns = _ns(self.k, self.physics_hz)
         for q in traj.q[:: max(1, traj.n // 200)]:
             self.rec.joint_state("/planning/path", ns, ns, JOINT_NAMES, q)
+
+
+def make_scene(cfg: C.ScenarioConfig):
+    """The planning scene: the nominal robot and the scenario's obstacles (its own pybullet client)."""
+    from igps_cli.scene import Obstacle, PlanningScene
+
+    obstacles = [
+        Obstacle(o.kind, tuple(o.position_m), tuple(o.size_m), quat_xyzw=tuple(o.quat_xyzw), name=o.name)
+        for o in cfg.trajectory.obstacles
+    ]
+    return PlanningScene(cfg.robot.urdf, obstacles)
+
+
+def densify(path: np.ndarray, step_rad: float) -> np.ndarray:
+    """Rows at most ``step_rad`` apart (largest joint change) on the straight segments of a joint path."""
+    rows = [path[0]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(1, math.ceil(float(np.abs(b - a).max()) / step_rad))
+        rows.extend(a + (b - a) * (i / n) for i in range(1, n + 1))
+    return np.array(rows)
 
 
 def _map_reference(X: np.ndarray, reference: tuple[np.ndarray, str] | None) -> np.ndarray:
@@ -603,6 +657,9 @@ def _summary(cfg, sim, metrics, status, error, wall_s) -> dict:
             "planners": sim.planners,
             "path_length_rad": sim.path_length_rad,
             "peak_joint_velocity_rad_s": sim.peak_velocity.tolist(),
+            "obstacles": len(sim.obstacle_bodies),
+            "obstacle_contacts": sim.obstacle_contacts,
+            "first_contact_s": sim.first_contact_s,
         }
         out["sensors"] = {
             "encoder_readings": sim.counts["encoder"],
