@@ -468,7 +468,8 @@ def kf_test(
         table.add_row(name, f"{rate_hz:g}", f"{delay_s:g}", f"{rms:.4f}")
     console.print(table)
     console.print(
-        f"after all readings arrived: RMS {result.rms_final:.4f}; the filter predicts {result.rms_predicted:.4f}",
+        f"after all readings arrived: RMS {result.rms_final:.4f}; "
+        f"the filter predicts {result.rms_predicted:.4f}",
         highlight=False,
     )
     for line in result.warnings:

@@ -1,19 +1,29 @@
-"""Where runs execute: one job per run, on a local process pool (default) or elsewhere.
+"""Where runs execute: one job per run, on a local process pool (default) or on a Dask cluster.
 
 Every run is a plain, picklable ``Job`` (the scenario as data plus where to write), executed by ``run_job``
 in a worker; the same job gives the same numbers in any process, so results depend neither on the executor
 nor on the number of workers.
+
+``make_executor`` builds the ``execute(jobs, workers) -> Iterator[JobResult]`` callable that ``compare``,
+``tune-kf`` and ``batch`` take. Both kinds it makes survive a worker that dies mid-run (the OOM killer, a
+lost machine): the run is retried a bounded number of times, then reported as an error result, and every
+other result is kept. Dask is imported only when a Dask executor is made, so the local path never pays for it.
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import secrets
 import time
-from collections.abc import Iterator
+import traceback
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Literal
 
 from igps_cli import config as C
 from igps_cli.errors import IgpsError
@@ -38,6 +48,9 @@ class JobResult:
     error: str | None
     run_dir: str | None
     wall_s: float
+    #: True when the run did not finish for a reason outside the scenario (its worker died, the cluster went
+    #: away): ``batch --resume`` runs it again, while a scenario's own error is a result and is kept.
+    lost: bool = False
 
 
 def run_job(job: Job) -> JobResult:
@@ -80,3 +93,196 @@ def run_local(jobs: list[Job], workers: int) -> Iterator[JobResult]:
             for f in pending:
                 f.cancel()
             raise
+
+
+# ------------------------------------------------------------------------------------ executor factory
+#: What ``compare``, ``tune-kf`` and ``batch`` call to run jobs: (jobs, workers) -> results as they finish.
+Execute = Callable[[list[Job], int], Iterator[JobResult]]
+
+EXECUTORS = ("local", "dask")
+
+
+class ExecutorError(IgpsError):
+    """The executor cannot be started or reached (a wrong ``--scheduler`` address, Dask not installed)."""
+
+
+def run_job_guarded(job: Job) -> JobResult:
+    """``run_job`` for batches: a bug in one run becomes that run's error result, traceback included.
+
+    Interactive commands let a bug raise (it is a bug, the traceback must be seen); a batch of a hundred runs
+    must not lose ninety-nine results to one of them, so the traceback travels in the error text instead.
+    """
+    t0 = time.perf_counter()
+    try:
+        return run_job(job)
+    except Exception as e:
+        tb = traceback.format_exc(limit=20)
+        return JobResult(
+            job.key, None, f"internal error: {type(e).__name__}: {e}\n{tb}", None, time.perf_counter() - t0
+        )
+
+
+def _lost(job: Job, why: str) -> JobResult:
+    return JobResult(job.key, None, why, None, 0.0, lost=True)
+
+
+@dataclass(frozen=True)
+class LocalExecutor:
+    """A local process pool that survives a worker's death.
+
+    At most ``workers`` jobs are in flight, so when a worker dies (the pool breaks, and Python cannot say
+    which job killed it) only the jobs in flight are charged an attempt; each is run again in a fresh pool
+    up to ``retries`` times, then reported as a lost run. With one worker, jobs run in this process.
+    """
+
+    jobs: int | None = None
+    retries: int = 2
+
+    def __call__(self, jobs: list[Job], workers: int) -> Iterator[JobResult]:
+        """Run ``jobs`` on ``self.jobs or workers`` processes, yielding results as they finish."""
+        n = max(1, min(self.jobs or workers or default_jobs(), len(jobs) or 1))
+        if n <= 1 or len(jobs) <= 1:
+            for job in jobs:
+                yield run_job_guarded(job)
+            return
+        attempts = {j.key: 0 for j in jobs}
+        todo = list(jobs)
+        while todo:
+            # spawn, not fork: pybullet and OMPL hold process-wide state that a fork would share.
+            with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn")) as pool:
+                queue = list(reversed(todo))
+                todo = []
+                running: dict[Future, Job] = {}
+                broken = False
+                try:
+                    while queue or running:
+                        while queue and len(running) < n and not broken:
+                            job = queue.pop()
+                            try:
+                                running[pool.submit(run_job_guarded, job)] = job
+                            except BrokenProcessPool:
+                                queue.append(job)
+                                broken = True
+                        if not running:
+                            break
+                        done, _ = wait(running, return_when=FIRST_COMPLETED)
+                        for f in done:
+                            job = running.pop(f)
+                            try:
+                                yield f.result()
+                            except BrokenProcessPool:
+                                broken = True
+                                attempts[job.key] += 1
+                                if attempts[job.key] > self.retries:
+                                    yield _lost(
+                                        job,
+                                        f"worker died while running this run "
+                                        f"({attempts[job.key]} attempts; killed or out of memory?)",
+                                    )
+                                else:
+                                    todo.append(job)
+                    todo += list(reversed(queue))
+                except BaseException:
+                    for f in running:
+                        f.cancel()
+                    raise
+
+
+@dataclass(frozen=True)
+class DaskExecutor:
+    """Jobs as Dask tasks: on a running cluster (``scheduler``) or on a LocalCluster sized to this machine.
+
+    A worker that dies is the scheduler's business: it runs the task again elsewhere, up to its
+    ``distributed.scheduler.allowed-failures`` (set to ``retries`` for the LocalCluster made here; a running
+    cluster keeps its own setting, default 3), then gives up with ``KilledWorker``, which becomes a lost run.
+    Runs write their run folders where the worker runs: on a remote cluster ``out_dir`` must be shared.
+    """
+
+    scheduler: str | None = None
+    jobs: int | None = None
+    retries: int = 2
+    connect_timeout_s: float = 20.0
+
+    def __call__(self, jobs: list[Job], workers: int) -> Iterator[JobResult]:
+        """Submit every job, yield results as they complete (``as_completed``), close what was opened."""
+        try:
+            import dask
+            from distributed import Client, KilledWorker, LocalCluster, as_completed
+        except ImportError as e:  # pragma: no cover - dask is a dependency
+            raise ExecutorError(f"--executor dask: {e.name} is not installed") from None
+        if not jobs:
+            return
+        cluster = None
+        try:
+            if self.scheduler:
+                try:
+                    client = Client(self.scheduler, timeout=self.connect_timeout_s, set_as_default=False)
+                except (OSError, TimeoutError) as e:
+                    raise ExecutorError(f"--scheduler {self.scheduler}: cannot connect ({e})") from None
+            else:
+                n = max(1, min(self.jobs or workers or default_jobs(), len(jobs)))
+                with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}):
+                    cluster = LocalCluster(
+                        n_workers=n,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                        silence_logs=logging.ERROR,
+                    )
+                client = Client(cluster, set_as_default=False)
+        except BaseException:
+            if cluster is not None:
+                cluster.close()
+            raise
+        try:
+            # Keys unique per call: two batches on one shared scheduler must never share a task.
+            token = secrets.token_hex(4)
+            futures = {
+                client.submit(run_job_guarded, job, pure=False, key=f"igps-{token}-{i}-{job.key}"): job
+                for i, job in enumerate(jobs)
+            }
+            for f in as_completed(futures, loop=client.loop):
+                job = futures[f]
+                try:
+                    yield f.result()
+                except KilledWorker as e:
+                    yield _lost(job, f"worker died while running this run ({e})")
+                except Exception as e:  # the task never ran its code: unpicklable, cancelled, cluster gone
+                    yield _lost(job, f"executor error: {type(e).__name__}: {e}")
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def make_executor(
+    kind: Literal["local", "dask"] = "local",
+    *,
+    scheduler: str | None = None,
+    jobs: int | None = None,
+    retries: int = 2,
+) -> Execute:
+    """The ``execute(jobs, workers)`` callable for ``--executor`` and ``--scheduler``.
+
+    Args:
+        kind: ``local`` (a process pool on this machine, the default) or ``dask``.
+        scheduler: ``tcp://HOST:8786`` of a running Dask scheduler; without it ``dask`` starts a LocalCluster
+            (processes, one thread each: a run is single-threaded physics) and closes it afterwards.
+        jobs: number of worker processes (local pool, LocalCluster); default the ``workers`` argument of the
+            call, which the commands set to ``--jobs`` or all cores. A running cluster has its own size.
+        retries: how often a run whose worker died is run again before it is reported as lost.
+
+    Raises:
+        ConfigError: an unknown kind, or a scheduler address with the local executor.
+    """
+    if kind not in EXECUTORS:
+        raise C.ConfigError(f"--executor {kind}: choose from {', '.join(EXECUTORS)}")
+    if jobs is not None and jobs < 1:
+        raise C.ConfigError(f"--jobs {jobs}: must be at least 1")
+    if kind == "local":
+        if scheduler:
+            raise C.ConfigError("--scheduler needs --executor dask")
+        return LocalExecutor(jobs=jobs, retries=retries)
+    if scheduler is not None and not scheduler.strip():
+        raise C.ConfigError("--scheduler: empty address")
+    return DaskExecutor(scheduler=scheduler, jobs=jobs, retries=retries)

@@ -306,7 +306,8 @@ class Simulation:
         if bad is not None:
             q = traj.q[min(bad + 1, traj.n - 1)]
             what = "; ".join(self.scene.collisions(q)) or "joint limits"
-            raise PlanningError(f"target {index}: the trajectory collides at t = {bad * self.dt_c:.2f} s ({what})")
+            t = bad * self.dt_c
+            raise PlanningError(f"target {index}: the trajectory collides at t = {t:.2f} s ({what})")
 
     # ---------------------------------------------------------------------------------- loop
     def run(self) -> ErrorMetrics:

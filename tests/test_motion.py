@@ -1,4 +1,4 @@
-"""The three input modes of the thesis through a whole run: joints (OMPL around obstacles), poses, waypoints."""
+"""The thesis's three input modes through whole runs: joints (OMPL around obstacles), poses, waypoints."""
 
 from __future__ import annotations
 
