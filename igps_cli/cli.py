@@ -107,12 +107,9 @@ class _SignalGuard:
     """Turn SIGINT/SIGTERM into an exception inside the simulation loop, so files are finalized."""
 
     def __enter__(self):
-        from igps_cli.runner import Interrupted
+        from igps_cli.runner import raise_interrupted
 
-        def handler(signum, frame):
-            raise Interrupted(signum)
-
-        self._old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        self._old = {s: signal.signal(s, raise_interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
         return self
 
     def __exit__(self, *exc):
@@ -475,6 +472,45 @@ def kf_test(
     for line in result.warnings:
         err_console.print(f"[yellow]warning:[/] {line}", highlight=False)
     console.print(f"run folder: {result.run_dir}", highlight=False)
+
+
+@app.command()
+def report(
+    run_dir: Annotated[Path, typer.Argument(help="A run folder or its log.mcap.", show_default=False)],
+    json_: JsonOpt = False,
+) -> None:
+    """Recompute a run's metrics and plots from its log alone, and check them against summary.json."""
+    from igps_cli.report import report as make_report
+
+    try:
+        r = make_report(run_dir)
+    except IgpsError as e:
+        raise _fail(str(e)) from None
+    if json_:
+        print(json.dumps({"metrics": r.metrics.to_dict(), "max_difference_mm": r.max_difference_mm}))
+    else:
+        m = r.metrics.to_dict()
+        rows = [
+            ("path error max (mm)", f"{m['path_max_mm']:.6f}"),
+            ("path error RMS (mm)", f"{m['path_rms_mm']:.6f}"),
+            ("tracking error RMS (mm)", f"{m['tracking_rms_mm']:.6f}"),
+            ("motion samples", str(m["samples"])),
+        ]
+        if m["target_position_mm"]:
+            rows.append(("target error max (mm)", f"{m['target_error_max_mm']:.6f}"))
+        console.print(metrics_table(f"{r.log.parent.name}: rebuilt from the log", rows))
+        if r.max_difference_mm is None:
+            console.print("no summary.json metrics to compare with", highlight=False)
+        else:
+            console.print(
+                f"summary.json ({r.summary_status}): largest difference {r.max_difference_mm:.2e}",
+                highlight=False,
+            )
+        if r.plot:
+            console.print(f"plot: {r.plot}", highlight=False)
+    if r.max_difference_mm is not None and r.max_difference_mm > 1e-9:
+        err_console.print("[bold red]the log and summary.json disagree[/]")
+        raise typer.Exit(1)
 
 
 @app.command()

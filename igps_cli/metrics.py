@@ -51,6 +51,19 @@ def nearest_on_polyline(points: np.ndarray, path: np.ndarray, k: int = 6) -> tup
     return nearest, points - nearest
 
 
+def target_error(
+    p_true: np.ndarray, quat_true: np.ndarray, p_target: np.ndarray, quat_target: np.ndarray
+) -> tuple[float, float]:
+    """Position (mm) and orientation (deg) error at a target, from positions and quaternions (x, y, z, w).
+
+    Quaternions, not matrices, so the same numbers come out of the log (``igps report``).
+    """
+    pos = float(np.linalg.norm(np.asarray(p_true) - np.asarray(p_target)) * 1e3)
+    a, b = np.asarray(quat_true, dtype=float), np.asarray(quat_target, dtype=float)
+    dot = abs(float(np.dot(a / np.linalg.norm(a), b / np.linalg.norm(b))))
+    return pos, math.degrees(2.0 * math.acos(min(1.0, dot)))
+
+
 def _rms(x: np.ndarray) -> float:
     return float(math.sqrt(np.mean(np.square(x)))) if len(x) else 0.0
 

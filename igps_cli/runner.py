@@ -34,9 +34,8 @@ from igps_cli.kinematics import (
     pose_from_list,
     quat_from_matrix,
     require_ik,
-    rotation_angle_deg,
 )
-from igps_cli.metrics import ErrorMetrics, error_metrics
+from igps_cli.metrics import ErrorMetrics, error_metrics, target_error
 from igps_cli.sensors import Encoder, PoseTracker
 from igps_cli.strategies import Move, make_strategy
 from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
@@ -58,8 +57,16 @@ class Interrupted(Exception):  # noqa: N818 - it is a signal, not an error
     """SIGINT/SIGTERM arrived during a run; the run stops cleanly and the log is finalized."""
 
     def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
+        super().__init__(signum)  # the only argument, so the exception pickles across processes
+        self.signum = int(signum)
+
+    def __str__(self) -> str:
+        return signal.Signals(self.signum).name
+
+
+def raise_interrupted(signum: int, frame: object) -> None:
+    """Signal handler: stop the run where it is, through the normal clean-up path."""
+    raise Interrupted(signum)
 
 
 @dataclass(frozen=True)
@@ -365,9 +372,15 @@ class Simulation:
     def measure_target(self, move: Move) -> None:
         """Target error after settling: true tool pose against the (uncorrected) target pose."""
         T = self.world.tool_pose()
-        Td = move.target
-        self.target_pos_mm.append(float(np.linalg.norm(T[:3, 3] - Td[:3, 3]) * 1e3))
-        self.target_rot_deg.append(rotation_angle_deg(Td[:3, :3].T @ T[:3, :3]))
+        p, quat = T[:3, 3].copy(), quat_from_matrix(T[:3, :3])
+        pd, quat_d = move.target[:3, 3].copy(), quat_from_matrix(move.target[:3, :3])
+        pos_mm, rot_deg = target_error(p, quat, pd, quat_d)
+        self.target_pos_mm.append(pos_mm)
+        self.target_rot_deg.append(rot_deg)
+        ns = _ns(self.k, self.physics_hz)
+        # Both poses go into the log, so the target errors can be recomputed from it alone.
+        self.rec.pose("/ee/target", ns, ns, "base", pd, quat_d)
+        self.rec.pose("/ee/target_true", ns, ns, "base", p, quat)
 
     def follow(self, traj: JointTrajectory, reference: tuple[np.ndarray, str] | None = None) -> None:
         """Execute a trajectory sample by sample (one sample per control tick).

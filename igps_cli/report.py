@@ -1,0 +1,126 @@
+"""``igps report``: rebuild a run's metrics and plots from its log alone.
+
+The log is the record: every number in summary.json can be recomputed from ``log.mcap`` (the true and
+desired tool poses at the motion ticks, the targets and the poses measured at them), by the same metric
+functions the runner uses, so the recomputed metrics equal the summary's to rounding.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from igps_cli.errors import ConfigError
+from igps_cli.metrics import ErrorMetrics, error_metrics, target_error
+from igps_cli.recorder import read_poses, topic_counts
+
+
+@dataclass(frozen=True)
+class Report:
+    """Metrics rebuilt from a log, and how they compare with the run's summary.json (if there is one)."""
+
+    log: Path
+    metrics: ErrorMetrics
+    summary_status: str | None
+    max_difference_mm: float | None  # largest difference to summary.json's metrics, None without one
+    plot: Path | None
+
+
+def _log_path(path: Path) -> Path:
+    if path.is_dir():
+        path = path / "log.mcap"
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such log (give a run folder or a .mcap file)")
+    return path
+
+
+def metrics_from_log(log: Path) -> tuple[ErrorMetrics, dict[str, np.ndarray]]:
+    """The run's error metrics from the log, plus the arrays they were computed from (for the plots)."""
+    counts = topic_counts(log)
+    if not counts.get("/ee/motion"):
+        raise ConfigError(f"{log}: the log has no /ee/motion messages (no motion was recorded)")
+    true = read_poses(log, "/ee/true")
+    motion = read_poses(log, "/ee/motion")
+    in_motion = np.isin(true.stamp_ns, motion.stamp_ns)
+    p_true = true.position[in_motion]
+    p_desired = motion.position[: len(p_true)]
+    keep = np.ones(len(p_desired), dtype=bool)
+    keep[1:] = np.any(p_desired[1:] != p_desired[:-1], axis=1)  # as the runner builds the path polyline
+    pos, rot = [], []
+    if counts.get("/ee/target"):
+        target = read_poses(log, "/ee/target")
+        measured = read_poses(log, "/ee/target_true")
+        for i in range(len(target.stamp_ns)):
+            p, r = target_error(
+                measured.position[i], measured.quat_xyzw[i], target.position[i], target.quat_xyzw[i]
+            )
+            pos.append(p)
+            rot.append(r)
+    m = error_metrics(p_true, p_desired, p_desired[keep], pos, rot)
+    t = (true.stamp_ns[in_motion] - true.stamp_ns[in_motion][0]) * 1e-9 if len(p_true) else np.zeros(0)
+    return m, {"t": t, "p_true": p_true, "p_desired": p_desired, "path": p_desired[keep]}
+
+
+def _flat(d: dict, prefix: str = "") -> dict[str, float]:
+    out: dict[str, float] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        elif isinstance(v, list):
+            out.update({f"{key}[{i}]": float(x) for i, x in enumerate(v) if isinstance(x, int | float)})
+        elif isinstance(v, int | float) and v is not None:
+            out[key] = float(v)
+    return out
+
+
+def report(path: Path, *, plot: bool = True) -> Report:
+    """Recompute a run's metrics from its log; compare with summary.json; redraw the plot."""
+    log = _log_path(Path(path))
+    metrics, arrays = metrics_from_log(log)
+    summary_path = log.parent / "summary.json"
+    status, diff = None, None
+    if summary_path.is_file():
+        summary = json.loads(summary_path.read_text())
+        status = summary.get("status")
+        if "metrics" in summary:
+            a, b = _flat(metrics.to_dict()), _flat(summary["metrics"])
+            keys = [k for k in b if k != "samples"]
+            diff = max((abs(a[k] - b[k]) if k in a else math.inf) for k in keys) if keys else 0.0
+    out = log.parent / "report.png" if plot else None
+    if out is not None:
+        plot_report(arrays, metrics, out, title=log.parent.name)
+    return Report(log, metrics, status, diff, out)
+
+
+def plot_report(arrays: dict[str, np.ndarray], metrics: ErrorMetrics, path: Path, title: str) -> None:
+    """Path error along the run and the tool position per axis against the desired path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from igps_cli.metrics import nearest_on_polyline
+
+    _, vec = nearest_on_polyline(arrays["p_true"], arrays["path"])
+    t = arrays["t"]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    axes[0, 0].plot(t, np.linalg.norm(vec, axis=1) * 1e3, lw=1)
+    axes[0, 0].set(
+        title=f"path error (RMS {metrics.path_rms_mm:.3f} mm, max {metrics.path_max_mm:.3f} mm)",
+        xlabel="time in motion (s)",
+        ylabel="mm",
+    )
+    for ax, i, n in ((axes[0, 1], 0, "x"), (axes[1, 0], 1, "y"), (axes[1, 1], 2, "z")):
+        ax.plot(t, arrays["p_true"][:, i] * 1e3, lw=1, label="true")
+        ax.plot(t, arrays["p_desired"][:, i] * 1e3, "k--", lw=0.8, label="desired")
+        ax.set(title=f"tool position {n}", xlabel="time in motion (s)", ylabel="mm")
+    axes[0, 1].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

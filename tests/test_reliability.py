@@ -1,0 +1,143 @@
+"""Reliability: the log is the record, interruption loses nothing, concurrent runs never collide."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+from conftest import IGPS, SHORT, write_yaml
+
+from igps_cli.config import load_config
+from igps_cli.recorder import read_joint_states, topic_counts
+from igps_cli.report import report
+from igps_cli.runner import run_scenario
+
+LONG = {**SHORT, "trajectory": {**SHORT["trajectory"], "max_tool_speed_m_s": 0.01}}  # 20 s of motion
+
+
+@pytest.mark.parametrize("strategy", ["none", "pre_plan", "joint_traj", "joint_loop"])
+def test_report_rebuilds_the_summary_metrics_from_the_log(tmp_path, strategy):
+    cfg = load_config(write_yaml(tmp_path / "s.yaml", {**SHORT, "strategy": strategy}))
+    run = run_scenario(cfg, out_dir=tmp_path / "runs")
+    rep = report(run.run_dir)
+    assert rep.max_difference_mm is not None and rep.max_difference_mm <= 1e-9
+    assert rep.metrics.path_rms_mm == pytest.approx(run.metrics.path_rms_mm, abs=1e-9)
+    assert rep.metrics.target_position_mm == pytest.approx(run.metrics.target_position_mm, abs=1e-9)
+    assert rep.plot is not None and rep.plot.stat().st_size > 10_000
+
+
+def _start(args, tmp_path):
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen(
+        [*IGPS, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path
+    )
+
+
+def _wait_for(predicate, timeout_s=60.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if predicate():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupted_run_finalizes_its_log_and_marks_the_folder(tmp_path, sig, code):
+    path = write_yaml(tmp_path / "long.yaml", LONG)
+    runs = tmp_path / "runs"
+    proc = _start(["run", str(path), "--out", str(runs), "--quiet"], tmp_path)
+    try:
+        # Wait until the simulation is well under way (the log has grown past its first chunk).
+        assert _wait_for(lambda: any(p.stat().st_size > 300_000 for p in runs.glob("*/log.mcap")))
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == code, err
+    assert "interrupted" in err and "Traceback" not in err
+    (d,) = runs.iterdir()
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert 0 < summary["sim_time_reached_s"] < 20
+    enc = read_joint_states(d / "log.mcap", "/joint_states/encoder")  # finalized: the seeking reader works
+    assert len(enc) > 100
+    assert topic_counts(d / "log.mcap")["/joint_states/encoder"] == len(enc)
+
+
+def test_interrupted_compare_keeps_finished_runs(tmp_path):
+    slow = write_yaml(tmp_path / "slow.yaml", {**LONG, "name": "cmp"})
+    proc = _start(
+        [
+            "compare",
+            str(slow),
+            "--out",
+            str(tmp_path / "out"),
+            "--jobs",
+            "2",
+            "--quiet",
+            "--strategies",
+            "none,joint_traj,joint_loop",
+        ],
+        tmp_path,
+    )
+    try:
+        assert _wait_for(lambda: len(list((tmp_path / "out").glob("*/*/log.mcap"))) >= 2)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    folders = list((tmp_path / "out").glob("*/*/summary.json"))
+    assert folders  # every run that started says what became of it
+    for s in folders:
+        assert json.loads(s.read_text())["status"] in ("interrupted", "complete")
+
+
+def test_concurrent_runs_get_distinct_folders(tmp_path):
+    path = write_yaml(tmp_path / "s.yaml", SHORT)
+    procs = [
+        _start(["run", str(path), "--out", str(tmp_path / "runs"), "--quiet", "--json"], tmp_path)
+        for _ in range(3)
+    ]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [o[1] for o in outs]
+    dirs = sorted((tmp_path / "runs").iterdir())
+    assert len(dirs) == 3
+    metrics = [json.loads((d / "summary.json").read_text())["metrics"] for d in dirs]
+    assert metrics[0] == metrics[1] == metrics[2]  # same scenario, same numbers, own files
+    for d in dirs:
+        assert report(d, plot=False).max_difference_mm == 0.0
+
+
+def test_unwritable_output_is_reported_before_simulating(tmp_path):
+    if os.geteuid() == 0:
+        # root ignores permission bits: a path under a regular file cannot be created by anyone.
+        blocker = tmp_path / "file"
+        blocker.write_text("x")
+        out = blocker / "runs"
+    else:
+        out = tmp_path / "ro"
+        out.mkdir()
+        out.chmod(0o500)
+    path = write_yaml(tmp_path / "s.yaml", SHORT)
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [*IGPS, "run", str(path), "--out", str(out)], capture_output=True, text=True, timeout=120
+    )
+    assert r.returncode == 2
+    assert "cannot create" in r.stderr or "not writable" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert time.monotonic() - t0 < 30
+
+
+def test_name_cannot_escape_the_output_folder(tmp_path):
+    for name in ("../escape", "/abs", "a/b", ".hidden"):
+        path = write_yaml(tmp_path / "n.yaml", {**SHORT, "name": name})
+        r = subprocess.run([*IGPS, "validate", str(path)], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and "name" in r.stderr, name
