@@ -194,6 +194,20 @@ class DropoutConfig(_Model):
         return self
 
 
+class SensorFaultsConfig(_Model):
+    """Faults of the end-effector sensor, drawn from their own seeded generator (noise stays the same)."""
+
+    #: probability per reading of a spike (a reflection, a probe mix-up) of ``outlier_mm``, random direction
+    outlier_rate: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    outlier_mm: NonNeg = 5.0
+    #: windows in which the sensor repeats its last reading (a frozen measurement server)
+    stuck: Annotated[list[DropoutConfig], Field(max_length=1000)] = Field(default_factory=list)
+    #: standard deviation of extra, random latency per reading (readings may arrive out of order), s
+    jitter_s: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    #: probability per reading that the IK of the reading fails (no solution within the limits)
+    ik_failure_rate: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+
+
 class IgpsConfig(_Model):
     """The external tool-pose sensor (iGPS by default; `preset: kinect` for the thesis's camera)."""
 
@@ -212,6 +226,7 @@ class IgpsConfig(_Model):
     calibration_error_mm: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     calibration_error_deg: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     dropouts: Annotated[list[DropoutConfig], Field(max_length=1000)] = Field(default_factory=list)
+    faults: SensorFaultsConfig = Field(default_factory=SensorFaultsConfig)
 
     @model_validator(mode="before")
     @classmethod

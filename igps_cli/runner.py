@@ -174,8 +174,10 @@ class Simulation:
         self.physics_hz = physics_hz
         self.cpt = round(physics_hz / cfg.controller.rate_hz)  # physics ticks per control tick
         self.dt_c = self.cpt / physics_hz
-        seeds = np.random.SeedSequence(cfg.seed).spawn(4)
-        self.rng_errors, rng_enc, rng_igps, self.rng_strategy = (np.random.default_rng(s) for s in seeds)
+        seeds = np.random.SeedSequence(cfg.seed).spawn(5)
+        self.rng_errors, rng_enc, rng_igps, self.rng_strategy, rng_faults = (
+            np.random.default_rng(s) for s in seeds
+        )
         self.chain = load_chain(cfg.robot.urdf)
         self.ik = IkSolver(self.chain, cfg.robot.urdf, cfg.trajectory.ik)
         self.errors = sample_kinematic_errors(cfg.robot.errors, self.rng_errors)
@@ -190,12 +192,13 @@ class Simulation:
         self.rotor_inertia = np.array(cfg.robot.errors.rotor_inertia_kgm2)
         self.encoder = Encoder(cfg.sensors.encoder, physics_hz, rng_enc)
         self.enc_every = round(cfg.controller.rate_hz / cfg.sensors.encoder.rate_hz)
-        self.tracker = PoseTracker(cfg.sensors.igps, physics_hz, self.max_ticks, rng_igps)
+        self.tracker = PoseTracker(cfg.sensors.igps, physics_hz, self.max_ticks, rng_igps, rng_faults)
         self.igps_ticks = set(self.tracker.ticks)
         self.strategy = make_strategy(cfg, self.chain, self.ik, self.tracker, self.dt_c, self.rng_strategy)
         self.k = 0
         self.trace = _Trace()
-        self.counts = {"encoder": 0, "igps": 0, "igps_dropped": 0}
+        self.counts = {"encoder": 0, "igps": 0, "igps_dropped": 0, "igps_repeats_rejected": 0}
+        self._last_pose: np.ndarray | None = None
         self._pending_poses: list = []
         self._recent_poses: list[tuple[int, np.ndarray]] = []
         self.integ = np.zeros(6)
@@ -440,8 +443,19 @@ class Simulation:
             )
         enc = self.last_enc
         # iGPS readings that have arrived by now (taken on the physics ticks since the last control tick).
-        arrived = [r for r in self._pending_poses if r.arrival_tick <= k]
+        arrived = sorted(
+            (r for r in self._pending_poses if r.arrival_tick <= k), key=lambda r: r.arrival_tick
+        )
         self._pending_poses = [r for r in self._pending_poses if r.arrival_tick > k]
+        fresh = []
+        for r in arrived:
+            # A real sensor's noise never repeats a reading to the last bit: a repeat is a frozen sensor.
+            if self._last_pose is not None and np.array_equal(r.T_sensor, self._last_pose):
+                self.counts["igps_repeats_rejected"] += 1
+                continue
+            self._last_pose = r.T_sensor
+            fresh.append(r)
+        arrived = fresh
         for r in arrived:
             self._recent_poses.append((r.taken_tick, self.tracker.to_base(r)))
             self.rec.pose(
@@ -455,6 +469,12 @@ class Simulation:
         del self._recent_poses[:-400]
         q_cmd, qd_cmd = self.strategy.setpoint(k, q_d, qd_d, enc, arrived, self)
         q_fb, dq_fb = self.strategy.feedback(k, enc, arrived, self)
+        if not (np.isfinite(q_cmd).all() and np.isfinite(qd_cmd).all() and np.isfinite(q_fb).all()):
+            # Never hand the drives a NaN: stop, saying where it came from.
+            raise SimulationError(
+                f"strategy {self.cfg.strategy} produced a non-finite set-point or feedback at "
+                f"t = {k / self.physics_hz:.3f} s"
+            )
         # Joint controller: integral action on the feedback signal, computed-torque feed-forward of the
         # nominal model, the drives' servo tracks the resulting motor set-point.
         e = q_cmd - q_fb
@@ -680,6 +700,8 @@ def _summary(cfg, sim, metrics, status, error, wall_s) -> dict:
             "igps_readings": sim.counts["igps"],
             "igps_dropped": sim.counts["igps_dropped"],
             "igps_in_flight_at_end": len(sim._pending_poses),
+            "igps_repeats_rejected": sim.counts["igps_repeats_rejected"],
+            **{f"igps_{k}": v for k, v in sim.tracker.counts.items()},
             **sim.strategy.counts(),
         }
         out["sim_duration_s"] = sim.k / sim.physics_hz

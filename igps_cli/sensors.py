@@ -34,6 +34,8 @@ class PoseReading:
     taken_tick: int
     arrival_tick: int
     T_sensor: np.ndarray
+    #: a simulated IK failure is due on this reading (faults.ik_failure_rate)
+    ik_fails: bool = False
 
 
 def schedule(rate_hz: float, physics_hz: float, n_ticks: int) -> np.ndarray:
@@ -71,9 +73,19 @@ class PoseTracker:
     each axis gets sigma = position_noise_mm / sqrt(3); likewise for the orientation noise.
     """
 
-    def __init__(self, cfg: IgpsConfig, physics_hz: float, n_ticks: int, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        cfg: IgpsConfig,
+        physics_hz: float,
+        n_ticks: int,
+        rng: np.random.Generator,
+        fault_rng: np.random.Generator | None = None,
+    ) -> None:
         self.cfg = cfg
         self.rng = rng
+        self.fault_rng = fault_rng if fault_rng is not None else np.random.default_rng(0)
+        self.counts = {"outliers": 0, "stuck": 0, "ik_failures_injected": 0}
+        self._last_reading: np.ndarray | None = None
         self.physics_hz = physics_hz
         self.latency_ticks = round(cfg.latency_s * physics_hz)
         #: true pose of the iGPS world frame in the robot base frame
@@ -111,6 +123,12 @@ class PoseTracker:
         # Draw the noise even when the reading is lost, so a dropout does not shift later noise samples.
         dp = self.rng.normal(0.0, 1.0, 3) * sigma_p
         dr = self.rng.normal(0.0, self._sigma_r, 3)
+        f = self.cfg.faults
+        # Fault draws come from their own generator, every reading, so faults never shift the noise.
+        spike = self.fault_rng.random() < f.outlier_rate
+        direction = self.fault_rng.normal(0.0, 1.0, 3)
+        extra = abs(self.fault_rng.normal(0.0, f.jitter_s)) if f.jitter_s > 0 else 0.0
+        ik_fails = self.fault_rng.random() < f.ik_failure_rate
         if self.in_dropout(tick):
             self.dropped += 1
             return None
@@ -118,7 +136,18 @@ class PoseTracker:
         noisy = np.eye(4)
         noisy[:3, :3] = matrix_from_rotvec(dr) @ T[:3, :3]
         noisy[:3, 3] = T[:3, 3] + dp
-        return PoseReading(tick, tick + self.latency_ticks, noisy)
+        if spike:
+            noisy[:3, 3] += direction / np.linalg.norm(direction) * f.outlier_mm * 1e-3
+            self.counts["outliers"] += 1
+        t = tick / self.physics_hz
+        if self._last_reading is not None and any(w.start_s <= t < w.end_s for w in f.stuck):
+            noisy = self._last_reading.copy()
+            self.counts["stuck"] += 1
+        else:
+            self._last_reading = noisy.copy()
+        self.counts["ik_failures_injected"] += int(ik_fails)
+        arrival = tick + self.latency_ticks + round(extra * self.physics_hz)
+        return PoseReading(tick, arrival, noisy, ik_fails)
 
     def to_base(self, reading: PoseReading) -> np.ndarray:
         """The reading in the robot base frame, through the calibrated transform (Eq. 4.2 of the thesis)."""

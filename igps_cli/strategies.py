@@ -162,7 +162,11 @@ class FusionStrategy(Strategy):
             T = self.tracker.to_base(r)
             seed = self._enc_at(r.taken_tick)
             seed = enc.q if seed is None else seed
-            q_ik = self.ik.solve(T, self.estimate if self.cfg.kf.model == "bias" else seed)
+            q_ik = (
+                None
+                if r.ik_fails
+                else self.ik.solve(T, self.estimate if self.cfg.kf.model == "bias" else seed)
+            )
             sim.rec.joint_state(
                 "/igps/joints",
                 _ns(r.taken_tick, sim),
