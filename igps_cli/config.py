@@ -479,6 +479,28 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[
 MAX_CONFIG_BYTES = 2_000_000
 
 
+MAX_NODES = 200_000
+
+
+def _check_size(data: Any, source: str) -> None:
+    """Refuse documents that expand past MAX_NODES values (YAML alias bombs share nodes that expand).
+
+    PyYAML's safe loader builds aliased nodes once, by reference, so loading is cheap; validating walks
+    every reference. Counting visits with a budget stops a "billion laughs" document in milliseconds.
+    """
+    stack, seen = [data], 0
+    while stack:
+        node = stack.pop()
+        seen += 1
+        if seen > MAX_NODES:
+            raise ConfigError(f"{source}: the document expands to more than {MAX_NODES} values (YAML aliases?)")
+        if isinstance(node, dict):
+            stack.extend(node.keys())
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
     """Read a scenario file with the safe loader; every failure is a ConfigError naming the file."""
     try:
@@ -493,17 +515,17 @@ def read_yaml(path: Path) -> dict[str, Any]:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
         raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from None
-    if text.count("*") > 200 and text.count("&") > 20:
-        # Guard against alias bombs: a handful of anchors referenced many times explode in memory.
-        raise ConfigError(f"{path}: too many YAML aliases")
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
         raise ConfigError(f"{path}: malformed YAML{where}: {getattr(e, 'problem', e)}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: the document is nested too deeply") from None
     if data is None:
         data = {}
+    _check_size(data, str(path))
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of sections, got {type(data).__name__}")
     return data
