@@ -72,6 +72,43 @@ def bench_cartesian_ik() -> dict[str, float]:
     return {"points": len(path.q), "total_ms": 1e3 * statistics.median(times)}
 
 
+def bench_obstacle() -> dict[str, float]:
+    """Planning and parametrization time on configs/obstacle.yaml, apart from the simulation."""
+    from igps_cli.runner import run_scenario
+
+    cfg = load_config(CONFIGS / "obstacle.yaml")
+    best = None
+    for _ in range(3):
+        t0 = time.perf_counter()
+        r = run_scenario(cfg, write=False)
+        wall = time.perf_counter() - t0
+        tr = r.summary["trajectory"]
+        row = {
+            "planning_s": tr["planning_time_s"],
+            "parametrization_s": tr["parametrization_time_s"],
+            "wall_s": wall,
+        }
+        row["simulation_s"] = wall - row["planning_s"] - row["parametrization_s"]
+        best = row if best is None or wall < best["wall_s"] else best
+    return best
+
+
+def bench_tune_parallel() -> dict[str, float]:
+    """A 3 x 3 tune-kf grid on the default config with both cores: wall time against the sum of the runs."""
+    from igps_cli.tuning import make_grid, run_points
+
+    cfg = load_config(CONFIGS / "joint_traj.yaml")
+    grid = make_grid(cfg, {"q_bias": "1e-10:1e-8:3", "r_igps": "1e-7:1e-5:3"}, None, None)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        (folder / "points").mkdir()
+        t0 = time.perf_counter()
+        done, n = run_points(cfg, grid.points(), grid.seeds, folder, jobs=2)
+        wall = time.perf_counter() - t0
+    total = sum(r["wall_s"] for r in done.values())
+    return {"runs": n, "wall_s": wall, "sum_of_runs_s": total, "ratio": total / wall}
+
+
 def main() -> None:
     """Print every figure with its target."""
     from igps_cli.estimator import bench_estimator
@@ -83,6 +120,13 @@ def main() -> None:
     rows.append((f"bare pybullet stepping, {r['physics_steps']} steps", f"{r['bare_physics_s']:.3f} s", ""))
     rows.append(("ratio run / bare physics", f"{r['ratio_run_to_bare']:.2f}x", "<= 2.5x"))
     rows.append(("ratio closed loop (no planning) / bare", f"{r['ratio_loop_to_bare']:.2f}x", ""))
+    ob = bench_obstacle()
+    rows.append(("obstacle.yaml: OMPL planning", f"{ob['planning_s']:.3f} s", ""))
+    rows.append(("obstacle.yaml: toppra parametrization", f"{ob['parametrization_s']:.3f} s", ""))
+    rows.append(("obstacle.yaml: simulation (rest of the run)", f"{ob['simulation_s']:.3f} s", ""))
+    cold, warm = bench_tune_parallel(), bench_tune_parallel()
+    rows.append(("tune-kf 3x3 grid, --jobs 2: sum of runs / wall", f"{cold['ratio']:.2f}x", "close to 2x"))
+    rows.append(("  the same, worker server already started", f"{warm['ratio']:.2f}x", ""))
     ik = bench_cartesian_ik()
     rows.append(
         (f"analytic IK, 0.5 m path at 1 mm ({ik['points']} poses)", f"{ik['total_ms']:.1f} ms", "< 50 ms")

@@ -493,7 +493,9 @@ def _check_size(data: Any, source: str) -> None:
         node = stack.pop()
         seen += 1
         if seen > MAX_NODES:
-            raise ConfigError(f"{source}: the document expands to more than {MAX_NODES} values (YAML aliases?)")
+            raise ConfigError(
+                f"{source}: the document expands to more than {MAX_NODES} values (YAML aliases?)"
+            )
         if isinstance(node, dict):
             stack.extend(node.keys())
             stack.extend(node.values())
