@@ -13,6 +13,7 @@ import math
 import os
 import platform
 import secrets
+import shutil
 import signal
 import time
 from collections.abc import Callable
@@ -100,6 +101,10 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+#: refuse to start a run with less free space than this in the output folder
+MIN_FREE_BYTES = 20_000_000
+
+
 def make_run_dir(parent: Path, name: str, strategy: str) -> Path:
     """A fresh, unique run folder; exclusive mkdir makes concurrent runs never share one."""
     try:
@@ -122,7 +127,15 @@ def make_run_dir(parent: Path, name: str, strategy: str) -> Path:
             (d / ".write-test").write_bytes(b"x" * 4096)
             (d / ".write-test").unlink()
         except OSError as e:
+            shutil.rmtree(d, ignore_errors=True)
             raise OutputError(f"run folder {d}: cannot write ({e.strerror})") from None
+        free = shutil.disk_usage(d).free
+        if free < MIN_FREE_BYTES:
+            shutil.rmtree(d, ignore_errors=True)
+            raise OutputError(
+                f"output folder {parent}: only {free / 1e6:.1f} MB free; a run's log needs about 0.1 MB per "
+                f"simulated second (at least {MIN_FREE_BYTES / 1e6:.0f} MB are required)"
+            )
         return d
     raise OutputError(f"output folder {parent}: could not make a unique run folder")
 
@@ -612,6 +625,12 @@ def run_scenario(
     except Interrupted:
         status = "interrupted"
         raise
+    except OSError as e:
+        # The disk filled up or the folder vanished under the run: say so, not a traceback.
+        status = "failed"
+        reached = f"{sim.k / sim.physics_hz:.2f}" if sim is not None else "0"
+        error = f"cannot write the run folder {run_dir} ({e.strerror}); the run stopped at t = {reached} s"
+        raise OutputError(error) from None
     except BaseException as e:
         status = "failed"
         error = str(e)
@@ -619,7 +638,10 @@ def run_scenario(
     finally:
         summary = _summary(cfg, sim, metrics, status, error, time.perf_counter() - wall0)
         if run_dir is not None and status != "complete":
-            _write_json(run_dir / "summary.json", summary)
+            try:
+                _write_json(run_dir / "summary.json", summary)
+            except OutputError:
+                pass  # best effort: the error being raised already says what went wrong
     if cfg.expect is not None:
         summary["expectations"] = check_expectations(cfg, summary)
         summary["expectations_failed"] = [e["message"] for e in summary["expectations"] if not e["ok"]]

@@ -141,3 +141,37 @@ def test_name_cannot_escape_the_output_folder(tmp_path):
         path = write_yaml(tmp_path / "n.yaml", {**SHORT, "name": name})
         r = subprocess.run([*IGPS, "validate", str(path)], capture_output=True, text=True, timeout=60)
         assert r.returncode == 2 and "name" in r.stderr, name
+
+
+@pytest.fixture
+def tiny_fs(tmp_path):
+    """A 400 KB tmpfs (root only; CI and the developers' machines run as root)."""
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=400k", "tmpfs", str(mnt)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+    yield mnt
+    subprocess.run(["umount", str(mnt)], check=False)
+
+
+def test_a_nearly_full_disk_is_refused_before_simulating(tmp_path, tiny_fs):
+    path = write_yaml(tmp_path / "s.yaml", SHORT)
+    r = subprocess.run(
+        [*IGPS, "run", str(path), "--out", str(tiny_fs / "runs")], capture_output=True, text=True, timeout=120
+    )
+    assert r.returncode == 2 and "MB free" in r.stderr and "Traceback" not in r.stderr
+    assert list((tiny_fs / "runs").iterdir()) == []  # no half-made run folder left behind
+
+
+def test_a_disk_that_fills_during_the_run_is_reported(tmp_path, tiny_fs, monkeypatch):
+    import igps_cli.runner as runner
+    from igps_cli.errors import OutputError
+
+    monkeypatch.setattr(runner, "MIN_FREE_BYTES", 0)  # pretend the estimate said yes
+    cfg = load_config(write_yaml(tmp_path / "s.yaml", LONG))
+    with pytest.raises(OutputError, match=r"No space left on device\); the run stopped at t = \d+\.\d+ s"):
+        run_scenario(cfg, out_dir=tiny_fs / "runs")
+    (d,) = (tiny_fs / "runs").iterdir()
+    # What was recorded before the disk filled stays readable (complete chunks, streaming reader).
+    assert len(read_joint_states(d / "log.mcap", "/joint_states/encoder")) > 50
