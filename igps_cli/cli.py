@@ -139,6 +139,8 @@ def run(
         raise _fail(f"interrupted ({e}); the run folder is marked incomplete", 128 + e.signum) from None
     except IgpsError as e:
         raise _fail(str(e)) from None
+    for w in result.summary.get("warnings", []):
+        err_console.print(f"[yellow]warning:[/] {w}", highlight=False)
     if json_:
         print(json.dumps(result.summary))
     else:

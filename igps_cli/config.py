@@ -226,6 +226,9 @@ class IgpsConfig(_Model):
     calibration_error_mm: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     calibration_error_deg: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     dropouts: Annotated[list[DropoutConfig], Field(max_length=1000)] = Field(default_factory=list)
+    #: random line-of-sight losses: on average this many per second, each ``dropout_duration_s`` long
+    dropout_rate_hz: Annotated[float, Field(ge=0.0, le=100.0)] = 0.0
+    dropout_duration_s: Annotated[float, Field(gt=0.0, le=60.0)] = 0.2
     faults: SensorFaultsConfig = Field(default_factory=SensorFaultsConfig)
 
     @model_validator(mode="before")

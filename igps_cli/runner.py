@@ -37,7 +37,7 @@ from igps_cli.kinematics import (
     require_ik,
 )
 from igps_cli.metrics import ErrorMetrics, error_metrics, target_error
-from igps_cli.sensors import Encoder, PoseTracker
+from igps_cli.sensors import Encoder, EncoderReading, PoseTracker
 from igps_cli.strategies import Move, make_strategy
 from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
 
@@ -216,6 +216,7 @@ class Simulation:
         self._recent_poses: list[tuple[int, np.ndarray]] = []
         self.integ = np.zeros(6)
         self.last_enc = None
+        self._enc_pending: list = []
         self.target_pos_mm: list[float] = []
         self.target_rot_deg: list[float] = []
         self.planning_time_s = 0.0
@@ -350,6 +351,9 @@ class Simulation:
         defl = np.array([-g[i] / s if s else 0.0 for i, s in enumerate(stiff)])
         self.world.reset(q0, defl)
         self.integ = np.zeros(6)
+        # The controller's reading at power-up, at rest: with encoder latency nothing else has arrived yet.
+        q_m, dq_m = self.world.motor_state()
+        self.last_enc = EncoderReading(0, 0, q_m.copy(), dq_m.copy())
         self._log_static()
         self.hold(q0, cfg.trajectory.start_settle_s, in_motion=False)
         q_cmd_end = q0
@@ -449,10 +453,14 @@ class Simulation:
             )
         ctick = k // self.cpt
         if ctick % self.enc_every == 0:
-            self.last_enc = self.encoder.read(k, q_m, dq_m)
+            self._enc_pending.append(self.encoder.read(k, q_m, dq_m))
             self.counts["encoder"] += 1
+        while self._enc_pending and self._enc_pending[0].arrival_tick <= k:
+            # The controller works with the newest reading that has arrived (encoder latency).
+            r = self._enc_pending.pop(0)
+            self.last_enc = r
             self.rec.joint_state(
-                "/joint_states/encoder", ns, ns, JOINT_NAMES, self.last_enc.q, self.last_enc.dq
+                "/joint_states/encoder", _ns(r.taken_tick, self.physics_hz), ns, JOINT_NAMES, r.q, r.dq
             )
         enc = self.last_enc
         # iGPS readings that have arrived by now (taken on the physics ticks since the last control tick).
@@ -713,6 +721,7 @@ def _summary(cfg, sim, metrics, status, error, wall_s) -> dict:
             "planners": sim.planners,
             "path_length_rad": sim.path_length_rad,
             "peak_joint_velocity_rad_s": sim.peak_velocity.tolist(),
+            "cartesian_fraction": 1.0 if "cartesian" in sim.planners else None,
             "obstacles": len(sim.obstacle_bodies),
             "obstacle_contacts": sim.obstacle_contacts,
             "first_contact_s": sim.first_contact_s,
@@ -727,6 +736,7 @@ def _summary(cfg, sim, metrics, status, error, wall_s) -> dict:
             **sim.strategy.counts(),
         }
         out["sim_duration_s"] = sim.k / sim.physics_hz
+        out["warnings"] = list(getattr(sim.strategy, "warnings", []))
     out["wall_time_s"] = wall_s
     out["versions"] = package_versions()
     return out

@@ -85,6 +85,15 @@ class PoseTracker:
         self.rng = rng
         self.fault_rng = fault_rng if fault_rng is not None else np.random.default_rng(0)
         self.counts = {"outliers": 0, "stuck": 0, "ik_failures_injected": 0}
+        # Random dropouts: a Poisson process of losses, drawn once from the fault generator.
+        self.windows = [(d.start_s, d.end_s) for d in cfg.dropouts]
+        if cfg.dropout_rate_hz > 0:
+            t, horizon = 0.0, n_ticks / physics_hz
+            while True:
+                t += self.fault_rng.exponential(1.0 / cfg.dropout_rate_hz)
+                if t >= horizon:
+                    break
+                self.windows.append((t, t + cfg.dropout_duration_s))
         self._last_reading: np.ndarray | None = None
         self.physics_hz = physics_hz
         self.latency_ticks = round(cfg.latency_s * physics_hz)
@@ -107,7 +116,7 @@ class PoseTracker:
     def in_dropout(self, tick: int) -> bool:
         """Whether line of sight is lost at this tick."""
         t = tick / self.physics_hz
-        return any(d.start_s <= t < d.end_s for d in self.cfg.dropouts)
+        return any(a <= t < b for a, b in self.windows)
 
     def read(self, tick: int, T_base_tool: np.ndarray) -> PoseReading | None:
         """A reading of the true tool pose taken now, or None during a dropout."""

@@ -85,3 +85,28 @@ def test_a_spring_too_stiff_for_the_physics_rate_stops_the_run(tmp_path):
     }
     with pytest.raises(SimulationError, match=r"diverged at t = \d+\.\d+ s: wrist_3_joint"):
         run_scenario(load_config(write_yaml(tmp_path / "stiff.yaml", data)), write=False)
+
+
+def test_random_dropouts_and_encoder_latency(tmp_path):
+    data = {
+        **BASE,
+        "sensors": {
+            "igps": {"dropout_rate_hz": 1.0, "dropout_duration_s": 0.2},
+            "encoder": {"latency_s": 0.008},
+        },
+    }
+    path = write_yaml(tmp_path / "d.yaml", data)
+    a = run_scenario(load_config(path), out_dir=tmp_path / "runs")
+    b = run_scenario(load_config(path), write=False)
+    assert a.summary["sensors"]["igps_dropped"] > 0
+    assert a.summary["sensors"]["igps_dropped"] == b.summary["sensors"]["igps_dropped"]  # seeded
+    assert a.metrics.path_rms_mm == b.metrics.path_rms_mm
+    enc = read_joint_states(a.run_dir / "log.mcap", "/joint_states/encoder")
+    assert np.all(enc.log_ns - enc.stamp_ns == 8_000_000)  # stamped when taken, logged when it arrived
+
+
+def test_a_history_shorter_than_the_delay_is_warned_about(tmp_path):
+    data = {**BASE, "kf": {"model": "bias", "history_s": 0.01}, "sensors": {"igps": {"latency_s": 0.05}}}
+    r = run_scenario(load_config(write_yaml(tmp_path / "h.yaml", data)), write=False)
+    assert any("exceeds the estimator history" in w for w in r.summary["warnings"])
+    assert r.summary["sensors"]["kf_igps_rejected_old"] > 0
