@@ -138,6 +138,32 @@ def main() -> None:
     rows.append(
         ("KF delayed reading, 10-step rewind (median)", f"{kf['delayed_replay_10_us']:.1f} us", "< 500 us")
     )
+    from igps_cli.batch import bench_batch
+
+    b = bench_batch()
+    rows.append(
+        (
+            f"batch, {b['runs']:.0f} runs: jobs=1 / jobs=2 wall",
+            f"{b['serial_wall_s']:.1f} / {b['pool_wall_s']:.1f} s",
+            "",
+        )
+    )
+    rows.append(("batch speed-up jobs=2 vs jobs=1", f"{b['speedup_jobs2_vs_jobs1']:.2f}x", ">= 1.7x"))
+    rows.append(
+        (
+            "Dask per-run overhead vs pool (running LocalCluster)",
+            f"{100 * b['dask_warm_overhead_fraction']:+.1f} %",
+            "< 10 %",
+        )
+    )
+    rows.append(
+        (
+            "--executor dask incl. LocalCluster start, whole batch",
+            f"{100 * b['dask_overhead_fraction']:+.1f} %",
+            "",
+        )
+    )
+    rows.append(("same numbers on every executor", "yes" if b["same_numbers"] else "NO", "yes"))
     width = max(len(a) for a, _, _ in rows)
     print(f"{'figure':<{width}}  {'measured':>12}  target")
     for a, b, c in rows:

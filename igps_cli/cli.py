@@ -39,6 +39,15 @@ SeedOpt = Annotated[int | None, typer.Option("--seed", help="Shortcut for --set 
 StrategyOpt = Annotated[str | None, typer.Option("--strategy", help="Shortcut for --set strategy=S.")]
 QuietOpt = Annotated[bool, typer.Option("--quiet", help="No progress bar.")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")]
+ExecutorOpt = Annotated[
+    str, typer.Option("--executor", help="Where runs execute: local (process pool) or dask.")
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler", help="Dask scheduler address, e.g. tcp://HOST:8786 (default: a local Dask cluster)."
+    ),
+]
 
 
 def _fail(message: str, code: int = 2) -> typer.Exit:
@@ -104,12 +113,20 @@ def _summary_rows(summary: dict) -> list[tuple[str, str]]:
 
 
 class _SignalGuard:
-    """Turn SIGINT/SIGTERM into an exception inside the simulation loop, so files are finalized."""
+    """SIGINT/SIGTERM stop the work cleanly, so logs are finalized and run folders marked.
+
+    ``simulating``: this process runs the simulation itself, so the signal is noted and the loop stops at
+    its next control tick (a safe point); otherwise (a sweep waiting on workers) it stops at once.
+    """
+
+    def __init__(self, simulating: bool = False) -> None:
+        self.simulating = simulating
 
     def __enter__(self):
-        from igps_cli.runner import raise_interrupted
+        from igps_cli.runner import raise_interrupted, request_stop
 
-        self._old = {s: signal.signal(s, raise_interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
+        handler = request_stop if self.simulating else raise_interrupted
+        self._old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
         return self
 
     def __exit__(self, *exc):
@@ -133,7 +150,7 @@ def run(
     try:
         cfg = _load(scenario, set_, seed, strategy)
         show = not quiet and not json_ and sys.stderr.isatty()
-        with _SignalGuard(), _progress(show, f"{cfg.name} ({cfg.strategy})") as tick:
+        with _SignalGuard(simulating=True), _progress(show, f"{cfg.name} ({cfg.strategy})") as tick:
             result = run_scenario(cfg, out_dir=out, progress=tick)
     except Interrupted as e:
         raise _fail(f"interrupted ({e}); the run folder is marked incomplete", 128 + e.signum) from None
@@ -206,22 +223,32 @@ def compare(
     set_: SetOpt = None,
     out: OutOpt = None,
     seed: SeedOpt = None,
+    executor: ExecutorOpt = "local",
+    scheduler: SchedulerOpt = None,
     quiet: QuietOpt = False,
     json_: JsonOpt = False,
 ) -> None:
     """Run every strategy on the same scenario and seed; one table like thesis Tables 6.1/6.2."""
+    from igps_cli.executors import make_executor
     from igps_cli.experiments import compare as run_compare
     from igps_cli.experiments import compare_to_dict
     from igps_cli.runner import Interrupted
 
     try:
+        execute = make_executor(executor, scheduler=scheduler, jobs=jobs)
         cfg = _load(scenario, set_, seed)
         names = [s.strip() for s in strategies.split(",")] if strategies else None
         total = (len(names or C.STRATEGIES) + (0 if not names or "none" in names else 1)) * seeds
         show = not quiet and not json_ and sys.stderr.isatty()
         with _SignalGuard(), _run_progress(show, total) as advance:
             result = run_compare(
-                cfg, strategies=names, n_seeds=seeds, jobs=jobs, out_dir=out, on_result=advance
+                cfg,
+                strategies=names,
+                n_seeds=seeds,
+                jobs=jobs,
+                out_dir=out,
+                on_result=advance,
+                execute=execute,
             )
     except Interrupted as e:
         raise _fail(f"interrupted ({e}); finished runs are kept", 128 + e.signum) from None
@@ -292,6 +319,123 @@ class _run_progress:
     def __exit__(self, *exc):
         if self.show:
             self._p.stop()
+
+
+@app.command()
+def batch(
+    paths: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Scenario files, folders (searched recursively for *.yaml), globs, or batch files "
+            "(a YAML with scenarios: and matrix:).",
+            show_default=False,
+        ),
+    ],
+    matrix: Annotated[
+        Path | None,
+        typer.Option(
+            "--matrix",
+            help="Matrix YAML: strategy: [...], seed: [...], set: {dotted.key: [...]}; runs the product.",
+        ),
+    ] = None,
+    set_: SetOpt = None,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", min=1, help="Parallel runs (default: all cores).")
+    ] = None,
+    executor: ExecutorOpt = "local",
+    scheduler: SchedulerOpt = None,
+    out: Annotated[
+        Path, typer.Option("--out", help="Batch folder: batch.json, results/, one run folder per run.")
+    ] = Path("runs/batch"),
+    junit: Annotated[Path | None, typer.Option("--junit", help="Write a JUnit XML report here.")] = None,
+    markdown: Annotated[
+        Path | None,
+        typer.Option("--markdown", help="Write a Markdown summary here (for $GITHUB_STEP_SUMMARY)."),
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Skip runs whose results are already in --out.")
+    ] = False,
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
+) -> None:
+    """Run many scenarios (and a matrix of variants) in parallel; exit 1 if an expectation fails.
+
+    Every run is validated before any starts (exit 2 lists every invalid file). Results are written as
+    each run finishes; --resume skips the runs already done.
+    """
+    from rich.markup import escape
+
+    from igps_cli import batch as B
+    from igps_cli.executors import make_executor
+    from igps_cli.runner import Interrupted
+
+    try:
+        execute = make_executor(executor, scheduler=scheduler, jobs=jobs)
+        plan = B.plan_batch(
+            paths, matrix=B.load_matrix(matrix) if matrix is not None else None, overrides=_overrides(set_)
+        )
+        show = not quiet and not json_ and sys.stderr.isatty()
+        with _SignalGuard(), _run_progress(show, len(plan)) as advance:
+            result = B.run_batch(
+                plan, out_dir=out, jobs=jobs, execute=execute, resume=resume, on_result=advance
+            )
+        if junit is not None:
+            B.write_report(junit, B.junit_xml(result))
+        if markdown is not None:
+            B.write_report(markdown, B.markdown_summary(result))
+    except Interrupted as e:
+        raise _fail(
+            f"interrupted ({e}); finished runs are kept, --resume continues", 128 + e.signum
+        ) from None
+    except B.InvalidBatch as e:
+        for problem in e.problems:
+            err_console.print(f"[bold red]invalid:[/] {escape(problem)}", highlight=False, soft_wrap=True)
+        raise _fail(f"{len(e.problems)} problem(s) in the batch; nothing was run") from None
+    except IgpsError as e:
+        raise _fail(str(e)) from None
+    if json_:
+        print(json.dumps(B.result_to_dict(result)))
+        raise typer.Exit(result.exit_code)
+    rows = B.table_rows(result)
+    table = Table(
+        title=f"igps batch: {len(rows)} runs, {result.passed} passed, {result.failed} failed, "
+        f"{result.errors} errors ({result.computed} computed, {result.reused} reused)",
+        title_justify="left",
+    )
+    with_overrides = any(r.overrides for r in rows)
+    columns = ["scenario", "strategy", "seed", *(["overrides"] if with_overrides else [])]
+    columns += ["path RMS (mm)", "path max (mm)", "expectations", "wall (s)"]
+    for col in columns:
+        table.add_column(
+            col,
+            justify="right" if "(" in col or col == "seed" else "left",
+            overflow="fold" if col in ("scenario", "overrides") else "ellipsis",
+        )
+    style = {"passed": "green", "failed": "bold red", "error": "bold red"}
+    for r in rows:
+        table.add_row(
+            escape(r.scenario),
+            r.strategy,
+            r.seed,
+            *([escape(r.overrides)] if with_overrides else []),
+            r.path_rms_mm,
+            r.path_max_mm,
+            f"[{style[r.status]}]{r.expectations}[/]" + (" (reused)" if r.reused else ""),
+            r.wall_s,
+        )
+    console.print(table)
+    for r in rows:
+        what = "expectation failed" if r.status == "failed" else "run failed"
+        for d in r.detail:
+            err_console.print(
+                f"[bold red]{what}:[/] {escape(f'{r.scenario} [{r.label}]: {d}')}",
+                highlight=False,
+                soft_wrap=True,
+            )
+    console.print(
+        f"batch folder: {result.out_dir}  (batch.json, results/, one run folder per run)", highlight=False
+    )
+    raise typer.Exit(result.exit_code)
 
 
 @app.command()

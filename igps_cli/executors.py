@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import os
 import secrets
+import signal
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -55,14 +56,15 @@ class JobResult:
 
 def run_job(job: Job) -> JobResult:
     """Run one job (in a worker process): validate, run, summarize. Domain errors become results."""
-    from igps_cli.runner import run_scenario
+    from igps_cli.runner import run_scenario, simulating_signals
 
     t0 = time.perf_counter()
     try:
         cfg = C.validate_dict(job.scenario, job.source)
-        r = run_scenario(
-            cfg, out_dir=Path(job.out_dir) if job.out_dir else None, write=job.out_dir is not None
-        )
+        with simulating_signals():
+            r = run_scenario(
+                cfg, out_dir=Path(job.out_dir) if job.out_dir else None, write=job.out_dir is not None
+            )
         return JobResult(
             job.key, r.summary, None, str(r.run_dir) if r.run_dir else None, time.perf_counter() - t0
         )
@@ -75,14 +77,40 @@ def default_jobs() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
 
+def _worker_init() -> None:
+    """Workers leave Ctrl-C to the parent, and stop cleanly (run folder marked, log finalized) on SIGTERM."""
+    from igps_cli.runner import request_stop
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, request_stop)
+
+
+def _context():
+    """Workers fork from a clean server process that has imported the simulation once.
+
+    Not plain fork: the parent may hold pybullet, OMPL or BLAS threads that a fork would copy half-way.
+    forkserver starts one fresh process, preloads igps_cli.runner (about a second of imports: toppra,
+    scipy, matplotlib) and forks every worker from it, so a pool starts in milliseconds, not seconds.
+    """
+    ctx = get_context("forkserver")
+    ctx.set_forkserver_preload(["igps_cli.runner"])
+    return ctx
+
+
 def run_local(jobs: list[Job], workers: int) -> Iterator[JobResult]:
-    """Run jobs on a local process pool, yielding results as they finish (any order)."""
+    """Run jobs on a local process pool, yielding results as they finish (any order).
+
+    If the consumer stops (an interrupt, an error), pending jobs are cancelled and the running ones are sent
+    SIGTERM, so that each finalizes its log and marks its run folder interrupted before the pool closes.
+    """
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield run_job(job)
         return
-    # spawn, not fork: pybullet and OMPL hold process-wide state that a fork would share.
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+    ctx = _context()
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=_worker_init
+    ) as pool:
         pending: set[Future] = {pool.submit(run_job, j) for j in jobs}
         try:
             while pending:
@@ -92,6 +120,9 @@ def run_local(jobs: list[Job], workers: int) -> Iterator[JobResult]:
         except BaseException:
             for f in pending:
                 f.cancel()
+            for proc in list(getattr(pool, "_processes", {}).values()):  # no public API for the workers
+                if proc.is_alive():
+                    os.kill(proc.pid, signal.SIGTERM)
             raise
 
 
@@ -112,9 +143,13 @@ def run_job_guarded(job: Job) -> JobResult:
     Interactive commands let a bug raise (it is a bug, the traceback must be seen); a batch of a hundred runs
     must not lose ninety-nine results to one of them, so the traceback travels in the error text instead.
     """
+    from igps_cli.runner import Interrupted
+
     t0 = time.perf_counter()
     try:
         return run_job(job)
+    except Interrupted:
+        raise  # a stop, not a result: the parent is interrupting the batch
     except Exception as e:
         tb = traceback.format_exc(limit=20)
         return JobResult(
@@ -133,6 +168,8 @@ class LocalExecutor:
     At most ``workers`` jobs are in flight, so when a worker dies (the pool breaks, and Python cannot say
     which job killed it) only the jobs in flight are charged an attempt; each is run again in a fresh pool
     up to ``retries`` times, then reported as a lost run. With one worker, jobs run in this process.
+    Workers come from ``_context()`` and stop like ``run_local``'s: when the consumer stops (an interrupt),
+    the running ones get SIGTERM, finalize their logs and mark their run folders interrupted.
     """
 
     jobs: int | None = None
@@ -148,8 +185,7 @@ class LocalExecutor:
         attempts = {j.key: 0 for j in jobs}
         todo = list(jobs)
         while todo:
-            # spawn, not fork: pybullet and OMPL hold process-wide state that a fork would share.
-            with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn")) as pool:
+            with ProcessPoolExecutor(max_workers=n, mp_context=_context(), initializer=_worker_init) as pool:
                 queue = list(reversed(todo))
                 todo = []
                 running: dict[Future, Job] = {}
@@ -185,6 +221,9 @@ class LocalExecutor:
                 except BaseException:
                     for f in running:
                         f.cancel()
+                    for proc in list(getattr(pool, "_processes", {}).values()):  # no public API for them
+                        if proc.is_alive():
+                            os.kill(proc.pid, signal.SIGTERM)
                     raise
 
 
@@ -195,7 +234,9 @@ class DaskExecutor:
     A worker that dies is the scheduler's business: it runs the task again elsewhere, up to its
     ``distributed.scheduler.allowed-failures`` (set to ``retries`` for the LocalCluster made here; a running
     cluster keeps its own setting, default 3), then gives up with ``KilledWorker``, which becomes a lost run.
-    Runs write their run folders where the worker runs: on a remote cluster ``out_dir`` must be shared.
+    Runs write their run folders where the worker runs: on a remote cluster ``out_dir`` must be shared, and
+    its workers should run with the same igps and library versions (summary.json records them) and with
+    ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` (the profiler slows the simulation by ~8 %).
     """
 
     scheduler: str | None = None
@@ -221,7 +262,13 @@ class DaskExecutor:
                     raise ExecutorError(f"--scheduler {self.scheduler}: cannot connect ({e})") from None
             else:
                 n = max(1, min(self.jobs or workers or default_jobs(), len(jobs)))
-                with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}):
+                # The workers' sampling profiler (a thread walking every stack each 10 ms) costs a
+                # pure-Python simulation loop about 8 % of its time: off, it has no use here.
+                settings = {
+                    "distributed.scheduler.allowed-failures": self.retries,
+                    "distributed.worker.profile.enabled": False,
+                }
+                with dask.config.set(settings):
                     cluster = LocalCluster(
                         n_workers=n,
                         threads_per_worker=1,
@@ -230,6 +277,14 @@ class DaskExecutor:
                         silence_logs=logging.ERROR,
                     )
                 client = Client(cluster, set_as_default=False)
+            try:
+                # A scheduler without workers would leave the batch waiting for ever.
+                client.wait_for_workers(1, timeout=self.connect_timeout_s)
+            except TimeoutError:
+                client.close()
+                raise ExecutorError(
+                    f"--scheduler {self.scheduler}: no worker joined within {self.connect_timeout_s:g} s"
+                ) from None
         except BaseException:
             if cluster is not None:
                 cluster.close()

@@ -239,21 +239,26 @@ def fk(chain: Chain, q: np.ndarray) -> np.ndarray:
     return T @ chain.tip
 
 
+def _joint_transforms(axis: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """4x4 rotations about ``axis`` by each angle of q (N,): Rodrigues' formula, vectorised; (N, 4, 4)."""
+    c, s = np.cos(q), np.sin(q)
+    x, y, z = axis
+    C = 1.0 - c
+    J = np.zeros((len(q), 4, 4))
+    J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = c + x * x * C, x * y * C - z * s, x * z * C + y * s
+    J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = y * x * C + z * s, c + y * y * C, y * z * C - x * s
+    J[:, 2, 0], J[:, 2, 1], J[:, 2, 2] = z * x * C - y * s, z * y * C + x * s, c + z * z * C
+    J[:, 3, 3] = 1.0
+    return J
+
+
 def fk_batch(chain: Chain, Q: np.ndarray) -> np.ndarray:
     """Tip poses for many configurations at once, Q shape (N, n) -> (N, 4, 4); vectorised over N."""
     Q = np.atleast_2d(Q)
     N = Q.shape[0]
     T = np.broadcast_to(np.eye(4), (N, 4, 4)).copy()
     for i, (origin, axis) in enumerate(zip(chain.origins, chain.axes, strict=True)):
-        c, s = np.cos(Q[:, i]), np.sin(Q[:, i])
-        x, y, z = axis
-        C = 1.0 - c
-        J = np.zeros((N, 4, 4))
-        J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = c + x * x * C, x * y * C - z * s, x * z * C + y * s
-        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = y * x * C + z * s, c + y * y * C, y * z * C - x * s
-        J[:, 2, 0], J[:, 2, 1], J[:, 2, 2] = z * x * C - y * s, z * y * C + x * s, c + z * z * C
-        J[:, 3, 3] = 1.0
-        T = T @ origin @ J
+        T = T @ origin @ _joint_transforms(axis, Q[:, i])
     return T @ chain.tip
 
 
@@ -286,15 +291,7 @@ def jacobian_batch(chain: Chain, Q: np.ndarray) -> np.ndarray:
         T = T @ origin
         z_axes.append(T[:, :3, :3] @ axis)
         points.append(T[:, :3, 3].copy())
-        c, s = np.cos(Q[:, i]), np.sin(Q[:, i])
-        x, y, z = axis
-        C = 1.0 - c
-        J = np.zeros((N, 4, 4))
-        J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = c + x * x * C, x * y * C - z * s, x * z * C + y * s
-        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = y * x * C + z * s, c + y * y * C, y * z * C - x * s
-        J[:, 2, 0], J[:, 2, 1], J[:, 2, 2] = z * x * C - y * s, z * y * C + x * s, c + z * z * C
-        J[:, 3, 3] = 1.0
-        T = T @ J
+        T = T @ _joint_transforms(axis, Q[:, i])
     p_tip = (T @ chain.tip)[:, :3, 3]
     out = np.zeros((N, 6, chain.n))
     for i, (z, p) in enumerate(zip(z_axes, points, strict=True)):

@@ -15,8 +15,10 @@ import platform
 import secrets
 import shutil
 import signal
+import threading
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from importlib import metadata
@@ -40,18 +42,12 @@ from igps_cli.metrics import ErrorMetrics, error_metrics, target_error
 from igps_cli.sensors import Encoder, EncoderReading, PoseTracker
 from igps_cli.strategies import Move, make_strategy
 from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
+from igps_cli.world import ARM_JOINTS
 
 logger = logging.getLogger(__name__)
 
 PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
-JOINT_NAMES = (
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "elbow_joint",
-    "wrist_1_joint",
-    "wrist_2_joint",
-    "wrist_3_joint",
-)
+JOINT_NAMES = ARM_JOINTS
 
 
 class Interrupted(Exception):  # noqa: N818 - it is a signal, not an error
@@ -66,8 +62,40 @@ class Interrupted(Exception):  # noqa: N818 - it is a signal, not an error
 
 
 def raise_interrupted(signum: int, frame: object) -> None:
-    """Signal handler: stop the run where it is, through the normal clean-up path."""
+    """Signal handler for processes that only wait (sweep parents): stop now, through the clean-up path."""
     raise Interrupted(signum)
+
+
+_STOP_REQUESTED: list[int] = []
+
+
+def request_stop(signum: int, frame: object) -> None:
+    """Signal handler for processes that simulate: note the signal, stop at the next control tick.
+
+    Raising inside the handler could land in the middle of writing a log record and leave a chunk half
+    written; the loop checks this flag at a safe point instead (every control tick, about 1 ms of wall time).
+    """
+    _STOP_REQUESTED.append(int(signum))
+
+
+@contextmanager
+def simulating_signals():
+    """While this process simulates, a signal that would raise at once is noted for the next tick instead."""
+    swapped = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) is raise_interrupted:
+                swapped[sig] = signal.signal(sig, request_stop)
+    try:
+        yield
+    finally:
+        for sig, handler in swapped.items():
+            signal.signal(sig, handler)
+
+
+def _check_stop() -> None:
+    if _STOP_REQUESTED:
+        raise Interrupted(_STOP_REQUESTED[0])
 
 
 @dataclass(frozen=True)
@@ -430,6 +458,7 @@ class Simulation:
         self, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, X_d: np.ndarray, *, in_motion: bool
     ) -> None:
         """One controller period: sensors in, strategy, controller out, then physics until the next."""
+        _check_stop()
         k = self.k
         if k >= self.max_ticks:
             raise SimulationError(

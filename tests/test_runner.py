@@ -60,22 +60,7 @@ def test_log_topics_follow_the_contract(joint_traj_run):
     log = joint_traj_run.run_dir / "log.mcap"
     counts = topic_counts(log)
     s = joint_traj_run.summary
-    for topic in (
-        "/joint_states/desired",
-        "/joint_states/command",
-        "/joint_states/encoder",
-        "/joint_states/true",
-        "/joint_states/estimate",
-        "/igps/pose",
-        "/igps/joints",
-        "/ee/desired",
-        "/ee/true",
-        "/strategy/correction",
-        "/planning/path",
-        "/tf",
-        "/tf_static",
-        "/robot_description",
-    ):
+    for topic in CONTRACT_TOPICS:
         assert counts.get(topic, 0) > 0, topic
     assert counts["/joint_states/encoder"] == s["sensors"]["encoder_readings"]
     # Readings still in flight when the run ends (20 ms latency) are taken but never delivered.

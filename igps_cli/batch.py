@@ -1,0 +1,990 @@
+"""``igps batch``: many scenarios (and a matrix of variants) in parallel, checked against their ``expect:``.
+
+The steps are separate so that nothing runs before everything is known to be valid:
+
+1. ``plan_batch`` expands the paths (files, folders searched recursively, globs, batch files) and the matrix
+   into runs, validates every one of them and raises ``InvalidBatch`` listing *all* problems, so CI shows
+   every broken file at once and no run folder is made.
+2. ``run_batch`` executes the plan on any ``execute(jobs, workers)`` callable (``executors.make_executor``)
+   and writes each result as it arrives: ``results/<id>.json`` per run, ``batch.json`` rewritten atomically
+   after every result, so an interrupted batch loses nothing and ``resume=True`` continues it.
+3. ``junit_xml`` and ``markdown_summary`` render the finished batch for CI (JUnit for the test tabs of
+   GitHub Actions, GitLab and Jenkins; Markdown for ``$GITHUB_STEP_SUMMARY``).
+
+A run's identity is a hash of its resolved scenario (every default filled in, paths absolute, the output
+folder left out): the same scenario gives the same id in every invocation, so ``--resume`` recognizes it,
+and a changed default or bound makes a new id, so a stale result is never reused.
+
+The library never prints; the CLI renders ``BatchResult`` (``table_rows``) and picks the exit code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import glob
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Literal
+from xml.etree import ElementTree as ET
+
+from igps_cli import config as C
+from igps_cli.errors import ConfigError, OutputError
+from igps_cli.executors import Execute, Job, JobResult, default_jobs, make_executor
+
+#: Bump when the meaning of a stored result changes, so old results are not reused by ``--resume``.
+RESULT_FORMAT = "igps-batch-result/1"
+BATCH_FORMAT = "igps-batch/1"
+SCENARIO_SUFFIXES = (".yaml", ".yml")
+BATCH_KEYS = ("scenarios", "matrix")
+MATRIX_KEYS = ("strategy", "seed", "set")
+MAX_RUNS = 10_000
+
+Status = Literal["passed", "failed", "error"]
+
+
+class InvalidBatch(ConfigError):
+    """Some scenarios or matrix points of a batch are invalid; ``problems`` has one message per problem."""
+
+    def __init__(self, problems: Sequence[str], n_runs: int) -> None:
+        self.problems = list(problems)
+        head = f"{len(self.problems)} problem(s) in the batch ({n_runs} run(s) expanded); nothing was run"
+        super().__init__("\n".join([head, *self.problems]))
+
+
+# ------------------------------------------------------------------------------------------- matrix
+@dataclass(frozen=True)
+class Matrix:
+    """Axes of variants; every run is one point of their cartesian product.
+
+    YAML (a ``--matrix`` file, or the ``matrix:`` section of a batch file)::
+
+        strategy: [none, joint_traj]          # shortcut for set: {strategy: [...]}
+        seed: [1, 2]                          # shortcut for set: {seed: [...]}
+        set:                                  # any dotted key, as --set takes it
+          sensors.igps.rate_hz: [20, 40]
+
+    gives 2 x 2 x 2 = 8 runs per scenario, ordered strategy, seed, then the ``set`` keys in file order (the
+    last axis varies fastest). A scalar is an axis of one value; a key whose value is itself a list takes a
+    list of lists (``robot.payload_com_m: [[0, 0, 0.05], [0, 0, 0.1]]``).
+    """
+
+    axes: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+
+    def points(self) -> list[dict[str, Any]]:
+        """Each point of the product as ``{dotted key: value}``, in a stable order; ``[{}]`` when empty."""
+        if not self.axes:
+            return [{}]
+        keys = [k for k, _ in self.axes]
+        return [
+            dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(v for _, v in self.axes))
+        ]
+
+    def merged(self, top: Matrix | None) -> Matrix:
+        """``top``'s axes replace same-named axes of this one (``--matrix`` over a batch file's section)."""
+        if top is None:
+            return self
+        mine = dict(self.axes)
+        mine.update(dict(top.axes))
+        order = [k for k, _ in self.axes] + [k for k, _ in top.axes if k not in dict(self.axes)]
+        return Matrix(tuple((k, mine[k]) for k in order))
+
+
+def _axis(values: Any, where: str) -> tuple[Any, ...]:
+    if isinstance(values, list | tuple):
+        if not values:
+            raise ConfigError(f"{where}: an axis needs at least one value")
+        return tuple(values)
+    if isinstance(values, Mapping):
+        raise ConfigError(f"{where}: expected a list of values, got a mapping")
+    return (values,)
+
+
+def parse_matrix(data: Any, source: str) -> Matrix:
+    """A matrix from its YAML data; unknown keys are errors (a typo must not shrink the product silently)."""
+    if data is None:
+        return Matrix()
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: matrix: expected a mapping of axes, got {type(data).__name__}")
+    unknown = [k for k in data if k not in MATRIX_KEYS]
+    if unknown:
+        raise ConfigError(
+            f"{source}: matrix: unknown key(s) {', '.join(map(str, unknown))} (use strategy, seed, "
+            f"or set: {{dotted.key: [values]}})"
+        )
+    axes: list[tuple[str, tuple[Any, ...]]] = []
+    for key in ("strategy", "seed"):
+        if key in data:
+            axes.append((key, _axis(data[key], f"{source}: matrix.{key}")))
+    sets = data.get("set") or {}
+    if not isinstance(sets, Mapping):
+        raise ConfigError(f"{source}: matrix.set: expected a mapping of dotted keys to lists")
+    for key, values in sets.items():
+        key = str(key)
+        if not key or not all(key.split(".")):
+            raise ConfigError(f"{source}: matrix.set: '{key}': empty key in dotted path")
+        if key in dict(axes):
+            raise ConfigError(f"{source}: matrix.set.{key}: given twice")
+        axes.append((key, _axis(values, f"{source}: matrix.set.{key}")))
+    m = Matrix(tuple(axes))
+    n = math.prod(len(v) for _, v in m.axes) if m.axes else 1
+    if n > MAX_RUNS:
+        raise ConfigError(f"{source}: matrix: {n} points, more than {MAX_RUNS}")
+    return m
+
+
+def load_matrix(path: Path) -> Matrix:
+    """A ``--matrix FILE``: the axes at the top level, or under a ``matrix:`` key."""
+    data = C.read_yaml(Path(path))
+    if set(data) == {"matrix"}:
+        data = data["matrix"]
+    return parse_matrix(data, str(path))
+
+
+# --------------------------------------------------------------------------------------------- plan
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run of the batch, validated, with its identity and the names reports show."""
+
+    id: str
+    source: str  # the scenario file, as the reports name it (relative to the working folder when inside)
+    label: str  # strategy, seed and the matrix point: unique within its source
+    name: str
+    strategy: str
+    seed: int
+    overrides: dict[str, Any]  # the matrix point
+    scenario: dict[str, Any]  # the data handed to the worker (validated here, again there)
+    has_expectations: bool
+
+
+def _display(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path.resolve())
+
+
+def _fmt_value(v: Any) -> str:
+    return v if isinstance(v, str) else json.dumps(v, separators=(",", ":"))
+
+
+def run_label(strategy: str, seed: int, point: Mapping[str, Any]) -> str:
+    """``joint_traj s2 sensors.igps.rate_hz=20``: stable, readable, unique per matrix point."""
+    extra = [f"{k}={_fmt_value(v)}" for k, v in point.items() if k not in ("strategy", "seed")]
+    return " ".join([strategy, f"s{seed}", *extra])
+
+
+def run_identity(cfg: C.ScenarioConfig) -> str:
+    """A stable hash of the resolved scenario: same scenario, same id, in any process and invocation.
+
+    The output folder is left out (it changes where, not what); everything else counts, defaults included,
+    so a changed default or bound is a new run.
+    """
+    data = C.to_dict(cfg)
+    data.get("output", {}).pop("dir", None)
+    text = json.dumps({"format": RESULT_FORMAT, "scenario": data}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _is_batch_file(data: Mapping[str, Any]) -> bool:
+    return "scenarios" in data
+
+
+def _has_glob(text: str) -> bool:
+    return any(c in text for c in "*?[")
+
+
+def _folder_files(folder: Path) -> list[Path]:
+    out = []
+    for root, dirs, files in os.walk(folder):
+        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+        out += [
+            Path(root) / f for f in sorted(files) if f.endswith(SCENARIO_SUFFIXES) and not f.startswith(".")
+        ]
+    return out
+
+
+def expand_paths(
+    paths: Iterable[str | Path], problems: list[str], base: Path | None = None, _depth: int = 0
+) -> list[tuple[Path, Matrix | None]]:
+    """Scenario files named by ``paths``, each with the matrix of the batch file that listed it (or None).
+
+    Files are taken as given; folders are searched recursively for ``*.yaml``/``*.yml`` (hidden entries
+    skipped, sorted); globs (``configs/**/*.yaml``) are expanded here too, for shells and CI files that do
+    not. A YAML file with a ``scenarios:`` key is a batch file: its ``scenarios`` (paths relative to it)
+    are expanded the same way, with its ``matrix:``. Problems are appended to ``problems``, not raised.
+    """
+    out: list[tuple[Path, Matrix | None]] = []
+    for item in paths:
+        text = str(item)
+        p = Path(text) if base is None or Path(text).is_absolute() else base / text
+        if _has_glob(text):
+            matches = sorted(Path(m) for m in glob.glob(str(p), recursive=True))
+            files = [m for m in matches if m.is_file() and m.suffix in SCENARIO_SUFFIXES]
+            if not files:
+                problems.append(f"{text}: no scenario file matches this pattern")
+            candidates = files
+        elif p.is_dir():
+            candidates = _folder_files(p)
+            if not candidates:
+                problems.append(f"{text}: no *.yaml scenario files in this folder")
+        elif p.is_file():
+            candidates = [p]
+        else:
+            problems.append(f"{text}: no such file or folder")
+            continue
+        for f in candidates:
+            try:
+                data = C.read_yaml(f)
+            except ConfigError as e:
+                problems.append(str(e))
+                out.append((f, None))  # keeps its place; it is invalid and reported once
+                continue
+            if not _is_batch_file(data):
+                out.append((f, None))
+                continue
+            unknown = [k for k in data if k not in BATCH_KEYS]
+            if unknown:
+                problems.append(f"{f}: batch file: unknown key(s) {', '.join(map(str, unknown))}")
+                continue
+            if _depth >= 5:
+                problems.append(f"{f}: batch files nested more than 5 levels (a cycle?)")
+                continue
+            listed = data["scenarios"]
+            if isinstance(listed, str):
+                listed = [listed]
+            if not isinstance(listed, list) or not listed or not all(isinstance(s, str) for s in listed):
+                problems.append(f"{f}: scenarios: expected a non-empty list of files, folders or globs")
+                continue
+            try:
+                sub_matrix = parse_matrix(data.get("matrix"), str(f))
+            except ConfigError as e:
+                problems.append(str(e))
+                continue
+            for sub, m in expand_paths(listed, problems, f.resolve().parent, _depth + 1):
+                out.append((sub, sub_matrix.merged(m) if m is not None else sub_matrix))
+    return out
+
+
+def plan_batch(
+    paths: Sequence[str | Path],
+    *,
+    matrix: Matrix | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> list[PlannedRun]:
+    """Expand and validate every run; nothing runs and no folder is made here.
+
+    Args:
+        paths: scenario files, folders (recursive), globs or batch files.
+        matrix: axes applied to every scenario (a batch file's own matrix is merged under it).
+        overrides: ``--set`` values applied to every run, before the matrix point.
+
+    Returns:
+        The runs in a stable order (paths as given, folders sorted, matrix points in product order).
+        A run whose resolved scenario equals an earlier one (the same file reached twice) is kept once.
+
+    Raises:
+        InvalidBatch: every problem found, one message each (files, keys, values, matrix points).
+    """
+    if not paths:
+        raise InvalidBatch(["no scenario paths given"], 0)
+    problems: list[str] = []
+    files = expand_paths(paths, problems)
+    runs: list[PlannedRun] = []
+    seen: set[str] = set()
+    n_expanded = 0
+    for f, file_matrix in files:
+        source = _display(f)
+        try:
+            data = C.read_scenario(f)
+        except ConfigError as e:
+            if str(e) not in problems:
+                problems.append(str(e))
+            continue
+        m = (file_matrix or Matrix()).merged(matrix)
+        points = m.points()
+        for point in points:
+            n_expanded += 1
+            where = (
+                source
+                if len(points) == 1
+                else f"{source} [{', '.join(f'{k}={_fmt_value(v)}' for k, v in point.items())}]"
+            )
+            try:
+                merged = C.apply_overrides(data, {**(overrides or {}), **point})
+                cfg = C.validate_dict(merged, where)
+                C.check_files(cfg, where)
+            except ConfigError as e:
+                problems.append(str(e))
+                continue
+            rid = run_identity(cfg)
+            if rid in seen:
+                continue
+            seen.add(rid)
+            runs.append(
+                PlannedRun(
+                    id=rid,
+                    source=source,
+                    label=run_label(cfg.strategy, cfg.seed, point),
+                    name=cfg.name,
+                    strategy=cfg.strategy,
+                    seed=cfg.seed,
+                    overrides=dict(point),
+                    scenario=merged,
+                    has_expectations=cfg.expect is not None,
+                )
+            )
+            if len(runs) > MAX_RUNS:
+                raise InvalidBatch([*problems, f"more than {MAX_RUNS} runs"], n_expanded)
+    if problems:
+        raise InvalidBatch(problems, n_expanded)
+    if not runs:
+        raise InvalidBatch(["no runs: the paths name no scenario"], n_expanded)
+    return runs
+
+
+# ---------------------------------------------------------------------------------------------- run
+@dataclass(frozen=True)
+class RunRecord:
+    """One run's outcome, as stored in ``results/<id>.json`` and listed in ``batch.json``."""
+
+    run: PlannedRun
+    status: Status
+    summary: dict | None
+    error: str | None
+    run_dir: str | None
+    wall_s: float
+    finished_at: str
+    reused: bool = False  # taken from the output folder by --resume, not computed by this invocation
+    lost: bool = False  # did not finish for a reason outside the scenario (worker died): resume reruns it
+
+    @property
+    def expectations(self) -> list[dict]:
+        """Each checked bound (metric, value, bound, ok, message); empty without ``expect:``."""
+        return list((self.summary or {}).get("expectations", []))
+
+    @property
+    def failed_expectations(self) -> list[dict]:
+        """The bounds that did not hold."""
+        return [e for e in self.expectations if not e["ok"]]
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Everything ``igps batch`` prints and writes; records are in plan order."""
+
+    out_dir: Path
+    records: tuple[RunRecord, ...]
+    computed: int
+    reused: int
+    wall_s: float
+    started_at: str
+
+    @property
+    def passed(self) -> int:
+        """Runs that finished with every expectation holding (or none to check)."""
+        return sum(r.status == "passed" for r in self.records)
+
+    @property
+    def failed(self) -> int:
+        """Runs that finished with at least one failed expectation."""
+        return sum(r.status == "failed" for r in self.records)
+
+    @property
+    def errors(self) -> int:
+        """Runs that raised (planning, simulation, a dead worker) and have no metrics."""
+        return sum(r.status == "error" for r in self.records)
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every run passed, 1 when an expectation failed or a run raised (2 is ``InvalidBatch``)."""
+        return 0 if self.failed == 0 and self.errors == 0 else 1
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+def _status(result: JobResult) -> Status:
+    if result.summary is None:
+        return "error"
+    return "failed" if result.summary.get("expectations_failed") else "passed"
+
+
+def _json_text(data: Any) -> str:
+    try:
+        return json.dumps(data, indent=2, allow_nan=False)
+    except ValueError:  # a NaN metric (a run without motion samples): keep it, as runner's summary does
+        return json.dumps(data, indent=2)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write via a temporary file in the same folder and rename: readers never see half a file."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except OSError as e:
+        with contextlib.suppress(OSError, UnboundLocalError):
+            os.unlink(tmp)
+        raise OutputError(f"{path}: cannot write ({e.strerror})") from None
+
+
+def _record_to_dict(rec: RunRecord) -> dict:
+    r = rec.run
+    return {
+        "format": RESULT_FORMAT,
+        "id": r.id,
+        "source": r.source,
+        "label": r.label,
+        "name": r.name,
+        "strategy": r.strategy,
+        "seed": r.seed,
+        "overrides": r.overrides,
+        "status": rec.status,
+        "error": rec.error,
+        "lost": rec.lost,
+        "run_dir": rec.run_dir,
+        "wall_s": rec.wall_s,
+        "finished_at": rec.finished_at,
+        "summary": rec.summary,
+    }
+
+
+def _load_record(path: Path, run: PlannedRun) -> RunRecord | None:
+    """A stored result for ``run``, or None when absent, unreadable, of another run, or lost."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or data.get("format") != RESULT_FORMAT or data.get("id") != run.id:
+        return None
+    if data.get("lost") or data.get("status") not in ("passed", "failed", "error"):
+        return None
+    return RunRecord(
+        run=run,
+        status=data["status"],
+        summary=data.get("summary"),
+        error=data.get("error"),
+        run_dir=data.get("run_dir"),
+        wall_s=float(data.get("wall_s") or 0.0),
+        finished_at=str(data.get("finished_at", "")),
+        reused=True,
+    )
+
+
+def batch_to_dict(
+    plan: Sequence[PlannedRun],
+    records: Mapping[str, RunRecord],
+    *,
+    out_dir: Path,
+    started_at: str,
+    finished: bool,
+    computed: int,
+    reused: int,
+    wall_s: float,
+) -> dict:
+    """``batch.json``: every planned run with its status (``pending`` until done), counts and timings."""
+    runs = []
+    for p in plan:
+        rec = records.get(p.id)
+        entry: dict[str, Any] = {
+            "id": p.id,
+            "source": p.source,
+            "label": p.label,
+            "name": p.name,
+            "strategy": p.strategy,
+            "seed": p.seed,
+            "overrides": p.overrides,
+            "status": rec.status if rec else "pending",
+            "result_file": f"results/{p.id}.json",
+        }
+        if rec is not None:
+            summary = rec.summary or {}
+            entry.update(
+                reused=rec.reused,
+                lost=rec.lost,
+                wall_s=rec.wall_s,
+                finished_at=rec.finished_at,
+                run_dir=rec.run_dir,
+                metrics=summary.get("metrics"),
+                expectations=summary.get("expectations"),
+                error=rec.error,
+            )
+        runs.append(entry)
+    statuses = [e["status"] for e in runs]
+    return {
+        "format": BATCH_FORMAT,
+        "out_dir": str(out_dir),
+        "started_at": started_at,
+        "updated_at": _now(),
+        "finished": finished,
+        "wall_s": wall_s,
+        "host": platform.node(),
+        "counts": {
+            "runs": len(runs),
+            "passed": statuses.count("passed"),
+            "failed": statuses.count("failed"),
+            "errors": statuses.count("error"),
+            "pending": statuses.count("pending"),
+            "computed": computed,
+            "reused": reused,
+        },
+        "runs": runs,
+    }
+
+
+def result_to_dict(result: BatchResult) -> dict:
+    """The finished batch as ``batch.json`` has it (for ``--json``)."""
+    return batch_to_dict(
+        [r.run for r in result.records],
+        {r.run.id: r for r in result.records},
+        out_dir=result.out_dir,
+        started_at=result.started_at,
+        finished=True,
+        computed=result.computed,
+        reused=result.reused,
+        wall_s=result.wall_s,
+    )
+
+
+@contextlib.contextmanager
+def _lock(out_dir: Path):
+    """One batch at a time per output folder: two would overwrite each other's batch.json."""
+    import fcntl
+
+    path = out_dir / ".batch.lock"
+    try:
+        fh = open(path, "w")  # noqa: SIM115 - held for the whole batch
+    except OSError as e:
+        raise OutputError(f"{out_dir}: cannot write ({e.strerror})") from None
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise OutputError(f"{out_dir}: another igps batch is writing to this folder") from None
+        yield
+    finally:
+        fh.close()
+
+
+def run_batch(
+    plan: Sequence[PlannedRun],
+    *,
+    out_dir: Path,
+    jobs: int | None = None,
+    execute: Execute | None = None,
+    resume: bool = False,
+    on_result: Callable[[RunRecord], None] | None = None,
+) -> BatchResult:
+    """Run a validated plan; results are on disk as each run finishes.
+
+    Args:
+        plan: from ``plan_batch``.
+        out_dir: the batch folder: ``batch.json``, ``results/<id>.json`` and one run folder per run.
+        jobs: parallel runs (default all cores); passed to ``execute``.
+        execute: where runs execute (default ``make_executor("local")``, a local process pool).
+        resume: take every run whose result is already in ``out_dir/results`` instead of running it again
+            (lost runs, whose worker died, are run again).
+        on_result: called with each record as it is known (stored ones first), e.g. to advance a progress bar.
+
+    Returns:
+        The records in plan order, with how many were computed and how many reused.
+
+    Raises:
+        OutputError: the folder cannot be written, or another batch holds it.
+    """
+    t0 = time.perf_counter()
+    started = _now()
+    out_dir = Path(out_dir)
+    results_dir = out_dir / "results"
+    try:
+        results_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{out_dir}: cannot create ({e.strerror})") from None
+    execute = execute or make_executor("local")
+    by_id = {p.id: p for p in plan}
+    records: dict[str, RunRecord] = {}
+    computed = reused = 0
+
+    def save_batch(finished: bool) -> None:
+        data = batch_to_dict(
+            plan,
+            records,
+            out_dir=out_dir,
+            started_at=started,
+            finished=finished,
+            computed=computed,
+            reused=reused,
+            wall_s=time.perf_counter() - t0,
+        )
+        _write_atomic(out_dir / "batch.json", _json_text(data))
+
+    with _lock(out_dir):
+        if resume:
+            for p in plan:
+                rec = _load_record(results_dir / f"{p.id}.json", p)
+                if rec is not None:
+                    records[p.id] = rec
+                    reused += 1
+                    if on_result is not None:
+                        on_result(rec)
+        todo = [
+            Job(p.id, p.scenario, str(out_dir), source=f"{p.source} [{p.label}]")
+            for p in plan
+            if p.id not in records
+        ]
+        save_batch(finished=not todo)
+        finished = False
+        try:
+            if todo:
+                for res in execute(todo, jobs or default_jobs()):
+                    p = by_id[res.key]
+                    rec = RunRecord(
+                        run=p,
+                        status=_status(res),
+                        summary=res.summary,
+                        error=res.error,
+                        run_dir=res.run_dir,
+                        wall_s=res.wall_s,
+                        finished_at=_now(),
+                        lost=res.lost,
+                    )
+                    records[p.id] = rec
+                    computed += 1
+                    _write_atomic(results_dir / f"{p.id}.json", _json_text(_record_to_dict(rec)))
+                    save_batch(finished=False)
+                    if on_result is not None:
+                        on_result(rec)
+            finished = True
+        finally:
+            save_batch(finished=finished and len(records) == len(plan))
+    missing = [p for p in plan if p.id not in records]
+    if missing:  # an executor that returned fewer results than jobs: report, never drop silently
+        now = _now()
+        for p in missing:
+            records[p.id] = RunRecord(
+                p, "error", None, "no result came back from the executor", None, 0.0, now
+            )
+    return BatchResult(
+        out_dir=out_dir,
+        records=tuple(records[p.id] for p in plan),
+        computed=computed,
+        reused=reused,
+        wall_s=time.perf_counter() - t0,
+        started_at=started,
+    )
+
+
+def batch(
+    paths: Sequence[str | Path],
+    *,
+    out_dir: Path,
+    matrix: Matrix | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    jobs: int | None = None,
+    execute: Execute | None = None,
+    resume: bool = False,
+    on_result: Callable[[RunRecord], None] | None = None,
+) -> BatchResult:
+    """``plan_batch`` then ``run_batch``: the whole of ``igps batch`` without the rendering."""
+    plan = plan_batch(paths, matrix=matrix, overrides=overrides)
+    return run_batch(plan, out_dir=out_dir, jobs=jobs, execute=execute, resume=resume, on_result=on_result)
+
+
+# ------------------------------------------------------------------------------------------ reports
+@dataclass(frozen=True)
+class TableRow:
+    """One row of the batch table, formatted once for the terminal and the Markdown summary."""
+
+    scenario: str
+    label: str
+    strategy: str
+    seed: str
+    overrides: str
+    path_rms_mm: str
+    path_max_mm: str
+    expectations: str
+    wall_s: str
+    status: Status
+    reused: bool = False
+    detail: list[str] = field(default_factory=list)  # failed expectations or the error, one line each
+
+
+def _first_line(text: str | None) -> str:
+    return (text or "").strip().splitlines()[0] if (text or "").strip() else ""
+
+
+def table_rows(result: BatchResult) -> list[TableRow]:
+    """The table both the CLI and ``markdown_summary`` show, in plan order."""
+    rows = []
+    for rec in result.records:
+        m = (rec.summary or {}).get("metrics") or {}
+        exp = rec.expectations
+        if rec.status == "error":
+            exp_text, detail = "error", [_first_line(rec.error)]
+        elif not exp:
+            exp_text, detail = "-", []
+        else:
+            bad = sum(not e["ok"] for e in exp)
+            exp_text = f"pass {len(exp)}/{len(exp)}" if not bad else f"FAIL {bad} of {len(exp)}"
+            detail = [e["message"] for e in exp if not e["ok"]]
+        rows.append(
+            TableRow(
+                scenario=rec.run.source,
+                label=rec.run.label,
+                strategy=rec.run.strategy,
+                seed=str(rec.run.seed),
+                overrides=" ".join(
+                    f"{k}={_fmt_value(v)}"
+                    for k, v in rec.run.overrides.items()
+                    if k not in ("strategy", "seed")
+                ),
+                path_rms_mm=f"{m['path_rms_mm']:.3f}" if "path_rms_mm" in m else "-",
+                path_max_mm=f"{m['path_max_mm']:.3f}" if "path_max_mm" in m else "-",
+                expectations=exp_text,
+                wall_s=f"{rec.wall_s:.1f}",
+                status=rec.status,
+                reused=rec.reused,
+                detail=detail,
+            )
+        )
+    return rows
+
+
+def _bound_text(bound: Mapping[str, Any]) -> str:
+    parts = [f"{op} {bound[k]:g}" for k, op in (("min", ">="), ("max", "<=")) if bound.get(k) is not None]
+    return " and ".join(parts) or "none"
+
+
+def junit_xml(result: BatchResult, suite_name: str = "igps batch") -> str:
+    """A JUnit XML report: one testcase per run, classname = scenario file, name = strategy, seed, overrides.
+
+    A failed expectation is a ``<failure>`` (message: the failed bounds; text: each metric's measured value
+    and bound); a run that raised is an ``<error>`` with its message. Read by GitHub Actions test reporters,
+    GitLab's ``artifacts:reports:junit`` and Jenkins' junit step.
+    """
+    total_time = sum(r.wall_s for r in result.records)
+    attrs = {
+        "name": suite_name,
+        "tests": str(len(result.records)),
+        "failures": str(result.failed),
+        "errors": str(result.errors),
+        "skipped": "0",
+        "time": f"{total_time:.3f}",
+    }
+    root = ET.Element("testsuites", attrs)
+    suite = ET.SubElement(
+        root,
+        "testsuite",
+        {
+            **attrs,
+            "timestamp": result.started_at.split("+")[0],
+            "hostname": platform.node() or "localhost",
+        },
+    )
+    props = ET.SubElement(suite, "properties")
+    for k, v in (
+        ("out_dir", str(result.out_dir)),
+        ("computed", str(result.computed)),
+        ("reused", str(result.reused)),
+    ):
+        ET.SubElement(props, "property", {"name": k, "value": v})
+    for rec in result.records:
+        case = ET.SubElement(
+            suite,
+            "testcase",
+            {"classname": rec.run.source, "name": rec.run.label, "time": f"{rec.wall_s:.3f}"},
+        )
+        if rec.status == "error":
+            err = ET.SubElement(
+                case,
+                "error",
+                {"message": _first_line(rec.error), "type": "WorkerLost" if rec.lost else "RunError"},
+            )
+            err.text = rec.error or ""
+        elif rec.status == "failed":
+            failed = rec.failed_expectations
+            fail = ET.SubElement(
+                case,
+                "failure",
+                {"message": "; ".join(e["message"] for e in failed), "type": "ExpectationFailed"},
+            )
+            fail.text = "\n".join(
+                f"{e['metric']}: measured {e['value']!r}, bound {_bound_text(e['bound'])}" for e in failed
+            )
+        lines = [
+            f"{e['metric']} = {e['value']!r} ({_bound_text(e['bound'])}): {'ok' if e['ok'] else 'FAILED'}"
+            for e in rec.expectations
+        ]
+        m = (rec.summary or {}).get("metrics") or {}
+        if m:
+            lines.insert(0, f"path_rms_mm = {m.get('path_rms_mm')!r}, path_max_mm = {m.get('path_max_mm')!r}")
+        if rec.run_dir:
+            lines.append(f"run folder: {rec.run_dir}")
+        if rec.reused:
+            lines.append("result reused from the output folder (--resume)")
+        if lines:
+            ET.SubElement(case, "system-out").text = "\n".join(lines)
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_summary(result: BatchResult, title: str = "igps batch") -> str:
+    """A GitHub-flavoured Markdown summary (for ``$GITHUB_STEP_SUMMARY``): totals, the table, the failures."""
+    icon = {"passed": "✅", "failed": "❌", "error": "💥"}
+    head = (
+        f"## {title}: {'✅ all passed' if result.exit_code == 0 else '❌ failures'}\n\n"
+        f"{len(result.records)} runs: {result.passed} passed, {result.failed} failed, {result.errors} errors"
+        f" ({result.computed} computed, {result.reused} reused; {result.wall_s:.1f} s)\n"
+    )
+    cols = [
+        "",
+        "scenario",
+        "strategy",
+        "seed",
+        "overrides",
+        "path RMS (mm)",
+        "path max (mm)",
+        "expectations",
+        "wall (s)",
+    ]
+    lines = [
+        head,
+        "| " + " | ".join(cols) + " |",
+        "|" + "|".join([":-:", "---", "---", "--:", "---", "--:", "--:", "---", "--:"]) + "|",
+    ]
+    rows = table_rows(result)
+    for r in rows:
+        cells = [
+            icon[r.status],
+            f"`{r.scenario}`",
+            r.strategy,
+            r.seed,
+            r.overrides,
+            r.path_rms_mm,
+            r.path_max_mm,
+            r.expectations + (" (reused)" if r.reused else ""),
+            r.wall_s,
+        ]
+        lines.append("| " + " | ".join(_md_cell(c) for c in cells) + " |")
+    problems = [r for r in rows if r.detail]
+    if problems:
+        lines += ["", "### Failures", ""]
+        for r in problems:
+            for d in r.detail:
+                lines.append(f"- {icon[r.status]} `{r.scenario}` [{r.label}]: {_md_cell(d)}")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(path: Path, text: str) -> None:
+    """Write a report file (JUnit, Markdown), making its folder; an ``OutputError`` names the file."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{path.parent}: cannot create ({e.strerror})") from None
+    _write_atomic(path, text)
+
+
+# -------------------------------------------------------------------------------------------- bench
+#: The ci scenarios slowed down so that a run takes a few seconds of wall time, as real batches' runs do.
+BENCH_SPEED_M_S = 0.0075
+
+
+def bench_batch(
+    n_runs: int = 8, jobs: int = 2, speed_m_s: float = BENCH_SPEED_M_S, repeats: int = 2
+) -> dict[str, float]:
+    """Parallel efficiency of the process pool, and the overhead of Dask against it, on the same runs.
+
+    ``n_runs`` scenarios (configs/ci over seeds, slowed to a few seconds a run, expectations off) run:
+
+    - ``serial``: jobs=1, in this process, as ``--jobs 1`` does (its first run pays the imports);
+    - ``pool``: the process pool with ``jobs`` workers, the first pool of this process (it starts the
+      fork server and its imports), as every ``igps batch`` invocation does;
+    - ``dask``: ``--executor dask``, a LocalCluster started and closed by the executor;
+    - ``pool_warm`` and ``dask_warm``: the steady state, a pool whose fork server is up against a running
+      LocalCluster whose workers have imported igps (``--scheduler`` on a long-lived cluster), measured
+      alternately ``repeats`` times each and the fastest kept, so that a noisy neighbour on a shared
+      machine does not decide the comparison.
+
+    The speed-up compares what a user waits for (serial vs pool); the per-run overhead of Dask compares the
+    steady states (dask_warm vs pool_warm), the one-off cost of a LocalCluster is ``dask`` vs ``pool``.
+
+    Returns:
+        Wall times (s) and mean run times inside the workers (s) of each, the speed-up and parallel
+        efficiency, Dask's overheads (fraction of the pool's wall time, seconds per run), and whether all
+        executors gave identical metrics (1.0) or not (0.0).
+    """
+    import dask
+    from distributed import Client, LocalCluster
+
+    ci = sorted((C.REPO_ROOT / "configs" / "ci").glob("*.yaml"))
+    seeds = tuple(range(1, 1 + math.ceil(n_runs / max(1, len(ci)))))
+    plan = plan_batch(
+        ci,
+        matrix=Matrix((("seed", seeds),)),
+        overrides={"trajectory.max_tool_speed_m_s": speed_m_s, "expect": None},
+    )[:n_runs]
+    out: dict[str, float] = {"runs": float(len(plan)), "jobs": float(jobs)}
+    metrics: dict[str, list] = {}
+
+    def measure(name: str, workers: int, execute: Execute) -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            res = run_batch(plan, out_dir=Path(tmp), jobs=workers, execute=execute)
+        if res.errors:
+            raise RuntimeError(f"bench_batch: {res.errors} run(s) failed on the {name} executor")
+        out[f"{name}_wall_s"] = res.wall_s
+        out[f"{name}_run_s"] = sum(r.wall_s for r in res.records) / len(res.records)
+        metrics[name] = [r.summary["metrics"] for r in res.records]
+
+    measure("serial", 1, make_executor("local", jobs=1))
+    measure("pool", jobs, make_executor("local", jobs=jobs))
+    measure("dask", jobs, make_executor("dask", jobs=jobs))
+    t0 = time.perf_counter()
+    with (
+        dask.config.set({"distributed.worker.profile.enabled": False}),
+        LocalCluster(
+            n_workers=jobs,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+    ):
+        with Client(cluster, set_as_default=False) as client:
+            client.wait_for_workers(jobs, timeout=60)
+            client.run(exec, "import igps_cli.runner")  # returns None: a module cannot travel back
+        out["dask_cluster_start_s"] = time.perf_counter() - t0
+        warm: dict[str, list[tuple[float, float]]] = {"pool_warm": [], "dask_warm": []}
+        running = make_executor("dask", scheduler=cluster.scheduler_address, jobs=jobs)
+        for _ in range(max(1, repeats)):
+            for name, execute in (("pool_warm", make_executor("local", jobs=jobs)), ("dask_warm", running)):
+                measure(name, jobs, execute)
+                warm[name].append((out[f"{name}_wall_s"], out[f"{name}_run_s"]))
+        for name, values in warm.items():
+            out[f"{name}_wall_s"], out[f"{name}_run_s"] = min(values)
+    out["speedup_jobs2_vs_jobs1"] = out["serial_wall_s"] / out["pool_wall_s"]
+    out["parallel_efficiency"] = out["speedup_jobs2_vs_jobs1"] / jobs
+    for name, ref in (("dask", "pool"), ("dask_warm", "pool_warm")):
+        extra = out[f"{name}_wall_s"] - out[f"{ref}_wall_s"]
+        out[f"{name}_overhead_fraction"] = extra / out[f"{ref}_wall_s"]
+        out[f"{name}_overhead_per_run_s"] = extra * jobs / len(plan)
+    first = metrics["serial"]
+    out["same_numbers"] = float(all(m == first for m in metrics.values()))
+    return out
