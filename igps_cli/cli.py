@@ -472,6 +472,8 @@ def tune_kf(
     jobs: Annotated[
         int | None, typer.Option("--jobs", min=1, help="Parallel runs (default: all cores).")
     ] = None,
+    executor: ExecutorOpt = "local",
+    scheduler: SchedulerOpt = None,
     set_: SetOpt = None,
     strategy: StrategyOpt = None,
     out: OutOpt = None,
@@ -480,9 +482,11 @@ def tune_kf(
 ) -> None:
     """Sweep (or search) the Kalman-filter tuning on the closed loop; recommend the best setting."""
     from igps_cli import tuning
+    from igps_cli.executors import make_executor
     from igps_cli.runner import Interrupted
 
     try:
+        execute = make_executor(executor, scheduler=scheduler, jobs=jobs)
         cfg = _load(scenario, set_, None, strategy)
         if measure_r:
             r = tuning.measure_r(cfg)
@@ -514,11 +518,13 @@ def tune_kf(
         with _SignalGuard(), _run_progress(show, n_runs) as advance:
             if search:
                 best, n_trials, folder = tuning.tune_search(
-                    cfg, grid, search, out_dir=out, jobs=jobs, on_result=advance
+                    cfg, grid, search, out_dir=out, jobs=jobs, execute=execute, on_result=advance
                 )
                 result = None
             else:
-                result = tuning.tune_grid(cfg, grid, out_dir=out, jobs=jobs, on_result=advance)
+                result = tuning.tune_grid(
+                    cfg, grid, out_dir=out, jobs=jobs, execute=execute, on_result=advance
+                )
     except Interrupted as e:
         raise _fail(
             f"interrupted ({e}); finished points are kept, run the same command to resume", 128 + e.signum
