@@ -175,3 +175,46 @@ def test_a_disk_that_fills_during_the_run_is_reported(tmp_path, tiny_fs, monkeyp
     (d,) = (tiny_fs / "runs").iterdir()
     # What was recorded before the disk filled stays readable (complete chunks, streaming reader).
     assert len(read_joint_states(d / "log.mcap", "/joint_states/encoder")) > 50
+
+
+def test_interrupted_tune_kf_keeps_points_and_resumes(tmp_path):
+    slow = {
+        **LONG,
+        "name": "tune",
+        "strategy": "joint_loop",
+        "kf": {"model": "bias"},
+        "trajectory": {**LONG["trajectory"], "max_tool_speed_m_s": 0.05},
+    }
+    path = write_yaml(tmp_path / "t.yaml", slow)
+    args = [
+        "tune-kf",
+        str(path),
+        "--q-bias",
+        "1e-10:1e-7:4",
+        "--jobs",
+        "2",
+        "--out",
+        str(tmp_path / "out"),
+        "--quiet",
+    ]
+    points = tmp_path / "out" / "tune-tune" / "points"
+    proc = _start(args, tmp_path)
+    try:
+        assert _wait_for(
+            lambda: len([p for p in points.glob("*.json") if not p.name.startswith("filter")]) >= 1,
+            timeout_s=120,
+        )
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    kept = [p for p in points.glob("*.json") if not p.name.startswith("filter")]
+    assert 1 <= len(kept) < 4
+    stamps = {p: p.stat().st_mtime_ns for p in kept}
+    r = subprocess.run([*IGPS, *args, "--json"], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert len(json.loads(r.stdout)["points"]) == 4
+    done = [p for p in points.glob("*.json") if not p.name.startswith("filter")]
+    assert len(done) == 4
+    assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())  # finished points were not run again
