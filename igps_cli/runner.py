@@ -38,7 +38,7 @@ from igps_cli.kinematics import (
     quat_from_matrix,
     require_ik,
 )
-from igps_cli.metrics import ErrorMetrics, error_metrics, target_error
+from igps_cli.metrics import ErrorMetrics, error_metrics, nearest_on_polyline, target_error
 from igps_cli.sensors import Encoder, EncoderReading, PoseTracker
 from igps_cli.strategies import Move, make_strategy
 from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
@@ -116,6 +116,7 @@ class _Trace:
     p_true: list = field(default_factory=list)
     p_desired: list = field(default_factory=list)
     path: list = field(default_factory=list)
+    ns: list = field(default_factory=list)  # the tick of each sample, ns
 
 
 def package_versions() -> dict[str, str]:
@@ -398,13 +399,13 @@ class Simulation:
         tr = self.trace
         if not tr.p_true:
             raise PlanningError("the scenario has no motion (no targets or waypoints)")
-        return error_metrics(
-            np.array(tr.p_true),
-            np.array(tr.p_desired),
-            np.array(tr.path),
-            self.target_pos_mm,
-            self.target_rot_deg,
-        )
+        p_true, path = np.array(tr.p_true), np.array(tr.path)
+        # The path-error vector needs the whole desired path, so it is logged once the motion is over,
+        # stamped (and log-timed) at the tick it belongs to.
+        _, err = nearest_on_polyline(p_true, path)
+        for ns, v in zip(tr.ns, err, strict=True):
+            self.rec.vector3("/ee/error", ns, ns, "base", v)
+        return error_metrics(p_true, np.array(tr.p_desired), path, self.target_pos_mm, self.target_rot_deg)
 
     def average_igps(self, window_s: float) -> np.ndarray | None:
         """Mean iGPS pose (base frame) over the last ``window_s``: mean position, projected mean rotation."""
@@ -548,6 +549,7 @@ class Simulation:
         if in_motion:
             self.trace.p_true.append(T_true[:3, 3].copy())
             self.trace.p_desired.append(X_d[:3, 3].copy())
+            self.trace.ns.append(ns)
             if not self.trace.path or np.any(self.trace.path[-1] != X_d[:3, 3]):
                 self.trace.path.append(X_d[:3, 3].copy())
             rec.pose("/ee/motion", ns, ns, "base", X_d[:3, 3], quat_from_matrix(X_d[:3, :3]))
@@ -582,7 +584,7 @@ class Simulation:
             0,
             [
                 ("world", "base", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])),
-                ("base", "igps", T[:3, 3], quat_from_matrix(T[:3, :3])),
+                ("world", "igps", T[:3, 3], quat_from_matrix(T[:3, :3])),  # world = the robot base
             ],
         )
 

@@ -12,7 +12,7 @@ from conftest import SHORT, URDF, far_waypoint_scenario, run_cli, write_yaml
 from igps_cli.config import load_config, validate_dict
 from igps_cli.errors import PlanningError
 from igps_cli.kinematics import fk_batch, load_chain
-from igps_cli.recorder import read_joint_states, read_metadata, read_poses, topic_counts
+from igps_cli.recorder import read_joint_states, read_metadata, read_poses, read_vector3, topic_counts
 from igps_cli.runner import run_scenario
 
 CHAIN = load_chain(URDF)
@@ -26,6 +26,7 @@ CONTRACT_TOPICS = (
     "/igps/joints",
     "/ee/desired",
     "/ee/true",
+    "/ee/error",
     "/strategy/correction",
     "/planning/path",
     "/tf",
@@ -101,6 +102,11 @@ def test_log_values_read_back_field_by_field(joint_traj_run):
     ikj = read_joint_states(log, "/igps/joints")
     assert np.all(ikj.log_ns - ikj.stamp_ns == 22_000_000)  # + 2 ms IK delay
     np.testing.assert_allclose(np.linalg.norm(igps.quat_xyzw, axis=1), 1.0, atol=1e-12)
+    # /ee/error: the path-error vectors, one per motion tick; their RMS norm is the summary's path RMS.
+    err = read_vector3(log, "/ee/error")
+    assert len(err.stamp_ns) == joint_traj_run.metrics.samples and err.frame_id == "base"
+    rms = np.sqrt(np.mean(np.sum(err.xyz**2, axis=1))) * 1e3
+    assert rms == pytest.approx(joint_traj_run.metrics.path_rms_mm, rel=1e-12)
 
 
 def test_joint_traj_beats_the_baseline_on_the_same_robot(joint_traj_run, tmp_path):
