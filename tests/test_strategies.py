@@ -157,3 +157,15 @@ def test_compare_is_reproducible_over_two_seeds(tmp_path):
     assert a.rows[1].path_rms_mm[1] > 0  # two seeds differ
     assert (a.out_dir / "compare.json").is_file() and (a.out_dir / "compare.png").stat().st_size > 10_000
     assert a.rows[0].rms_percent_of_baseline == (100.0, 0.0)
+
+
+def test_joint_loop_beats_joint_traj_where_the_error_moves(tmp_path):
+    # configs/fast_line.yaml: 0.5 m/s, a filter tuned to follow; the loop's bandwidth pays (README results).
+    from conftest import CONFIGS
+
+    rms = {"joint_traj": [], "joint_loop": []}
+    for seed in (1, 2, 3):
+        for strategy in rms:
+            cfg = load_config(CONFIGS / "fast_line.yaml", {"strategy": strategy, "seed": seed})
+            rms[strategy].append(run_scenario(cfg, write=False).metrics.path_rms_mm)
+    assert np.mean(rms["joint_loop"]) < 0.9 * np.mean(rms["joint_traj"])
