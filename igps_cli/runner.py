@@ -539,7 +539,7 @@ class Simulation:
         w.command(theta_set, qd_cmd, tau_ff)
         # Truth, for the log and the metrics only.
         T_true = w.tool_pose()
-        q_link = w.link_angles()
+        q_link = q_m + w.deflection()  # the motor angles read above, plus the springs' deflection
         rec = self.rec
         rec.joint_state("/joint_states/desired", ns, ns, JOINT_NAMES, q_d, qd_d, qdd_d)
         rec.joint_state("/joint_states/command", ns, ns, JOINT_NAMES, q_cmd, qd_cmd, tau_ff)
@@ -562,7 +562,8 @@ class Simulation:
             self.obstacle_contacts += n
         for _ in range(self.cpt):
             if k in self.igps_ticks:
-                r = self.tracker.read(k, w.tool_pose())
+                # At the control tick itself the state is the one already read for the log.
+                r = self.tracker.read(k, T_true if k == self.k else w.tool_pose())
                 if r is None:
                     self.counts["igps_dropped"] += 1
                 else:
