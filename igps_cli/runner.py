@@ -232,6 +232,8 @@ class Simulation:
         self.first_contact_s: float | None = None
         self.max_ticks = int(cfg.sim.max_duration_s * physics_hz)
         self.rotor_inertia = np.array(cfg.robot.errors.rotor_inertia_kgm2)
+        #: a joint faster than this (rad/s) means the simulation diverged
+        self.diverged_speed = self.chain.velocity_limits * 2.0 + 0.5
         self.encoder = Encoder(cfg.sensors.encoder, physics_hz, rng_enc)
         self.enc_every = round(cfg.controller.rate_hz / cfg.sensors.encoder.rate_hz)
         self.tracker = PoseTracker(cfg.sensors.igps, physics_hz, self.max_ticks, rng_igps, rng_faults)
@@ -472,8 +474,7 @@ class Simulation:
             raise SimulationError(
                 f"the simulation diverged at t = {k / self.physics_hz:.3f} s: non-finite joint state"
             )
-        vmax = self.chain.velocity_limits * 2.0 + 0.5
-        fast = np.nonzero(np.abs(dq_m) > vmax)[0]
+        fast = np.nonzero(np.abs(dq_m) > self.diverged_speed)[0]
         if len(fast):
             j = fast[0]
             raise SimulationError(
@@ -544,17 +545,18 @@ class Simulation:
         rec.joint_state("/joint_states/desired", ns, ns, JOINT_NAMES, q_d, qd_d, qdd_d)
         rec.joint_state("/joint_states/command", ns, ns, JOINT_NAMES, q_cmd, qd_cmd, tau_ff)
         rec.joint_state("/joint_states/true", ns, ns, JOINT_NAMES, q_link, dq_m)
-        rec.pose("/ee/desired", ns, ns, "base", X_d[:3, 3], quat_from_matrix(X_d[:3, :3]))
-        rec.pose("/ee/true", ns, ns, "base", T_true[:3, 3], quat_from_matrix(T_true[:3, :3]))
+        quat_d, quat_true = quat_from_matrix(X_d[:3, :3]), quat_from_matrix(T_true[:3, :3])
+        rec.pose("/ee/desired", ns, ns, "base", X_d[:3, 3], quat_d)
+        rec.pose("/ee/true", ns, ns, "base", T_true[:3, 3], quat_true)
         if in_motion:
             self.trace.p_true.append(T_true[:3, 3].copy())
             self.trace.p_desired.append(X_d[:3, 3].copy())
             self.trace.ns.append(ns)
             if not self.trace.path or np.any(self.trace.path[-1] != X_d[:3, 3]):
                 self.trace.path.append(X_d[:3, 3].copy())
-            rec.pose("/ee/motion", ns, ns, "base", X_d[:3, 3], quat_from_matrix(X_d[:3, :3]))
+            rec.pose("/ee/motion", ns, ns, "base", X_d[:3, 3], quat_d)
         if ctick % 5 == 0:
-            rec.tf("/tf", ns, ns, [("base", "tool0", T_true[:3, 3], quat_from_matrix(T_true[:3, :3]))])
+            rec.tf("/tf", ns, ns, [("base", "tool0", T_true[:3, 3], quat_true)])
         if self.obstacle_bodies:
             n = w.contacts_with(self.obstacle_bodies)
             if n and self.first_contact_s is None:
