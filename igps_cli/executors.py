@@ -97,35 +97,6 @@ def _context():
     return ctx
 
 
-def run_local(jobs: list[Job], workers: int) -> Iterator[JobResult]:
-    """Run jobs on a local process pool, yielding results as they finish (any order).
-
-    If the consumer stops (an interrupt, an error), pending jobs are cancelled and the running ones are sent
-    SIGTERM, so that each finalizes its log and marks its run folder interrupted before the pool closes.
-    """
-    if workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            yield run_job(job)
-        return
-    ctx = _context()
-    with ProcessPoolExecutor(
-        max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=_worker_init
-    ) as pool:
-        pending: set[Future] = {pool.submit(run_job, j) for j in jobs}
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    yield f.result()
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            for proc in list(getattr(pool, "_processes", {}).values()):  # no public API for the workers
-                if proc.is_alive():
-                    os.kill(proc.pid, signal.SIGTERM)
-            raise
-
-
 # ------------------------------------------------------------------------------------ executor factory
 #: What ``compare``, ``tune-kf`` and ``batch`` call to run jobs: (jobs, workers) -> results as they finish.
 Execute = Callable[[list[Job], int], Iterator[JobResult]]
@@ -168,8 +139,8 @@ class LocalExecutor:
     At most ``workers`` jobs are in flight, so when a worker dies (the pool breaks, and Python cannot say
     which job killed it) only the jobs in flight are charged an attempt; each is run again in a fresh pool
     up to ``retries`` times, then reported as a lost run. With one worker, jobs run in this process.
-    Workers come from ``_context()`` and stop like ``run_local``'s: when the consumer stops (an interrupt),
-    the running ones get SIGTERM, finalize their logs and mark their run folders interrupted.
+    Workers come from ``_context()``; when the consumer stops (an interrupt), pending jobs are cancelled and
+    the running ones get SIGTERM, so each finalizes its log and marks its run folder interrupted.
     """
 
     jobs: int | None = None
@@ -225,6 +196,10 @@ class LocalExecutor:
                         if proc.is_alive():
                             os.kill(proc.pid, signal.SIGTERM)
                     raise
+
+
+#: The default executor: a local process pool over all cores (frozen, so one instance serves every caller).
+LOCAL = LocalExecutor()
 
 
 @dataclass(frozen=True)

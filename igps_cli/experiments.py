@@ -13,7 +13,7 @@ import numpy as np
 
 from igps_cli import config as C
 from igps_cli.errors import OutputError
-from igps_cli.executors import Job, JobResult, default_jobs, run_local
+from igps_cli.executors import LOCAL, Job, JobResult, default_jobs
 
 # --------------------------------------------------------------------------------------- compare
 
@@ -72,7 +72,7 @@ def compare(
     jobs: int | None = None,
     out_dir: Path | None = None,
     on_result: Callable[[JobResult], None] | None = None,
-    execute: Callable[[list[Job], int], Iterator[JobResult]] = run_local,
+    execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
 ) -> CompareResult:
     """Run every strategy (or the ones named) on the same scenario and seeds; write compare.json and plots."""
     strategies = list(strategies or C.STRATEGIES)

@@ -34,7 +34,7 @@ import numpy as np
 from igps_cli import config as C
 from igps_cli import estimator as E
 from igps_cli.errors import ConfigError, OutputError
-from igps_cli.executors import Job, JobResult, default_jobs, run_local
+from igps_cli.executors import LOCAL, Job, JobResult, default_jobs
 from igps_cli.strategies import kf_model_for
 
 PARAMS = ("q", "q_bias", "r_encoder", "r_igps")
@@ -246,7 +246,7 @@ def run_points(
     folder: Path,
     *,
     jobs: int | None = None,
-    execute: Callable[[list[Job], int], Iterator[JobResult]] = run_local,
+    execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
 ) -> tuple[dict[str, dict], int]:
     """Closed-loop runs for every point and seed; results stored as files, finished ones not recomputed."""
@@ -313,7 +313,7 @@ def tune_grid(
     *,
     out_dir: Path | None = None,
     jobs: int | None = None,
-    execute: Callable[[list[Job], int], Iterator[JobResult]] = run_local,
+    execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
 ) -> TuneResult:
     """Sweep the grid (plus the scenario's own setting as the reference); write tune.json/csv/png."""
@@ -412,7 +412,7 @@ def tune_search(
     *,
     out_dir: Path | None = None,
     jobs: int | None = None,
-    execute: Callable[[list[Job], int], Iterator[JobResult]] = run_local,
+    execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
 ) -> tuple[TunePoint, int, Path]:
     """Optuna TPE search over the grid's ranges (log-uniform between each sweep's ends).
