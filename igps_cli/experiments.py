@@ -152,7 +152,7 @@ def plot_compare(res: CompareResult, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     from igps_cli.metrics import nearest_on_polyline
-    from igps_cli.recorder import read_poses
+    from igps_cli.report import metrics_from_log
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7))
     (ax_err, ax_x), (ax_y, ax_z) = axes
@@ -162,18 +162,14 @@ def plot_compare(res: CompareResult, path: Path) -> None:
         strategy, s = r.key.split("/")
         if s != f"s{seed}" or not r.run_dir:
             continue
-        log = Path(r.run_dir) / "log.mcap"
-        true = read_poses(log, "/ee/true")
-        motion = read_poses(log, "/ee/motion")
-        in_motion = np.isin(true.stamp_ns, motion.stamp_ns)
-        p_true = true.position[in_motion]
-        t = (true.stamp_ns[in_motion] - true.stamp_ns[in_motion][0]) * 1e-9
-        _, vec = nearest_on_polyline(p_true, _dedupe_rows(motion.position))
+        _, a = metrics_from_log(Path(r.run_dir) / "log.mcap")
+        t, p_true = a["t"], a["p_true"]
+        _, vec = nearest_on_polyline(p_true, a["path"])
         ax_err.plot(t, np.linalg.norm(vec, axis=1) * 1e3, label=strategy, lw=1)
         for ax, i in ((ax_x, 0), (ax_y, 1), (ax_z, 2)):
             ax.plot(t, p_true[:, i] * 1e3, label=strategy, lw=1)
             if not drawn_desired:
-                ax.plot(t, motion.position[:, i] * 1e3, "k--", lw=0.8, label="desired")
+                ax.plot(t, a["p_desired"][:, i] * 1e3, "k--", lw=0.8, label="desired")
         drawn_desired = True
     ax_err.set(title="path error", xlabel="time in motion (s)", ylabel="mm")
     for ax, n in ((ax_x, "x"), (ax_y, "y"), (ax_z, "z")):
@@ -184,9 +180,3 @@ def plot_compare(res: CompareResult, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def _dedupe_rows(a: np.ndarray) -> np.ndarray:
-    keep = np.ones(len(a), dtype=bool)
-    keep[1:] = np.any(a[1:] != a[:-1], axis=1)
-    return a[keep]
