@@ -375,16 +375,7 @@ class Simulation:
         if not self.scene.is_valid(q0):
             what = "; ".join(self.scene.collisions(q0) + self.scene.limit_violations(q0))
             raise PlanningError(f"the start state is not free: {what}")
-        self._servo_gains(q0)
-        g = self.nominal.inverse_dynamics(q0, np.zeros(6), np.zeros(6))
-        # Start at the static deflection gravity causes, so the hold phase settles quickly.
-        stiff = cfg.robot.errors.stiffness_nm_per_rad or [None] * 6
-        defl = np.array([-g[i] / s if s else 0.0 for i, s in enumerate(stiff)])
-        self.world.reset(q0, defl)
-        self.integ = np.zeros(6)
-        # The controller's reading at power-up, at rest: with encoder latency nothing else has arrived yet.
-        q_m, dq_m = self.world.motor_state()
-        self.last_enc = EncoderReading(0, 0, q_m.copy(), dq_m.copy())
+        self.power_up(q0)
         self._log_static()
         self.hold(q0, cfg.trajectory.start_settle_s, in_motion=False)
         q_cmd_end = q0
@@ -408,6 +399,19 @@ class Simulation:
         for ns, v in zip(tr.ns, err, strict=True):
             self.rec.vector3("/ee/error", ns, ns, "base", v)
         return error_metrics(p_true, np.array(tr.p_desired), path, self.target_pos_mm, self.target_rot_deg)
+
+    def power_up(self, q0: np.ndarray) -> None:
+        """Put the arm at rest at q0 with its drives tuned and the controller's first reading in hand."""
+        self._servo_gains(q0)
+        g = self.nominal.inverse_dynamics(q0, np.zeros(6), np.zeros(6))
+        # Start at the static deflection gravity causes, so the hold phase settles quickly.
+        stiff = self.cfg.robot.errors.stiffness_nm_per_rad or [None] * 6
+        defl = np.array([-g[i] / s if s else 0.0 for i, s in enumerate(stiff)])
+        self.world.reset(q0, defl)
+        self.integ = np.zeros(6)
+        # The controller's reading at power-up, at rest: with encoder latency nothing else has arrived yet.
+        q_m, dq_m = self.world.motor_state()
+        self.last_enc = EncoderReading(0, 0, q_m.copy(), dq_m.copy())
 
     def average_igps(self, window_s: float) -> np.ndarray | None:
         """Mean iGPS pose (base frame) over the last ``window_s``: mean position, projected mean rotation."""

@@ -497,8 +497,7 @@ def measure_r(cfg: C.ScenarioConfig, duration_s: float = 10.0) -> dict[str, list
         q0, _ = sim.start([])
         rec = _Recording(sim.strategy)
         sim.strategy = rec
-        sim._servo_gains(q0)
-        sim.world.reset(q0)
+        sim.power_up(q0)
         sim.hold(q0, 1.0, in_motion=False)  # settle first
         rec.enc.clear()
         rec.ik_q.clear()
