@@ -39,7 +39,7 @@ from igps_cli.kinematics import (
     require_ik,
 )
 from igps_cli.metrics import ErrorMetrics, error_metrics, nearest_on_polyline, target_error
-from igps_cli.sensors import Encoder, EncoderReading, PoseTracker
+from igps_cli.sensors import Encoder, EncoderReading, PoseTracker, tick_ns
 from igps_cli.strategies import Move, make_strategy
 from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
 from igps_cli.world import ARM_JOINTS
@@ -167,10 +167,6 @@ def make_run_dir(parent: Path, name: str, strategy: str) -> Path:
             )
         return d
     raise OutputError(f"output folder {parent}: could not make a unique run folder")
-
-
-def _ns(tick: int, physics_hz: int) -> int:
-    return tick * 1_000_000_000 // physics_hz
 
 
 def target_poses(cfg: C.ScenarioConfig) -> list[np.ndarray]:
@@ -432,7 +428,7 @@ class Simulation:
         pos_mm, rot_deg = target_error(p, quat, pd, quat_d)
         self.target_pos_mm.append(pos_mm)
         self.target_rot_deg.append(rot_deg)
-        ns = _ns(self.k, self.physics_hz)
+        ns = tick_ns(self.k, self.physics_hz)
         # Both poses go into the log, so the target errors can be recomputed from it alone.
         self.rec.pose("/ee/target", ns, ns, "base", pd, quat_d)
         self.rec.pose("/ee/target_true", ns, ns, "base", p, quat)
@@ -471,7 +467,7 @@ class Simulation:
             raise SimulationError(
                 f"sim.max_duration_s = {self.cfg.sim.max_duration_s:g} s reached before the scenario ended"
             )
-        ns = _ns(k, self.physics_hz)
+        ns = tick_ns(k, self.physics_hz)
         w = self.world
         q_m, dq_m = w.motor_state()
         if not (np.isfinite(q_m).all() and np.isfinite(dq_m).all()):
@@ -495,7 +491,7 @@ class Simulation:
             r = self._enc_pending.pop(0)
             self.last_enc = r
             self.rec.joint_state(
-                "/joint_states/encoder", _ns(r.taken_tick, self.physics_hz), ns, JOINT_NAMES, r.q, r.dq
+                "/joint_states/encoder", tick_ns(r.taken_tick, self.physics_hz), ns, JOINT_NAMES, r.q, r.dq
             )
         enc = self.last_enc
         # iGPS readings that have arrived by now (taken on the physics ticks since the last control tick).
@@ -516,8 +512,8 @@ class Simulation:
             self._recent_poses.append((r.taken_tick, self.tracker.to_base(r)))
             self.rec.pose(
                 "/igps/pose",
-                _ns(r.taken_tick, self.physics_hz),
-                _ns(r.arrival_tick, self.physics_hz),
+                tick_ns(r.taken_tick, self.physics_hz),
+                tick_ns(r.arrival_tick, self.physics_hz),
                 "igps",
                 r.T_sensor[:3, 3],
                 quat_from_matrix(r.T_sensor[:3, :3]),
@@ -596,7 +592,7 @@ class Simulation:
         )
 
     def _log_plan(self, traj: JointTrajectory) -> None:
-        ns = _ns(self.k, self.physics_hz)
+        ns = tick_ns(self.k, self.physics_hz)
         for q in traj.q[:: max(1, traj.n // 200)]:
             self.rec.joint_state("/planning/path", ns, ns, JOINT_NAMES, q)
 

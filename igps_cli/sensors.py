@@ -38,6 +38,11 @@ class PoseReading:
     ik_fails: bool = False
 
 
+def tick_ns(tick: int, physics_hz: int) -> int:
+    """The time of a physics tick in integer nanoseconds (the log's clock; never accumulated floats)."""
+    return tick * 1_000_000_000 // physics_hz
+
+
 def schedule(rate_hz: float, physics_hz: float, n_ticks: int) -> np.ndarray:
     """Physics ticks at which a sensor of ``rate_hz`` takes a reading: ceil(n * physics_hz / rate_hz).
 
@@ -110,7 +115,6 @@ class PoseTracker:
         self.ticks = [int(t) for t in schedule(cfg.rate_hz, physics_hz, n_ticks)]
         self._sigma_p = cfg.position_noise_mm * 1e-3 / math.sqrt(3.0)
         self._sigma_r = math.radians(cfg.orientation_noise_deg) / math.sqrt(3.0)
-        self.dropped = 0
         self._last: tuple[int, np.ndarray] | None = None
 
     def in_dropout(self, tick: int) -> bool:
@@ -139,7 +143,6 @@ class PoseTracker:
         extra = abs(self.fault_rng.normal(0.0, f.jitter_s)) if f.jitter_s > 0 else 0.0
         ik_fails = self.fault_rng.random() < f.ik_failure_rate
         if self.in_dropout(tick):
-            self.dropped += 1
             return None
         T = self.T_sensor_base @ T_base_tool
         noisy = np.eye(4)

@@ -18,8 +18,9 @@ import numpy as np
 
 from igps_cli import estimator as E
 from igps_cli.config import ScenarioConfig
-from igps_cli.kinematics import Chain, IkSolver, fk
-from igps_cli.sensors import EncoderReading, PoseReading, PoseTracker
+from igps_cli.kinematics import Chain, IkSolver, fk, quat_from_matrix
+from igps_cli.sensors import EncoderReading, PoseReading, PoseTracker, tick_ns
+from igps_cli.world import ARM_JOINTS
 
 if TYPE_CHECKING:
     from igps_cli.runner import Simulation
@@ -169,9 +170,9 @@ class FusionStrategy(Strategy):
             )
             sim.rec.joint_state(
                 "/igps/joints",
-                _ns(r.taken_tick, sim),
-                _ns(r.arrival_tick + self.ik_delay_ticks, sim),
-                sim_joint_names(),
+                tick_ns(r.taken_tick, sim.physics_hz),
+                tick_ns(r.arrival_tick + self.ik_delay_ticks, sim.physics_hz),
+                ARM_JOINTS,
                 q_ik if q_ik is not None else np.full(6, np.nan),
             )
             if q_ik is None or np.abs(q_ik - seed).max() > 0.2:
@@ -189,7 +190,8 @@ class FusionStrategy(Strategy):
             self.kf.add("igps", min(j, step), z)
         x, _ = self.kf.output()
         self.estimate = x
-        sim.rec.joint_state("/joint_states/estimate", _ns(k, sim), _ns(k, sim), sim_joint_names(), x)
+        ns = tick_ns(k, sim.physics_hz)
+        sim.rec.joint_state("/joint_states/estimate", ns, ns, ARM_JOINTS, x)
 
     def _x0(self, q: np.ndarray) -> np.ndarray:
         n = self.kf.model.n
@@ -229,7 +231,8 @@ class JointTrajCorrection(FusionStrategy):
                 err = q_d - self.estimate
             self.c = accumulate_correction(self.c, err, jt.gain)
             self.corrections += 1
-            sim.rec.joint_state("/strategy/correction", _ns(k, sim), _ns(k, sim), sim_joint_names(), self.c)
+            ns = tick_ns(k, sim.physics_hz)
+            sim.rec.joint_state("/strategy/correction", ns, ns, ARM_JOINTS, self.c)
         return q_d + self.c, qd_d
 
 
@@ -286,9 +289,8 @@ class PrePlanCorrection(Strategy):
         # command, E is the whole error, so the next command is E^-1 T_d (not T_d E, Eq. 3.3 as printed).
         self.E = pose_error(T_a, self.T_cmd, self.cfg.pre_plan.error_frame)
         self.corrections += 1
-        sim.rec.pose(
-            "/strategy/correction", _ns(sim.k, sim), _ns(sim.k, sim), "base", self.E[:3, 3], _quat(self.E)
-        )
+        ns = tick_ns(sim.k, sim.physics_hz)
+        sim.rec.pose("/strategy/correction", ns, ns, "base", self.E[:3, 3], quat_from_matrix(self.E[:3, :3]))
 
 
 def kf_model_for(cfg: ScenarioConfig, dt_s: float, x0: np.ndarray | None = None) -> E.KFModel:
@@ -351,23 +353,6 @@ def _split_lines(T0: np.ndarray, poses: list[np.ndarray], spacing_m: float) -> l
         out.extend(interpolate_poses(prev, T, spacing_m, rot_step_rad=math.radians(5.0)))
         prev = T
     return out
-
-
-def _quat(T: np.ndarray) -> np.ndarray:
-    from igps_cli.kinematics import quat_from_matrix
-
-    return quat_from_matrix(T[:3, :3])
-
-
-def _ns(tick: int, sim: Simulation) -> int:
-    return tick * 1_000_000_000 // sim.physics_hz
-
-
-def sim_joint_names() -> tuple[str, ...]:
-    """Joint names for logged JointState messages."""
-    from igps_cli.world import ARM_JOINTS
-
-    return ARM_JOINTS
 
 
 STRATEGIES: dict[str, type[Strategy]] = {
