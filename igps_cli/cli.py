@@ -9,6 +9,7 @@ import json
 import os
 import signal
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -176,32 +177,39 @@ def run(
         raise typer.Exit(1)
 
 
-class _progress:
-    """A rich progress bar over simulated time (off when not a TTY or with --quiet)."""
+@contextmanager
+def _progress(show: bool, label: str, total: int | None = None):
+    """A rich progress bar (off when not a TTY or with --quiet), yielding the callback that moves it.
 
-    def __init__(self, show: bool, label: str) -> None:
-        self.show = show
-        self.label = label
+    Without ``total`` it shows simulated time (the callback takes seconds); with one it counts finished
+    runs with an ETA (the callback takes a result).
+    """
+    if not show:
+        yield None
+        return
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
-    def __enter__(self):
-        if not self.show:
-            return None
-        from rich.progress import Progress, TextColumn, TimeElapsedColumn
-
-        self._p = Progress(
+    if total is None:
+        columns = (
             TextColumn("{task.description}"),
             TextColumn("sim {task.completed:.1f} s"),
             TimeElapsedColumn(),
-            console=err_console,
-            transient=True,
         )
-        self._p.start()
-        task = self._p.add_task(self.label, total=None)
-        return lambda t: self._p.update(task, completed=t)
-
-    def __exit__(self, *exc):
-        if self.show:
-            self._p.stop()
+    else:
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=err_console, transient=True) as bar:
+        task = bar.add_task(label, total=total)
+        if total is None:
+            yield lambda t: bar.update(task, completed=t)
+        else:
+            yield lambda _result: bar.advance(task)
 
 
 def _pm(v: tuple[float, float] | None, n: int, fmt: str = ".3f") -> str:
@@ -240,7 +248,7 @@ def compare(
         names = [s.strip() for s in strategies.split(",")] if strategies else None
         total = (len(names or C.STRATEGIES) + (0 if not names or "none" in names else 1)) * seeds
         show = not quiet and not json_ and sys.stderr.isatty()
-        with _SignalGuard(), _run_progress(show, total) as advance:
+        with _SignalGuard(), _progress(show, "runs", total) as advance:
             result = run_compare(
                 cfg,
                 strategies=names,
@@ -290,35 +298,6 @@ def compare(
     )
     if any(row.errors for row in result.rows):
         raise typer.Exit(1)
-
-
-class _run_progress:
-    """A rich progress bar over runs, with ETA (off when not a TTY or with --quiet)."""
-
-    def __init__(self, show: bool, total: int) -> None:
-        self.show = show
-        self.total = total
-
-    def __enter__(self):
-        if not self.show:
-            return None
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-        self._p = Progress(
-            TextColumn("runs"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeRemainingColumn(),
-            console=err_console,
-            transient=True,
-        )
-        self._p.start()
-        task = self._p.add_task("runs", total=self.total)
-        return lambda _result: self._p.advance(task)
-
-    def __exit__(self, *exc):
-        if self.show:
-            self._p.stop()
 
 
 @app.command()
@@ -375,7 +354,7 @@ def batch(
             paths, matrix=B.load_matrix(matrix) if matrix is not None else None, overrides=_overrides(set_)
         )
         show = not quiet and not json_ and sys.stderr.isatty()
-        with _SignalGuard(), _run_progress(show, len(plan)) as advance:
+        with _SignalGuard(), _progress(show, "runs", len(plan)) as advance:
             result = B.run_batch(
                 plan, out_dir=out, jobs=jobs, execute=execute, resume=resume, on_result=advance
             )
@@ -515,7 +494,7 @@ def tune_kf(
         )
         n_runs = (search or len(grid.points()) + 1) * len(grid.seeds)
         show = not quiet and not json_ and sys.stderr.isatty()
-        with _SignalGuard(), _run_progress(show, n_runs) as advance:
+        with _SignalGuard(), _progress(show, "runs", n_runs) as advance:
             if search:
                 best, n_trials, folder = tuning.tune_search(
                     cfg, grid, search, out_dir=out, jobs=jobs, execute=execute, on_result=advance
