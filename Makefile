@@ -3,7 +3,7 @@ PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test lint bench smoke clean
+.PHONY: setup test lint bench smoke clean same
 
 setup: $(BIN)/igps
 
@@ -24,6 +24,11 @@ lint: setup
 
 bench: setup
 	$(BIN)/python -m igps_cli.bench
+
+# A refactor or a speed-up proves itself: every shipped scenario x strategy byte-identical to REF.
+REF ?= HEAD
+same: setup
+	$(BIN)/python scripts/same.py --ref $(REF)
 
 clean:
 	rm -rf $(VENV) .pytest_cache
