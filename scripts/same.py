@@ -5,8 +5,9 @@ reference commit and in the working tree, must give a byte-identical ``log.mcap`
     make same REF=<commit>          (or: python scripts/same.py --ref <commit>)
 
 Each side runs through the command line (``python -m igps_cli run``), the one interface that is stable
-across versions, with ``PYTHONPATH`` pointing at that side's source tree. The reference side's results are
-cached under ``runs/.same/<sha>.json``: a commit never changes.
+across versions, with ``PYTHONPATH`` pointing at that side's source tree. Both sides are copied to the same
+folder in turn before they run, because the log embeds the resolved scenario, whose paths are absolute.
+The reference side's results are cached under ``runs/.same/<sha>.json``: a commit never changes.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import concurrent.futures as cf
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -25,6 +27,9 @@ ROOT = Path(__file__).resolve().parent.parent
 STRATEGIES = ("none", "pre_plan", "joint_traj", "joint_loop")
 #: summary.json keys that measure the machine, not the simulation
 TIMINGS = {"wall_time_s", "versions", "planning_time_s", "parametrization_time_s"}
+#: where each side is copied before it runs (one fixed path: the log holds absolute paths)
+#: (one per checkout, so two checkouts can check at once)
+STAGE = Path(tempfile.gettempdir()) / f"igps-same-{hashlib.sha256(str(ROOT).encode()).hexdigest()[:8]}" / "tree"
 
 
 def scenarios(tree: Path) -> list[str]:
@@ -72,6 +77,27 @@ def run_side(tree: Path, jobs: int) -> dict[str, dict]:
         return {k: f.result() for k, f in futures.items()}
 
 
+def _fresh_stage() -> Path:
+    shutil.rmtree(STAGE, ignore_errors=True)
+    STAGE.mkdir(parents=True)
+    return STAGE
+
+
+def working_tree(jobs: int) -> dict[str, dict]:
+    """The working tree's results: its tracked and untracked (not ignored) files, copied to the stage."""
+    listed = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=ROOT, capture_output=True, check=True,
+    ).stdout.decode().split("\0")
+    stage = _fresh_stage()
+    for rel in filter(None, listed):
+        src = ROOT / rel
+        if src.is_file():
+            (stage / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, stage / rel)
+    return run_side(stage, jobs)
+
+
 def reference(ref: str, jobs: int) -> tuple[str, dict[str, dict]]:
     """The reference commit's results, from the cache or from a fresh export of that commit."""
     sha = subprocess.run(["git", "rev-parse", ref], cwd=ROOT, capture_output=True, text=True, check=True)
@@ -79,10 +105,10 @@ def reference(ref: str, jobs: int) -> tuple[str, dict[str, dict]]:
     cache = ROOT / "runs" / ".same" / f"{sha}.json"
     if cache.exists():
         return sha, json.loads(cache.read_text())
-    with tempfile.TemporaryDirectory(prefix="igps-ref-") as tmp:
-        archive = subprocess.run(["git", "archive", sha], cwd=ROOT, capture_output=True, check=True)
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
-        results = run_side(Path(tmp), jobs)
+    archive = subprocess.run(["git", "archive", sha], cwd=ROOT, capture_output=True, check=True)
+    stage = _fresh_stage()
+    subprocess.run(["tar", "-x", "-C", str(stage)], input=archive.stdout, check=True)
+    results = run_side(stage, jobs)
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(results, indent=1, sort_keys=True))
     return sha, results
@@ -95,7 +121,7 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
     sha, ref = reference(args.ref, args.jobs)
-    new = run_side(ROOT, args.jobs)
+    new = working_tree(args.jobs)
     bad = 0
     for key in sorted(set(ref) | set(new)):
         a, b = ref.get(key), new.get(key)
@@ -103,7 +129,7 @@ def main() -> int:
             print(f"DIFF  {key}: only on the {'working tree' if a is None else 'reference'} side")
             bad += 1
             continue
-        if "error" in a and "error" in b:
+        if "error" in a and "error" in b and a["error"] == b["error"]:
             print(f"skip  {key}: refused on both sides ({a['error']})")
             continue
         problems = [
