@@ -1,6 +1,7 @@
-"""Prove a refactor or a speed-up changed no number: every shipped scenario under every strategy, run at a
-reference commit and in the working tree, must give a byte-identical ``log.mcap`` and the same
-``summary.json`` apart from wall times and versions.
+"""Prove a refactor or a speed-up changed no number, on every shipped scenario under every strategy.
+
+Run at a reference commit and in the working tree, each must give a byte-identical ``log.mcap`` and the
+same ``summary.json`` apart from wall times and versions.
 
     make same REF=<commit>          (or: python scripts/same.py --ref <commit>)
 
@@ -27,9 +28,9 @@ ROOT = Path(__file__).resolve().parent.parent
 STRATEGIES = ("none", "pre_plan", "joint_traj", "joint_loop")
 #: summary.json keys that measure the machine, not the simulation
 TIMINGS = {"wall_time_s", "versions", "planning_time_s", "parametrization_time_s"}
-#: where each side is copied before it runs (one fixed path: the log holds absolute paths)
-#: (one per checkout, so two checkouts can check at once)
-STAGE = Path(tempfile.gettempdir()) / f"igps-same-{hashlib.sha256(str(ROOT).encode()).hexdigest()[:8]}" / "tree"
+#: where each side is copied before it runs: one fixed path (the log holds absolute paths), one per
+#: checkout (so two checkouts can check at once)
+STAGE = Path(tempfile.gettempdir()) / f"igps-same-{hashlib.sha256(str(ROOT).encode()).hexdigest()[:8]}"
 
 
 def scenarios(tree: Path) -> list[str]:
@@ -52,9 +53,23 @@ def run_one(tree: Path, scenario: str, strategy: str) -> dict:
     with tempfile.TemporaryDirectory(prefix="igps-same-") as out:
         env = {**os.environ, "PYTHONPATH": str(tree)}
         proc = subprocess.run(
-            [sys.executable, "-m", "igps_cli", "run", str(tree / scenario), "--strategy", strategy,
-             "--out", out, "--quiet"],
-            cwd=tree, env=env, capture_output=True, text=True, timeout=600,
+            [
+                sys.executable,
+                "-m",
+                "igps_cli",
+                "run",
+                str(tree / scenario),
+                "--strategy",
+                strategy,
+                "--out",
+                out,
+                "--quiet",
+            ],
+            cwd=tree,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=600,
         )
         folders = [p for p in Path(out).iterdir() if p.is_dir()]
         result: dict = {"exit": proc.returncode}
@@ -85,10 +100,16 @@ def _fresh_stage() -> Path:
 
 def working_tree(jobs: int) -> dict[str, dict]:
     """The working tree's results: its tracked and untracked (not ignored) files, copied to the stage."""
-    listed = subprocess.run(
-        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-        cwd=ROOT, capture_output=True, check=True,
-    ).stdout.decode().split("\0")
+    listed = (
+        subprocess.run(
+            ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+            cwd=ROOT,
+            capture_output=True,
+            check=True,
+        )
+        .stdout.decode()
+        .split("\0")
+    )
     stage = _fresh_stage()
     for rel in filter(None, listed):
         src = ROOT / rel
