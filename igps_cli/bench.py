@@ -37,12 +37,9 @@ def bench_run_vs_physics(repeats: int = 3) -> dict[str, float]:
     for _ in range(repeats):
         with World(cfg.robot.urdf, cfg.robot, errors, cfg.sim.physics_hz, cfg.sim.solver_iterations) as w:
             w.reset(np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0]))
-            p, body, client = w._p, w.body, w.client
             t0 = time.perf_counter()
-            for _ in range(steps):
-                p.stepSimulation(physicsClientId=client)
+            w.step_bare(steps)
             bare.append(time.perf_counter() - t0)
-        del body
     run_s, bare_s, plan_s = min(walls), min(bare), min(plan)
     return {
         "physics_steps": steps,
@@ -111,7 +108,7 @@ def bench_tune_parallel() -> dict[str, float]:
 
 def main() -> None:
     """Print every figure with its target."""
-    from igps_cli.estimator import bench_estimator
+    from igps_cli.estimation.filter import bench_estimator
 
     rows: list[tuple[str, str, str]] = []
     r = bench_run_vs_physics()

@@ -241,12 +241,13 @@ def compare(
     from igps_cli.experiments import compare as run_compare
     from igps_cli.experiments import compare_to_dict
     from igps_cli.runner import Interrupted
+    from igps_cli.strategies import registry
 
     try:
         execute = make_executor(executor, scheduler=scheduler, jobs=jobs)
         cfg = _load(scenario, set_, seed)
         names = [s.strip() for s in strategies.split(",")] if strategies else None
-        total = (len(names or C.STRATEGIES) + (0 if not names or "none" in names else 1)) * seeds
+        total = (len(names or registry()) + (0 if not names or "none" in names else 1)) * seeds
         show = not quiet and not json_ and sys.stderr.isatty()
         with _SignalGuard(), _progress(show, "runs", total) as advance:
             result = run_compare(

@@ -15,20 +15,29 @@ from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     ValidationError,
+    create_model,
     field_validator,
     model_validator,
 )
 
 from igps_cli.errors import ConfigError
+from igps_cli.schema import (  # re-exported: the scenario's field types
+    N_JOINTS,
+    Finite,
+    InputModel,
+    Joints,
+    JointsNonNeg,
+    JointsPositive,
+    NonNeg,
+    Positive,
+    Vec3,
+)
+
+_Model = InputModel
 
 HOME = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
-STRATEGIES = ("none", "pre_plan", "joint_traj", "joint_loop")
-KF_MODELS = ("thesis", "constant_velocity", "bias")
-N_JOINTS = 6
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_URDF = REPO_ROOT / "robots" / "ur5.urdf"
 #: UR5 joint velocity limits, thesis Table 4.1 (rad/s).
@@ -36,18 +45,6 @@ UR5_VELOCITY_LIMITS = (3.15, 3.15, 3.15, 3.2, 3.2, 3.2)
 #: Conservative joint acceleration limits (rad/s^2); UR's own planner default is of this order.
 UR5_ACCELERATION_LIMITS = (4.0, 4.0, 4.0, 8.0, 8.0, 8.0)
 MAX_LIST = 10_000
-
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-Joints = Annotated[list[Finite], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
-JointsNonNeg = Annotated[list[NonNeg], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
-JointsPositive = Annotated[list[Positive], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
-Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 # --------------------------------------------------------------------------------------------- robot
@@ -252,7 +249,8 @@ class SensorsConfig(_Model):
 class KfConfig(_Model):
     """Kalman filter fusing encoders and iGPS-IK joint angles (thesis 3.4, Table 5.6)."""
 
-    model: Literal["thesis", "constant_velocity", "bias"] = "thesis"
+    #: a name in the filter-model registry (igps_cli.estimation.models)
+    model: str = "thesis"
     q: Positive | JointsPositive = 1.0e-6
     q_bias: Positive = 1.0e-9
     r_encoder: Positive | JointsPositive = 1.0e-9
@@ -261,30 +259,10 @@ class KfConfig(_Model):
     history_s: Annotated[float, Field(gt=0.0, le=10.0)] = 0.5
     gate_igps: Positive | None = None
 
-
-class PrePlanConfig(_Model):
-    """Correction before motion planning (thesis 3.1, Eq. 3.2-3.3 in the form that cancels the error)."""
-
-    #: time at rest at each target before the iGPS is averaged (the window is the end of it)
-    settle_s: Annotated[float, Field(ge=0.0, le=30.0)] = 0.5
-    average_window_s: Annotated[float, Field(gt=0.0, le=30.0)] = 0.25
-    error_frame: Literal["world", "tool"] = "world"
-    #: a Cartesian path is executed as targets this far apart (the thesis moved through poses on a line)
-    target_spacing_m: Annotated[float, Field(gt=0.0, le=10.0)] = 0.05
-
-    @model_validator(mode="after")
-    def _window_fits(self) -> PrePlanConfig:
-        if self.average_window_s > self.settle_s:
-            raise ValueError("average_window_s must not be longer than settle_s")
-        return self
-
-
-class JointTrajConfig(_Model):
-    """Correction in the joint trajectory (thesis 3.2, Eq. 3.4-3.5 in the converging form)."""
-
-    setpoint_hz: Positive = 10.0
-    gain: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
-    reference: Literal["sensor_offset", "desired_minus_measured"] = "sensor_offset"
+    @field_validator("model")
+    @classmethod
+    def _known_model(cls, v: str) -> str:
+        return _check_filter_model(v)
 
 
 class ControllerConfig(_Model):
@@ -349,28 +327,35 @@ class TuneConfig(_Model):
     q_bias: Sweep | None = None
     r_encoder: Sweep | None = None
     r_igps: Sweep | None = None
-    model: Annotated[list[Literal["thesis", "constant_velocity", "bias"]], Field(min_length=1)] | None = None
+    model: Annotated[list[str], Field(min_length=1)] | None = None
     seeds: Annotated[int, Field(ge=1, le=100)] = 1
+
+    @field_validator("model")
+    @classmethod
+    def _known_models(cls, v: list[str] | None) -> list[str] | None:
+        return None if v is None else [_check_filter_model(m) for m in v]
+
+
+def _check_filter_model(name: str) -> str:
+    from igps_cli.estimation.models import FILTER_MODELS
+
+    if name not in FILTER_MODELS:
+        raise ValueError(f"unknown Kalman-filter model '{name}' (choose from {', '.join(FILTER_MODELS)})")
+    return name
 
 
 # ---------------------------------------------------------------------------------------- scenario
-class ScenarioConfig(_Model):
-    """One experiment: robot, trajectory, sensors, strategy, filter, controller, physics, output."""
+class _ScenarioHead(_Model):
+    """The sections before the strategies' own (see :data:`ScenarioConfig`)."""
 
     name: Annotated[str, Field(min_length=1, max_length=100)] = "scenario"
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
-    strategy: Literal["none", "pre_plan", "joint_traj", "joint_loop"] = "none"
+    #: a name in the strategy registry (igps_cli.strategies: built-in or an installed entry point)
+    strategy: str = "none"
     robot: RobotConfig = Field(default_factory=RobotConfig)
     trajectory: TrajectoryConfig = Field(default_factory=lambda: TrajectoryConfig(waypoints=[DEFAULT_POSE]))
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
     kf: KfConfig = Field(default_factory=KfConfig)
-    pre_plan: PrePlanConfig = Field(default_factory=PrePlanConfig)
-    joint_traj: JointTrajConfig = Field(default_factory=JointTrajConfig)
-    controller: ControllerConfig = Field(default_factory=ControllerConfig)
-    sim: SimConfig = Field(default_factory=SimConfig)
-    output: OutputConfig = Field(default_factory=OutputConfig)
-    expect: ExpectConfig | None = None
-    tune: TuneConfig | None = None
 
     @field_validator("name")
     @classmethod
@@ -381,8 +366,17 @@ class ScenarioConfig(_Model):
             )
         return v
 
+    @field_validator("strategy")
+    @classmethod
+    def _known_strategy(cls, v: str) -> str:
+        from igps_cli.strategies import registry
+
+        if v not in registry():
+            raise ValueError(f"unknown strategy '{v}' (choose from {', '.join(registry())})")
+        return v
+
     @model_validator(mode="after")
-    def _rates(self) -> ScenarioConfig:
+    def _rates(self) -> _ScenarioHead:
         physics = self.sim.physics_hz
         if not float(physics).is_integer():
             raise ValueError("sim.physics_hz must be a whole number of Hz")
@@ -407,11 +401,53 @@ class ScenarioConfig(_Model):
             )
         return self
 
+    def strategy_options(self) -> Any:
+        """The options of the scenario's strategy (its section), or None when it has none."""
+        return getattr(self, self.strategy, None) if _strategy_has_options(self.strategy) else None
+
+
+def _strategy_has_options(name: str) -> bool:
+    from igps_cli.strategies import registry
+
+    return registry()[name].Options is not None
+
+
+def _scenario_model() -> type[_ScenarioHead]:
+    """The scenario schema, with one section per registered strategy that has options.
+
+    Built from the strategy registry, so a strategy (built-in or installed) brings its own section,
+    validated by its own ``Options`` model; the sections sit between ``kf`` and ``controller``.
+    """
+    from igps_cli.strategies import registry
+
+    sections: dict[str, Any] = {
+        name: (cls.Options, Field(default_factory=cls.Options))
+        for name, cls in registry().items()
+        if cls.Options is not None
+    }
+    return create_model(
+        "ScenarioConfig",
+        __base__=_ScenarioHead,
+        __module__=__name__,
+        __doc__="One experiment: robot, trajectory, sensors, filter, strategies' options, controller, "
+        "physics, output.",
+        **sections,
+        controller=(ControllerConfig, Field(default_factory=ControllerConfig)),
+        sim=(SimConfig, Field(default_factory=SimConfig)),
+        output=(OutputConfig, Field(default_factory=OutputConfig)),
+        expect=(ExpectConfig | None, None),
+        tune=(TuneConfig | None, None),
+    )
+
 
 DEFAULT_POSE = [0.40, -0.20, 0.30, 1.0, 0.0, 0.0, 0.0]
 
 
 # ---------------------------------------------------------------------------------------- loading
+#: One experiment: robot, trajectory, sensors, strategy, filter, controller, physics, output.
+ScenarioConfig = _scenario_model()
+
+
 def _format_loc(loc: tuple[Any, ...]) -> str:
     parts: list[str] = []
     for item in loc:

@@ -14,6 +14,7 @@ import numpy as np
 from igps_cli import config as C
 from igps_cli.errors import OutputError
 from igps_cli.executors import LOCAL, Job, JobResult, default_jobs
+from igps_cli.strategies import registry
 
 # --------------------------------------------------------------------------------------- compare
 
@@ -75,12 +76,11 @@ def compare(
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
 ) -> CompareResult:
     """Run every strategy (or the ones named) on the same scenario and seeds; write compare.json and plots."""
-    strategies = list(strategies or C.STRATEGIES)
+    known = registry()
+    strategies = list(strategies or known)
     for s in strategies:
-        if s not in C.STRATEGIES:
-            raise C.ConfigError(
-                f"--strategies: unknown strategy '{s}' (choose from {', '.join(C.STRATEGIES)})"
-            )
+        if s not in known:
+            raise C.ConfigError(f"--strategies: unknown strategy '{s}' (choose from {', '.join(known)})")
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
     stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     folder = Path(out_dir or cfg.output.dir) / f"compare-{cfg.name}-{stamp}"

@@ -3,7 +3,7 @@
 The thesis checked its multi-rate, delayed filter on "manually generated random sensor data": one true
 signal, several sensors measuring it (H = I) with noise R at rates f_o, f_o/2, f_o/4 and delays 0, 5/f_o and
 10/f_o, a random-walk model (A = I, B = 0, Q = 1e-2 I), and plots of sensor data, true value and filter
-output. This module runs exactly that against :class:`igps_cli.estimator.Estimator` -- the filter the
+output. This module runs exactly that against :class:`igps_cli.estimation.filter.Estimator` -- the filter the
 closed-loop runs use -- so the numbers here are a statement about the real code, not about a copy.
 
 Time is integer steps ``k`` at the output rate f_o (t = k / f_o). Sensor i takes a reading every
@@ -48,7 +48,7 @@ from igps_cli.config import (
     read_yaml,
 )
 from igps_cli.errors import ConfigError
-from igps_cli.estimator import (
+from igps_cli.estimation.filter import (
     Estimator,
     KFModel,
     SensorModel,

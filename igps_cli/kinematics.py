@@ -22,6 +22,17 @@ from igps_cli.errors import ConfigError, PlanningError
 # ----------------------------------------------------------------------------------- rotations
 
 
+#: The UR5's arm joints, in chain order: the names every log, filter and controller uses.
+JOINT_NAMES = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+
+
 def rot_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Rotation matrix of URDF fixed-axis roll-pitch-yaw, R = Rz(yaw) Ry(pitch) Rx(roll); shape (3, 3)."""
     cr, sr, cp, sp, cy, sy = (

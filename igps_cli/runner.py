@@ -28,26 +28,25 @@ import numpy as np
 
 from igps_cli import config as C
 from igps_cli.errors import OutputError, PlanningError, SimulationError
+from igps_cli.estimation.stage import EstimationStage
 from igps_cli.kinematics import (
+    JOINT_NAMES,
     IkSolver,
     fk,
     fk_batch,
     load_chain,
-    orthonormalize,
     pose_from_list,
     quat_from_matrix,
     require_ik,
 )
 from igps_cli.metrics import ErrorMetrics, error_metrics, nearest_on_polyline, target_error
-from igps_cli.sensors import Encoder, EncoderReading, PoseTracker, tick_ns
-from igps_cli.strategies import Move, make_strategy
+from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_sensors, tick_ns
+from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
 from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
-from igps_cli.world import ARM_JOINTS
 
 logger = logging.getLogger(__name__)
 
 PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
-JOINT_NAMES = ARM_JOINTS
 
 
 class Interrupted(Exception):  # noqa: N818 - it is a signal, not an error
@@ -95,7 +94,10 @@ def simulating_signals():
 
 def _check_stop() -> None:
     if _STOP_REQUESTED:
-        raise Interrupted(_STOP_REQUESTED[0])
+        # The noted signal is consumed here: it stops this run, not every later run of the process.
+        signum = _STOP_REQUESTED[0]
+        _STOP_REQUESTED.clear()
+        raise Interrupted(signum)
 
 
 @dataclass(frozen=True)
@@ -197,11 +199,39 @@ def read_poses_file(path: Path) -> list[list[float]]:
     return out
 
 
+#: the run's independent random streams, from one seed: every part draws from its own, so changing one
+#: sensor's settings never reshuffles another's noise. Index 3 is unused (it was the strategies' before
+#: strategies became deterministic) and stays reserved so the fault stream keeps its values.
+STREAMS = ("errors", ENCODER, IGPS, "reserved", "faults")
+
+
+class _TickProbe:
+    """The true state at a control tick, read once and shared by the log, the metrics and the sensors."""
+
+    def __init__(self, q_m: np.ndarray, dq_m: np.ndarray, T_tool: np.ndarray) -> None:
+        self._motor = (q_m, dq_m)
+        self._T_tool = T_tool
+
+    def motor_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._motor
+
+    def tool_pose(self) -> np.ndarray:
+        return self._T_tool
+
+
 class Simulation:
-    """The closed loop of one run: world, sensors, controller, strategy, recorder."""
+    """The closed loop of one run: world, sensors, estimation, strategy, controller, recorder.
+
+    Each control tick runs the named steps of the data flow (DESIGN.md) in order: :meth:`_check_health`,
+    :meth:`_sense`, :meth:`_decide`, :meth:`_actuate`, :meth:`_record`, :meth:`_step_physics`.
+    """
 
     def __init__(
-        self, cfg: C.ScenarioConfig, recorder, progress: Callable[[float], None] | None = None
+        self,
+        cfg: C.ScenarioConfig,
+        recorder,
+        progress: Callable[[float], None] | None = None,
+        strategy_factory: Callable[[StrategyContext, object], Strategy] | None = None,
     ) -> None:
         from igps_cli.world import NominalDynamics, World, sample_kinematic_errors
 
@@ -212,13 +242,16 @@ class Simulation:
         self.physics_hz = physics_hz
         self.cpt = round(physics_hz / cfg.controller.rate_hz)  # physics ticks per control tick
         self.dt_c = self.cpt / physics_hz
-        seeds = np.random.SeedSequence(cfg.seed).spawn(5)
-        self.rng_errors, rng_enc, rng_igps, self.rng_strategy, rng_faults = (
-            np.random.default_rng(s) for s in seeds
+        rngs = dict(
+            zip(
+                STREAMS,
+                (np.random.default_rng(s) for s in np.random.SeedSequence(cfg.seed).spawn(5)),
+                strict=True,
+            )
         )
         self.chain = load_chain(cfg.robot.urdf)
         self.ik = IkSolver(self.chain, cfg.robot.urdf, cfg.trajectory.ik)
-        self.errors = sample_kinematic_errors(cfg.robot.errors, self.rng_errors)
+        self.errors = sample_kinematic_errors(cfg.robot.errors, rngs["errors"])
         self.world = World(cfg.robot.urdf, cfg.robot, self.errors, physics_hz, cfg.sim.solver_iterations)
         self.nominal = NominalDynamics(cfg.robot.urdf)
         self.scene = make_scene(cfg)
@@ -230,20 +263,29 @@ class Simulation:
         self.rotor_inertia = np.array(cfg.robot.errors.rotor_inertia_kgm2)
         #: a joint faster than this (rad/s) means the simulation diverged
         self.diverged_speed = self.chain.velocity_limits * 2.0 + 0.5
-        self.encoder = Encoder(cfg.sensors.encoder, physics_hz, rng_enc)
-        self.enc_every = round(cfg.controller.rate_hz / cfg.sensors.encoder.rate_hz)
-        self.tracker = PoseTracker(cfg.sensors.igps, physics_hz, self.max_ticks, rng_igps, rng_faults)
-        self.igps_ticks = set(self.tracker.ticks)
-        self.strategy = make_strategy(cfg, self.chain, self.ik, self.tracker, self.dt_c, self.rng_strategy)
+        self.sensors = make_sensors(cfg, physics_hz, self.max_ticks, rngs, rngs["faults"])
+        self.tracker: PoseTracker = self.sensors[IGPS]  # type: ignore[assignment]
+        self._with_controller = [s for s in self.sensors.values() if s.with_controller]
+        self._asynchronous = [s for s in self.sensors.values() if not s.with_controller]
+        ctx = StrategyContext(
+            trajectory=cfg.trajectory,
+            chain=self.chain,
+            ik=self.ik,
+            physics_hz=physics_hz,
+            dt_s=self.dt_c,
+            log=LogSink(recorder),
+        )
+        # A factory (tune-kf --measure-r records the sensors through one) instead of the scenario's own.
+        factory = strategy_factory or strategy_class(cfg.strategy)
+        strategy = factory(ctx, cfg.strategy_options())
+        self.strategy = strategy
+        self.estimation = (
+            EstimationStage(cfg, self.ik, physics_hz, self.cpt, recorder) if strategy.uses_estimate else None
+        )
         self.k = 0
         self.trace = _Trace()
-        self.counts = {"encoder": 0, "igps": 0, "igps_dropped": 0, "igps_repeats_rejected": 0}
-        self._last_pose: np.ndarray | None = None
-        self._pending_poses: list = []
-        self._recent_poses: list[tuple[int, np.ndarray]] = []
         self.integ = np.zeros(6)
-        self.last_enc = None
-        self._enc_pending: list = []
+        self.last_enc: EncoderReading | None = None
         self.target_pos_mm: list[float] = []
         self.target_rot_deg: list[float] = []
         self.planning_time_s = 0.0
@@ -275,18 +317,12 @@ class Simulation:
         return require_ik(self.ik, poses[0], home, "waypoint 0"), poses[1:]
 
     def _servo_gains(self, q: np.ndarray) -> None:
-        import pybullet as p
-
-        M = np.array(
-            p.calculateMassMatrix(self.nominal.body, q.tolist(), physicsClientId=self.nominal.client)
-        ).diagonal()
-        rotor = np.array(self.cfg.robot.errors.rotor_inertia_kgm2)
-        J = M + rotor
+        J = self.nominal.mass_matrix_diagonal(q) + self.rotor_inertia
         w = 2 * math.pi * self.cfg.controller.servo_bandwidth_hz
         z = self.cfg.controller.servo_damping_ratio
         # At high frequency a motor behind a spring moves only its rotor; a rigid joint moves the link too.
         stiff = self.cfg.robot.errors.stiffness_nm_per_rad or [None] * 6
-        hf = np.where([s is None for s in stiff], J, rotor)
+        hf = np.where([s is None for s in stiff], J, self.rotor_inertia)
         self.world.set_servo_gains(J * w * w, 2 * z * J * w, self.chain.effort_limits, hf)
 
     # ---------------------------------------------------------------------------------- planning
@@ -367,7 +403,7 @@ class Simulation:
         all_poses = target_poses(cfg) if cfg.trajectory.mode != "joints" else []
         q0, poses = self.start(all_poses)
         skipped = len(all_poses) - len(poses)  # the run starts at pose 0: messages count from the file's pose
-        moves = [replace(m, index=m.index + skipped) for m in self.strategy.moves(self.chain, q0, poses)]
+        moves = [replace(m, index=m.index + skipped) for m in self.strategy.moves(q0, poses)]
         if not self.scene.is_valid(q0):
             what = "; ".join(self.scene.collisions(q0) + self.scene.limit_violations(q0))
             raise PlanningError(f"the start state is not free: {what}")
@@ -376,7 +412,7 @@ class Simulation:
         self.hold(q0, cfg.trajectory.start_settle_s, in_motion=False)
         q_cmd_end = q0
         for move in moves:
-            move = self.strategy.goal(move, self)
+            move = self.strategy.goal(move)
             traj = self.plan_move(q_cmd_end, move)
             self._log_plan(traj)
             self.follow(traj, move.reference)
@@ -384,7 +420,7 @@ class Simulation:
             self.hold(q_cmd_end, self.strategy.settle_s, in_motion=True, reference=move.reference)
             if move.target is not None:
                 self.measure_target(move)
-            self.strategy.after_move(move, self)
+            self.strategy.after_move(move, self.k)
         tr = self.trace
         if not tr.p_true:
             raise PlanningError("the scenario has no motion (no targets or waypoints)")
@@ -408,17 +444,6 @@ class Simulation:
         # The controller's reading at power-up, at rest: with encoder latency nothing else has arrived yet.
         q_m, dq_m = self.world.motor_state()
         self.last_enc = EncoderReading(0, 0, q_m.copy(), dq_m.copy())
-
-    def average_igps(self, window_s: float) -> np.ndarray | None:
-        """Mean iGPS pose (base frame) over the last ``window_s``: mean position, projected mean rotation."""
-        since = self.k - round(window_s * self.physics_hz)
-        Ts = [T for tick, T in self._recent_poses if tick >= since]
-        if not Ts:
-            return None
-        T = np.eye(4)
-        T[:3, 3] = np.mean([t[:3, 3] for t in Ts], axis=0)
-        T[:3, :3] = orthonormalize(np.mean([t[:3, :3] for t in Ts], axis=0))
-        return T
 
     def measure_target(self, move: Move) -> None:
         """Target error after settling: true tool pose against the (uncorrected) target pose."""
@@ -460,16 +485,28 @@ class Simulation:
     def control_tick(
         self, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, X_d: np.ndarray, *, in_motion: bool
     ) -> None:
-        """One controller period: sensors in, strategy, controller out, then physics until the next."""
-        _check_stop()
+        """One controller period: sensors in, estimation, strategy, controller out, then physics."""
         k = self.k
+        q_m, dq_m = self._check_health(k)
+        tick = self._sense(k, q_m, dq_m)
+        q_cmd, qd_cmd, q_fb = self._decide(tick, q_d, qd_d)
+        tau_ff = self._actuate(q_cmd, qd_cmd, q_fb, qdd_d)
+        T_true = self._record(
+            k, tick.index, q_d, qd_d, qdd_d, X_d, q_cmd, qd_cmd, tau_ff, q_m, dq_m, in_motion
+        )
+        self._count_contacts(k)
+        self._step_physics(k, _TickProbe(q_m, dq_m, T_true))
+        if self.progress is not None and tick.index % 25 == 0:
+            self.progress(self.k / self.physics_hz)
+
+    def _check_health(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Stop on a signal, on the duration limit or on a diverged state; the motor state now."""
+        _check_stop()
         if k >= self.max_ticks:
             raise SimulationError(
                 f"sim.max_duration_s = {self.cfg.sim.max_duration_s:g} s reached before the scenario ended"
             )
-        ns = tick_ns(k, self.physics_hz)
-        w = self.world
-        q_m, dq_m = w.motor_state()
+        q_m, dq_m = self.world.motor_state()
         if not (np.isfinite(q_m).all() and np.isfinite(dq_m).all()):
             raise SimulationError(
                 f"the simulation diverged at t = {k / self.physics_hz:.3f} s: non-finite joint state"
@@ -482,53 +519,58 @@ class Simulation:
                 f"{dq_m[j]:.1f} rad/s (limit {self.chain.velocity_limits[j]:.2f}); check the stiffness, "
                 f"gains and physics rate"
             )
-        ctick = k // self.cpt
-        if ctick % self.enc_every == 0:
-            self._enc_pending.append(self.encoder.read(k, q_m, dq_m))
-            self.counts["encoder"] += 1
-        while self._enc_pending and self._enc_pending[0].arrival_tick <= k:
+        return q_m, dq_m
+
+    def _sense(self, k: int, q_m: np.ndarray, dq_m: np.ndarray) -> Tick:
+        """Readings in: the controller's own sensors now, what has arrived, and the fused estimate."""
+        ns = tick_ns(k, self.physics_hz)
+        probe = _TickProbe(q_m, dq_m, None)  # a controller-synchronous sensor reads the motors only
+        for sensor in self._with_controller:
+            if sensor.due(k):
+                sensor.take(k, probe)
+        for r in self.sensors[ENCODER].deliver(k):
             # The controller works with the newest reading that has arrived (encoder latency).
-            r = self._enc_pending.pop(0)
             self.last_enc = r
             self.rec.joint_state(
                 "/joint_states/encoder", tick_ns(r.taken_tick, self.physics_hz), ns, JOINT_NAMES, r.q, r.dq
             )
-        enc = self.last_enc
-        # iGPS readings that have arrived by now (taken on the physics ticks since the last control tick).
-        arrived = sorted(
-            (r for r in self._pending_poses if r.arrival_tick <= k), key=lambda r: r.arrival_tick
-        )
-        self._pending_poses = [r for r in self._pending_poses if r.arrival_tick > k]
-        fresh = []
-        for r in arrived:
-            # A real sensor's noise never repeats a reading to the last bit: a repeat is a frozen sensor.
-            if self._last_pose is not None and np.array_equal(r.T_sensor, self._last_pose):
-                self.counts["igps_repeats_rejected"] += 1
-                continue
-            self._last_pose = r.T_sensor
-            fresh.append(r)
-        arrived = fresh
-        for r in arrived:
-            self._recent_poses.append((r.taken_tick, self.tracker.to_base(r)))
+        poses = []
+        for r in self.tracker.deliver(k):
             self.rec.pose(
                 "/igps/pose",
                 tick_ns(r.taken_tick, self.physics_hz),
                 tick_ns(r.arrival_tick, self.physics_hz),
-                "igps",
+                IGPS,  # the sensor's own frame
                 r.T_sensor[:3, 3],
                 quat_from_matrix(r.T_sensor[:3, :3]),
             )
-        del self._recent_poses[:-400]
-        q_cmd, qd_cmd = self.strategy.setpoint(k, q_d, qd_d, enc, arrived, self)
-        q_fb, dq_fb = self.strategy.feedback(k, enc, arrived, self)
+            poses.append(self.tracker.arrived_pose(r))
+        enc = self.last_enc
+        estimate = self.estimation.update(k, enc, poses) if self.estimation is not None else None
+        return Tick(k=k, index=k // self.cpt, encoder=enc, poses=tuple(poses), estimate=estimate)
+
+    def _decide(
+        self, tick: Tick, q_d: np.ndarray, qd_d: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The strategy's hooks: the set-point and the feedback signal the controller acts on."""
+        self.strategy.observe(tick)
+        q_cmd, qd_cmd = self.strategy.setpoint(tick, q_d, qd_d)
+        q_fb = self.strategy.feedback(tick)
         if not (np.isfinite(q_cmd).all() and np.isfinite(qd_cmd).all() and np.isfinite(q_fb).all()):
             # Never hand the drives a NaN: stop, saying where it came from.
             raise SimulationError(
                 f"strategy {self.cfg.strategy} produced a non-finite set-point or feedback at "
-                f"t = {k / self.physics_hz:.3f} s"
+                f"t = {tick.k / self.physics_hz:.3f} s"
             )
-        # Joint controller: integral action on the feedback signal, computed-torque feed-forward of the
-        # nominal model, the drives' servo tracks the resulting motor set-point.
+        return q_cmd, qd_cmd, q_fb
+
+    def _actuate(
+        self, q_cmd: np.ndarray, qd_cmd: np.ndarray, q_fb: np.ndarray, qdd_d: np.ndarray
+    ) -> np.ndarray:
+        """The joint controller: integral action on the feedback error, computed-torque feed-forward.
+
+        The drives' servo then tracks the resulting motor set-point at the physics rate.
+        """
         e = q_cmd - q_fb
         if self.cfg.controller.integral_time_s is not None:
             self.integ = np.clip(
@@ -537,8 +579,27 @@ class Simulation:
         theta_set = q_cmd + self.cfg.controller.feedback_gain * e + self.integ
         # The drives know their own rotors' inertia; the arm's flexibility, payload and errors they do not.
         tau_ff = self.nominal.inverse_dynamics(q_cmd, qd_cmd, qdd_d) + self.rotor_inertia * qdd_d
-        w.command(theta_set, qd_cmd, tau_ff)
-        # Truth, for the log and the metrics only.
+        self.world.command(theta_set, qd_cmd, tau_ff)
+        return tau_ff
+
+    def _record(
+        self,
+        k: int,
+        ctick: int,
+        q_d: np.ndarray,
+        qd_d: np.ndarray,
+        qdd_d: np.ndarray,
+        X_d: np.ndarray,
+        q_cmd: np.ndarray,
+        qd_cmd: np.ndarray,
+        tau_ff: np.ndarray,
+        q_m: np.ndarray,
+        dq_m: np.ndarray,
+        in_motion: bool,
+    ) -> np.ndarray:
+        """Log this tick and trace it for the metrics; the true tool pose (truth: log and metrics only)."""
+        ns = tick_ns(k, self.physics_hz)
+        w = self.world
         T_true = w.tool_pose()
         q_link = q_m + w.deflection()  # the motor angles read above, plus the springs' deflection
         rec = self.rec
@@ -557,25 +618,39 @@ class Simulation:
             rec.pose("/ee/motion", ns, ns, "base", X_d[:3, 3], quat_d)
         if ctick % 5 == 0:
             rec.tf("/tf", ns, ns, [("base", "tool0", T_true[:3, 3], quat_true)])
+        return T_true
+
+    def _count_contacts(self, k: int) -> None:
         if self.obstacle_bodies:
-            n = w.contacts_with(self.obstacle_bodies)
+            n = self.world.contacts_with(self.obstacle_bodies)
             if n and self.first_contact_s is None:
                 self.first_contact_s = k / self.physics_hz
             self.obstacle_contacts += n
-        for _ in range(self.cpt):
-            if k in self.igps_ticks:
-                # At the control tick itself the state is the one already read for the log.
-                r = self.tracker.read(k, T_true if k == self.k else w.tool_pose())
-                if r is None:
-                    self.counts["igps_dropped"] += 1
-                else:
-                    self.counts["igps"] += 1
-                    self._pending_poses.append(r)
+
+    def _step_physics(self, k: int, at_control_tick: _TickProbe) -> None:
+        """Physics until the next control tick; asynchronous sensors take readings on their own ticks."""
+        w = self.world
+        for i in range(k, k + self.cpt):
+            # At the control tick itself the state is the one already read for the log.
+            probe = at_control_tick if i == k else w
+            for sensor in self._asynchronous:
+                if sensor.due(i):
+                    sensor.take(i, probe)
             w.step()
-            k += 1
-        self.k = k
-        if self.progress is not None and ctick % 25 == 0:
-            self.progress(k / self.physics_hz)
+        self.k = k + self.cpt
+
+    def sensor_counts(self) -> dict[str, int]:
+        """Every sensor's counters, then the strategy's and the estimation's, for summary.json."""
+        out: dict[str, int] = {}
+        for sensor in self.sensors.values():
+            out.update(sensor.counts())
+        out["corrections"] = self.strategy.corrections
+        out.update(self.estimation.counts() if self.estimation is not None else {"ik_failures": 0})
+        return out
+
+    def warnings(self) -> list[str]:
+        """What the run's set-up warns of (e.g. a sensor delay beyond the filter's history)."""
+        return list(self.estimation.warnings) if self.estimation is not None else []
 
     def _log_static(self) -> None:
         rec = self.rec
@@ -587,7 +662,7 @@ class Simulation:
             0,
             [
                 ("world", "base", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])),
-                ("world", "igps", T[:3, 3], quat_from_matrix(T[:3, :3])),  # world = the robot base
+                ("world", IGPS, T[:3, 3], quat_from_matrix(T[:3, :3])),  # world = the robot base
             ],
         )
 
@@ -760,17 +835,9 @@ def _summary(cfg, sim, metrics, status, error, wall_s) -> dict:
             "obstacle_contacts": sim.obstacle_contacts,
             "first_contact_s": sim.first_contact_s,
         }
-        out["sensors"] = {
-            "encoder_readings": sim.counts["encoder"],
-            "igps_readings": sim.counts["igps"],
-            "igps_dropped": sim.counts["igps_dropped"],
-            "igps_in_flight_at_end": len(sim._pending_poses),
-            "igps_repeats_rejected": sim.counts["igps_repeats_rejected"],
-            **{f"igps_{k}": v for k, v in sim.tracker.counts.items()},
-            **sim.strategy.counts(),
-        }
+        out["sensors"] = sim.sensor_counts()
         out["sim_duration_s"] = sim.k / sim.physics_hz
-        out["warnings"] = list(getattr(sim.strategy, "warnings", []))
+        out["warnings"] = sim.warnings()
     out["wall_time_s"] = wall_s
     out["versions"] = package_versions()
     return out

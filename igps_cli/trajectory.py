@@ -50,10 +50,9 @@ class JointTrajectory:
 
 @dataclass(frozen=True)
 class CartesianPath:
-    """Joint path of a Cartesian path and how much of it was achieved (1.0 = all)."""
+    """Joint path of a Cartesian path; always the whole path (a point that cannot be reached raises)."""
 
     q: np.ndarray  # (M, 6)
-    fraction: float
 
 
 def interpolate_poses(
@@ -120,7 +119,7 @@ def cartesian_path(
             rows.append(q)
         done += float(np.linalg.norm(T_goal[:3, 3] - T_prev[:3, 3]))
         T_prev = T_goal
-    return CartesianPath(q=np.array(rows), fraction=1.0)
+    return CartesianPath(q=np.array(rows))
 
 
 def _dedupe(path: np.ndarray, tol: float = 1e-9) -> np.ndarray:

@@ -32,13 +32,14 @@ from pathlib import Path
 import numpy as np
 
 from igps_cli import config as C
-from igps_cli import estimator as E
 from igps_cli.errors import ConfigError, OutputError
+from igps_cli.estimation import filter as E
+from igps_cli.estimation.models import FILTER_MODELS, build_filter_model
 from igps_cli.executors import LOCAL, Job, JobResult, default_jobs
-from igps_cli.strategies import kf_model_for
+from igps_cli.sensors.names import ENCODER, IGPS
+from igps_cli.strategies import registry
 
 PARAMS = ("q", "q_bias", "r_encoder", "r_igps")
-KF_STRATEGIES = ("joint_traj", "joint_loop")
 
 
 def parse_sweep(text: str | list[float], what: str) -> list[float]:
@@ -82,7 +83,7 @@ class Grid:
         out: list[dict] = []
         for model in self.models:
             # q_bias means nothing to a model without the offset state: do not run duplicates of it.
-            names = [n for n in self.values if model == "bias" or n != "q_bias"]
+            names = [n for n in self.values if n in FILTER_MODELS[model].params]
             for combo in itertools.product(*(self.values[n] for n in names)):
                 point = {"model": model, **dict(zip(names, combo, strict=True))}
                 if point not in out:
@@ -94,9 +95,10 @@ def make_grid(
     cfg: C.ScenarioConfig, cli: dict[str, str | None], models: str | None, seeds: int | None
 ) -> Grid:
     """Grid from the command line, else the scenario's ``tune:`` section; validated before any run."""
-    if cfg.strategy not in KF_STRATEGIES:
+    fusing = [name for name, cls in registry().items() if cls.uses_estimate]
+    if cfg.strategy not in fusing:
         raise ConfigError(
-            f"strategy '{cfg.strategy}' runs no Kalman filter: tune-kf needs {' or '.join(KF_STRATEGIES)} "
+            f"strategy '{cfg.strategy}' runs no Kalman filter: tune-kf needs {' or '.join(fusing)} "
             f"(use --strategy)"
         )
     tune = cfg.tune or C.TuneConfig()
@@ -110,9 +112,9 @@ def make_grid(
             )
     model_list = [m.strip() for m in models.split(",")] if models else list(tune.model or [cfg.kf.model])
     for m in model_list:
-        if m not in C.KF_MODELS:
+        if m not in FILTER_MODELS:
             raise ConfigError(
-                f"--model: unknown Kalman-filter model '{m}' (choose from {', '.join(C.KF_MODELS)})"
+                f"--model: unknown Kalman-filter model '{m}' (choose from {', '.join(FILTER_MODELS)})"
             )
     if not values and len(model_list) == 1:
         raise ConfigError(
@@ -134,8 +136,8 @@ def _sensor_schedule(cfg: C.ScenarioConfig, dt_s: float) -> dict[str, tuple[int,
     """Per sensor: (every how many filter steps it reads, its delay in steps)."""
     igps = cfg.sensors.igps
     return {
-        "encoder": (max(1, round(1 / (cfg.sensors.encoder.rate_hz * dt_s))), 0),
-        "igps": (max(1, round(1 / (igps.rate_hz * dt_s))), round((igps.latency_s + igps.ik_delay_s) / dt_s)),
+        ENCODER: (max(1, round(1 / (cfg.sensors.encoder.rate_hz * dt_s))), 0),
+        IGPS: (max(1, round(1 / (igps.rate_hz * dt_s))), round((igps.latency_s + igps.ik_delay_s) / dt_s)),
     }
 
 
@@ -160,10 +162,10 @@ def _drive(
 def filter_properties(cfg: C.ScenarioConfig, seed: int = 0) -> dict[str, float]:
     """Steady output deviation (rad) and the two 5 % response times (s) of the scenario's filter."""
     dt = 1.0 / cfg.controller.rate_hz
-    model = kf_model_for(cfg, dt)
+    model = build_filter_model(cfg.kf, dt)
     schedule = _sensor_schedule(cfg, dt)
     history = max(2, max(d for _, d in schedule.values()) + 2)
-    r = {"encoder": np.broadcast_to(cfg.kf.r_encoder, 6), "igps": np.broadcast_to(cfg.kf.r_igps, 6)}
+    r = {ENCODER: np.broadcast_to(cfg.kf.r_encoder, 6), IGPS: np.broadcast_to(cfg.kf.r_igps, 6)}
     rng = np.random.default_rng(seed)
     n_static = int(8.0 / dt)
     noise = {s: rng.normal(0.0, 1.0, (n_static, 6)) * np.sqrt(r[s]) for s in r}
@@ -178,7 +180,7 @@ def filter_properties(cfg: C.ScenarioConfig, seed: int = 0) -> dict[str, float]:
         return np.ones(6) if on else np.zeros(6)
 
     both = _drive(zero, schedule, n_warm + n_step, step, history)[n_warm:]
-    only_ee = _drive(zero, schedule, n_warm + n_step, lambda k, s: step(k, s, "igps"), history)[n_warm:]
+    only_ee = _drive(zero, schedule, n_warm + n_step, lambda k, s: step(k, s, IGPS), history)[n_warm:]
     return {
         "output_std_rad": deviation,
         "response_time_s": _settle_time(both, dt),
@@ -478,25 +480,25 @@ def measure_r(cfg: C.ScenarioConfig, duration_s: float = 10.0) -> dict[str, list
     from igps_cli.strategies import Strategy
 
     class _Recording(Strategy):
-        def __init__(self, base: Strategy) -> None:
-            self.__dict__.update(base.__dict__)
+        """No correction; keeps what the two sensors deliver to the filter: encoder and iGPS-IK angles."""
+
+        def __init__(self, *args) -> None:
+            super().__init__(*args)
             self.enc: list[np.ndarray] = []
             self.ik_q: list[np.ndarray] = []
 
-        def setpoint(self, k, q_d, qd_d, enc, arrived, sim):
-            self.enc.append(enc.q)
-            for r in arrived:
-                q = self.ik.solve(self.tracker.to_base(r), enc.q)
+        def observe(self, tick) -> None:
+            self.enc.append(tick.encoder.q)
+            for r in tick.poses:
+                q = self.ctx.ik.solve(r.T_base, tick.encoder.q)
                 if q is not None:
                     self.ik_q.append(q)
-            return q_d, qd_d
 
     static = C.with_overrides(cfg, {"strategy": "none"}, "measure-r")
-    sim = Simulation(static, NullRecorder())
+    sim = Simulation(static, NullRecorder(), strategy_factory=_Recording)
+    rec = sim.strategy
     try:
         q0, _ = sim.start([])
-        rec = _Recording(sim.strategy)
-        sim.strategy = rec
         sim.power_up(q0)
         sim.hold(q0, 1.0, in_motion=False)  # settle first
         rec.enc.clear()

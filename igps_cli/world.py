@@ -20,16 +20,9 @@ import numpy as np
 
 from igps_cli.config import ErrorModelConfig, RobotConfig
 from igps_cli.errors import SimulationError
-from igps_cli.kinematics import quat_from_matrix, rot_rpy, transform
+from igps_cli.kinematics import JOINT_NAMES, quat_from_matrix, rot_rpy, transform
 
-ARM_JOINTS = (
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "elbow_joint",
-    "wrist_1_joint",
-    "wrist_2_joint",
-    "wrist_3_joint",
-)
+ARM_JOINTS = JOINT_NAMES
 TOOL_LINK = "tool0"
 
 
@@ -275,6 +268,11 @@ class World:
         self._set_q, self._set_dq, self._tau_ff = theta_set.copy(), dtheta_set.copy(), tau_ff.copy()
         self._set_age = 0
 
+    def step_bare(self, n: int) -> None:
+        """``n`` physics steps with no drives or springs acting: the floor a run's cost is measured on."""
+        for _ in range(n):
+            self._p.stepSimulation(physicsClientId=self.client)
+
     def step(self) -> np.ndarray:
         """One physics step. Returns the motor torques applied (N m).
 
@@ -359,6 +357,11 @@ class NominalDynamics:
             self.body, q.tolist(), dq.tolist(), ddq.tolist(), physicsClientId=self.client
         )
         return np.array(tau)
+
+    def mass_matrix_diagonal(self, q: np.ndarray) -> np.ndarray:
+        """Diagonal of the nominal joint-space mass matrix M(q) (kg m^2): each drive's link inertia."""
+        M = self._p.calculateMassMatrix(self.body, q.tolist(), physicsClientId=self.client)
+        return np.array(M).diagonal()
 
     def close(self) -> None:
         """Disconnect the physics client."""

@@ -1,4 +1,4 @@
-"""Tests of igps_cli.estimator: the multi-rate, delayed Kalman filter.
+"""Tests of igps_cli.estimation.filter and its models: the multi-rate, delayed Kalman filter.
 
 Covers:
   * exactness (hypothesis): delayed, out-of-order, multi-rate readings give the state of an ordinary filterpy
@@ -19,19 +19,19 @@ from filterpy.kalman import KalmanFilter
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from igps_cli.estimator import (
+from igps_cli.estimation.filter import (
     STATUSES,
     Estimator,
     KFModel,
     SensorModel,
     bench_estimator,
-    bias_model,
     check_history,
-    constant_velocity_model,
     history_steps_for,
     steady_state_gains,
-    thesis_model,
 )
+from igps_cli.estimation.models.bias import bias_model
+from igps_cli.estimation.models.constant_velocity import constant_velocity_model
+from igps_cli.estimation.models.thesis import thesis_model
 
 # --------------------------------------------------------------------------------------------------------
 # helpers

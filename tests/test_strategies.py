@@ -12,7 +12,8 @@ from igps_cli.kinematics import matrix_from_rotvec, pose_from_list, transform
 from igps_cli.metrics import nearest_on_polyline
 from igps_cli.recorder import read_joint_states, read_poses
 from igps_cli.runner import run_scenario
-from igps_cli.strategies import accumulate_correction, corrected_target, offset_error, pose_error
+from igps_cli.strategies.joint_traj import accumulate_correction, offset_error
+from igps_cli.strategies.pre_plan import corrected_target, pose_error
 
 RNG = np.random.default_rng(11)
 

@@ -26,7 +26,6 @@ def _line():
 
 def test_cartesian_path_is_straight_and_dense():
     path = _line()
-    assert path.fraction == 1.0
     X = fk_batch(CHAIN, path.q)[:, :3, 3]
     assert len(path.q) == 501  # 0.5 m at 1 mm
     # Every IK point lies on the line x = 0.45, z = 0.25 to machine precision.

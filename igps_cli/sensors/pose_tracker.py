@@ -1,77 +1,26 @@
-"""Sensor models: motor-side encoders and the external tool-pose sensor (iGPS or a camera).
+"""The external tool-pose sensor: iGPS by default, a camera with ``preset: kinect``.
 
-Every reading carries the physics tick it was taken at and the tick it becomes available to the
-controller (latency), so delays are explicit and integer. Noise comes from the sensor's own seeded
-generator: changing one sensor's settings never reshuffles another's noise.
+It sees the true tool pose from its own world frame, with noise, speed-dependent noise, latency, dropouts
+and faults; the controller turns a reading into the base frame through the *calibrated* transform, which
+may differ from the true one (``calibration_error_mm/deg``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from fractions import Fraction
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from igps_cli.config import EncoderConfig, IgpsConfig
 from igps_cli.kinematics import matrix_from_rotvec, rot_rpy, transform
+from igps_cli.sensors.base import ArrivedPose, PoseReading, Probe, Sensor, schedule
+from igps_cli.sensors.names import IGPS
+
+if TYPE_CHECKING:
+    from igps_cli.config import IgpsConfig, ScenarioConfig
 
 
-@dataclass(frozen=True)
-class EncoderReading:
-    """Motor-side joint angles (rad) and velocities (rad/s)."""
-
-    taken_tick: int
-    arrival_tick: int
-    q: np.ndarray
-    dq: np.ndarray
-
-
-@dataclass(frozen=True)
-class PoseReading:
-    """A tool pose measured in the sensor's own world frame (4x4)."""
-
-    taken_tick: int
-    arrival_tick: int
-    T_sensor: np.ndarray
-    #: a simulated IK failure is due on this reading (faults.ik_failure_rate)
-    ik_fails: bool = False
-
-
-def tick_ns(tick: int, physics_hz: int) -> int:
-    """The time of a physics tick in integer nanoseconds (the log's clock; never accumulated floats)."""
-    return tick * 1_000_000_000 // physics_hz
-
-
-def schedule(rate_hz: float, physics_hz: float, n_ticks: int) -> np.ndarray:
-    """Physics ticks at which a sensor of ``rate_hz`` takes a reading: ceil(n * physics_hz / rate_hz).
-
-    Exact rational arithmetic: a 30 Hz sensor on a 1 kHz clock alternates 33/34-tick gaps, never drifts.
-    """
-    ratio = Fraction(physics_hz).limit_denominator(10**6) / Fraction(rate_hz).limit_denominator(10**6)
-    n = int(n_ticks / ratio) + 2
-    ticks = np.array([math.ceil(i * ratio) for i in range(n)], dtype=np.int64)
-    return ticks[ticks < n_ticks]
-
-
-class Encoder:
-    """Joint encoders on the motor side: they cannot see the deflection of the flexible joints."""
-
-    def __init__(self, cfg: EncoderConfig, physics_hz: float, rng: np.random.Generator) -> None:
-        self.cfg = cfg
-        self.rng = rng
-        self.latency_ticks = round(cfg.latency_s * physics_hz)
-
-    def read(self, tick: int, q_motor: np.ndarray, dq_motor: np.ndarray) -> EncoderReading:
-        """A reading of the motor state taken now."""
-        q = q_motor + self.rng.normal(0.0, self.cfg.noise_rad, 6)
-        if self.cfg.quantization_rad > 0:
-            q = np.round(q / self.cfg.quantization_rad) * self.cfg.quantization_rad
-        dq = dq_motor + self.rng.normal(0.0, self.cfg.velocity_noise_rad_s, 6)
-        return EncoderReading(tick, tick + self.latency_ticks, q, dq)
-
-
-class PoseTracker:
+class PoseTracker(Sensor):
     """The iGPS: the true tool pose seen from its own world frame, with noise, latency and dropouts.
 
     ``position_noise_mm`` is the RMS of the 3-D position error (as the thesis's 0.2 mm static figure), so
@@ -86,10 +35,11 @@ class PoseTracker:
         rng: np.random.Generator,
         fault_rng: np.random.Generator | None = None,
     ) -> None:
+        super().__init__()
         self.cfg = cfg
         self.rng = rng
         self.fault_rng = fault_rng if fault_rng is not None else np.random.default_rng(0)
-        self.counts = {"outliers": 0, "stuck": 0, "ik_failures_injected": 0}
+        self.fault_counts = {"outliers": 0, "stuck": 0, "ik_failures_injected": 0}
         # Random dropouts: a Poisson process of losses, drawn once from the fault generator.
         self.windows = [(d.start_s, d.end_s) for d in cfg.dropouts]
         if cfg.dropout_rate_hz > 0:
@@ -113,9 +63,64 @@ class PoseTracker:
         )
         self.T_base_sensor_calibrated = self.T_base_sensor @ cal
         self.ticks = [int(t) for t in schedule(cfg.rate_hz, physics_hz, n_ticks)]
+        self._tick_set = set(self.ticks)
+        self._last_delivered: np.ndarray | None = None
+        self.repeats_rejected = 0
         self._sigma_p = cfg.position_noise_mm * 1e-3 / math.sqrt(3.0)
         self._sigma_r = math.radians(cfg.orientation_noise_deg) / math.sqrt(3.0)
         self._last: tuple[int, np.ndarray] | None = None
+
+    name = IGPS
+
+    @classmethod
+    def build(
+        cls,
+        cfg: ScenarioConfig,
+        physics_hz: int,
+        max_ticks: int,
+        rng: np.random.Generator,
+        *,
+        fault_rng: np.random.Generator | None = None,
+    ) -> PoseTracker:
+        """The scenario's iGPS (``sensors.igps``), scheduled over the whole allowed duration."""
+        return cls(cfg.sensors.igps, physics_hz, max_ticks, rng, fault_rng)
+
+    def due(self, tick: int) -> bool:
+        """At the ticks of its own rate (exact integer schedule)."""
+        return tick in self._tick_set
+
+    def sample(self, tick: int, probe: Probe) -> PoseReading | None:
+        """A reading of the true tool pose taken now, or None during a dropout."""
+        return self.read(tick, probe.tool_pose())
+
+    def deliver(self, tick: int) -> list[PoseReading]:
+        """Arrived readings, less bit-identical repeats.
+
+        A real sensor's noise never repeats a reading to the last bit: a repeat is a frozen sensor (or
+        measurement server), and the receiver drops it.
+        """
+        fresh = []
+        for r in super().deliver(tick):
+            if self._last_delivered is not None and np.array_equal(r.T_sensor, self._last_delivered):
+                self.repeats_rejected += 1
+                continue
+            self._last_delivered = r.T_sensor
+            fresh.append(r)
+        return fresh
+
+    def arrived_pose(self, reading: PoseReading) -> ArrivedPose:
+        """The reading as the controller has it: stamps and the base-frame pose (calibrated transform)."""
+        return ArrivedPose(reading.taken_tick, reading.arrival_tick, self.to_base(reading), reading.ik_fails)
+
+    def counts(self) -> dict[str, int]:
+        """Counters for summary.json: readings, dropouts, in flight at the end, rejected, faults."""
+        return {
+            "igps_readings": self.taken,
+            "igps_dropped": self.lost,
+            "igps_in_flight_at_end": len(self.in_flight),
+            "igps_repeats_rejected": self.repeats_rejected,
+            **{f"igps_{k}": v for k, v in self.fault_counts.items()},
+        }
 
     def in_dropout(self, tick: int) -> bool:
         """Whether line of sight is lost at this tick."""
@@ -150,14 +155,14 @@ class PoseTracker:
         noisy[:3, 3] = T[:3, 3] + dp
         if spike:
             noisy[:3, 3] += direction / np.linalg.norm(direction) * f.outlier_mm * 1e-3
-            self.counts["outliers"] += 1
+            self.fault_counts["outliers"] += 1
         t = tick / self.physics_hz
         if self._last_reading is not None and any(w.start_s <= t < w.end_s for w in f.stuck):
             noisy = self._last_reading.copy()
-            self.counts["stuck"] += 1
+            self.fault_counts["stuck"] += 1
         else:
             self._last_reading = noisy.copy()
-        self.counts["ik_failures_injected"] += int(ik_fails)
+        self.fault_counts["ik_failures_injected"] += int(ik_fails)
         arrival = tick + self.latency_ticks + round(extra * self.physics_hz)
         return PoseReading(tick, arrival, noisy, ik_fails)
 

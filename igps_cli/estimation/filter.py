@@ -73,12 +73,9 @@ __all__ = [
     "KFModel",
     "SensorModel",
     "bench_estimator",
-    "bias_model",
     "check_history",
-    "constant_velocity_model",
     "history_steps_for",
     "steady_state_gains",
-    "thesis_model",
 ]
 
 STATUSES: tuple[str, ...] = ("applied", "gated", "downsampled", "rejected_old", "rejected_future")
@@ -143,7 +140,7 @@ def _check_psd(a: np.ndarray, what: str) -> None:
         raise ValueError(f"{what} is not symmetric positive semi-definite (min eigenvalue {w[0]:.3g})")
 
 
-def _per_joint(value: float | Sequence[float] | np.ndarray, n_joints: int, what: str) -> np.ndarray:
+def per_joint(value: float | Sequence[float] | np.ndarray, n_joints: int, what: str) -> np.ndarray:
     """Broadcast a scalar variance to one value per joint, or check a per-joint array of them."""
     a = np.array(value, dtype=float)
     if a.ndim == 0:
@@ -157,7 +154,7 @@ def _per_joint(value: float | Sequence[float] | np.ndarray, n_joints: int, what:
     return a
 
 
-def _initial_state(x0: object, n_joints: int, n_x: int, what: str) -> np.ndarray:
+def initial_state(x0: object, n_joints: int, n_x: int, what: str) -> np.ndarray:
     """Initial state: None -> zeros; n_joints values -> angles (rest zero); n_x values -> the full state."""
     if x0 is None:
         return np.zeros(n_x)
@@ -282,176 +279,7 @@ class KFModel:
         raise ValueError(f"unknown sensor {name!r}; the model has {[s.name for s in self.sensors]}")
 
 
-def thesis_model(
-    n_joints: int = 6,
-    q: float | Sequence[float] | np.ndarray = 1e-6,
-    r_encoder: float | Sequence[float] | np.ndarray = 1e-9,
-    r_igps: float | Sequence[float] | np.ndarray = 1e-6,
-    p0: float | Sequence[float] | np.ndarray = 1.0,
-    x0: Sequence[float] | np.ndarray | None = None,
-    *,
-    gate_igps: float | None = None,
-) -> KFModel:
-    """The thesis's filter (Table 5.6): state = joint angles, F = I, H = I for "encoder" and "igps".
-
-    Both sensors are modelled as noisy measurements of the *same* joint angles, so the weights are set by
-    the variances alone. With the defaults (Q = 1e-6, R_enc = 1e-9, R_igps = 1e-6) the steady-state gains
-    are K_encoder = 0.9990 and K_igps = 9.98e-4 per joint: the fused value sits on the encoder reading and a
-    persistent encoder-vs-link difference (flexibility, kinematic errors) is filtered out as iGPS noise.
-    Kept to reproduce the thesis; :func:`bias_model` is the model that lets the iGPS correct the arm.
-
-    Args:
-        n_joints: Number of joints (state dimension).
-        q: Process noise variance per step and joint, rad^2 (scalar or one per joint).
-        r_encoder: Encoder noise variance, rad^2 (scalar or per joint).
-        r_igps: Variance of the iGPS-IK joint angles, rad^2 (scalar or per joint).
-        p0: Initial variance of the angles, rad^2 (large: x0 is usually a guess).
-        x0: Initial angles, shape (n_joints,), rad; None -> zeros.
-        gate_igps: Mahalanobis gate of the iGPS sensor (None: no gating).
-
-    Returns:
-        The validated model; output C = I.
-    """
-    n = _check_n_joints(n_joints)
-    eye = np.eye(n)
-    return KFModel(
-        kind="thesis",
-        F=eye,
-        Q=np.diag(_per_joint(q, n, "q")),  # Q = q I
-        x0=_initial_state(x0, n, n, "x0"),
-        P0=np.diag(_per_joint(p0, n, "p0")),
-        C=eye,
-        sensors=(
-            SensorModel("encoder", eye, np.diag(_per_joint(r_encoder, n, "r_encoder"))),
-            SensorModel("igps", eye, np.diag(_per_joint(r_igps, n, "r_igps")), gate_igps),
-        ),
-    )
-
-
-def constant_velocity_model(
-    n_joints: int = 6,
-    dt_s: float = 1.0 / 125.0,
-    q: float | Sequence[float] | np.ndarray = 1.0,
-    r_encoder: float | Sequence[float] | np.ndarray = 1e-9,
-    r_igps: float | Sequence[float] | np.ndarray = 1e-6,
-    p0: float | Sequence[float] | np.ndarray = 1.0,
-    x0: Sequence[float] | np.ndarray | None = None,
-    *,
-    p0_velocity: float | Sequence[float] | np.ndarray = 1.0,
-    encoder_velocity: bool = False,
-    r_encoder_velocity: float | Sequence[float] | np.ndarray = 1e-6,
-    gate_igps: float | None = None,
-) -> KFModel:
-    """Joint angles and velocities, ``x = [q_1..q_n, qdot_1..qdot_n]``, driven by white acceleration.
-
-    Unlike the random walk of the thesis model, the prediction carries the motion forward (``q += qdot dt``),
-    so during an iGPS gap or a delay the estimate does not lag behind a moving arm. It shares the thesis
-    model's blind spot: both sensors still measure the same angles.
-
-    Q is the discrete (piecewise-constant) white-acceleration model, per joint
-    ``q * [[dt^4/4, dt^3/2], [dt^3/2, dt^2]]`` (filterpy's ``Q_discrete_white_noise(dim=2)``).
-
-    Args:
-        n_joints: Number of joints.
-        dt_s: Filter step (1/f_o), s.
-        q: Variance of the acceleration, (rad/s^2)^2 (scalar or per joint).
-        r_encoder: Encoder angle noise variance, rad^2.
-        r_igps: iGPS-IK angle noise variance, rad^2.
-        p0: Initial angle variance, rad^2.
-        x0: Initial angles (n_joints,) or full state (2 n_joints,); None -> zeros.
-        p0_velocity: Initial velocity variance, (rad/s)^2.
-        encoder_velocity: If True the encoder also measures the velocities (H = I, R = diag(r_enc, r_vel));
-            otherwise H = [I 0].
-        r_encoder_velocity: Encoder velocity noise variance, (rad/s)^2 (used if ``encoder_velocity``).
-        gate_igps: Mahalanobis gate of the iGPS sensor.
-
-    Returns:
-        The validated model; output C = [I 0].
-    """
-    n = _check_n_joints(n_joints)
-    if not (math.isfinite(dt_s) and dt_s > 0.0):
-        raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
-    eye, zero = np.eye(n), np.zeros((n, n))
-    F = np.block([[eye, dt_s * eye], [zero, eye]])  # q_k = q_{k-1} + dt qdot_{k-1}
-    g = np.array([[dt_s**4 / 4.0, dt_s**3 / 2.0], [dt_s**3 / 2.0, dt_s**2]])  # G G' with G = [dt^2/2, dt]
-    Q = np.kron(g, np.diag(_per_joint(q, n, "q")))  # Q = G G' q (per joint)
-    r_enc = _per_joint(r_encoder, n, "r_encoder")
-    if encoder_velocity:
-        H_enc = np.eye(2 * n)
-        R_enc = np.diag(np.concatenate([r_enc, _per_joint(r_encoder_velocity, n, "r_encoder_velocity")]))
-    else:
-        H_enc = np.hstack([eye, zero])
-        R_enc = np.diag(r_enc)
-    return KFModel(
-        kind="constant_velocity",
-        F=F,
-        Q=Q,
-        x0=_initial_state(x0, n, 2 * n, "x0"),
-        P0=np.diag(np.concatenate([_per_joint(p0, n, "p0"), _per_joint(p0_velocity, n, "p0_velocity")])),
-        C=np.hstack([eye, zero]),
-        sensors=(
-            SensorModel("encoder", H_enc, R_enc),
-            SensorModel("igps", np.hstack([eye, zero]), np.diag(_per_joint(r_igps, n, "r_igps")), gate_igps),
-        ),
-    )
-
-
-def bias_model(
-    n_joints: int = 6,
-    q: float | Sequence[float] | np.ndarray = 1e-6,
-    q_bias: float | Sequence[float] | np.ndarray = 1e-9,
-    r_encoder: float | Sequence[float] | np.ndarray = 1e-9,
-    r_igps: float | Sequence[float] | np.ndarray = 1e-6,
-    p0: float | Sequence[float] | np.ndarray = 1.0,
-    p0_bias: float | Sequence[float] | np.ndarray = 1e-4,
-    x0: Sequence[float] | np.ndarray | None = None,
-    *,
-    gate_igps: float | None = None,
-) -> KFModel:
-    """Motor-side angles plus a link-side offset: ``x = [q_m, b]``, reported angles ``q = q_m + b``.
-
-    q_m is what the encoders see; b is a slowly varying offset (joint flexibility, gravity sag, kinematic
-    errors) that only the end-effector sensor sees. Encoder H = [I 0], iGPS H = [I I], C = [I I], F = I,
-    Q = diag(q I, q_bias I). The encoder fixes q_m at its rate and with its smoothness; the iGPS, through
-    the difference between its angles and q_m, estimates b -- a state the encoder cannot observe. This is
-    what the thesis model lacks: there the encoder-vs-iGPS difference is noise, here it is the offset.
-
-    q_bias (the random-walk variance of b per step) trades iGPS noise against tracking a changing deflection:
-    with the defaults, encoder every step and iGPS every third (125 Hz / ~40 Hz), the steady-state iGPS gain
-    on b is 0.053 per reading (time constant ~19 readings, 0.45 s) and std(b) = 2.3e-4 rad, against 1e-3 rad
-    for one reading (both sensors every step: gain 0.031, std(b) = 1.8e-4 rad).
-
-    Args:
-        n_joints: Number of joints.
-        q: Process noise variance of q_m per step, rad^2.
-        q_bias: Random-walk variance of the offset per step, rad^2.
-        r_encoder: Encoder noise variance, rad^2.
-        r_igps: iGPS-IK angle noise variance, rad^2.
-        p0: Initial variance of q_m, rad^2.
-        p0_bias: Initial variance of the offset, rad^2 (its expected size squared; 1e-4 = (10 mrad)^2).
-        x0: Initial q_m (n_joints,) with b = 0, or the full state (2 n_joints,); None -> zeros.
-        gate_igps: Mahalanobis gate of the iGPS sensor.
-
-    Returns:
-        The validated model; output C = [I I] (the arm's true angles estimate).
-    """
-    n = _check_n_joints(n_joints)
-    eye, zero = np.eye(n), np.zeros((n, n))
-    return KFModel(
-        kind="bias",
-        F=np.eye(2 * n),  # q_m and b are random walks
-        Q=np.diag(np.concatenate([_per_joint(q, n, "q"), _per_joint(q_bias, n, "q_bias")])),
-        x0=_initial_state(x0, n, 2 * n, "x0"),
-        P0=np.diag(np.concatenate([_per_joint(p0, n, "p0"), _per_joint(p0_bias, n, "p0_bias")])),
-        C=np.hstack([eye, eye]),  # q = q_m + b
-        sensors=(
-            SensorModel("encoder", np.hstack([eye, zero]), np.diag(_per_joint(r_encoder, n, "r_encoder"))),
-            SensorModel("igps", np.hstack([eye, eye]), np.diag(_per_joint(r_igps, n, "r_igps")), gate_igps),
-        ),
-    )
-
-
-def _check_n_joints(n_joints: int) -> int:
+def check_n_joints(n_joints: int) -> int:
     """Validate a joint count (a positive int)."""
     if isinstance(n_joints, bool) or not isinstance(n_joints, int | np.integer) or n_joints < 1:
         raise ValueError(f"n_joints must be a positive integer, got {n_joints!r}")
@@ -854,6 +682,8 @@ def bench_estimator(*, repeats: int = 2000) -> dict[str, float]:
         between (rewind to its step and 10 predict + 11 update replays).
     """
     rng = np.random.default_rng(0)
+    from igps_cli.estimation.models.bias import bias_model
+
     model = bias_model(6)
     est = Estimator(model, history_steps=12)
     q = rng.normal(size=6)

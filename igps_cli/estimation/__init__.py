@@ -1,0 +1,1 @@
+"""Estimation: the multi-rate, delayed Kalman filter, its models, and the stage the runner calls."""

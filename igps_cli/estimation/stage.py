@@ -1,0 +1,115 @@
+"""The estimation stage the runner calls every control tick: sensor readings -> IK -> filter.
+
+It is the fusion front end of thesis 3.4 and 4.2.3: every iGPS reading (already in the base frame through
+the calibrated transform) is turned into joint angles by IK, delayed by the IK's own computing time, moved
+from the instant it was taken to the filter step it is applied at, and given to the multi-rate, delayed
+Kalman filter together with the encoder readings. Strategies read its output; they never run it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from igps_cli.estimation.filter import Estimator, check_history
+from igps_cli.estimation.models import build_filter_model, filter_model
+from igps_cli.kinematics import JOINT_NAMES
+from igps_cli.sensors import ENCODER, IGPS, ArrivedPose, EncoderReading, tick_ns
+
+if TYPE_CHECKING:
+    from igps_cli.config import ScenarioConfig
+    from igps_cli.kinematics import IkSolver
+
+
+class EstimationStage:
+    """Encoders and iGPS-IK angles fused into the arm's joint angles, once per control tick."""
+
+    def __init__(
+        self, cfg: ScenarioConfig, ik: IkSolver, physics_hz: int, ticks_per_control: int, log
+    ) -> None:
+        self.ik = ik
+        self.log = log
+        self.physics_hz = physics_hz
+        self.cpt = ticks_per_control
+        dt_c = ticks_per_control / physics_hz
+        kf, igps = cfg.kf, cfg.sensors.igps
+        self.seed_from_estimate = filter_model(kf.model).link_side_output
+        self.history = max(2, math.ceil(kf.history_s / dt_c))
+        self.warnings = check_history(kf.history_s, {IGPS: igps.latency_s + igps.ik_delay_s})
+        self.kf = Estimator(build_filter_model(kf, dt_c), history_steps=self.history)
+        self.ik_delay_ticks = round(igps.ik_delay_s * physics_hz)
+        self.ik_failures = 0
+        self._ik_pending: list[tuple[int, int, np.ndarray]] = []  # (available tick, taken tick, q_ik)
+        self._enc_hist: list[tuple[int, np.ndarray]] = []
+        self.estimate = np.zeros(6)  # replaced once the first encoder reading arrives
+        self._started = False
+        self._last_step = -1
+
+    def _enc_at(self, tick: int) -> np.ndarray | None:
+        """Encoder angles interpolated at a physics tick (readings are at control ticks)."""
+        h = self._enc_hist
+        for (t0, q0), (t1, q1) in zip(h[:-1], h[1:], strict=True):
+            if t0 <= tick <= t1:
+                return q0 + (q1 - q0) * ((tick - t0) / max(t1 - t0, 1))
+        return None
+
+    def update(self, k: int, enc: EncoderReading, arrived: list[ArrivedPose]) -> np.ndarray:
+        """Advance the filter to this control tick with the readings available now; the fused angles."""
+        cpt = self.cpt
+        step = k // cpt
+        if not self._started:
+            # Start the filter at the first encoder reading (the arm is at rest, the offset unknown).
+            x0 = np.concatenate([enc.q, np.zeros(self.kf.model.n - 6)])
+            self.kf = Estimator(replace(self.kf.model, x0=x0), history_steps=self.history)
+            self._started = True
+        if step == self._last_step:
+            return self.estimate
+        self._last_step = step
+        self.kf.advance(step)
+        self._enc_hist.append((enc.taken_tick, enc.q))
+        del self._enc_hist[: max(0, len(self._enc_hist) - self.history - 2)]
+        self.kf.add(ENCODER, enc.taken_tick // cpt, enc.q)
+        for r in arrived:
+            seed = self._enc_at(r.taken_tick)
+            seed = enc.q if seed is None else seed
+            q_ik = (
+                None
+                if r.ik_fails
+                else self.ik.solve(r.T_base, self.estimate if self.seed_from_estimate else seed)
+            )
+            self.log.joint_state(
+                "/igps/joints",
+                tick_ns(r.taken_tick, self.physics_hz),
+                tick_ns(r.arrival_tick + self.ik_delay_ticks, self.physics_hz),
+                JOINT_NAMES,
+                q_ik if q_ik is not None else np.full(6, np.nan),
+            )
+            if q_ik is None or np.abs(q_ik - seed).max() > 0.2:
+                self.ik_failures += 1
+                continue
+            self._ik_pending.append((r.arrival_tick + self.ik_delay_ticks, r.taken_tick, q_ik))
+        ready = [p for p in self._ik_pending if p[0] <= k]
+        self._ik_pending = [p for p in self._ik_pending if p[0] > k]
+        for _, taken, q_ik in ready:
+            j = round(taken / cpt)
+            # Move the reading from the instant it was taken to the filter step it is applied at, by the
+            # encoders' motion in between (the two clocks do not coincide; at 0.3 rad/s 4 ms is 1 mrad).
+            qa, qb = self._enc_at(taken), self._enc_at(j * cpt)
+            z = q_ik + (qb - qa) if qa is not None and qb is not None else q_ik
+            self.kf.add(IGPS, min(j, step), z)
+        x, _ = self.kf.output()
+        self.estimate = x
+        ns = tick_ns(k, self.physics_hz)
+        self.log.joint_state("/joint_states/estimate", ns, ns, JOINT_NAMES, x)
+        return x
+
+    def counts(self) -> dict[str, int]:
+        """Counters for summary.json: IK failures and the filter's per-sensor reading statuses."""
+        out = {"ik_failures": self.ik_failures}
+        for sensor, c in self.kf.counts.items():
+            for status, v in c.items():
+                out[f"kf_{sensor}_{status}"] = v
+        return out

@@ -1,0 +1,82 @@
+"""The correction structures of the thesis (chapter 3), one file each, and the registry that names them.
+
+- ``none`` (:class:`Strategy` itself): encoder feedback only.
+- ``pre_plan`` (3.1): corrects the next target pose before it is planned (``goal`` hook).
+- ``joint_traj`` (3.2): corrects the trajectory set-points at 10 Hz (``setpoint`` hook).
+- ``joint_loop`` (3.3): the joint controller's feedback is the Kalman-filter estimate (``feedback`` hook).
+
+Other packages add strategies through the entry-point group ``igps.strategies`` (name -> a ``Strategy``
+subclass); they are then usable wherever a built-in one is. A strategy's options live in the scenario's
+section of its name, validated by its ``Options`` model.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from importlib import metadata
+
+from igps_cli.errors import ConfigError
+from igps_cli.strategies.base import LogSink, Move, Strategy, StrategyContext, Tick, build_moves
+from igps_cli.strategies.joint_loop import JointLoop
+from igps_cli.strategies.joint_traj import JointTraj
+from igps_cli.strategies.pre_plan import PrePlan
+
+logger = logging.getLogger(__name__)
+
+ENTRY_POINT_GROUP = "igps.strategies"
+BUILTIN: dict[str, type[Strategy]] = {
+    "none": Strategy,
+    "pre_plan": PrePlan,
+    "joint_traj": JointTraj,
+    "joint_loop": JointLoop,
+}
+#: names a strategy cannot take: they are the scenario's own sections
+RESERVED = frozenset(
+    {"name", "seed", "strategy", "robot", "trajectory", "sensors", "kf", "controller", "sim", "output"}
+    | {"expect", "tune", "extends"}
+)
+
+__all__ = [
+    "BUILTIN",
+    "ENTRY_POINT_GROUP",
+    "LogSink",
+    "Move",
+    "Strategy",
+    "StrategyContext",
+    "Tick",
+    "build_moves",
+    "registry",
+    "strategy_class",
+]
+
+
+@functools.cache
+def registry() -> dict[str, type[Strategy]]:
+    """Every strategy: the built-in ones, then those that installed packages declare as entry points.
+
+    Raises:
+        ConfigError: an entry point that does not load, is not a Strategy subclass, or takes a name that
+            is already used (a built-in strategy or a scenario section).
+    """
+    out = dict(BUILTIN)
+    for ep in sorted(metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        where = f"entry point '{ep.name} = {ep.value}' (group {ENTRY_POINT_GROUP})"
+        if ep.name in out or ep.name in RESERVED:
+            raise ConfigError(f"{where}: the name '{ep.name}' is already taken")
+        try:
+            cls = ep.load()
+        except Exception as e:  # noqa: BLE001 - a broken plug-in must say so, not crash every command
+            raise ConfigError(f"{where}: cannot load ({type(e).__name__}: {e})") from None
+        if not (isinstance(cls, type) and issubclass(cls, Strategy)):
+            raise ConfigError(f"{where}: not a subclass of igps_cli.strategies.Strategy")
+        out[ep.name] = cls
+    return out
+
+
+def strategy_class(name: str) -> type[Strategy]:
+    """The strategy registered as ``name``; ConfigError naming the known ones otherwise."""
+    known = registry()
+    if name not in known:
+        raise ConfigError(f"unknown strategy '{name}' (choose from {', '.join(known)})")
+    return known[name]

@@ -1,0 +1,17 @@
+"""Feedback in the joint control loop (thesis 3.3): the controller closes its loop on the fused estimate."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from igps_cli.strategies.base import Strategy, Tick
+
+
+class JointLoop(Strategy):
+    """The controller's feedback is the fused estimate of the arm's joint angles."""
+
+    uses_estimate = True
+
+    def feedback(self, tick: Tick) -> np.ndarray:
+        """The fused joint angles."""
+        return tick.estimate

@@ -1,0 +1,61 @@
+"""Correction in the joint trajectory (thesis 3.2), in the converging form of DESIGN.md.
+
+``c <- c + k * (measured offset)`` at the set-point rate, ``q_cmd = q_d + c``. Thesis Eq. 3.4-3.5 as printed
+uses the measured error directly as the next correction, which alternates between -e and 0 for ever on a
+constant error e; accumulating it with 0 < k <= 1 converges (k = 1 cancels a constant error in one step).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from igps_cli.schema import InputModel, Positive
+from igps_cli.strategies.base import Strategy, Tick
+
+
+class JointTrajOptions(InputModel):
+    """Correction in the joint trajectory (thesis 3.2, Eq. 3.4-3.5 in the converging form)."""
+
+    setpoint_hz: Positive = 10.0
+    gain: float = Field(default=1.0, gt=0.0, le=1.0)
+    reference: Literal["sensor_offset", "desired_minus_measured"] = "sensor_offset"
+
+
+def offset_error(c: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """How far the correction c is from cancelling a measured link-minus-motor offset (want c = -offset)."""
+    return -offset - c
+
+
+def accumulate_correction(c: np.ndarray, err: np.ndarray, gain: float) -> np.ndarray:
+    """c_i+1 = c_i + k err_i: the converging form of thesis Eq. 3.4-3.5 (k = 1 cancels a constant error)."""
+    return c + gain * err
+
+
+class JointTraj(Strategy):
+    """Corrects the set-points by the accumulated joint error, updated at ``setpoint_hz``."""
+
+    Options = JointTrajOptions
+    uses_estimate = True
+
+    def __init__(self, ctx, options: JointTrajOptions | None = None) -> None:
+        super().__init__(ctx, options or JointTrajOptions())
+        self.every = max(1, round(1.0 / (self.options.setpoint_hz * ctx.dt_s)))
+        self.c = np.zeros(6)
+
+    def setpoint(self, tick: Tick, q_d: np.ndarray, qd_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Correct the set-point by the accumulated joint error, updated at the set-point rate."""
+        if tick.index % self.every == 0:
+            opts = self.options
+            if opts.reference == "sensor_offset":
+                # What the encoders cannot see: (fused arm angles) - (encoder angles) at the same instant.
+                err = offset_error(self.c, tick.estimate - tick.encoder.q)
+            else:
+                # Thesis Eq. 3.4 with accumulation: q_d - q_a (includes the controller's tracking lag).
+                err = q_d - tick.estimate
+            self.c = accumulate_correction(self.c, err, opts.gain)
+            self.corrections += 1
+            self.ctx.log.joints("/strategy/correction", self.ctx.stamp_ns(tick.k), self.c)
+        return q_d + self.c, qd_d

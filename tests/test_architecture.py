@@ -1,0 +1,100 @@
+"""The seams the architecture promises (docs/architecture.md), checked on the source's own imports."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+PKG = Path(__file__).resolve().parent.parent / "igps_cli"
+
+
+def imports(path: Path) -> set[str]:
+    """Every module a file imports, at any depth (lazy imports inside functions included)."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            out.add(node.module)
+            out.update(f"{node.module}.{a.name}" for a in node.names)
+    return out
+
+
+def modules() -> list[Path]:
+    return sorted(PKG.rglob("*.py"))
+
+
+def test_only_world_and_scene_import_pybullet():
+    allowed = {PKG / "world.py", PKG / "scene.py"}
+    offenders = [p.relative_to(PKG) for p in modules() if p not in allowed and "pybullet" in imports(p)]
+    assert offenders == []
+
+
+@pytest.mark.parametrize("path", sorted((PKG / "strategies").glob("*.py")), ids=lambda p: p.name)
+def test_strategies_never_import_the_runner_or_the_world(path):
+    banned = {"igps_cli.runner", "igps_cli.world", "igps_cli.scene", "pybullet", "igps_cli.recorder"}
+    assert not {m for m in imports(path) if m in banned or m.split(".")[0] == "pybullet"}
+
+
+def test_sensors_and_estimation_do_not_import_the_runner():
+    for path in [*(PKG / "sensors").glob("*.py"), *(PKG / "estimation").rglob("*.py")]:
+        assert "igps_cli.runner" not in imports(path), path
+
+
+def test_a_strategy_context_holds_no_truth():
+    # What a strategy is handed: the nominal model, the clock, the trajectory request and a log sink.
+    from dataclasses import fields
+
+    from igps_cli.strategies import StrategyContext, Tick
+
+    assert {f.name for f in fields(StrategyContext)} == {
+        "trajectory",
+        "chain",
+        "ik",
+        "physics_hz",
+        "dt_s",
+        "log",
+    }
+    assert {f.name for f in fields(Tick)} == {"k", "index", "encoder", "poses", "estimate"}
+
+
+def test_the_registries_name_every_builtin():
+    from igps_cli.estimation.models import FILTER_MODELS
+    from igps_cli.sensors import SENSOR_TYPES
+    from igps_cli.strategies import registry
+
+    assert list(registry())[:4] == ["none", "pre_plan", "joint_traj", "joint_loop"]
+    assert set(FILTER_MODELS) == {"thesis", "constant_velocity", "bias"}
+    assert list(SENSOR_TYPES) == ["encoder", "igps"]
+
+
+def test_a_strategy_section_is_validated_by_the_strategy_options_model():
+    from igps_cli.config import ConfigError, validate_dict
+    from igps_cli.strategies.joint_traj import JointTrajOptions
+    from igps_cli.strategies.pre_plan import PrePlanOptions
+
+    cfg = validate_dict({"strategy": "pre_plan", "pre_plan": {"target_spacing_m": 0.1}}, "t.yaml")
+    assert isinstance(cfg.strategy_options(), PrePlanOptions)
+    assert cfg.strategy_options().target_spacing_m == 0.1
+    assert isinstance(cfg.joint_traj, JointTrajOptions)
+    with pytest.raises(ConfigError, match=r"t\.yaml: pre_plan: average_window_s must not be longer"):
+        validate_dict({"pre_plan": {"settle_s": 0.1, "average_window_s": 0.2}}, "t.yaml")
+    with pytest.raises(ConfigError, match=r"t\.yaml: joint_traj\.gian: unknown key"):
+        validate_dict({"joint_traj": {"gian": 1.0}}, "t.yaml")
+    with pytest.raises(ConfigError, match=r"t\.yaml: strategy: unknown strategy 'joint_trajectory'"):
+        validate_dict({"strategy": "joint_trajectory"}, "t.yaml")
+    with pytest.raises(ConfigError, match=r"t\.yaml: kf\.model: unknown Kalman-filter model 'kalman'"):
+        validate_dict({"kf": {"model": "kalman"}}, "t.yaml")
+
+
+def test_a_filter_model_is_built_from_its_registry_entry():
+    from igps_cli.config import KfConfig
+    from igps_cli.estimation.models import build_filter_model, filter_model
+
+    model = build_filter_model(KfConfig(model="bias", q_bias=2e-9), 0.008, np.full(6, 0.1))
+    assert model.n == 12 and model.Q[6, 6] == 2e-9 and model.x0[0] == 0.1
+    assert filter_model("bias").link_side_output and not filter_model("thesis").link_side_output
+    assert "q_bias" in filter_model("bias").params and "q_bias" not in filter_model("thesis").params

@@ -1,0 +1,180 @@
+"""Out-of-tree strategies: a package that declares entry points in ``igps.strategies`` adds strategies that
+every command accepts, exactly like the built-in ones. The package here is real distribution metadata
+(a ``.dist-info`` with ``entry_points.txt``) on ``PYTHONPATH``, run through the CLI in fresh processes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import SHORT, write_yaml
+
+PLUGIN = '''
+"""A third-party package: strategies built on igps_cli.strategies only."""
+
+import numpy as np
+
+from igps_cli.schema import InputModel
+from igps_cli.strategies import Strategy
+from igps_cli.strategies.joint_loop import JointLoop
+
+
+class Null(Strategy):
+    """Overrides nothing: must behave exactly like `none`."""
+
+
+class LoopClone(JointLoop):
+    """A fusing strategy (reads the estimate), so tune-kf accepts it."""
+
+
+class NudgeOptions(InputModel):
+    shift_rad: float = 0.0
+
+
+class Nudge(Strategy):
+    """Shifts the shoulder-lift set-point: its own options section, validated by its own model."""
+
+    Options = NudgeOptions
+
+    def setpoint(self, tick, q_d, qd_d):
+        self.corrections += 1
+        return q_d + np.array([0, self.options.shift_rad, 0, 0, 0, 0]), qd_d
+'''
+
+ENTRY_POINTS = """
+[igps.strategies]
+null_sub = igps_plugin_demo:Null
+loop_clone = igps_plugin_demo:LoopClone
+nudge = igps_plugin_demo:Nudge
+"""
+
+
+@pytest.fixture(scope="module")
+def plugin_path(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("site")
+    (root / "igps_plugin_demo").mkdir()
+    (root / "igps_plugin_demo" / "__init__.py").write_text(textwrap.dedent(PLUGIN))
+    info = root / "igps_plugin_demo-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: igps-plugin-demo\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(ENTRY_POINTS)
+    return root
+
+
+def igps(plugin_path: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_path), *sys.path])}
+    return subprocess.run(
+        [sys.executable, "-m", "igps_cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=600,
+    )
+
+
+def test_a_null_subclass_runs_exactly_like_none(plugin_path, tmp_path):
+    scenario = write_yaml(tmp_path / "short.yaml", SHORT)
+    out = {}
+    for name in ("none", "null_sub"):
+        r = igps(
+            plugin_path,
+            "run",
+            str(scenario),
+            "--strategy",
+            name,
+            "--json",
+            "--quiet",
+            "--out",
+            "o",
+            cwd=tmp_path,
+        )
+        assert r.returncode == 0, r.stderr
+        out[name] = json.loads(r.stdout)["metrics"]
+    assert out["null_sub"] == out["none"]  # every metric, to the last bit
+
+
+def test_plugin_strategies_in_compare_and_batch(plugin_path, tmp_path):
+    scenario = write_yaml(tmp_path / "short.yaml", SHORT)
+    r = igps(
+        plugin_path,
+        "compare",
+        str(scenario),
+        "--strategies",
+        "none,null_sub,nudge",
+        "--json",
+        "--quiet",
+        "--out",
+        "o",
+        "--jobs",
+        "2",
+        cwd=tmp_path,
+    )
+    assert r.returncode == 0, r.stderr
+    rows = {row["strategy"]: row for row in json.loads(r.stdout)["rows"]}
+    assert rows["null_sub"]["path_rms_mm"] == rows["none"]["path_rms_mm"]
+    # nudge with its default options also changes nothing; with a shift it does (below, in a batch)
+    matrix = write_yaml(tmp_path / "m.yaml", {"strategy": ["null_sub", "nudge"]})
+    nudged = write_yaml(tmp_path / "nudged.yaml", {**SHORT, "name": "nudged", "nudge": {"shift_rad": 0.002}})
+    r = igps(
+        plugin_path,
+        "batch",
+        str(nudged),
+        "--matrix",
+        str(matrix),
+        "--json",
+        "--quiet",
+        "--out",
+        "b",
+        cwd=tmp_path,
+    )
+    assert r.returncode == 0, r.stderr
+    runs = {run["strategy"]: run for run in json.loads(r.stdout)["runs"]}
+    assert set(runs) == {"null_sub", "nudge"}
+    assert all(run["status"] == "passed" for run in runs.values())
+    # 2 mrad at the shoulder lift, about 1 mm across the line at the tool: the nudge's own section acted
+    assert runs["nudge"]["metrics"]["path_rms_mm"] > runs["null_sub"]["metrics"]["path_rms_mm"] + 0.3
+
+
+def test_plugin_options_are_validated_by_its_own_model(plugin_path, tmp_path):
+    bad = write_yaml(tmp_path / "bad.yaml", {**SHORT, "strategy": "nudge", "nudge": {"shift_deg": 1.0}})
+    r = igps(plugin_path, "validate", str(bad), cwd=tmp_path)
+    assert r.returncode == 2
+    assert "nudge.shift_deg: unknown key" in r.stderr and "Traceback" not in r.stderr
+    # without the package, the strategy and its section are unknown: exit 2, named
+    r = subprocess.run(
+        [sys.executable, "-m", "igps_cli", "validate", str(bad)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "unknown strategy 'nudge'" in r.stderr
+
+
+def test_tune_kf_accepts_a_fusing_plugin_strategy(plugin_path, tmp_path):
+    data = {**SHORT, "strategy": "loop_clone"}
+    scenario = write_yaml(tmp_path / "loop.yaml", data)
+    r = igps(
+        plugin_path,
+        "tune-kf",
+        str(scenario),
+        "--q-bias",
+        "1e-9,1e-8",
+        "--json",
+        "--quiet",
+        "--out",
+        "t",
+        cwd=tmp_path,
+    )
+    assert r.returncode == 0, r.stderr
+    result = json.loads(r.stdout)
+    assert len(result["points"]) == 2
+    assert yaml.safe_load(yaml.safe_dump(result))  # plain data
