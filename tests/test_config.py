@@ -1,0 +1,414 @@
+"""The scenario schema's contract (DESIGN.md "Scenario keys"), through the YAML / load_config surface.
+
+No simulation runs here: every test loads and validates documents only.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+from conftest import CONFIGS, SHORT, URDF, write_yaml
+from pydantic import ValidationError
+
+from igps_cli.config import (
+    ConfigError,
+    ScenarioConfig,
+    apply_overrides,
+    load_config,
+    parse_value,
+    with_overrides,
+)
+from igps_cli.kftest import load_kf_test
+
+SHIPPED = sorted([*CONFIGS.glob("*.yaml"), *(CONFIGS / "ci").glob("*.yaml")])
+KF_TESTS = [p for p in SHIPPED if p.name.startswith("kf_")]
+SCENARIOS = [p for p in SHIPPED if p not in KF_TESTS]
+
+
+def _ids(p: Path) -> str:
+    return str(p.relative_to(CONFIGS))
+
+
+def _doc(**sections) -> dict:
+    """SHORT with some sections replaced (deep-copied, so tests cannot leak into each other)."""
+    return {**copy.deepcopy(SHORT), **sections}
+
+
+def _errors(path: Path, dotted: str) -> str:
+    """Pattern of a message naming the file and the dotted field."""
+    return rf"{re.escape(str(path))}: {re.escape(dotted)}: "
+
+
+# ------------------------------------------------------------------------------------- shipped files
+def test_the_shipped_files_are_found():
+    assert len(SCENARIOS) >= 10 and len(KF_TESTS) == 3
+    assert any(p.parent.name == "ci" for p in SCENARIOS)
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=_ids)
+def test_every_shipped_scenario_loads_with_absolute_existing_paths(path, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # nothing may depend on the working directory
+    cfg = load_config(path)
+    assert isinstance(cfg, ScenarioConfig)
+    assert cfg.robot.urdf.is_absolute() and cfg.robot.urdf.is_file()
+    assert "extends" not in cfg.model_dump()
+
+
+@pytest.mark.parametrize("path", KF_TESTS, ids=_ids)
+def test_kf_test_files_are_not_scenarios(path):
+    load_kf_test(path)  # they are kf-test documents ...
+    with pytest.raises(ConfigError, match=re.escape(str(path))):  # ... and no scenario
+        load_config(path)
+
+
+def test_an_empty_file_is_the_default_scenario(tmp_path):
+    path = tmp_path / "empty.yaml"
+    path.write_text("")
+    assert load_config(path) == ScenarioConfig()
+
+
+# ------------------------------------------------------------------------------------- relative paths
+def _tree(root: Path) -> dict[str, Path]:
+    """root/robot/ur5.urdf, root/scn/poses.csv, root/scn/s.yaml naming both relatively; root/else/where."""
+    (root / "robot").mkdir()
+    (root / "scn").mkdir()
+    (root / "else" / "where").mkdir(parents=True)
+    urdf = root / "robot" / "ur5.urdf"
+    shutil.copy(URDF, urdf)
+    poses = root / "scn" / "poses.csv"
+    poses.write_text("0.4,0.0,0.3,1,0,0,0\n")
+    doc = _doc(
+        robot={"urdf": "../robot/ur5.urdf"},
+        trajectory={"mode": "poses", "poses_file": "poses.csv"},
+    )
+    return {"urdf": urdf, "poses": poses, "yaml": write_yaml(root / "scn" / "s.yaml", doc)}
+
+
+def test_relative_urdf_and_poses_file_resolve_against_the_yaml_folder(tmp_path, monkeypatch):
+    t = _tree(tmp_path)
+    monkeypatch.chdir(tmp_path / "else" / "where")  # from here neither ../robot/ur5.urdf nor poses.csv exist
+    cfg = load_config(Path("../../scn/s.yaml"))
+    assert cfg.robot.urdf == t["urdf"].resolve()
+    assert cfg.trajectory.poses_file == t["poses"].resolve()
+
+
+def test_a_missing_relative_file_is_reported_at_its_resolved_place(tmp_path, monkeypatch):
+    t = _tree(tmp_path)
+    t["poses"].unlink()
+    monkeypatch.chdir(tmp_path / "else" / "where")
+    (tmp_path / "else" / "where" / "poses.csv").write_text("decoy\n")  # a CWD-relative file must not count
+    with pytest.raises(ConfigError, match=_errors(t["yaml"], "trajectory.poses_file") + "no such file"):
+        load_config(t["yaml"])
+
+
+def test_paths_in_an_extended_base_resolve_against_the_base_not_the_child(tmp_path, monkeypatch):
+    (tmp_path / "base").mkdir()
+    (tmp_path / "child").mkdir()
+    shutil.copy(URDF, tmp_path / "base" / "arm.urdf")
+    write_yaml(tmp_path / "base" / "base.yaml", _doc(robot={"urdf": "arm.urdf"}))
+    child = write_yaml(tmp_path / "child" / "c.yaml", {"extends": "../base/base.yaml", "seed": 9})
+    monkeypatch.chdir(tmp_path)
+    cfg = load_config(child)
+    assert cfg.robot.urdf == (tmp_path / "base" / "arm.urdf").resolve() and cfg.seed == 9
+
+
+# ------------------------------------------------------------------------------------------- extends
+def test_extends_merges_section_by_section(tmp_path):
+    base = _doc(
+        sensors={"igps": {"rate_hz": 50, "position_noise_mm": 0.5}, "encoder": {"noise_rad": 1e-4}},
+        controller={"rate_hz": 250, "servo_bandwidth_hz": 20},
+        sim={"physics_hz": 1000, "max_duration_s": 30},
+    )
+    write_yaml(tmp_path / "base.yaml", base)
+    child = write_yaml(
+        tmp_path / "child.yaml",
+        {
+            "extends": "base.yaml",
+            "name": "child",
+            "sensors": {"igps": {"position_noise_mm": 0.1}},
+            "controller": {"servo_bandwidth_hz": 10},
+            "trajectory": {"waypoints": [[0.4, 0.0, 0.3, 1, 0, 0, 0]]},
+        },
+    )
+    cfg = load_config(child)
+    assert cfg.name == "child"
+    assert cfg.sensors.igps.position_noise_mm == 0.1  # the child's key ...
+    assert cfg.sensors.igps.rate_hz == 50  # ... next to the base's sibling
+    assert cfg.sensors.encoder.noise_rad == 1e-4  # a sibling section the child did not name
+    assert (cfg.controller.rate_hz, cfg.controller.servo_bandwidth_hz) == (250, 10)
+    assert cfg.sim.max_duration_s == 30
+    # lists are replaced, not merged; the base's other trajectory keys stay
+    assert cfg.trajectory.waypoints == [[0.4, 0.0, 0.3, 1, 0, 0, 0]]
+    assert cfg.trajectory.max_tool_speed_m_s == SHORT["trajectory"]["max_tool_speed_m_s"]
+    assert cfg.seed == SHORT["seed"] and cfg.kf.model == "bias"
+
+
+def test_extends_chains_over_two_levels(tmp_path):
+    write_yaml(tmp_path / "a.yaml", _doc(sensors={"igps": {"rate_hz": 50, "latency_s": 0.01}}))
+    write_yaml(tmp_path / "b.yaml", {"extends": "a.yaml", "sensors": {"igps": {"latency_s": 0.02}}})
+    c = write_yaml(tmp_path / "c.yaml", {"extends": "b.yaml", "seed": 11})
+    cfg = load_config(c)
+    assert (cfg.sensors.igps.rate_hz, cfg.sensors.igps.latency_s, cfg.seed) == (50, 0.02, 11)
+
+
+def test_extends_a_missing_base_names_the_child_and_the_base(tmp_path):
+    child = write_yaml(tmp_path / "child.yaml", {"extends": "nope/base.yaml"})
+    missing = (tmp_path / "nope" / "base.yaml").resolve()
+    with pytest.raises(ConfigError, match=rf"{re.escape(str(child))}: extends: no such file: {missing}"):
+        load_config(child)
+
+
+def test_extends_must_be_a_file_name(tmp_path):
+    child = write_yaml(tmp_path / "child.yaml", {"extends": ["a.yaml", "b.yaml"]})
+    with pytest.raises(ConfigError, match=rf"{re.escape(str(child))}: extends: expected a file name"):
+        load_config(child)
+
+
+def test_an_error_in_the_child_of_an_extends_names_the_child(tmp_path):
+    write_yaml(tmp_path / "base.yaml", _doc())
+    child = write_yaml(tmp_path / "child.yaml", {"extends": "base.yaml", "kf": {"r_igpss": 1e-6}})
+    with pytest.raises(ConfigError, match=_errors(child, "kf.r_igpss") + "unknown key"):
+        load_config(child)
+
+
+# --------------------------------------------------------------------------------------- unknown keys
+UNKNOWN = {
+    "bogus": {"bogus": 1},
+    "robot.errors.stifness_nm_per_rad": {"robot": {"errors": {"stifness_nm_per_rad": None}}},
+    "trajectory.planner.nme": {"trajectory": {**SHORT["trajectory"], "planner": {"nme": "RRT"}}},
+    "trajectory.obstacles[0].colour": {
+        "trajectory": {
+            **SHORT["trajectory"],
+            "obstacles": [{"kind": "box", "position_m": [1, 1, 1], "size_m": [0.1, 0.1, 0.1], "colour": 1}],
+        }
+    },
+    "sensors.igps.rate_hzz": {"sensors": {"igps": {"rate_hzz": 40}}},
+    "sensors.igps.faults.stuck[0].until_s": {
+        "sensors": {"igps": {"faults": {"stuck": [{"start_s": 0, "end_s": 1, "until_s": 2}]}}}
+    },
+    "kf.r_gps": {"kf": {"r_gps": 1e-6}},
+    "expect.path_rms_mm.below": {"expect": {"path_rms_mm": {"below": 1.0}}},
+}
+
+
+@pytest.mark.parametrize("dotted", list(UNKNOWN))
+def test_unknown_keys_at_any_depth_name_the_file_and_the_dotted_field(tmp_path, dotted):
+    path = write_yaml(tmp_path / "typo.yaml", _doc(**UNKNOWN[dotted]))
+    with pytest.raises(ConfigError, match=_errors(path, dotted) + "unknown key"):
+        load_config(path)
+
+
+@pytest.mark.xfail(
+    strict=True, reason="bug: _validation_message drops loc parts starting with 'int'/'float' (integral_...)"
+)
+def test_unknown_key_starting_with_int_is_named(tmp_path):
+    path = write_yaml(tmp_path / "typo.yaml", _doc(controller={"integral_time": 0.3}))
+    with pytest.raises(ConfigError, match=_errors(path, "controller.integral_time") + "unknown key"):
+        load_config(path)
+
+
+# ------------------------------------------------------------------------------------- rate checks
+RATES = {
+    "controller not dividing physics": (
+        {"controller": {"rate_hz": 300}},
+        r"controller\.rate_hz = 300 must divide sim\.physics_hz = 1000",
+    ),
+    "encoder not dividing controller": (
+        {"sensors": {"encoder": {"rate_hz": 50}}},
+        r"sensors\.encoder\.rate_hz must divide controller\.rate_hz",
+    ),
+    "encoder faster than controller": (
+        {"sensors": {"encoder": {"rate_hz": 250}}},
+        r"sensors\.encoder\.rate_hz must divide controller\.rate_hz",
+    ),
+    "controller faster than physics": (
+        {"sim": {"physics_hz": 100}},
+        r"controller\.rate_hz = 125 Hz is faster than the physics \(sim\.physics_hz = 100\)",
+    ),
+    "encoder faster than physics": (
+        {
+            "sim": {"physics_hz": 250},
+            "controller": {"rate_hz": 250},
+            "sensors": {"encoder": {"rate_hz": 500}},
+        },
+        r"sensors\.encoder\.rate_hz = 500 Hz is faster than the physics",
+    ),
+    "igps faster than physics": (
+        {"sensors": {"igps": {"rate_hz": 1500}}},
+        r"sensors\.igps\.rate_hz = 1500 Hz is faster than the physics",
+    ),
+    "fractional physics rate": ({"sim": {"physics_hz": 1000.5}}, r"sim\.physics_hz must be a whole number"),
+}
+
+
+@pytest.mark.parametrize("case", list(RATES))
+def test_rate_cross_checks_name_the_field(tmp_path, case):
+    sections, pattern = RATES[case]
+    path = write_yaml(tmp_path / "rates.yaml", _doc(**sections))
+    with pytest.raises(ConfigError, match=re.escape(str(path)) + ".*" + pattern):
+        load_config(path)
+
+
+def test_consistent_non_default_rates_are_accepted(tmp_path):
+    doc = _doc(
+        sim={"physics_hz": 500},
+        controller={"rate_hz": 250},
+        sensors={"encoder": {"rate_hz": 125}, "igps": {"rate_hz": 45}},
+    )
+    cfg = load_config(write_yaml(tmp_path / "ok.yaml", doc))
+    assert (cfg.sim.physics_hz, cfg.controller.rate_hz, cfg.sensors.encoder.rate_hz) == (500, 250, 125)
+    assert cfg.sensors.igps.rate_hz == 45
+
+
+# -------------------------------------------------------------------------------- overrides, parsing
+@pytest.mark.parametrize(
+    ("text", "value"),
+    [
+        ("20", 20),
+        ("2.5", 2.5),
+        ("1.0e-6", 1.0e-6),
+        ("[1, 2]", [1, 2]),
+        ("true", True),
+        ("bias", "bias"),
+        ("none", "none"),  # the strategy name, not YAML's null
+        ("None", "None"),
+        ("null", None),
+        ("~", None),
+        ("", ""),  # an empty value stays empty text (the schema then refuses it where a number is due)
+        ("[unclosed", "[unclosed"),  # not YAML: kept as text for the schema to judge
+    ],
+)
+def test_parse_value(text, value):
+    got = parse_value(text)
+    assert got == value and type(got) is type(value)
+
+
+def test_a_set_string_value_still_validates_to_the_field_type(short_yaml):
+    # parse_value("1e-6") is the string "1e-6" (YAML 1.1 wants a dot); the schema still makes it a float
+    cfg = load_config(short_yaml, {"kf.q": parse_value("1e-6"), "strategy": parse_value("none")})
+    assert cfg.kf.q == 1e-6 and cfg.strategy == "none"
+
+
+def test_apply_overrides_sets_dotted_keys_in_a_copy():
+    data = {"sensors": {"igps": {"rate_hz": 40, "latency_s": 0.0}}, "seed": 1}
+    out = apply_overrides(data, {"sensors.igps.rate_hz": 20, "controller.rate_hz": 250})
+    assert out == {
+        "sensors": {"igps": {"rate_hz": 20, "latency_s": 0.0}},
+        "seed": 1,
+        "controller": {"rate_hz": 250},
+    }
+    assert data["sensors"]["igps"]["rate_hz"] == 40 and "controller" not in data  # the input is untouched
+
+
+@pytest.mark.parametrize(
+    ("dotted", "pattern"), [("seed.x", r"'seed' is not a section"), ("sensors..rate_hz", r"empty key")]
+)
+def test_apply_overrides_refuses_bad_paths(dotted, pattern):
+    with pytest.raises(ConfigError, match=rf"--set {re.escape(dotted)}: {pattern}"):
+        apply_overrides({"seed": 1}, {dotted: 2})
+
+
+def test_load_config_overrides_are_validated(short_yaml):
+    with pytest.raises(ConfigError, match=_errors(short_yaml, "controller.bogus") + "unknown key"):
+        load_config(short_yaml, {"controller.bogus": 1})
+
+
+def test_with_overrides_revalidates(short_yaml):
+    cfg = load_config(short_yaml)
+    with pytest.raises(ConfigError, match=r"batch: sensors\.igps\.rate_hz: .*greater than 0"):
+        with_overrides(cfg, {"sensors.igps.rate_hz": -5}, source="batch")
+    with pytest.raises(ConfigError, match=r"override: sensors\.igps\.rate_hzz: unknown key"):
+        with_overrides(cfg, {"sensors.igps.rate_hzz": 5})
+    with pytest.raises(ConfigError, match=r"controller\.rate_hz = 300 must divide"):
+        with_overrides(cfg, {"controller.rate_hz": 300})  # the cross-checks run again too
+
+
+def _flatten(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+VARIANT_BASES = [CONFIGS / "physical_like.yaml", CONFIGS / "ci" / "joint_traj.yaml"]
+
+
+@pytest.mark.parametrize("path", VARIANT_BASES, ids=_ids)
+def test_with_overrides_changes_only_that_key(path):
+    cfg = load_config(path)
+    new = with_overrides(cfg, {"kf.r_igps": 3e-6, "controller.integral_time_s": None})
+    before, after = _flatten(cfg.model_dump(mode="json")), _flatten(new.model_dump(mode="json"))
+    changed = {k for k in before if before[k] != after[k]}
+    assert changed == {"kf.r_igps", "controller.integral_time_s"}
+    assert after["kf.r_igps"] == 3e-6 and after["controller.integral_time_s"] is None
+    assert cfg.kf.r_igps != 3e-6  # the original is not modified
+    assert with_overrides(cfg, {}) == cfg  # no override: the same scenario
+
+
+def test_with_overrides_derives_the_preset_again(short_yaml):
+    cfg = load_config(short_yaml)  # SHORT names no sensor section: iGPS preset defaults
+    kinect = with_overrides(cfg, {"sensors.igps.preset": "kinect"})
+    igps = kinect.sensors.igps
+    # the kinect preset (thesis Table 5.1): 20 Hz, 7.9 mm, 1 deg, 50 ms
+    assert (igps.rate_hz, igps.position_noise_mm, igps.orientation_noise_deg, igps.latency_s) == (
+        20.0,
+        7.9,
+        1.0,
+        0.05,
+    )
+    # a value set explicitly wins over the preset
+    slow = with_overrides(cfg, {"sensors.igps.preset": "kinect", "sensors.igps.rate_hz": 10})
+    assert slow.sensors.igps.rate_hz == 10 and slow.sensors.igps.position_noise_mm == 7.9
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: preset values injected by IgpsConfig's before-validator count as set, so with_overrides "
+    "keeps the old preset's numbers whenever the YAML has a sensors.igps section",
+)
+def test_with_overrides_derives_the_preset_again_when_the_yaml_names_the_sensor():
+    cfg = load_config(CONFIGS / "physical_like.yaml")  # sensors: {igps: {preset: igps}}
+    kinect = with_overrides(cfg, {"sensors.igps.preset": "kinect"})
+    assert kinect.sensors.igps.position_noise_mm == 7.9  # as load_config with the same override gives
+    assert load_config(CONFIGS / "physical_like.yaml", {"sensors.igps.preset": "kinect"}) == kinect
+
+
+def test_load_config_preset_override_keeps_an_explicit_yaml_value(tmp_path):
+    path = write_yaml(tmp_path / "s.yaml", _doc(sensors={"igps": {"latency_s": 0.001}}))
+    cfg = load_config(path, {"sensors.igps.preset": "kinect"})
+    assert cfg.sensors.igps.latency_s == 0.001  # the file's own value
+    assert cfg.sensors.igps.rate_hz == 20.0 and cfg.sensors.igps.position_noise_mm == 7.9  # the preset's
+
+
+# --------------------------------------------------------------------------------- frozen, defaults
+def test_models_are_frozen(short_yaml):
+    cfg = load_config(short_yaml)
+    with pytest.raises(ValidationError, match="frozen"):
+        cfg.seed = 5
+    with pytest.raises(ValidationError, match="frozen"):
+        cfg.sensors.igps.rate_hz = 10.0
+    with pytest.raises(ValidationError, match="frozen"):
+        cfg.kf.q = 1.0
+    assert cfg.seed == SHORT["seed"] and cfg.sensors.igps.rate_hz == 40.0
+
+
+def test_defaults_are_the_thesis_set_up(tmp_path):
+    path = tmp_path / "minimal.yaml"
+    path.write_text("name: minimal\n")
+    cfg = load_config(path)
+    # DESIGN.md / config docstring: encoder 125 Hz, iGPS 40 Hz, joint control 125 Hz,
+    # R_encoder 1e-9, R_igps 1e-6, Q 1e-6
+    assert cfg.sensors.encoder.rate_hz == 125.0
+    assert cfg.sensors.igps.preset == "igps" and cfg.sensors.igps.rate_hz == 40.0
+    assert cfg.sensors.igps.position_noise_mm == 0.2  # iGPS static accuracy (thesis Table 5.1)
+    assert cfg.controller.rate_hz == 125.0
+    assert (cfg.kf.r_encoder, cfg.kf.r_igps, cfg.kf.q) == (1e-9, 1e-6, 1e-6)
+    assert cfg.sim.physics_hz == 1000.0 and cfg.strategy == "none"
+    assert cfg.output.dir == Path("runs")
