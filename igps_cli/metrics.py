@@ -11,7 +11,7 @@ The same functions serve the runner and ``igps report``, which recomputes them f
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -64,8 +64,14 @@ def target_error(
     return pos, math.degrees(2.0 * math.acos(min(1.0, dot)))
 
 
-def _rms(x: np.ndarray) -> float:
-    return float(math.sqrt(np.mean(np.square(x)))) if len(x) else 0.0
+def rms(x: np.ndarray) -> float:
+    """Root mean square of all elements; NaN for no samples.
+
+    Not 0.0: no samples means no error was measured, and 0.0 would read as a perfect run. Strict JSON
+    writes that NaN as null.
+    """
+    x = np.asarray(x, dtype=float)
+    return float(math.sqrt(np.mean(np.square(x)))) if x.size else math.nan
 
 
 @dataclass(frozen=True)
@@ -86,6 +92,11 @@ class ErrorMetrics:
     def to_dict(self) -> dict:
         """Plain data for summary.json."""
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ErrorMetrics:
+        """Read ``to_dict``'s output back (lists stay lists, so the round trip compares equal)."""
+        return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})
 
 
 def error_metrics(
@@ -109,14 +120,14 @@ def error_metrics(
     track_mm = np.linalg.norm(p_true - p_desired, axis=1) * 1e3
     tp = list(target_position_mm or [])
     return ErrorMetrics(
-        path_max_mm=float(dist_mm.max()) if len(dist_mm) else 0.0,
-        path_rms_mm=_rms(dist_mm),
-        path_rms_axis_mm=[_rms(vec[:, i] * 1e3) for i in range(3)],
-        tracking_max_mm=float(track_mm.max()) if len(track_mm) else 0.0,
-        tracking_rms_mm=_rms(track_mm),
+        path_max_mm=float(dist_mm.max()) if len(dist_mm) else math.nan,
+        path_rms_mm=rms(dist_mm),
+        path_rms_axis_mm=[rms(vec[:, i] * 1e3) for i in range(3)],
+        tracking_max_mm=float(track_mm.max()) if len(track_mm) else math.nan,
+        tracking_rms_mm=rms(track_mm),
         target_position_mm=tp,
         target_orientation_deg=list(target_orientation_deg or []),
         target_error_max_mm=max(tp) if tp else None,
-        target_error_rms_mm=_rms(np.array(tp)) if tp else None,
+        target_error_rms_mm=rms(np.array(tp)) if tp else None,
         samples=len(dist_mm),
     )

@@ -1,0 +1,190 @@
+"""Every folder and text file igps writes: exclusive creation, atomic replacement, strict JSON.
+
+One module so that the three rules hold everywhere, not in the places someone remembered them:
+
+- **Folders**: a run (or compare, kf-test) folder is made with an exclusive ``mkdir`` under a unique name,
+  so concurrent processes never share one; a stable folder (a batch's, a sweep's) is made if missing.
+- **Atomic writes**: text goes to a temporary file in the target's folder, then ``os.replace`` puts it in
+  place, so a reader (or a resumed batch) never sees half a file. On any failure the temporary file is
+  removed and the old file, if there was one, is left as it was.
+- **Strict JSON**: no file and no ``--json`` output holds ``NaN`` or ``Infinity``, which most JSON parsers
+  refuse. A non-finite number is written as ``null``, and a top-level object gets a ``"nonfinite"`` key
+  mapping the dotted path of each replaced value to what it was (``"NaN"``, ``"Infinity"``,
+  ``"-Infinity"``), e.g. ``{"nonfinite": {"points.0.offset_response_s": "Infinity"}}``; ``loads`` puts the
+  values back. Data without non-finite numbers is written exactly as ``json.dumps`` would.
+
+Import-light on purpose (the standard library only): every command and worker imports it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import secrets
+import shutil
+import tempfile
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from igps_cli.errors import OutputError
+
+#: the key a top-level JSON object gets when non-finite numbers in it were written as null
+NONFINITE_KEY = "nonfinite"
+
+
+# ------------------------------------------------------------------------------------------- folders
+def ensure_folder(path: Path) -> Path:
+    """``path`` and its parents, made if missing; an ``OutputError`` names the folder when that fails."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{path}: cannot create ({e.strerror})") from None
+    return path
+
+
+def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) -> Path:
+    """A fresh folder ``parent/<stem>-<UTC stamp>-<4 hex>``, made by exclusive ``mkdir``.
+
+    Exclusive creation, not a check-then-create, is what keeps two concurrent runs out of each other's
+    folder: of two processes (or threads) trying the same name exactly one succeeds, the other draws again.
+    The disk is probed with a small write now, not after minutes of simulation.
+
+    Args:
+        parent: the folder to create it in (made if missing).
+        stem: the name's start, e.g. ``<scenario>-<strategy>``.
+        min_free_bytes: refuse (and remove the new folder) when less space than this is free.
+
+    Raises:
+        OutputError: the parent cannot be made or written, the disk is too full, or no unique name was found.
+    """
+    parent = Path(parent)
+    ensure_folder(parent)
+    if not os.access(parent, os.W_OK):
+        raise OutputError(f"output folder {parent}: not writable")
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    for _ in range(100):
+        d = parent / f"{stem}-{stamp}-{secrets.token_hex(2)}"
+        try:
+            d.mkdir()
+        except FileExistsError:
+            continue
+        except OSError as e:
+            raise OutputError(f"output folder {parent}: cannot create a run folder ({e.strerror})") from None
+        try:
+            (d / ".write-test").write_bytes(b"x" * 4096)
+            (d / ".write-test").unlink()
+        except OSError as e:
+            shutil.rmtree(d, ignore_errors=True)
+            raise OutputError(f"run folder {d}: cannot write ({e.strerror})") from None
+        free = shutil.disk_usage(d).free
+        if free < min_free_bytes:
+            shutil.rmtree(d, ignore_errors=True)
+            raise OutputError(
+                f"output folder {parent}: only {free / 1e6:.1f} MB free; a run's log needs about 0.1 MB per "
+                f"simulated second (at least {min_free_bytes / 1e6:.0f} MB are required)"
+            )
+        return d
+    raise OutputError(f"output folder {parent}: could not make a unique run folder")
+
+
+# ------------------------------------------------------------------------------------- strict JSON
+def _nonfinite_text(x: float) -> str:
+    return "NaN" if math.isnan(x) else ("Infinity" if x > 0 else "-Infinity")
+
+
+def strict(data: Any) -> tuple[Any, dict[str, str]]:
+    """``data`` with every non-finite float replaced by None, and the dotted paths of the replaced ones.
+
+    Tuples become lists (as ``json.dumps`` writes them); everything else is returned as it is.
+    """
+    replaced: dict[str, str] = {}
+
+    def walk(x: Any, path: str) -> Any:
+        if isinstance(x, float):
+            if math.isfinite(x):
+                return x
+            replaced[path] = _nonfinite_text(x)
+            return None
+        if isinstance(x, dict):
+            return {k: walk(v, f"{path}.{k}" if path else str(k)) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [walk(v, f"{path}.{i}" if path else str(i)) for i, v in enumerate(x)]
+        return x
+
+    return walk(data, ""), replaced
+
+
+def dumps(data: Any, *, indent: int | None = None, default: Callable[[Any], Any] | None = None) -> str:
+    """Strict JSON text of ``data`` (see the module docstring for how NaN and Infinity are written)."""
+    clean, replaced = strict(data)
+    if replaced and isinstance(clean, dict):
+        clean = {**clean, NONFINITE_KEY: replaced}
+    return json.dumps(clean, indent=indent, allow_nan=False, default=default)
+
+
+def loads(text: str) -> Any:
+    """Parse JSON, restoring the values that ``dumps`` wrote as null and listed under ``"nonfinite"``.
+
+    Lenient on input: ``NaN`` and ``Infinity`` literals, as files of earlier igps versions hold, are read.
+    """
+    data = json.loads(text)
+    if not isinstance(data, dict) or not isinstance(data.get(NONFINITE_KEY), dict):
+        return data
+    data = dict(data)
+    for path, what in data.pop(NONFINITE_KEY).items():
+        *head, last = path.split(".")
+        node: Any = data
+        try:
+            for part in head:
+                node = node[int(part)] if isinstance(node, list) else node[part]
+            if isinstance(node, list):
+                node[int(last)] = float(what.replace("Infinity", "inf"))
+            else:
+                node[last] = float(what.replace("Infinity", "inf"))
+        except (KeyError, IndexError, ValueError, TypeError):
+            continue  # a note that no longer fits the data (edited by hand): leave the null
+    return data
+
+
+def read_json(path: Path) -> Any:
+    """A JSON file written by ``write_json`` (``OSError``/``ValueError`` propagate: callers decide)."""
+    return loads(Path(path).read_text())
+
+
+# ----------------------------------------------------------------------------------- atomic writes
+def write_text(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` atomically: a temporary file in the same folder, then ``os.replace``.
+
+    Raises:
+        OutputError: the file cannot be written; the temporary file is gone and the old file unchanged.
+    """
+    path = Path(path)
+    tmp: str | None = None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException as e:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise OutputError(f"{path}: cannot write ({e.strerror})") from None
+        raise
+
+
+def write_json(
+    path: Path, data: Any, *, indent: int | None = 2, default: Callable[[Any], Any] | None = None
+) -> None:
+    """Strict JSON (``dumps``), written atomically.
+
+    The text is made before the file is touched, so data that cannot be serialised raises with the old file
+    intact.
+    """
+    write_text(path, dumps(data, indent=indent, default=default))
