@@ -50,6 +50,17 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def check_safe_name(name: str) -> str:
+    """``name`` if it can be part of a folder name (run folders are named after scenarios), else ValueError.
+
+    ASCII letters, digits, ``_``, ``-`` and ``.``, starting with a letter or digit and without ``..``: no
+    path separators, nothing a shell or another OS would read differently.
+    """
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name) or ".." in name:
+        raise ValueError("name may hold letters, digits, '_', '-' and '.', must start with a letter or digit")
+    return name
+
+
 # --------------------------------------------------------------------------------------------- robot
 class ErrorModelConfig(_Model):
     """How the simulated ("true") UR5 differs from the nominal URDF the controller knows.
@@ -375,11 +386,7 @@ class ScenarioConfig(_Model):
     @field_validator("name")
     @classmethod
     def _safe_name(cls, v: str) -> str:
-        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", v) or ".." in v:
-            raise ValueError(
-                "name may hold letters, digits, '_', '-' and '.', must start with a letter or digit"
-            )
-        return v
+        return check_safe_name(v)
 
     @model_validator(mode="after")
     def _rates(self) -> ScenarioConfig:
@@ -424,7 +431,8 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
     return "".join(parts) or "(top level)"
 
 
-def _validation_message(source: str, err: ValidationError) -> str:
+def validation_message(source: str, err: ValidationError) -> str:
+    """A pydantic error as the few lines a user reads: where in ``source``, and what is wrong."""
     lines = []
     for e in err.errors()[:8]:
         loc = _format_loc(tuple(x for x in e["loc"] if not str(x).startswith(("float", "list[", "int"))))
@@ -541,7 +549,7 @@ def validate_dict(data: dict[str, Any], source: str) -> ScenarioConfig:
     try:
         return ScenarioConfig.model_validate(data)
     except ValidationError as e:
-        raise ConfigError(_validation_message(source, e)) from None
+        raise ConfigError(validation_message(source, e)) from None
     except RecursionError:
         raise ConfigError(f"{source}: document nested too deeply") from None
 

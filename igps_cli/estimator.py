@@ -123,7 +123,7 @@ def _check_square(a: np.ndarray, n: int, what: str, reason: str) -> None:
         raise ValueError(f"{what} has shape {a.shape}, expected ({n}, {n}) ({reason})")
 
 
-def _check_psd(a: np.ndarray, what: str) -> None:
+def check_psd(a: np.ndarray, what: str) -> None:
     """Raise ValueError unless ``a`` is symmetric (1e-12 relative) and PSD (eigenvalues >= -1e-12 max).
 
     A covariance that is not symmetric PSD makes the filter's P indefinite after a few steps (negative
@@ -202,7 +202,7 @@ class SensorModel:
         if m == 0:
             raise ValueError(f"H of sensor {self.name!r} has no rows: a sensor must measure something")
         _check_square(R, m, f"R of sensor {self.name!r}", f"H has {m} rows")
-        _check_psd(R, f"R of sensor {self.name!r}")
+        check_psd(R, f"R of sensor {self.name!r}")
         if self.gate is not None and not (math.isfinite(self.gate) and self.gate > 0.0):
             raise ValueError(f"gate of sensor {self.name!r} must be > 0 or None, got {self.gate!r}")
         object.__setattr__(self, "H", H)
@@ -250,8 +250,8 @@ class KFModel:
         _check_square(P0, n, "P0", reason)
         if C.shape[1] != n:
             raise ValueError(f"C has {C.shape[1]} columns, state has {n}")
-        _check_psd(Q, "Q")
-        _check_psd(P0, "P0")
+        check_psd(Q, "Q")
+        check_psd(P0, "P0")
         sensors = tuple(self.sensors)
         names = [s.name for s in sensors]
         for s in sensors:

@@ -35,27 +35,29 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
-from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from igps_cli.config import (
     Finite,
     NonNeg,
     OutputConfig,
     Positive,
-    _Model,
-    _validation_message,
     apply_overrides,
+    check_safe_name,
     read_yaml,
+    validation_message,
 )
 from igps_cli.errors import ConfigError
 from igps_cli.estimator import (
     Estimator,
     KFModel,
     SensorModel,
-    _check_psd,
     check_history,
+    check_psd,
     history_steps_for,
 )
+from igps_cli.metrics import rms
+from igps_cli.run_folder import create_unique_folder, write_json, write_text
 
 __all__ = [
     "KfSensorConfig",
@@ -81,6 +83,12 @@ Covariance = float | list[float] | list[list[float]]
 
 # ----------------------------------------------------------------------------------------------------------
 # schema
+
+
+class _Model(BaseModel):
+    """Frozen and strict, as the scenario schema's models are."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 def _covariance(value: Any) -> Covariance:
@@ -119,7 +127,7 @@ def _covariance(value: Any) -> Covariance:
             f"a covariance matrix must be square, got {n} rows of lengths {[len(r) for r in value]}"
         )
     matrix = [[number(v) for v in row] for row in value]
-    _check_psd(np.array(matrix), "the matrix")
+    check_psd(np.array(matrix), "the matrix")
     return matrix
 
 
@@ -226,11 +234,7 @@ class KfTestConfig(_Model):
     @field_validator("name")
     @classmethod
     def _safe_name(cls, v: str) -> str:
-        if not all(c.isascii() and (c.isalnum() or c in "_.-") for c in v) or not v[0].isalnum() or ".." in v:
-            raise ValueError(
-                "name may hold letters, digits, '_', '-' and '.', must start with a letter or digit"
-            )
-        return v
+        return check_safe_name(v)
 
     @field_validator("q", "p0", mode="before")
     @classmethod
@@ -327,7 +331,7 @@ def _first_problem(cfg: KfTestConfig) -> str | None:
 
 def _message(source: str, err: ValidationError) -> str:
     """The scenario loader's error text; cross-field problems name their field themselves."""
-    return _validation_message(source, err).replace(": (top level): ", ": ")
+    return validation_message(source, err).replace(": (top level): ", ": ")
 
 
 def validate_kf_test(data: Mapping[str, Any], source: str) -> KfTestConfig:
@@ -465,10 +469,6 @@ class KfTestResult:
         return out
 
 
-def _rms(e: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(e)))) if e.size else math.nan
-
-
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
@@ -520,9 +520,15 @@ def run_kf_test(cfg: KfTestConfig, *, out_dir: Path | None = None, write: bool =
 
     wall0 = time.perf_counter()
     model = build_model(cfg, cfg.name)
-    run_dir = runner.make_run_dir(Path(out_dir or cfg.output.dir), cfg.name, "kf-test") if runner else None
+    run_dir = (
+        create_unique_folder(
+            Path(out_dir or cfg.output.dir), f"{cfg.name}-kf-test", min_free_bytes=runner.MIN_FREE_BYTES
+        )
+        if runner
+        else None
+    )
     if run_dir is not None:
-        (run_dir / "scenario.yaml").write_text(to_yaml(cfg))
+        write_text(run_dir / "scenario.yaml", to_yaml(cfg))
     status, error, result = "complete", None, None
     try:
         result = _simulate(cfg, model, run_dir, runner)
@@ -532,8 +538,8 @@ def run_kf_test(cfg: KfTestConfig, *, out_dir: Path | None = None, write: bool =
         raise
     finally:
         summary = _summary(cfg, result, status, error, time.perf_counter() - wall0, runner)
-        if run_dir is not None and runner is not None:
-            runner._write_json(run_dir / "summary.json", summary)
+        if run_dir is not None:
+            write_json(run_dir / "summary.json", summary)
     assert result is not None
     return KfTestResult(summary=summary, run_dir=run_dir, **result)
 
@@ -616,8 +622,8 @@ def _simulate(cfg: KfTestConfig, model: KFModel, run_dir: Path | None, runner: A
                 rate_hz=f_o / cfg.divisor(i),
                 divisor=cfg.divisor(i),
                 delay_steps=cfg.delay(i),
-                rms=_rms(err),
-                rms_hold=_rms(hold),
+                rms=rms(err),
+                rms_hold=rms(hold),
                 taken_k=_readonly(taken[i]),
                 arrived_k=_readonly(arrived[i]),
                 z=_readonly(readings[i]),
@@ -637,8 +643,8 @@ def _simulate(cfg: KfTestConfig, model: KFModel, run_dir: Path | None, runner: A
         "estimate_final": _readonly(estimate_final),
         "std": _readonly(np.sqrt(var)),
         "sensors": tuple(sensors),
-        "rms": _rms(estimate - truth),
-        "rms_final": _rms(estimate_final - truth),
+        "rms": rms(estimate - truth),
+        "rms_final": rms(estimate_final - truth),
         "rms_predicted": float(np.sqrt(np.mean(var))),
         "warnings": warnings,
     }
