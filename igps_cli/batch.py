@@ -41,6 +41,8 @@ from xml.etree import ElementTree as ET
 from igps_cli import config as C
 from igps_cli.errors import ConfigError, OutputError
 from igps_cli.executors import Execute, Job, JobResult, default_jobs, make_executor
+from igps_cli.run_folder import ensure_folder, read_json, write_json, write_text
+from igps_cli.summary import Expectation, Summary
 
 #: Bump when the meaning of a stored result changes, so old results are not reused by ``--resume``.
 RESULT_FORMAT = "igps-batch-result/1"
@@ -164,7 +166,6 @@ class PlannedRun:
     seed: int
     overrides: dict[str, Any]  # the matrix point
     scenario: dict[str, Any]  # the data handed to the worker (validated here, again there)
-    has_expectations: bool
 
 
 def _display(path: Path) -> str:
@@ -341,7 +342,6 @@ def plan_batch(
                     seed=cfg.seed,
                     overrides=dict(point),
                     scenario=merged,
-                    has_expectations=cfg.expect is not None,
                 )
             )
             if len(runs) > MAX_RUNS:
@@ -360,7 +360,7 @@ class RunRecord:
 
     run: PlannedRun
     status: Status
-    summary: dict | None
+    summary: Summary | None
     error: str | None
     run_dir: str | None
     wall_s: float
@@ -369,14 +369,14 @@ class RunRecord:
     lost: bool = False  # did not finish for a reason outside the scenario (worker died): resume reruns it
 
     @property
-    def expectations(self) -> list[dict]:
-        """Each checked bound (metric, value, bound, ok, message); empty without ``expect:``."""
-        return list((self.summary or {}).get("expectations", []))
+    def expectations(self) -> list[Expectation]:
+        """Each checked bound; empty without ``expect:``."""
+        return list(self.summary.expectations or ()) if self.summary else []
 
     @property
-    def failed_expectations(self) -> list[dict]:
+    def failed_expectations(self) -> list[Expectation]:
         """The bounds that did not hold."""
-        return [e for e in self.expectations if not e["ok"]]
+        return [e for e in self.expectations if not e.ok]
 
 
 @dataclass(frozen=True)
@@ -418,27 +418,7 @@ def _now() -> str:
 def _status(result: JobResult) -> Status:
     if result.summary is None:
         return "error"
-    return "failed" if result.summary.get("expectations_failed") else "passed"
-
-
-def _json_text(data: Any) -> str:
-    try:
-        return json.dumps(data, indent=2, allow_nan=False)
-    except ValueError:  # a NaN metric (a run without motion samples): keep it, as runner's summary does
-        return json.dumps(data, indent=2)
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """Write via a temporary file in the same folder and rename: readers never see half a file."""
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except OSError as e:
-        with contextlib.suppress(OSError, UnboundLocalError):
-            os.unlink(tmp)
-        raise OutputError(f"{path}: cannot write ({e.strerror})") from None
+    return "failed" if result.summary.expectations_failed else "passed"
 
 
 def _record_to_dict(rec: RunRecord) -> dict:
@@ -458,24 +438,28 @@ def _record_to_dict(rec: RunRecord) -> dict:
         "run_dir": rec.run_dir,
         "wall_s": rec.wall_s,
         "finished_at": rec.finished_at,
-        "summary": rec.summary,
+        "summary": rec.summary.to_dict() if rec.summary else None,
     }
 
 
 def _load_record(path: Path, run: PlannedRun) -> RunRecord | None:
     """A stored result for ``run``, or None when absent, unreadable, of another run, or lost."""
     try:
-        data = json.loads(path.read_text())
+        data = read_json(path)
     except (OSError, ValueError):
         return None
     if not isinstance(data, dict) or data.get("format") != RESULT_FORMAT or data.get("id") != run.id:
         return None
     if data.get("lost") or data.get("status") not in ("passed", "failed", "error"):
         return None
+    try:
+        summary = Summary.from_dict(data["summary"]) if data.get("summary") else None
+    except (KeyError, TypeError):
+        return None  # not a summary this version can read: run it again
     return RunRecord(
         run=run,
         status=data["status"],
-        summary=data.get("summary"),
+        summary=summary,
         error=data.get("error"),
         run_dir=data.get("run_dir"),
         wall_s=float(data.get("wall_s") or 0.0),
@@ -511,15 +495,16 @@ def batch_to_dict(
             "result_file": f"results/{p.id}.json",
         }
         if rec is not None:
-            summary = rec.summary or {}
+            metrics = rec.summary.metrics if rec.summary else None
+            expectations = rec.summary.expectations if rec.summary else None
             entry.update(
                 reused=rec.reused,
                 lost=rec.lost,
                 wall_s=rec.wall_s,
                 finished_at=rec.finished_at,
                 run_dir=rec.run_dir,
-                metrics=summary.get("metrics"),
-                expectations=summary.get("expectations"),
+                metrics=metrics.to_dict() if metrics else None,
+                expectations=[e.to_dict() for e in expectations] if expectations is not None else None,
                 error=rec.error,
             )
         runs.append(entry)
@@ -609,10 +594,7 @@ def run_batch(
     started = _now()
     out_dir = Path(out_dir)
     results_dir = out_dir / "results"
-    try:
-        results_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"{out_dir}: cannot create ({e.strerror})") from None
+    ensure_folder(results_dir)
     execute = execute or make_executor("local")
     by_id = {p.id: p for p in plan}
     records: dict[str, RunRecord] = {}
@@ -629,7 +611,7 @@ def run_batch(
             reused=reused,
             wall_s=time.perf_counter() - t0,
         )
-        _write_atomic(out_dir / "batch.json", _json_text(data))
+        write_json(out_dir / "batch.json", data)
 
     with _lock(out_dir):
         if resume:
@@ -663,7 +645,7 @@ def run_batch(
                     )
                     records[p.id] = rec
                     computed += 1
-                    _write_atomic(results_dir / f"{p.id}.json", _json_text(_record_to_dict(rec)))
+                    write_json(results_dir / f"{p.id}.json", _record_to_dict(rec))
                     save_batch(finished=False)
                     if on_result is not None:
                         on_result(rec)
@@ -730,16 +712,16 @@ def table_rows(result: BatchResult) -> list[TableRow]:
     """The table both the CLI and ``markdown_summary`` show, in plan order."""
     rows = []
     for rec in result.records:
-        m = (rec.summary or {}).get("metrics") or {}
+        m = rec.summary.metrics if rec.summary else None
         exp = rec.expectations
         if rec.status == "error":
             exp_text, detail = "error", [_first_line(rec.error)]
         elif not exp:
             exp_text, detail = "-", []
         else:
-            bad = sum(not e["ok"] for e in exp)
+            bad = sum(not e.ok for e in exp)
             exp_text = f"pass {len(exp)}/{len(exp)}" if not bad else f"FAIL {bad} of {len(exp)}"
-            detail = [e["message"] for e in exp if not e["ok"]]
+            detail = [e.message for e in exp if not e.ok]
         rows.append(
             TableRow(
                 scenario=rec.run.source,
@@ -751,8 +733,8 @@ def table_rows(result: BatchResult) -> list[TableRow]:
                     for k, v in rec.run.overrides.items()
                     if k not in ("strategy", "seed")
                 ),
-                path_rms_mm=f"{m['path_rms_mm']:.3f}" if "path_rms_mm" in m else "-",
-                path_max_mm=f"{m['path_max_mm']:.3f}" if "path_max_mm" in m else "-",
+                path_rms_mm=f"{m.path_rms_mm:.3f}" if m else "-",
+                path_max_mm=f"{m.path_max_mm:.3f}" if m else "-",
                 expectations=exp_text,
                 wall_s=f"{rec.wall_s:.1f}",
                 status=rec.status,
@@ -819,18 +801,18 @@ def junit_xml(result: BatchResult, suite_name: str = "igps batch") -> str:
             fail = ET.SubElement(
                 case,
                 "failure",
-                {"message": "; ".join(e["message"] for e in failed), "type": "ExpectationFailed"},
+                {"message": "; ".join(e.message for e in failed), "type": "ExpectationFailed"},
             )
             fail.text = "\n".join(
-                f"{e['metric']}: measured {e['value']!r}, bound {_bound_text(e['bound'])}" for e in failed
+                f"{e.metric}: measured {e.value!r}, bound {_bound_text(e.bound)}" for e in failed
             )
         lines = [
-            f"{e['metric']} = {e['value']!r} ({_bound_text(e['bound'])}): {'ok' if e['ok'] else 'FAILED'}"
+            f"{e.metric} = {e.value!r} ({_bound_text(e.bound)}): {'ok' if e.ok else 'FAILED'}"
             for e in rec.expectations
         ]
-        m = (rec.summary or {}).get("metrics") or {}
+        m = rec.summary.metrics if rec.summary else None
         if m:
-            lines.insert(0, f"path_rms_mm = {m.get('path_rms_mm')!r}, path_max_mm = {m.get('path_max_mm')!r}")
+            lines.insert(0, f"path_rms_mm = {m.path_rms_mm!r}, path_max_mm = {m.path_max_mm!r}")
         if rec.run_dir:
             lines.append(f"run folder: {rec.run_dir}")
         if rec.reused:
@@ -895,11 +877,16 @@ def markdown_summary(result: BatchResult, title: str = "igps batch") -> str:
 def write_report(path: Path, text: str) -> None:
     """Write a report file (JUnit, Markdown), making its folder; an ``OutputError`` names the file."""
     path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"{path.parent}: cannot create ({e.strerror})") from None
-    _write_atomic(path, text)
+    ensure_folder(path.parent)
+    write_text(path, text)
+
+
+def write_reports(result: BatchResult, *, junit: Path | None = None, markdown: Path | None = None) -> None:
+    """The CI reports a batch was asked for: JUnit XML and a Markdown summary (each only when given)."""
+    if junit is not None:
+        write_report(junit, junit_xml(result))
+    if markdown is not None:
+        write_report(markdown, markdown_summary(result))
 
 
 # -------------------------------------------------------------------------------------------- bench
@@ -951,7 +938,7 @@ def bench_batch(
             raise RuntimeError(f"bench_batch: {res.errors} run(s) failed on the {name} executor")
         out[f"{name}_wall_s"] = res.wall_s
         out[f"{name}_run_s"] = sum(r.wall_s for r in res.records) / len(res.records)
-        metrics[name] = [r.summary["metrics"] for r in res.records]
+        metrics[name] = [r.summary.metrics for r in res.records]
 
     measure("serial", 1, make_executor("local", jobs=1))
     measure("pool", jobs, make_executor("local", jobs=jobs))

@@ -29,9 +29,9 @@ def bench_run_vs_physics(repeats: int = 3) -> dict[str, float]:
             t0 = time.perf_counter()
             r = run_scenario(cfg, out_dir=Path(tmp))
             walls.append(time.perf_counter() - t0)
-            tr = r.summary["trajectory"]
-            plan.append(tr["planning_time_s"] + tr["parametrization_time_s"])
-            steps = round(r.summary["sim_duration_s"] * cfg.sim.physics_hz)
+            tr = r.summary.trajectory
+            plan.append(tr.planning_time_s + tr.parametrization_time_s)
+            steps = round(r.summary.sim_duration_s * cfg.sim.physics_hz)
     errors = sample_kinematic_errors(cfg.robot.errors, np.random.default_rng(0))
     bare = []
     for _ in range(repeats):
@@ -82,10 +82,10 @@ def bench_obstacle() -> dict[str, float]:
         t0 = time.perf_counter()
         r = run_scenario(cfg, write=False)
         wall = time.perf_counter() - t0
-        tr = r.summary["trajectory"]
+        tr = r.summary.trajectory
         row = {
-            "planning_s": tr["planning_time_s"],
-            "parametrization_s": tr["parametrization_time_s"],
+            "planning_s": tr.planning_time_s,
+            "parametrization_s": tr.parametrization_time_s,
             "wall_s": wall,
         }
         row["simulation_s"] = wall - row["planning_s"] - row["parametrization_s"]
@@ -105,7 +105,7 @@ def bench_tune_parallel() -> dict[str, float]:
         t0 = time.perf_counter()
         done, n = run_points(cfg, grid.points(), grid.seeds, folder, jobs=2)
         wall = time.perf_counter() - t0
-    total = sum(r["wall_s"] for r in done.values())
+    total = sum(r.wall_s for r in done.values())
     return {"runs": n, "wall_s": wall, "sum_of_runs_s": total, "ratio": total / wall}
 
 

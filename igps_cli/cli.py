@@ -15,10 +15,12 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.table import Table
+from rich.markup import escape
 
 from igps_cli import config as C
+from igps_cli import render
 from igps_cli.errors import IgpsError
+from igps_cli.run_folder import dumps
 
 app = typer.Typer(
     help="Simulated experiments on end-effector (iGPS) feedback for a UR5: run, compare, tune, batch.",
@@ -74,45 +76,6 @@ def _load(path: Path, sets, seed=None, strategy=None) -> C.ScenarioConfig:
     return C.load_config(path, _overrides(sets, seed, strategy))
 
 
-def metrics_table(title: str, rows: list[tuple[str, str]]) -> Table:
-    """A two-column table of named numbers."""
-    table = Table(title=title, title_justify="left")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    for name, value in rows:
-        table.add_row(name, value)
-    return table
-
-
-def _summary_rows(summary: dict) -> list[tuple[str, str]]:
-    m = summary.get("metrics", {})
-    rows = [
-        ("path error max (mm)", f"{m['path_max_mm']:.3f}"),
-        ("path error RMS (mm)", f"{m['path_rms_mm']:.3f}"),
-        ("path error RMS x / y / z (mm)", " / ".join(f"{v:.3f}" for v in m["path_rms_axis_mm"])),
-        ("tracking error max (mm)", f"{m['tracking_max_mm']:.3f}"),
-        ("tracking error RMS (mm)", f"{m['tracking_rms_mm']:.3f}"),
-    ]
-    if m.get("target_position_mm"):
-        rows.append(("target error max (mm)", f"{m['target_error_max_mm']:.3f}"))
-        rows.append(("target orientation max (deg)", f"{max(m['target_orientation_deg']):.4f}"))
-    tr = summary.get("trajectory", {})
-    rows += [
-        ("trajectory duration (s)", f"{tr.get('duration_s', 0):.2f}"),
-        (
-            "planning + parametrization (s)",
-            f"{tr.get('planning_time_s', 0) + tr.get('parametrization_time_s', 0):.2f}",
-        ),
-        (
-            "simulated (s) / wall (s)",
-            f"{summary.get('sim_duration_s', 0):.2f} / {summary['wall_time_s']:.2f}",
-        ),
-    ]
-    s = summary.get("sensors", {})
-    rows.append(("iGPS readings (dropped)", f"{s.get('igps_readings', 0)} ({s.get('igps_dropped', 0)})"))
-    return rows
-
-
 class _SignalGuard:
     """SIGINT/SIGTERM stop the work cleanly, so logs are finalized and run folders marked.
 
@@ -135,6 +98,45 @@ class _SignalGuard:
             signal.signal(s, h)
 
 
+def _show(quiet: bool, json_: bool) -> bool:
+    """A progress bar only for a person watching: not with --quiet or --json, not into a pipe."""
+    return not quiet and not json_ and sys.stderr.isatty()
+
+
+def _executor(kind: str, scheduler: str | None, jobs: int | None):
+    from igps_cli.executors import make_executor
+
+    return make_executor(kind, scheduler=scheduler, jobs=jobs)
+
+
+@contextmanager
+def _command(interrupted: str = "stopped"):
+    """Every command's error handling: an ``IgpsError`` is one message and exit 2, a signal 128 + its number.
+
+    ``interrupted`` says what is kept after SIGINT/SIGTERM (only commands under ``_running`` see one).
+    """
+    from igps_cli.batch import InvalidBatch
+    from igps_cli.runner import Interrupted
+
+    try:
+        yield
+    except Interrupted as e:
+        raise _fail(f"interrupted ({e}); {interrupted}", 128 + e.signum) from None
+    except InvalidBatch as e:
+        for problem in e.problems:
+            err_console.print(f"[bold red]invalid:[/] {escape(problem)}", highlight=False, soft_wrap=True)
+        raise _fail(f"{len(e.problems)} problem(s) in the batch; nothing was run") from None
+    except IgpsError as e:
+        raise _fail(str(e)) from None
+
+
+@contextmanager
+def _running(show: bool, label: str, total: int | None = None, *, simulating: bool = False):
+    """The signal guard and the progress bar around the work; yields the bar's callback (None when hidden)."""
+    with _SignalGuard(simulating=simulating), _progress(show, label, total) as callback:
+        yield callback
+
+
 @app.command()
 def run(
     scenario: ConfigArg,
@@ -146,34 +148,27 @@ def run(
     json_: JsonOpt = False,
 ) -> None:
     """Run one scenario and print its end-effector error summary."""
-    from igps_cli.runner import Interrupted, run_scenario
+    from igps_cli.runner import run_scenario
 
-    try:
+    with _command("the run folder is marked incomplete"):
         cfg = _load(scenario, set_, seed, strategy)
-        show = not quiet and not json_ and sys.stderr.isatty()
-        with _SignalGuard(simulating=True), _progress(show, f"{cfg.name} ({cfg.strategy})") as tick:
+        label = f"{cfg.name} ({cfg.strategy})"
+        with _running(_show(quiet, json_), label, simulating=True) as tick:
             result = run_scenario(cfg, out_dir=out, progress=tick)
-    except Interrupted as e:
-        raise _fail(f"interrupted ({e}); the run folder is marked incomplete", 128 + e.signum) from None
-    except IgpsError as e:
-        raise _fail(str(e)) from None
-    for w in result.summary.get("warnings", []):
+    summary = result.summary
+    for w in summary.warnings or ():
         err_console.print(f"[yellow]warning:[/] {w}", highlight=False)
     if json_:
-        print(json.dumps(result.summary))
+        print(dumps(summary.to_dict()))
     else:
-        console.print(
-            metrics_table(
-                f"{cfg.name}: strategy {cfg.strategy}, seed {cfg.seed}", _summary_rows(result.summary)
-            )
-        )
+        console.print(render.summary_table(summary))
         console.print(f"run folder: {result.run_dir}", highlight=False)
-    for e in result.summary.get("expectations", []):
-        if e["ok"]:
-            console.print(f"[green]expectation holds:[/] {e['message']}", highlight=False)
+    for e in summary.expectations or ():
+        if e.ok:
+            console.print(f"[green]expectation holds:[/] {e.message}", highlight=False)
         else:
-            err_console.print(f"[bold red]expectation failed:[/] {e['message']}", highlight=False)
-    if result.summary.get("expectations_failed"):
+            err_console.print(f"[bold red]expectation failed:[/] {e.message}", highlight=False)
+    if summary.expectations_failed:
         raise typer.Exit(1)
 
 
@@ -212,12 +207,6 @@ def _progress(show: bool, label: str, total: int | None = None):
             yield lambda _result: bar.advance(task)
 
 
-def _pm(v: tuple[float, float] | None, n: int, fmt: str = ".3f") -> str:
-    if v is None:
-        return "-"
-    return f"{v[0]:{fmt}}" if n <= 1 else f"{v[0]:{fmt}} ± {v[1]:{fmt}}"
-
-
 @app.command()
 def compare(
     scenario: ConfigArg,
@@ -237,19 +226,14 @@ def compare(
     json_: JsonOpt = False,
 ) -> None:
     """Run every strategy on the same scenario and seed; one table like thesis Tables 6.1/6.2."""
-    from igps_cli.executors import make_executor
-    from igps_cli.experiments import compare as run_compare
-    from igps_cli.experiments import compare_to_dict
-    from igps_cli.runner import Interrupted
+    from igps_cli import experiments
 
-    try:
-        execute = make_executor(executor, scheduler=scheduler, jobs=jobs)
+    with _command("finished runs are kept"):
+        execute = _executor(executor, scheduler, jobs)
         cfg = _load(scenario, set_, seed)
         names = [s.strip() for s in strategies.split(",")] if strategies else None
-        total = (len(names or C.STRATEGIES) + (0 if not names or "none" in names else 1)) * seeds
-        show = not quiet and not json_ and sys.stderr.isatty()
-        with _SignalGuard(), _progress(show, "runs", total) as advance:
-            result = run_compare(
+        with _running(_show(quiet, json_), "runs", experiments.count_runs(names, seeds)) as advance:
+            result = experiments.compare(
                 cfg,
                 strategies=names,
                 n_seeds=seeds,
@@ -258,37 +242,10 @@ def compare(
                 on_result=advance,
                 execute=execute,
             )
-    except Interrupted as e:
-        raise _fail(f"interrupted ({e}); finished runs are kept", 128 + e.signum) from None
-    except IgpsError as e:
-        raise _fail(str(e)) from None
     if json_:
-        print(json.dumps(compare_to_dict(result)))
+        print(dumps(experiments.compare_to_dict(result)))
         return
-    n = len(result.seeds)
-    seeds_txt = f"seed {result.seeds[0]}" if n == 1 else f"seeds {result.seeds[0]}..{result.seeds[-1]}"
-    table = Table(title=f"{cfg.name}: path error by strategy ({seeds_txt})", title_justify="left")
-    for col in (
-        "strategy",
-        "max (mm)",
-        "RMS (mm)",
-        "RMS % of baseline",
-        "target RMS (mm)",
-        "target %",
-        "run time (s)",
-    ):
-        table.add_column(col, justify="left" if col == "strategy" else "right")
-    for row in result.rows:
-        table.add_row(
-            row.strategy,
-            _pm(row.path_max_mm, n),
-            _pm(row.path_rms_mm, n),
-            _pm(row.rms_percent_of_baseline, n, ".1f"),
-            _pm(row.target_rms_mm, n),
-            _pm(row.target_percent_of_baseline, n, ".1f"),
-            f"{row.wall_s:.1f}",
-        )
-    console.print(table)
+    console.print(render.compare_table(result))
     for row in result.rows:
         for e in row.errors:
             err_console.print(f"[bold red]{row.strategy} failed:[/] {e}", highlight=False)
@@ -342,75 +299,24 @@ def batch(
     Every run is validated before any starts (exit 2 lists every invalid file). Results are written as
     each run finishes; --resume skips the runs already done.
     """
-    from rich.markup import escape
-
     from igps_cli import batch as B
-    from igps_cli.executors import make_executor
-    from igps_cli.runner import Interrupted
 
-    try:
-        execute = make_executor(executor, scheduler=scheduler, jobs=jobs)
-        plan = B.plan_batch(
-            paths, matrix=B.load_matrix(matrix) if matrix is not None else None, overrides=_overrides(set_)
-        )
-        show = not quiet and not json_ and sys.stderr.isatty()
-        with _SignalGuard(), _progress(show, "runs", len(plan)) as advance:
+    with _command("finished runs are kept, --resume continues"):
+        execute = _executor(executor, scheduler, jobs)
+        grid = B.load_matrix(matrix) if matrix is not None else None
+        plan = B.plan_batch(paths, matrix=grid, overrides=_overrides(set_))
+        with _running(_show(quiet, json_), "runs", len(plan)) as advance:
             result = B.run_batch(
                 plan, out_dir=out, jobs=jobs, execute=execute, resume=resume, on_result=advance
             )
-        if junit is not None:
-            B.write_report(junit, B.junit_xml(result))
-        if markdown is not None:
-            B.write_report(markdown, B.markdown_summary(result))
-    except Interrupted as e:
-        raise _fail(
-            f"interrupted ({e}); finished runs are kept, --resume continues", 128 + e.signum
-        ) from None
-    except B.InvalidBatch as e:
-        for problem in e.problems:
-            err_console.print(f"[bold red]invalid:[/] {escape(problem)}", highlight=False, soft_wrap=True)
-        raise _fail(f"{len(e.problems)} problem(s) in the batch; nothing was run") from None
-    except IgpsError as e:
-        raise _fail(str(e)) from None
+        B.write_reports(result, junit=junit, markdown=markdown)
     if json_:
-        print(json.dumps(B.result_to_dict(result)))
+        print(dumps(B.result_to_dict(result)))
         raise typer.Exit(result.exit_code)
     rows = B.table_rows(result)
-    table = Table(
-        title=f"igps batch: {len(rows)} runs, {result.passed} passed, {result.failed} failed, "
-        f"{result.errors} errors ({result.computed} computed, {result.reused} reused)",
-        title_justify="left",
-    )
-    with_overrides = any(r.overrides for r in rows)
-    columns = ["scenario", "strategy", "seed", *(["overrides"] if with_overrides else [])]
-    columns += ["path RMS (mm)", "path max (mm)", "expectations", "wall (s)"]
-    for col in columns:
-        table.add_column(
-            col,
-            justify="right" if "(" in col or col == "seed" else "left",
-            overflow="fold" if col in ("scenario", "overrides") else "ellipsis",
-        )
-    style = {"passed": "green", "failed": "bold red", "error": "bold red"}
-    for r in rows:
-        table.add_row(
-            escape(r.scenario),
-            r.strategy,
-            r.seed,
-            *([escape(r.overrides)] if with_overrides else []),
-            r.path_rms_mm,
-            r.path_max_mm,
-            f"[{style[r.status]}]{r.expectations}[/]" + (" (reused)" if r.reused else ""),
-            r.wall_s,
-        )
-    console.print(table)
-    for r in rows:
-        what = "expectation failed" if r.status == "failed" else "run failed"
-        for d in r.detail:
-            err_console.print(
-                f"[bold red]{what}:[/] {escape(f'{r.scenario} [{r.label}]: {d}')}",
-                highlight=False,
-                soft_wrap=True,
-            )
+    console.print(render.batch_table(result, rows))
+    for line in render.batch_problems(rows):
+        err_console.print(line, highlight=False, soft_wrap=True)
     console.print(
         f"batch folder: {result.out_dir}  (batch.json, results/, one run folder per run)", highlight=False
     )
@@ -420,10 +326,8 @@ def batch(
 @app.command()
 def validate(scenario: ConfigArg, set_: SetOpt = None) -> None:
     """Check a scenario file without running it."""
-    try:
+    with _command():
         cfg = _load(scenario, set_)
-    except IgpsError as e:
-        raise _fail(str(e)) from None
     console.print(
         f"{scenario}: valid ({cfg.trajectory.mode}, strategy {cfg.strategy}, seed {cfg.seed})",
         highlight=False,
@@ -461,98 +365,23 @@ def tune_kf(
 ) -> None:
     """Sweep (or search) the Kalman-filter tuning on the closed loop; recommend the best setting."""
     from igps_cli import tuning
-    from igps_cli.executors import make_executor
-    from igps_cli.runner import Interrupted
 
-    try:
-        execute = make_executor(executor, scheduler=scheduler, jobs=jobs)
+    with _command("finished points are kept, run the same command to resume"):
+        execute = _executor(executor, scheduler, jobs)
         cfg = _load(scenario, set_, None, strategy)
         if measure_r:
-            r = tuning.measure_r(cfg)
-            if json_:
-                print(json.dumps(r))
-                return
-            table = Table(
-                title=f"{cfg.name}: measured R (static, {r['encoder_readings'][0]} encoder and "
-                f"{r['igps_readings'][0]} iGPS-IK readings)",
-                title_justify="left",
-            )
-            table.add_column("joint")
-            table.add_column("R_encoder (rad^2)", justify="right")
-            table.add_column("R_igps (rad^2)", justify="right")
-            for i, (a, b) in enumerate(zip(r["encoder_var_rad2"], r["igps_ik_var_rad2"], strict=True)):
-                table.add_row(str(i + 1), f"{a:.3e}", f"{b:.3e}")
-            console.print(table)
-            enc = ", ".join(f"{v:.2e}" for v in r["encoder_var_rad2"])
-            ik = ", ".join(f"{v:.2e}" for v in r["igps_ik_var_rad2"])
-            console.print(
-                f"paste into the scenario:\nkf:\n  r_encoder: [{enc}]\n  r_igps: [{ik}]", highlight=False
-            )
-            return
-        grid = tuning.make_grid(
-            cfg, {"q": q, "q_bias": q_bias, "r_encoder": r_encoder, "r_igps": r_igps}, model, seeds
-        )
-        n_runs = (search or len(grid.points()) + 1) * len(grid.seeds)
-        show = not quiet and not json_ and sys.stderr.isatty()
-        with _SignalGuard(), _progress(show, "runs", n_runs) as advance:
+            return _print_measured_r(cfg, tuning.measure_r(cfg), json_)
+        sweeps = {"q": q, "q_bias": q_bias, "r_encoder": r_encoder, "r_igps": r_igps}
+        grid = tuning.make_grid(cfg, sweeps, model, seeds)
+        with _running(_show(quiet, json_), "runs", tuning.count_runs(grid, search)) as advance:
+            kwargs = {"out_dir": out, "jobs": jobs, "execute": execute, "on_result": advance}
             if search:
-                best, n_trials, folder = tuning.tune_search(
-                    cfg, grid, search, out_dir=out, jobs=jobs, execute=execute, on_result=advance
-                )
-                result = None
-            else:
-                result = tuning.tune_grid(
-                    cfg, grid, out_dir=out, jobs=jobs, execute=execute, on_result=advance
-                )
-    except Interrupted as e:
-        raise _fail(
-            f"interrupted ({e}); finished points are kept, run the same command to resume", 128 + e.signum
-        ) from None
-    except IgpsError as e:
-        raise _fail(str(e)) from None
-    if search:
-        if json_:
-            print(json.dumps({"best": best.__dict__, "trials": n_trials, "folder": str(folder)}, default=str))
-            return
-        console.print(
-            f"best of {n_trials} trials: {_params(best.params)}: path RMS {best.path_rms_mm:.3f} mm, "
-            f"max {best.path_max_mm:.3f} mm",
-            highlight=False,
-        )
-        console.print(f"study: {folder / 'optuna.db'}", highlight=False)
-        return
+                return _print_search(*tuning.tune_search(cfg, grid, search, **kwargs), json_)
+            result = tuning.tune_grid(cfg, grid, **kwargs)
     if json_:
         print((result.out_dir / "tune.json").read_text())
         return
-    table = Table(
-        title=f"{cfg.name}: {cfg.strategy}, {len(result.points)} points, seeds {list(grid.seeds)}",
-        title_justify="left",
-    )
-    for col in (
-        "",
-        "setting",
-        "path RMS (mm)",
-        "path max (mm)",
-        "output std (rad)",
-        "response (s)",
-        "offset response (s)",
-    ):
-        table.add_column(col, justify="left" if col in ("", "setting") else "right", no_wrap=col == "setting")
-
-    def cells(p) -> tuple[str, ...]:
-        return (
-            f"{p.path_rms_mm:.3f}",
-            f"{p.path_max_mm:.3f}",
-            f"{p.output_std_rad:.2e}",
-            f"{p.response_time_s:.3f}",
-            f"{p.offset_response_s:.3f}",
-        )
-
-    for i, p in enumerate(result.points):
-        table.add_row("best" if i == 0 else str(i + 1), _params(p.params), *cells(p))
-    b = result.baseline
-    table.add_row("ref", _params(b.params) + " (scenario)", *cells(b), style="dim")
-    console.print(table)
+    console.print(render.tune_table(cfg.name, cfg.strategy, result, grid))
     console.print(
         f"{result.computed} runs computed, the rest resumed from {result.out_dir} "
         f"(tune.json, tune.csv, tune.png)",
@@ -560,10 +389,26 @@ def tune_kf(
     )
 
 
-def _params(p: dict) -> str:
-    """``bias q=1e-08 q_bias=1e-07``: the model, then the swept values."""
-    rest = " ".join(f"{k}={v:g}" for k, v in p.items() if k != "model")
-    return f"{p.get('model', '')} {rest}".strip()
+def _print_measured_r(cfg: C.ScenarioConfig, r: dict[str, list[float]], json_: bool) -> None:
+    if json_:
+        print(dumps(r))
+        return
+    console.print(render.measured_r_table(cfg.name, r))
+    enc = ", ".join(f"{v:.2e}" for v in r["encoder_var_rad2"])
+    ik = ", ".join(f"{v:.2e}" for v in r["igps_ik_var_rad2"])
+    console.print(f"paste into the scenario:\nkf:\n  r_encoder: [{enc}]\n  r_igps: [{ik}]", highlight=False)
+
+
+def _print_search(best, n_trials: int, folder: Path, json_: bool) -> None:
+    if json_:
+        print(dumps({"best": best.__dict__, "trials": n_trials, "folder": str(folder)}, default=str))
+        return
+    console.print(
+        f"best of {n_trials} trials: {render.params_text(best.params)}: path RMS {best.path_rms_mm:.3f} mm, "
+        f"max {best.path_max_mm:.3f} mm",
+        highlight=False,
+    )
+    console.print(f"study: {folder / 'optuna.db'}", highlight=False)
 
 
 KfConfigArg = Annotated[
@@ -578,23 +423,12 @@ def kf_test(
     """The thesis's Kalman-filter tests (section 5.2): RMS error of each sensor and of the fused output."""
     from igps_cli.kftest import load_kf_test, run_kf_test
 
-    try:
+    with _command():
         result = run_kf_test(load_kf_test(config, _overrides(set_, seed)), out_dir=out)
-    except IgpsError as e:
-        raise _fail(str(e)) from None
     if json_:
-        print(json.dumps(result.summary))
+        print(dumps(result.summary))
         return
-    cfg = result.config
-    table = Table(
-        title=f"{cfg.name}: f_o = {cfg.output_rate_hz:g} Hz, {cfg.duration_s:g} s, seed {cfg.seed}",
-        title_justify="left",
-    )
-    for column in ("sensor", "rate (Hz)", "delay (s)", "RMS error"):
-        table.add_column(column, justify="left" if column == "sensor" else "right")
-    for name, rate_hz, delay_s, rms in result.rows():
-        table.add_row(name, f"{rate_hz:g}", f"{delay_s:g}", f"{rms:.4f}")
-    console.print(table)
+    console.print(render.kf_test_table(result))
     console.print(
         f"after all readings arrived: RMS {result.rms_final:.4f}; "
         f"the filter predicts {result.rms_predicted:.4f}",
@@ -613,23 +447,12 @@ def report(
     """Recompute a run's metrics and plots from its log alone, and check them against summary.json."""
     from igps_cli.report import report as make_report
 
-    try:
+    with _command():
         r = make_report(run_dir)
-    except IgpsError as e:
-        raise _fail(str(e)) from None
     if json_:
-        print(json.dumps({"metrics": r.metrics.to_dict(), "max_difference_mm": r.max_difference_mm}))
+        print(dumps({"metrics": r.metrics.to_dict(), "max_difference_mm": r.max_difference_mm}))
     else:
-        m = r.metrics.to_dict()
-        rows = [
-            ("path error max (mm)", f"{m['path_max_mm']:.6f}"),
-            ("path error RMS (mm)", f"{m['path_rms_mm']:.6f}"),
-            ("tracking error RMS (mm)", f"{m['tracking_rms_mm']:.6f}"),
-            ("motion samples", str(m["samples"])),
-        ]
-        if m["target_position_mm"]:
-            rows.append(("target error max (mm)", f"{m['target_error_max_mm']:.6f}"))
-        console.print(metrics_table(f"{r.log.parent.name}: rebuilt from the log", rows))
+        console.print(render.report_table(r))
         if r.max_difference_mm is None:
             console.print("no summary.json metrics to compare with", highlight=False)
         else:

@@ -28,6 +28,7 @@ from typing import Literal
 
 from igps_cli import config as C
 from igps_cli.errors import IgpsError
+from igps_cli.summary import Summary
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,7 @@ class JobResult:
     """The summary of a finished run, or the error that stopped it."""
 
     key: str
-    summary: dict | None
+    summary: Summary | None
     error: str | None
     run_dir: str | None
     wall_s: float

@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
 from igps_cli import config as C
-from igps_cli.errors import OutputError
 from igps_cli.executors import LOCAL, Job, JobResult, default_jobs
+from igps_cli.run_folder import create_unique_folder, write_json
 
 # --------------------------------------------------------------------------------------- compare
 
@@ -64,6 +62,12 @@ def compare_jobs(
     return jobs
 
 
+def count_runs(strategies: list[str] | None, n_seeds: int) -> int:
+    """How many runs ``compare`` makes: the strategies (all by default) plus the baseline, per seed."""
+    names = strategies or C.STRATEGIES
+    return (len(names) + (0 if not strategies or "none" in strategies else 1)) * n_seeds
+
+
 def compare(
     cfg: C.ScenarioConfig,
     *,
@@ -82,12 +86,7 @@ def compare(
                 f"--strategies: unknown strategy '{s}' (choose from {', '.join(C.STRATEGIES)})"
             )
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
-    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    folder = Path(out_dir or cfg.output.dir) / f"compare-{cfg.name}-{stamp}"
-    try:
-        folder.mkdir(parents=True, exist_ok=False)
-    except OSError as e:
-        raise OutputError(f"{folder}: cannot create ({e.strerror})") from None
+    folder = create_unique_folder(Path(out_dir or cfg.output.dir), f"compare-{cfg.name}")
     # The baseline is needed for the percentages even when not asked for.
     run_strategies = strategies if "none" in strategies else ["none", *strategies]
     results: dict[str, JobResult] = {}
@@ -97,7 +96,7 @@ def compare(
             on_result(r)
     rows = tuple(_stats(s, seeds, results) for s in strategies)
     out = CompareResult(cfg.name, seeds, rows, tuple(results[k] for k in sorted(results)), folder)
-    (folder / "compare.json").write_text(json.dumps(compare_to_dict(out), indent=2))
+    write_json(folder / "compare.json", compare_to_dict(out))
     plot_compare(out, folder / "compare.png")
     return out
 
@@ -110,21 +109,21 @@ def _stats(strategy: str, seeds: tuple[int, ...], results: dict[str, JobResult])
     if not ok:
         nan = (math.nan, math.nan)
         return StrategyStats(strategy, 0, nan, nan, None, None, None, sum(r.wall_s for r in mine), errors)
-    m = [r.summary["metrics"] for r, _ in ok]
-    bm = [b.summary["metrics"] for _, b in ok]
-    pct = [100 * a["path_rms_mm"] / b["path_rms_mm"] for a, b in zip(m, bm, strict=True)]
-    has_targets = all(a.get("target_error_rms_mm") is not None for a in m)
+    m = [r.summary.metrics for r, _ in ok]
+    bm = [b.summary.metrics for _, b in ok]
+    pct = [100 * a.path_rms_mm / b.path_rms_mm for a, b in zip(m, bm, strict=True)]
+    has_targets = all(a.target_error_rms_mm is not None for a in m)
     return StrategyStats(
         strategy=strategy,
         runs=len(ok),
-        path_max_mm=_mean_std([a["path_max_mm"] for a in m]),
-        path_rms_mm=_mean_std([a["path_rms_mm"] for a in m]),
+        path_max_mm=_mean_std([a.path_max_mm for a in m]),
+        path_rms_mm=_mean_std([a.path_rms_mm for a in m]),
         rms_percent_of_baseline=_mean_std(pct),
-        target_rms_mm=_mean_std([a["target_error_rms_mm"] for a in m]) if has_targets else None,
+        target_rms_mm=_mean_std([a.target_error_rms_mm for a in m]) if has_targets else None,
         target_percent_of_baseline=_mean_std(
-            [100 * a["target_error_rms_mm"] / b["target_error_rms_mm"] for a, b in zip(m, bm, strict=True)]
+            [100 * a.target_error_rms_mm / b.target_error_rms_mm for a, b in zip(m, bm, strict=True)]
         )
-        if has_targets and all(b.get("target_error_rms_mm") for b in bm)
+        if has_targets and all(b.target_error_rms_mm for b in bm)
         else None,
         wall_s=sum(r.wall_s for r, _ in ok),
         errors=errors,
@@ -137,7 +136,14 @@ def compare_to_dict(res: CompareResult) -> dict:
         "name": res.name,
         "seeds": list(res.seeds),
         "rows": [row.__dict__ for row in res.rows],
-        "runs": {r.key: {"summary": r.summary, "error": r.error, "run_dir": r.run_dir} for r in res.results},
+        "runs": {
+            r.key: {
+                "summary": r.summary.to_dict() if r.summary else None,
+                "error": r.error,
+                "run_dir": r.run_dir,
+            }
+            for r in res.results
+        },
     }
 
 
@@ -146,15 +152,15 @@ def plot_compare(res: CompareResult, path: Path) -> None:
 
     Like thesis Figs. 5.10-5.13: read from each run's log, so the plot shows what the log records.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     from igps_cli.metrics import nearest_on_polyline
     from igps_cli.report import metrics_from_log
 
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    fig = Figure(figsize=(11, 7))
+    FigureCanvasAgg(fig)  # the figure's own canvas: the caller's pyplot backend is never switched
+    axes = fig.subplots(2, 2)
     (ax_err, ax_x), (ax_y, ax_z) = axes
     seed = res.seeds[0]
     drawn_desired = False
@@ -179,4 +185,3 @@ def plot_compare(res: CompareResult, path: Path) -> None:
     fig.suptitle(f"igps compare: {res.name} (seed {seed})")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -7,7 +7,6 @@ functions the runner uses, so the recomputed metrics equal the summary's to roun
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ import numpy as np
 from igps_cli.errors import ConfigError
 from igps_cli.metrics import ErrorMetrics, error_metrics, target_error
 from igps_cli.recorder import read_poses, topic_counts
+from igps_cli.summary import read_summary
 
 
 @dataclass(frozen=True)
@@ -85,10 +85,13 @@ def report(path: Path, *, plot: bool = True) -> Report:
     summary_path = log.parent / "summary.json"
     status, diff = None, None
     if summary_path.is_file():
-        summary = json.loads(summary_path.read_text())
-        status = summary.get("status")
-        if "metrics" in summary:
-            a, b = _flat(metrics.to_dict()), _flat(summary["metrics"])
+        try:
+            summary = read_summary(summary_path)
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise ConfigError(f"{summary_path}: not a run summary ({e!r})") from None
+        status = summary.status
+        if summary.metrics is not None:
+            a, b = _flat(metrics.to_dict()), _flat(summary.metrics.to_dict())
             keys = [k for k in b if k != "samples"]
             diff = max((abs(a[k] - b[k]) if k in a else math.inf) for k in keys) if keys else 0.0
     out = log.parent / "report.png" if plot else None
@@ -99,16 +102,16 @@ def report(path: Path, *, plot: bool = True) -> Report:
 
 def plot_report(arrays: dict[str, np.ndarray], metrics: ErrorMetrics, path: Path, title: str) -> None:
     """Path error along the run and the tool position per axis against the desired path."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     from igps_cli.metrics import nearest_on_polyline
 
     _, vec = nearest_on_polyline(arrays["p_true"], arrays["path"])
     t = arrays["t"]
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    fig = Figure(figsize=(11, 7))
+    FigureCanvasAgg(fig)  # the figure's own canvas: the caller's pyplot backend is never switched
+    axes = fig.subplots(2, 2)
     axes[0, 0].plot(t, np.linalg.norm(vec, axis=1) * 1e3, lw=1)
     axes[0, 0].set(
         title=f"path error (RMS {metrics.path_rms_mm:.3f} mm, max {metrics.path_max_mm:.3f} mm)",
@@ -123,4 +126,3 @@ def plot_report(arrays: dict[str, np.ndarray], metrics: ErrorMetrics, path: Path
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

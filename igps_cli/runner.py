@@ -7,20 +7,14 @@ readings become available after their latency. The true world is touched only he
 
 from __future__ import annotations
 
-import json
-import logging
 import math
-import os
 import platform
-import secrets
-import shutil
 import signal
 import threading
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
@@ -39,12 +33,12 @@ from igps_cli.kinematics import (
     require_ik,
 )
 from igps_cli.metrics import ErrorMetrics, error_metrics, nearest_on_polyline, target_error
+from igps_cli.run_folder import create_unique_folder, write_json, write_text
 from igps_cli.sensors import Encoder, EncoderReading, PoseTracker, tick_ns
 from igps_cli.strategies import Move, make_strategy
+from igps_cli.summary import Expectation, SensorCounts, Summary, TrajectoryFacts
 from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
 from igps_cli.world import ARM_JOINTS
-
-logger = logging.getLogger(__name__)
 
 PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
 JOINT_NAMES = ARM_JOINTS
@@ -104,7 +98,7 @@ class RunResult:
 
     config: C.ScenarioConfig
     metrics: ErrorMetrics
-    summary: dict
+    summary: Summary
     run_dir: Path | None
     status: str = "complete"
 
@@ -135,38 +129,8 @@ MIN_FREE_BYTES = 20_000_000
 
 
 def make_run_dir(parent: Path, name: str, strategy: str) -> Path:
-    """A fresh, unique run folder; exclusive mkdir makes concurrent runs never share one."""
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"output folder {parent}: cannot create ({e.strerror})") from None
-    if not os.access(parent, os.W_OK):
-        raise OutputError(f"output folder {parent}: not writable")
-    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    for _ in range(100):
-        d = parent / f"{name}-{strategy}-{stamp}-{secrets.token_hex(2)}"
-        try:
-            d.mkdir()
-        except FileExistsError:
-            continue
-        except OSError as e:
-            raise OutputError(f"output folder {parent}: cannot create a run folder ({e.strerror})") from None
-        # Probe the disk now, not after minutes of simulation.
-        try:
-            (d / ".write-test").write_bytes(b"x" * 4096)
-            (d / ".write-test").unlink()
-        except OSError as e:
-            shutil.rmtree(d, ignore_errors=True)
-            raise OutputError(f"run folder {d}: cannot write ({e.strerror})") from None
-        free = shutil.disk_usage(d).free
-        if free < MIN_FREE_BYTES:
-            shutil.rmtree(d, ignore_errors=True)
-            raise OutputError(
-                f"output folder {parent}: only {free / 1e6:.1f} MB free; a run's log needs about 0.1 MB per "
-                f"simulated second (at least {MIN_FREE_BYTES / 1e6:.0f} MB are required)"
-            )
-        return d
-    raise OutputError(f"output folder {parent}: could not make a unique run folder")
+    """A fresh, unique run folder ``<name>-<strategy>-<stamp>-<hex>``, refused on a nearly full disk."""
+    return create_unique_folder(parent, f"{name}-{strategy}", min_free_bytes=MIN_FREE_BYTES)
 
 
 def target_poses(cfg: C.ScenarioConfig) -> list[np.ndarray]:
@@ -641,14 +605,14 @@ def run_scenario(
         progress: called with the simulated time now and then.
 
     Returns:
-        The metrics, the summary dict (as written to summary.json) and the run folder.
+        The metrics, the summary (as written to summary.json) and the run folder.
     """
     from igps_cli.recorder import NullRecorder, Recorder
 
     wall0 = time.perf_counter()
     run_dir = make_run_dir(Path(out_dir or cfg.output.dir), cfg.name, cfg.strategy) if write else None
     if run_dir is not None:
-        (run_dir / "scenario.yaml").write_text(C.to_yaml(cfg))
+        write_text(run_dir / "scenario.yaml", C.to_yaml(cfg))
     rec_meta = {"scenario": {"yaml": C.to_yaml(cfg)}, "igps": {"seed": str(cfg.seed), **package_versions()}}
     recorder = (
         Recorder(run_dir / "log.mcap", metadata=rec_meta)
@@ -681,115 +645,98 @@ def run_scenario(
         summary = _summary(cfg, sim, metrics, status, error, time.perf_counter() - wall0)
         if run_dir is not None and status != "complete":
             try:
-                _write_json(run_dir / "summary.json", summary)
+                write_json(run_dir / "summary.json", summary.to_dict())
             except OutputError:
                 pass  # best effort: the error being raised already says what went wrong
     if cfg.expect is not None:
-        summary["expectations"] = check_expectations(cfg, summary)
-        summary["expectations_failed"] = [e["message"] for e in summary["expectations"] if not e["ok"]]
+        expectations, baseline_rms_mm = check_expectations(cfg, metrics)
+        summary = replace(summary, expectations=tuple(expectations), baseline_path_rms_mm=baseline_rms_mm)
     if run_dir is not None:
-        _write_json(run_dir / "summary.json", summary)
+        write_json(run_dir / "summary.json", summary.to_dict())
     return RunResult(config=cfg, metrics=metrics, summary=summary, run_dir=run_dir, status=status)
 
 
-def check_expectations(cfg: C.ScenarioConfig, summary: dict) -> list[dict]:
-    """Each bound of ``expect:`` against the measured value: metric, value, bound, ok, message."""
-    m = summary["metrics"]
+def check_expectations(
+    cfg: C.ScenarioConfig, metrics: ErrorMetrics
+) -> tuple[list[Expectation], float | None]:
+    """Each bound of ``expect:`` against the measured value, and the baseline's path RMS when one was run.
+
+    ``rms_ratio_to_baseline`` needs the same scenario without correction, so it runs it (no run folder).
+    """
     values: dict[str, float | None] = {
-        "path_rms_mm": m["path_rms_mm"],
-        "path_max_mm": m["path_max_mm"],
-        "tracking_rms_mm": m["tracking_rms_mm"],
-        "target_error_mm": m["target_error_max_mm"],
+        "path_rms_mm": metrics.path_rms_mm,
+        "path_max_mm": metrics.path_max_mm,
+        "tracking_rms_mm": metrics.tracking_rms_mm,
+        "target_error_mm": metrics.target_error_max_mm,
     }
     exp = cfg.expect
+    baseline_rms_mm = None
     if exp.rms_ratio_to_baseline is not None:
         base_cfg = C.with_overrides(cfg, {"strategy": "none", "expect": None}, f"{cfg.name} (baseline)")
-        base = run_scenario(base_cfg, write=False)
-        values["rms_ratio_to_baseline"] = m["path_rms_mm"] / base.metrics.path_rms_mm
-        summary["baseline_path_rms_mm"] = base.metrics.path_rms_mm
+        baseline_rms_mm = run_scenario(base_cfg, write=False).metrics.path_rms_mm
+        values["rms_ratio_to_baseline"] = metrics.path_rms_mm / baseline_rms_mm
     out = []
     for name, bound in exp:
         if bound is None:
             continue
         v = values.get(name)
         if v is None:
-            out.append(
-                {
-                    "metric": name,
-                    "value": None,
-                    "bound": bound.model_dump(),
-                    "ok": False,
-                    "message": f"{name}: no value (the scenario has no targets)",
-                }
-            )
+            message = f"{name}: no value (the scenario has no targets)"
+            out.append(Expectation(name, None, bound.model_dump(), False, message))
             continue
         ok = (bound.max is None or v <= bound.max) and (bound.min is None or v >= bound.min)
         limits = " and ".join(
             f"{k} {b:g}" for k, b in (("<=", bound.max), (">=", bound.min)) if b is not None
         )
-        out.append(
-            {
-                "metric": name,
-                "value": v,
-                "bound": bound.model_dump(),
-                "ok": ok,
-                "message": f"{name} = {v:.4g}, expected {limits}",
-            }
+        out.append(Expectation(name, v, bound.model_dump(), ok, f"{name} = {v:.4g}, expected {limits}"))
+    return out, baseline_rms_mm
+
+
+def _summary(
+    cfg: C.ScenarioConfig,
+    sim: Simulation | None,
+    metrics: ErrorMetrics | None,
+    status: str,
+    error: str | None,
+    wall_s: float,
+) -> Summary:
+    """The run's summary: the one place that reads the simulation's counters and timings."""
+    if sim is None:
+        return Summary(
+            status, cfg.name, cfg.strategy, cfg.seed, wall_s, package_versions(), error=error, metrics=metrics
         )
-    return out
-
-
-def _summary(cfg, sim, metrics, status, error, wall_s) -> dict:
-    out: dict = {"status": status, "name": cfg.name, "strategy": cfg.strategy, "seed": cfg.seed}
-    if error:
-        out["error"] = error
-    if sim is not None:
-        out["sim_time_reached_s"] = sim.k / sim.physics_hz
-    if metrics is not None:
-        out["metrics"] = metrics.to_dict()
-    if sim is not None:
-        out["trajectory"] = {
-            "duration_s": sim.trajectory_duration_s,
-            "planning_time_s": sim.planning_time_s,
-            "parametrization_time_s": sim.parametrization_time_s,
-            "planners": sim.planners,
-            "path_length_rad": sim.path_length_rad,
-            "peak_joint_velocity_rad_s": sim.peak_velocity.tolist(),
-            "cartesian_fraction": 1.0 if "cartesian" in sim.planners else None,
-            "obstacles": len(sim.obstacle_bodies),
-            "obstacle_contacts": sim.obstacle_contacts,
-            "first_contact_s": sim.first_contact_s,
-        }
-        out["sensors"] = {
-            "encoder_readings": sim.counts["encoder"],
-            "igps_readings": sim.counts["igps"],
-            "igps_dropped": sim.counts["igps_dropped"],
-            "igps_in_flight_at_end": len(sim._pending_poses),
-            "igps_repeats_rejected": sim.counts["igps_repeats_rejected"],
-            **{f"igps_{k}": v for k, v in sim.tracker.counts.items()},
-            **sim.strategy.counts(),
-        }
-        out["sim_duration_s"] = sim.k / sim.physics_hz
-        out["warnings"] = list(getattr(sim.strategy, "warnings", []))
-    out["wall_time_s"] = wall_s
-    out["versions"] = package_versions()
-    return out
-
-
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    try:
-        tmp.write_text(json.dumps(data, indent=2, allow_nan=False if _finite(data) else True))
-        tmp.replace(path)
-    except OSError as e:
-        raise OutputError(f"{path}: cannot write ({e.strerror})") from None
-
-
-def _finite(data) -> bool:
-    if isinstance(data, float):
-        return math.isfinite(data)
-    if isinstance(data, dict):
-        return all(_finite(v) for v in data.values())
-    if isinstance(data, list | tuple):
-        return all(_finite(v) for v in data)
-    return True
+    trajectory = TrajectoryFacts(
+        duration_s=sim.trajectory_duration_s,
+        planning_time_s=sim.planning_time_s,
+        parametrization_time_s=sim.parametrization_time_s,
+        planners=list(sim.planners),
+        path_length_rad=sim.path_length_rad,
+        peak_joint_velocity_rad_s=sim.peak_velocity.tolist(),
+        cartesian_fraction=1.0 if "cartesian" in sim.planners else None,
+        obstacles=len(sim.obstacle_bodies),
+        obstacle_contacts=sim.obstacle_contacts,
+        first_contact_s=sim.first_contact_s,
+    )
+    sensors = SensorCounts(
+        encoder_readings=sim.counts["encoder"],
+        igps_readings=sim.counts["igps"],
+        igps_dropped=sim.counts["igps_dropped"],
+        igps_in_flight_at_end=len(sim._pending_poses),
+        igps_repeats_rejected=sim.counts["igps_repeats_rejected"],
+        extra={**{f"igps_{k}": v for k, v in sim.tracker.counts.items()}, **sim.strategy.counts()},
+    )
+    return Summary(
+        status=status,
+        name=cfg.name,
+        strategy=cfg.strategy,
+        seed=cfg.seed,
+        wall_time_s=wall_s,
+        versions=package_versions(),
+        error=error,
+        sim_time_reached_s=sim.k / sim.physics_hz,
+        metrics=metrics,
+        trajectory=trajectory,
+        sensors=sensors,
+        sim_duration_s=sim.k / sim.physics_hz,
+        warnings=tuple(getattr(sim.strategy, "warnings", [])),
+    )

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import itertools
 import json
 import math
@@ -33,9 +34,11 @@ import numpy as np
 
 from igps_cli import config as C
 from igps_cli import estimator as E
-from igps_cli.errors import ConfigError, OutputError
+from igps_cli.errors import ConfigError
 from igps_cli.executors import LOCAL, Job, JobResult, default_jobs
+from igps_cli.run_folder import ensure_folder, read_json, write_json, write_text
 from igps_cli.strategies import kf_model_for
+from igps_cli.summary import Summary
 
 PARAMS = ("q", "q_bias", "r_encoder", "r_igps")
 KF_STRATEGIES = ("joint_traj", "joint_loop")
@@ -232,11 +235,17 @@ def _key(point: dict, seed: int) -> str:
 def tune_folder(cfg: C.ScenarioConfig, out_dir: Path | None) -> Path:
     """A stable folder per scenario name, so running the same command again resumes."""
     folder = Path(out_dir or cfg.output.dir) / f"tune-{cfg.name}"
-    try:
-        (folder / "points").mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"{folder}: cannot create ({e.strerror})") from None
+    ensure_folder(folder / "points")
     return folder
+
+
+def _point_to_dict(r: JobResult) -> dict:
+    return {"summary": r.summary.to_dict() if r.summary else None, "error": r.error, "wall_s": r.wall_s}
+
+
+def _point_from_dict(key: str, data: dict) -> JobResult:
+    summary = Summary.from_dict(data["summary"]) if data.get("summary") else None
+    return JobResult(key, summary, data.get("error"), None, float(data.get("wall_s") or 0.0))
 
 
 def run_points(
@@ -248,9 +257,9 @@ def run_points(
     jobs: int | None = None,
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
-) -> tuple[dict[str, dict], int]:
+) -> tuple[dict[str, JobResult], int]:
     """Closed-loop runs for every point and seed; results stored as files, finished ones not recomputed."""
-    done: dict[str, dict] = {}
+    done: dict[str, JobResult] = {}
     todo: list[Job] = []
     for point in points:
         pcfg = point_config(cfg, point)
@@ -259,18 +268,15 @@ def run_points(
             path = folder / "points" / f"{key}.json"
             if path.is_file():
                 try:
-                    done[key] = json.loads(path.read_text())
+                    done[key] = _point_from_dict(key, read_json(path))
                     continue
-                except (OSError, json.JSONDecodeError):
-                    pass  # a point cut short while being written: run it again
+                except (OSError, ValueError, KeyError, TypeError):
+                    pass  # unreadable (or of an older format): run it again
             data = C.apply_overrides(pcfg.model_dump(mode="json", exclude_unset=True), {"seed": seed})
             todo.append(Job(key, data, None, source=f"tune point {point}"))
     for r in execute(todo, jobs or default_jobs()):
-        rec = {"summary": r.summary, "error": r.error, "wall_s": r.wall_s}
-        tmp = folder / "points" / f"{r.key}.json.tmp"
-        tmp.write_text(json.dumps(rec))
-        tmp.replace(folder / "points" / f"{r.key}.json")
-        done[r.key] = rec
+        write_json(folder / "points" / f"{r.key}.json", _point_to_dict(r), indent=None)
+        done[r.key] = r
         if on_result is not None:
             on_result(r)
     return done, len(todo)
@@ -280,31 +286,36 @@ def _cached_properties(cfg: C.ScenarioConfig, point: dict, folder: Path) -> dict
     """Filter properties of a point, kept in the sweep folder (they do not depend on the seed)."""
     path = folder / "points" / f"filter-{_key(point, -1)}.json"
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+        return read_json(path)
+    except (OSError, ValueError):
         props = filter_properties(point_config(cfg, point))
-        path.write_text(json.dumps(props))
+        write_json(path, props, indent=None)
         return props
 
 
 def _summarize_point(
-    cfg: C.ScenarioConfig, point: dict, seeds: tuple[int, ...], done: dict[str, dict], folder: Path
+    cfg: C.ScenarioConfig, point: dict, seeds: tuple[int, ...], done: dict[str, JobResult], folder: Path
 ) -> TunePoint:
     recs = [done[_key(point, s)] for s in seeds]
-    ok = [r["summary"]["metrics"] for r in recs if r.get("summary")]
+    ok = [r.summary.metrics for r in recs if r.summary]
     props = _cached_properties(cfg, point, folder)
     nan = math.nan
     return TunePoint(
         key=_key(point, seeds[0]),
         params=point,
-        path_rms_mm=float(np.mean([m["path_rms_mm"] for m in ok])) if ok else nan,
-        path_max_mm=float(np.mean([m["path_max_mm"] for m in ok])) if ok else nan,
+        path_rms_mm=float(np.mean([m.path_rms_mm for m in ok])) if ok else nan,
+        path_max_mm=float(np.mean([m.path_max_mm for m in ok])) if ok else nan,
         output_std_rad=props["output_std_rad"],
         response_time_s=props["response_time_s"],
         offset_response_s=props["offset_response_s"],
         runs=len(ok),
-        errors=tuple(r["error"] for r in recs if r.get("error")),
+        errors=tuple(r.error for r in recs if r.error),
     )
+
+
+def count_runs(grid: Grid, search: int | None) -> int:
+    """How many runs a sweep makes: the points and the reference (or the search's trials), per seed."""
+    return (search or len(grid.points()) + 1) * len(grid.seeds)
 
 
 def tune_grid(
@@ -342,35 +353,34 @@ def write_tune(result: TuneResult, grid: Grid) -> None:
         "reference": asdict(result.baseline) if result.baseline else None,
         "points": [asdict(p) for p in result.points],
     }
-    (folder / "tune.json").write_text(json.dumps(data, indent=2, default=str))
-    with open(folder / "tune.csv", "w", newline="") as f:
-        w = csv.writer(f)
+    write_json(folder / "tune.json", data, default=str)
+    f = io.StringIO(newline="")
+    w = csv.writer(f)
+    w.writerow(["rank", "model", *PARAMS, "path_rms_mm", "path_max_mm", "output_std_rad", "response_time_s"])
+    for i, p in enumerate(result.points, 1):
         w.writerow(
-            ["rank", "model", *PARAMS, "path_rms_mm", "path_max_mm", "output_std_rad", "response_time_s"]
+            [
+                i,
+                p.params["model"],
+                *(p.params.get(k, "") for k in PARAMS),
+                p.path_rms_mm,
+                p.path_max_mm,
+                p.output_std_rad,
+                p.response_time_s,
+            ]
         )
-        for i, p in enumerate(result.points, 1):
-            w.writerow(
-                [
-                    i,
-                    p.params["model"],
-                    *(p.params.get(k, "") for k in PARAMS),
-                    p.path_rms_mm,
-                    p.path_max_mm,
-                    p.output_std_rad,
-                    p.response_time_s,
-                ]
-            )
+    write_text(folder / "tune.csv", f.getvalue())
     plot_tune(result, grid, folder / "tune.png")
 
 
 def plot_tune(result: TuneResult, grid: Grid, path: Path) -> None:
     """Path RMS and response time against Q, one curve per R (and model)."""
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig = Figure(figsize=(15, 4.2))
+    FigureCanvasAgg(fig)  # the figure's own canvas: the caller's pyplot backend is never switched
+    a1, a2, a3 = fig.subplots(1, 3)
     xname = "q" if "q" in grid.values else next(iter(grid.values), None)
     if xname is not None:
         curves: dict[str, list[TunePoint]] = {}
@@ -399,7 +409,6 @@ def plot_tune(result: TuneResult, grid: Grid, path: Path) -> None:
     a1.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 # ------------------------------------------------------------------------------------------ search
@@ -451,7 +460,7 @@ def tune_search(
         )
         for trial, point in zip(batch, points, strict=True):
             recs = [done[_key(point, s)] for s in grid.seeds]
-            vals = [r["summary"]["metrics"]["path_rms_mm"] for r in recs if r.get("summary")]
+            vals = [r.summary.metrics.path_rms_mm for r in recs if r.summary]
             if vals:
                 study.tell(trial, float(np.mean(vals)))
             else:

@@ -25,6 +25,7 @@ from conftest import SHORT, far_waypoint_scenario, run_cli, write_yaml
 from igps_cli import batch as B
 from igps_cli.config import ConfigError, deep_merge
 from igps_cli.executors import DaskExecutor, ExecutorError, Job, make_executor
+from igps_cli.metrics import ErrorMetrics
 
 # --------------------------------------------------------------------------------------------- helpers
 
@@ -38,8 +39,8 @@ def scenario(name: str, **sections) -> dict:
 SLOW = {"trajectory": {"max_tool_speed_m_s": 0.01}}
 
 
-def metrics_by_label(result: B.BatchResult) -> dict[str, dict]:
-    return {r.run.label: r.summary["metrics"] for r in result.records}
+def metrics_by_label(result: B.BatchResult) -> dict[str, ErrorMetrics]:
+    return {r.run.label: r.summary.metrics for r in result.records}
 
 
 def cli_has_batch() -> bool:
@@ -224,7 +225,7 @@ def test_statuses_exit_code_and_batch_json(local_batch):
     assert (result.passed, result.failed, result.errors, result.computed, result.reused) == (1, 1, 1, 3, 0)
     assert len(seen) == 3  # on_result once per run, for the progress bar
     fail = result.records[1]
-    assert fail.failed_expectations[0]["metric"] == "path_rms_mm"
+    assert fail.failed_expectations[0].metric == "path_rms_mm"
     assert "waypoint 1 cannot be reached" in result.records[2].error
     data = json.loads((out / "batch.json").read_text())
     assert data["finished"] is True
@@ -265,7 +266,7 @@ def test_junit_report(local_batch, tmp_path):
     assert [c.get("name") for c in cases] == ["none s3", "none s3", "none s3"]
     assert cases[0].find("failure") is None and cases[0].find("error") is None
     failure = cases[1].find("failure")
-    measured = result.records[1].summary["metrics"]["path_rms_mm"]
+    measured = result.records[1].summary.metrics.path_rms_mm
     assert "path_rms_mm = " in failure.get("message") and "expected <= 0.001" in failure.get("message")
     assert f"measured {measured!r}" in failure.text and "bound >= 0 and <= 0.001" in failure.text
     error = cases[2].find("error")
@@ -287,7 +288,7 @@ def test_markdown_summary_has_the_table(local_batch):
     assert "a_pass.yaml" in rows[0] and "pass 1/1" in rows[0]
     assert "b_fail.yaml" in rows[1] and "FAIL 1 of 1" in rows[1]
     assert "c_error.yaml" in rows[2] and "error" in rows[2]
-    assert f"{result.records[0].summary['metrics']['path_rms_mm']:.3f}" in rows[0]
+    assert f"{result.records[0].summary.metrics.path_rms_mm:.3f}" in rows[0]
     assert "### Failures" in md and "waypoint 1 cannot be reached" in md
 
 
@@ -552,7 +553,7 @@ def test_dask_cluster_gives_the_same_numbers_as_the_local_pool(dask_cluster, tmp
     assert [r.status for r in dask.records] == ["passed"] * 4, [r.error for r in dask.records]
     assert metrics_by_label(dask) == metrics_by_label(local)
     for a, b in zip(dask.records, local.records, strict=True):
-        assert a.summary["sensors"] == b.summary["sensors"]
+        assert a.summary.sensors == b.summary.sensors
         assert Path(a.run_dir).parent == tmp_path / "dask"  # the workers wrote the run folders
 
 

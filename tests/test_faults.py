@@ -34,7 +34,7 @@ def _commands_are_smooth(run) -> None:
 
 def test_outliers_are_gated_and_counted(tmp_path, clean):
     gated = _run(tmp_path, {"outlier_rate": 0.1, "outlier_mm": 20.0}, {"gate_igps": 5.0}, write=True)
-    s = gated.summary["sensors"]
+    s = gated.summary.sensors.to_dict()
     assert s["igps_outliers"] > 5
     assert s["kf_igps_gated"] >= s["igps_outliers"]  # every spike is rejected (and maybe a rare true reading)
     assert s["kf_igps_gated"] <= s["igps_outliers"] + 2
@@ -47,7 +47,7 @@ def test_outliers_are_gated_and_counted(tmp_path, clean):
 
 def test_a_stuck_sensor_is_detected_by_its_repeats(tmp_path, clean):
     r = _run(tmp_path, {"stuck": [{"start_s": 0.9, "end_s": 1.9}]}, write=True)
-    s = r.summary["sensors"]
+    s = r.summary.sensors.to_dict()
     assert s["igps_stuck"] == 40 and s["igps_repeats_rejected"] == 40
     assert r.metrics.path_rms_mm < 2 * clean.metrics.path_rms_mm
     _commands_are_smooth(r)
@@ -55,18 +55,18 @@ def test_a_stuck_sensor_is_detected_by_its_repeats(tmp_path, clean):
 
 def test_timing_jitter_reorders_readings_and_the_filter_copes(tmp_path, clean):
     r = _run(tmp_path, {"jitter_s": 0.03}, {"history_s": 0.5}, write=True)
-    s = r.summary["sensors"]
-    assert s["kf_igps_applied"] >= clean.summary["sensors"]["kf_igps_applied"] - 3
+    s = r.summary.sensors.to_dict()
+    assert s["kf_igps_applied"] >= clean.summary.sensors.extra["kf_igps_applied"] - 3
     assert r.metrics.path_rms_mm < 1.5 * clean.metrics.path_rms_mm
     _commands_are_smooth(r)
     # Jitter longer than the filter's history: late readings are rejected and counted, never misapplied.
     late = _run(tmp_path, {"jitter_s": 0.2}, {"history_s": 0.05})
-    assert late.summary["sensors"]["kf_igps_rejected_old"] > 0
+    assert late.summary.sensors.extra["kf_igps_rejected_old"] > 0
 
 
 def test_ik_failures_are_counted_and_skipped(tmp_path):
     r = _run(tmp_path, {"ik_failure_rate": 0.3}, write=True)
-    s = r.summary["sensors"]
+    s = r.summary.sensors.to_dict()
     assert s["igps_ik_failures_injected"] > 10
     assert s["ik_failures"] == s["igps_ik_failures_injected"]
     ik = read_joint_states(r.run_dir / "log.mcap", "/igps/joints")
@@ -98,8 +98,8 @@ def test_random_dropouts_and_encoder_latency(tmp_path):
     path = write_yaml(tmp_path / "d.yaml", data)
     a = run_scenario(load_config(path), out_dir=tmp_path / "runs")
     b = run_scenario(load_config(path), write=False)
-    assert a.summary["sensors"]["igps_dropped"] > 0
-    assert a.summary["sensors"]["igps_dropped"] == b.summary["sensors"]["igps_dropped"]  # seeded
+    assert a.summary.sensors.igps_dropped > 0
+    assert a.summary.sensors.igps_dropped == b.summary.sensors.igps_dropped  # seeded
     assert a.metrics.path_rms_mm == b.metrics.path_rms_mm
     enc = read_joint_states(a.run_dir / "log.mcap", "/joint_states/encoder")
     assert np.all(enc.log_ns - enc.stamp_ns == 8_000_000)  # stamped when taken, logged when it arrived
@@ -108,5 +108,5 @@ def test_random_dropouts_and_encoder_latency(tmp_path):
 def test_a_history_shorter_than_the_delay_is_warned_about(tmp_path):
     data = {**BASE, "kf": {"model": "bias", "history_s": 0.01}, "sensors": {"igps": {"latency_s": 0.05}}}
     r = run_scenario(load_config(write_yaml(tmp_path / "h.yaml", data)), write=False)
-    assert any("exceeds the estimator history" in w for w in r.summary["warnings"])
-    assert r.summary["sensors"]["kf_igps_rejected_old"] > 0
+    assert any("exceeds the estimator history" in w for w in r.summary.warnings)
+    assert r.summary.sensors.extra["kf_igps_rejected_old"] > 0

@@ -31,12 +31,10 @@ def test_planner_goes_around_the_obstacle_and_the_true_robot_never_touches_it(ob
         assert scene.first_invalid(desired.position, 0.005) is None
         true = read_joint_states(obstacle_run.run_dir / "log.mcap", "/joint_states/true")
         assert all(scene.is_valid(q) for q in true.position[::5])
-    tr = obstacle_run.summary["trajectory"]
-    assert tr["planners"] == ["RRTConnect"]
-    assert (
-        tr["obstacles"] == 1 and tr["obstacle_contacts"] == 0
-    )  # PyBullet contact points, every control tick
-    assert tr["planning_time_s"] > 0 and tr["path_length_rad"] > np.abs(goal - start).sum() / 2
+    tr = obstacle_run.summary.trajectory
+    assert tr.planners == ["RRTConnect"]
+    assert tr.obstacles == 1 and tr.obstacle_contacts == 0  # PyBullet contact points, every control tick
+    assert tr.planning_time_s > 0 and tr.path_length_rad > np.abs(goal - start).sum() / 2
 
 
 def test_joint_moves_without_obstacles_go_straight(tmp_path):
@@ -51,7 +49,7 @@ def test_joint_moves_without_obstacles_go_straight(tmp_path):
         },
     }
     r = run_scenario(load_config(write_yaml(tmp_path / "j.yaml", data)), write=False)
-    assert r.summary["trajectory"]["planners"] == ["direct", "direct"]
+    assert r.summary.trajectory.planners == ["direct", "direct"]
     assert len(r.metrics.target_position_mm) == 2
 
 

@@ -63,10 +63,10 @@ def test_log_topics_follow_the_contract(joint_traj_run):
     s = joint_traj_run.summary
     for topic in CONTRACT_TOPICS:
         assert counts.get(topic, 0) > 0, topic
-    assert counts["/joint_states/encoder"] == s["sensors"]["encoder_readings"]
+    assert counts["/joint_states/encoder"] == s.sensors.encoder_readings
     # Readings still in flight when the run ends (20 ms latency) are taken but never delivered.
-    assert counts["/igps/pose"] == s["sensors"]["igps_readings"] - s["sensors"]["igps_in_flight_at_end"]
-    assert s["sensors"]["igps_in_flight_at_end"] <= 1
+    assert counts["/igps/pose"] == s.sensors.igps_readings - s.sensors.igps_in_flight_at_end
+    assert s.sensors.igps_in_flight_at_end <= 1
     meta = read_metadata(log)
     assert yaml.safe_load(meta["scenario"]["yaml"])["name"] == "short"
     assert meta["igps"]["seed"] == "3"

@@ -97,7 +97,7 @@ def test_each_strategy_improves_on_the_baseline(short_runs):
     assert len(pp.target_position_mm) == 4
     assert max(pp.target_position_mm[1:]) < 0.4 * base.target_error_max_mm
     assert pp.target_position_mm[0] > 0.7 * base.target_error_max_mm  # the first target is uncorrected
-    assert short_runs["pre_plan"].summary["sensors"]["corrections"] == 4
+    assert short_runs["pre_plan"].summary.sensors.extra["corrections"] == 4
 
 
 def test_thesis_filter_model_cannot_correct_what_the_encoders_miss(tmp_path):
@@ -133,7 +133,7 @@ def test_dropout_no_jump_error_grows_and_recovers(tmp_path, strategy):
     est = read_joint_states(log, "/joint_states/estimate")
     assert np.isfinite(cmd.position).all() and np.isfinite(est.position).all()
     assert np.abs(np.diff(cmd.position, axis=0)).max() < 5e-3  # no jump in the set-points
-    assert r.summary["sensors"]["igps_dropped"] == 60  # 1.5 s at 40 Hz
+    assert r.summary.sensors.igps_dropped == 60  # 1.5 s at 40 Hz
     true, motion = read_poses(log, "/ee/true"), read_poses(log, "/ee/motion")
     m = np.isin(true.stamp_ns, motion.stamp_ns)
     t = true.stamp_ns[m] * 1e-9

@@ -1,0 +1,218 @@
+"""Tables for the terminal: results in, rich ``Table`` objects out; nothing here computes or prints.
+
+With ``cli.py`` the only module that imports rich, so the library stays usable (and testable) without a
+terminal, and a change of look touches one file.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from rich.markup import escape
+from rich.table import Table
+
+if TYPE_CHECKING:
+    from igps_cli.batch import BatchResult, TableRow
+    from igps_cli.experiments import CompareResult
+    from igps_cli.kftest import KfTestResult
+    from igps_cli.report import Report
+    from igps_cli.summary import Summary
+    from igps_cli.tuning import Grid, TunePoint, TuneResult
+
+
+def metrics_table(title: str, rows: list[tuple[str, str]]) -> Table:
+    """A two-column table of named numbers."""
+    table = Table(title=title, title_justify="left")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for name, value in rows:
+        table.add_row(name, value)
+    return table
+
+
+def summary_rows(summary: Summary) -> list[tuple[str, str]]:
+    """The headline numbers of a finished run (``igps run``), formatted."""
+    m = summary.metrics
+    rows = [
+        ("path error max (mm)", f"{m.path_max_mm:.3f}"),
+        ("path error RMS (mm)", f"{m.path_rms_mm:.3f}"),
+        ("path error RMS x / y / z (mm)", " / ".join(f"{v:.3f}" for v in m.path_rms_axis_mm)),
+        ("tracking error max (mm)", f"{m.tracking_max_mm:.3f}"),
+        ("tracking error RMS (mm)", f"{m.tracking_rms_mm:.3f}"),
+    ]
+    if m.target_position_mm:
+        rows.append(("target error max (mm)", f"{m.target_error_max_mm:.3f}"))
+        rows.append(("target orientation max (deg)", f"{max(m.target_orientation_deg):.4f}"))
+    tr = summary.trajectory
+    planning_s = tr.planning_time_s + tr.parametrization_time_s if tr else 0
+    rows += [
+        ("trajectory duration (s)", f"{tr.duration_s if tr else 0:.2f}"),
+        ("planning + parametrization (s)", f"{planning_s:.2f}"),
+        ("simulated (s) / wall (s)", f"{summary.sim_duration_s or 0:.2f} / {summary.wall_time_s:.2f}"),
+    ]
+    s = summary.sensors
+    readings, dropped = (s.igps_readings, s.igps_dropped) if s else (0, 0)
+    rows.append(("iGPS readings (dropped)", f"{readings} ({dropped})"))
+    return rows
+
+
+def summary_table(summary: Summary) -> Table:
+    """``igps run``'s table."""
+    title = f"{summary.name}: strategy {summary.strategy}, seed {summary.seed}"
+    return metrics_table(title, summary_rows(summary))
+
+
+def _pm(v: tuple[float, float] | None, n: int, fmt: str = ".3f") -> str:
+    if v is None:
+        return "-"
+    return f"{v[0]:{fmt}}" if n <= 1 else f"{v[0]:{fmt}} ± {v[1]:{fmt}}"
+
+
+def compare_table(result: CompareResult) -> Table:
+    """``igps compare``'s table, one row per strategy (mean ± std over the seeds)."""
+    n = len(result.seeds)
+    seeds_txt = f"seed {result.seeds[0]}" if n == 1 else f"seeds {result.seeds[0]}..{result.seeds[-1]}"
+    table = Table(title=f"{result.name}: path error by strategy ({seeds_txt})", title_justify="left")
+    for col in (
+        "strategy",
+        "max (mm)",
+        "RMS (mm)",
+        "RMS % of baseline",
+        "target RMS (mm)",
+        "target %",
+        "run time (s)",
+    ):
+        table.add_column(col, justify="left" if col == "strategy" else "right")
+    for row in result.rows:
+        table.add_row(
+            row.strategy,
+            _pm(row.path_max_mm, n),
+            _pm(row.path_rms_mm, n),
+            _pm(row.rms_percent_of_baseline, n, ".1f"),
+            _pm(row.target_rms_mm, n),
+            _pm(row.target_percent_of_baseline, n, ".1f"),
+            f"{row.wall_s:.1f}",
+        )
+    return table
+
+
+def measured_r_table(name: str, r: dict[str, list[float]]) -> Table:
+    """``igps tune-kf --measure-r``: the variance of each joint's reading, per sensor."""
+    table = Table(
+        title=f"{name}: measured R (static, {r['encoder_readings'][0]} encoder and "
+        f"{r['igps_readings'][0]} iGPS-IK readings)",
+        title_justify="left",
+    )
+    table.add_column("joint")
+    table.add_column("R_encoder (rad^2)", justify="right")
+    table.add_column("R_igps (rad^2)", justify="right")
+    for i, (a, b) in enumerate(zip(r["encoder_var_rad2"], r["igps_ik_var_rad2"], strict=True)):
+        table.add_row(str(i + 1), f"{a:.3e}", f"{b:.3e}")
+    return table
+
+
+def params_text(p: dict) -> str:
+    """``bias q=1e-08 q_bias=1e-07``: the model, then the swept values."""
+    rest = " ".join(f"{k}={v:g}" for k, v in p.items() if k != "model")
+    return f"{p.get('model', '')} {rest}".strip()
+
+
+def tune_table(name: str, strategy: str, result: TuneResult, grid: Grid) -> Table:
+    """``igps tune-kf``'s table: the points best first, then the scenario's own setting."""
+    table = Table(
+        title=f"{name}: {strategy}, {len(result.points)} points, seeds {list(grid.seeds)}",
+        title_justify="left",
+    )
+    for col in (
+        "",
+        "setting",
+        "path RMS (mm)",
+        "path max (mm)",
+        "output std (rad)",
+        "response (s)",
+        "offset response (s)",
+    ):
+        table.add_column(col, justify="left" if col in ("", "setting") else "right", no_wrap=col == "setting")
+
+    def cells(p: TunePoint) -> tuple[str, ...]:
+        return (
+            f"{p.path_rms_mm:.3f}",
+            f"{p.path_max_mm:.3f}",
+            f"{p.output_std_rad:.2e}",
+            f"{p.response_time_s:.3f}",
+            f"{p.offset_response_s:.3f}",
+        )
+
+    for i, p in enumerate(result.points):
+        table.add_row("best" if i == 0 else str(i + 1), params_text(p.params), *cells(p))
+    b = result.baseline
+    table.add_row("ref", params_text(b.params) + " (scenario)", *cells(b), style="dim")
+    return table
+
+
+def batch_table(result: BatchResult, rows: list[TableRow]) -> Table:
+    """``igps batch``'s table, one row per run in plan order."""
+    table = Table(
+        title=f"igps batch: {len(rows)} runs, {result.passed} passed, {result.failed} failed, "
+        f"{result.errors} errors ({result.computed} computed, {result.reused} reused)",
+        title_justify="left",
+    )
+    with_overrides = any(r.overrides for r in rows)
+    columns = ["scenario", "strategy", "seed", *(["overrides"] if with_overrides else [])]
+    columns += ["path RMS (mm)", "path max (mm)", "expectations", "wall (s)"]
+    for col in columns:
+        table.add_column(
+            col,
+            justify="right" if "(" in col or col == "seed" else "left",
+            overflow="fold" if col in ("scenario", "overrides") else "ellipsis",
+        )
+    style = {"passed": "green", "failed": "bold red", "error": "bold red"}
+    for r in rows:
+        table.add_row(
+            escape(r.scenario),
+            r.strategy,
+            r.seed,
+            *([escape(r.overrides)] if with_overrides else []),
+            r.path_rms_mm,
+            r.path_max_mm,
+            f"[{style[r.status]}]{r.expectations}[/]" + (" (reused)" if r.reused else ""),
+            r.wall_s,
+        )
+    return table
+
+
+def batch_problems(rows: list[TableRow]) -> list[str]:
+    """One markup line per failed expectation or run error, for stderr."""
+    out = []
+    for r in rows:
+        what = "expectation failed" if r.status == "failed" else "run failed"
+        out += [f"[bold red]{what}:[/] {escape(f'{r.scenario} [{r.label}]: {d}')}" for d in r.detail]
+    return out
+
+
+def kf_test_table(result: KfTestResult) -> Table:
+    """``igps kf-test``'s table: each sensor's RMS error and the fused output's."""
+    cfg = result.config
+    table = Table(
+        title=f"{cfg.name}: f_o = {cfg.output_rate_hz:g} Hz, {cfg.duration_s:g} s, seed {cfg.seed}",
+        title_justify="left",
+    )
+    for column in ("sensor", "rate (Hz)", "delay (s)", "RMS error"):
+        table.add_column(column, justify="left" if column == "sensor" else "right")
+    for name, rate_hz, delay_s, rms in result.rows():
+        table.add_row(name, f"{rate_hz:g}", f"{delay_s:g}", f"{rms:.4f}")
+    return table
+
+
+def report_table(r: Report) -> Table:
+    """``igps report``'s table: the metrics rebuilt from the log, to more digits than ``run`` shows."""
+    m = r.metrics
+    rows = [
+        ("path error max (mm)", f"{m.path_max_mm:.6f}"),
+        ("path error RMS (mm)", f"{m.path_rms_mm:.6f}"),
+        ("tracking error RMS (mm)", f"{m.tracking_rms_mm:.6f}"),
+        ("motion samples", str(m.samples)),
+    ]
+    if m.target_position_mm:
+        rows.append(("target error max (mm)", f"{m.target_error_max_mm:.6f}"))
+    return metrics_table(f"{r.log.parent.name}: rebuilt from the log", rows)
