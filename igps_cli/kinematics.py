@@ -117,12 +117,6 @@ def orthonormalize(R: np.ndarray) -> np.ndarray:
     return Rn
 
 
-def rotation_angle_deg(R: np.ndarray) -> float:
-    """Angle of a rotation matrix in degrees (used for orientation errors)."""
-    c = (np.trace(R) - 1.0) / 2.0
-    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
-
-
 def rotvec_from_matrix(R: np.ndarray) -> np.ndarray:
     """Axis times angle (rad) of a rotation matrix; small-angle safe."""
     angle = math.acos(max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0)))
@@ -320,7 +314,6 @@ class IkSolver:
     def __init__(self, chain: Chain, urdf: Path, kind: Literal["analytic", "numeric"] = "analytic") -> None:
         self.chain = chain
         self.kind = kind
-        self.failures = 0
         if kind == "analytic":
             from ur_analytic_ik import ur5
 
@@ -341,17 +334,6 @@ class IkSolver:
             return self._solve_analytic(T, seed)
         return self._solve_numeric(T[None], seed[None])[0]
 
-    def solve_many(self, Ts: np.ndarray, seed: np.ndarray) -> list[np.ndarray | None]:
-        """Solve a sequence of poses, each seeded with the previous solution (a continuous path)."""
-        out: list[np.ndarray | None] = []
-        s = np.asarray(seed, dtype=float)
-        for T in Ts:
-            q = self.solve(T, s)
-            out.append(q)
-            if q is not None:
-                s = q
-        return out
-
     def _solve_analytic(self, T: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
         T_dh = RZ_PI @ T  # RZ_PI is its own inverse
         R = T_dh[:3, :3]
@@ -359,7 +341,6 @@ class IkSolver:
             T_dh[:3, :3] = orthonormalize(R)
         sols = self._ur5.inverse_kinematics(T_dh)
         if not sols:
-            self.failures += 1
             return None
         # Every 2-pi shift of every joint of every branch, vectorised: (3 shifts, k branches, n joints).
         S = np.asarray(sols, dtype=float)[None] + _SHIFTS[:, None, None]
@@ -370,7 +351,6 @@ class IkSolver:
         d = np.take_along_axis(dist, pick[None], axis=0)[0]
         ok = np.isfinite(d).all(axis=1)
         if not ok.any():
-            self.failures += 1
             return None
         cost = np.where(ok, np.sum(np.where(np.isfinite(d), d, 0.0) ** 2, axis=1), np.inf)
         return cand[int(np.argmin(cost))].copy()
@@ -406,7 +386,6 @@ class IkSolver:
             conv = sol.converged[0].numpy()
             cands = sol.solutions[0].numpy()[conv]
             if len(cands) == 0:
-                self.failures += 1
                 out.append(None)
                 continue
             # Polish with the exact float64 FK (pk keeps joint origins from a float32 parse: ~2e-7 m off).
