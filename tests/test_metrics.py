@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from igps_cli.metrics import _rms, error_metrics, nearest_on_polyline, target_error
+from igps_cli.metrics import error_metrics, rms, nearest_on_polyline, target_error
 
 EXACT = 1e-12
 
@@ -132,14 +132,14 @@ def test_target_orientation_error_respects_the_quaternion_double_cover_and_scale
 
 # ----------------------------------------------------------------------------------------------- RMS
 def test_rms_of_known_vectors():
-    assert _rms(np.array([3.0, 4.0])) == pytest.approx(math.sqrt(12.5), abs=EXACT)  # sqrt((9 + 16) / 2)
-    assert _rms(np.array([1.0, -1.0, 1.0, -1.0])) == pytest.approx(1.0, abs=EXACT)  # sign does not matter
-    assert _rms(np.array([2.0])) == pytest.approx(2.0, abs=EXACT)
+    assert rms(np.array([3.0, 4.0])) == pytest.approx(math.sqrt(12.5), abs=EXACT)  # sqrt((9 + 16) / 2)
+    assert rms(np.array([1.0, -1.0, 1.0, -1.0])) == pytest.approx(1.0, abs=EXACT)  # sign does not matter
+    assert rms(np.array([2.0])) == pytest.approx(2.0, abs=EXACT)
 
 
-def test_rms_of_nothing_is_zero_today():
-    # today's behaviour: an empty input gives 0.0 (not NaN, not an exception)
-    assert _rms(np.array([])) == 0.0
+def test_rms_of_nothing_is_nan():
+    # no samples, no RMS: NaN (written as null in summary.json), never a reassuring 0.0
+    assert math.isnan(rms(np.array([])))
 
 
 # ------------------------------------------------------------------------------------------ error_metrics
@@ -204,18 +204,11 @@ def test_without_targets_the_target_fields_are_empty_and_none():
     assert d["samples"] == 2
 
 
-def test_an_empty_trace_gives_zeros_today():
-    # today's behaviour: no motion samples -> every path/tracking number is 0.0 and samples 0 (no exception)
+def test_an_empty_trace_gives_no_numbers():
+    # no motion samples: NaN (null in summary.json) rather than a reassuring 0.0, and no exception
     m = error_metrics(np.zeros((0, 3)), np.zeros((0, 3)), LINE)
-    assert m.to_dict() == {
-        "path_max_mm": 0.0,
-        "path_rms_mm": 0.0,
-        "path_rms_axis_mm": [0.0, 0.0, 0.0],
-        "tracking_max_mm": 0.0,
-        "tracking_rms_mm": 0.0,
-        "target_position_mm": [],
-        "target_orientation_deg": [],
-        "target_error_max_mm": None,
-        "target_error_rms_mm": None,
-        "samples": 0,
-    }
+    d = m.to_dict()
+    assert d["samples"] == 0
+    for key in ("path_max_mm", "path_rms_mm", "tracking_max_mm", "tracking_rms_mm"):
+        assert math.isnan(d[key]), key
+    assert all(math.isnan(v) for v in d["path_rms_axis_mm"])
