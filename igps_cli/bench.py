@@ -92,7 +92,7 @@ def bench_obstacle() -> dict[str, float]:
 
 def bench_tune_parallel() -> dict[str, float]:
     """A 3 x 3 tune-kf grid on the default config with both cores: wall time against the sum of the runs."""
-    from igps_cli.tuning import make_grid, run_points
+    from igps_cli.experiments.tuning import make_grid, run_points
 
     cfg = load_config(CONFIGS / "joint_traj.yaml")
     grid = make_grid(cfg, {"q_bias": "1e-10:1e-8:3", "r_igps": "1e-7:1e-5:3"}, None, None)
@@ -135,7 +135,7 @@ def main() -> None:
     rows.append(
         ("KF delayed reading, 10-step rewind (median)", f"{kf['delayed_replay_10_us']:.1f} us", "< 500 us")
     )
-    from igps_cli.batch import bench_batch
+    from igps_cli.experiments.batch import bench_batch
 
     b = bench_batch()
     rows.append(

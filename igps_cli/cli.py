@@ -20,7 +20,7 @@ from rich.markup import escape
 from igps_cli import config as C
 from igps_cli import render
 from igps_cli.errors import IgpsError
-from igps_cli.run_folder import dumps
+from igps_cli.io.run_folder import dumps
 
 app = typer.Typer(
     help="Simulated experiments on end-effector (iGPS) feedback for a UR5: run, compare, tune, batch.",
@@ -104,7 +104,7 @@ def _show(quiet: bool, json_: bool) -> bool:
 
 
 def _executor(kind: str, scheduler: str | None, jobs: int | None):
-    from igps_cli.executors import make_executor
+    from igps_cli.experiments.executors import make_executor
 
     return make_executor(kind, scheduler=scheduler, jobs=jobs)
 
@@ -115,7 +115,7 @@ def _command(interrupted: str = "stopped"):
 
     ``interrupted`` says what is kept after SIGINT/SIGTERM (only commands under ``_running`` see one).
     """
-    from igps_cli.batch import InvalidBatch
+    from igps_cli.experiments.batch import InvalidBatch
     from igps_cli.runner import Interrupted
 
     try:
@@ -226,7 +226,7 @@ def compare(
     json_: JsonOpt = False,
 ) -> None:
     """Run every strategy on the same scenario and seed; one table like thesis Tables 6.1/6.2."""
-    from igps_cli import experiments
+    from igps_cli.experiments import comparison as experiments
 
     with _command("finished runs are kept"):
         execute = _executor(executor, scheduler, jobs)
@@ -299,7 +299,7 @@ def batch(
     Every run is validated before any starts (exit 2 lists every invalid file). Results are written as
     each run finishes; --resume skips the runs already done.
     """
-    from igps_cli import batch as B
+    from igps_cli.experiments import batch as B
 
     with _command("finished runs are kept, --resume continues"):
         execute = _executor(executor, scheduler, jobs)
@@ -364,7 +364,7 @@ def tune_kf(
     json_: JsonOpt = False,
 ) -> None:
     """Sweep (or search) the Kalman-filter tuning on the closed loop; recommend the best setting."""
-    from igps_cli import tuning
+    from igps_cli.experiments import tuning
 
     with _command("finished points are kept, run the same command to resume"):
         execute = _executor(executor, scheduler, jobs)
@@ -421,7 +421,7 @@ def kf_test(
     config: KfConfigArg, set_: SetOpt = None, seed: SeedOpt = None, out: OutOpt = None, json_: JsonOpt = False
 ) -> None:
     """The thesis's Kalman-filter tests (section 5.2): RMS error of each sensor and of the fused output."""
-    from igps_cli.kftest import load_kf_test, run_kf_test
+    from igps_cli.experiments.kftest import load_kf_test, run_kf_test
 
     with _command():
         result = run_kf_test(load_kf_test(config, _overrides(set_, seed)), out_dir=out)

@@ -154,6 +154,18 @@ def matrix_from_rotvec(w: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------- chain
 
 
+def drop_repeats(path: np.ndarray, tol: float) -> np.ndarray:
+    """The rows of a joint path (M, 6) less those within ``tol`` (largest joint change) of the last kept.
+
+    Spline fits (toppra) and OMPL's simplifier need strictly distinct vertices.
+    """
+    keep = [0]
+    for i in range(1, len(path)):
+        if np.abs(path[i] - path[keep[-1]]).max() > tol:
+            keep.append(i)
+    return path[keep]
+
+
 @dataclass(frozen=True)
 class Chain:
     """A serial chain read from a URDF: the fixed transform before each joint, its axis, and the tip."""

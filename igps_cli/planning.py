@@ -43,6 +43,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from igps_cli.errors import PlanningError
+from igps_cli.kinematics import drop_repeats
 from igps_cli.scene import PlanningScene
 
 # OMPL logs from C++ to stderr and the CLI owns the terminal; a validated query has no useful warnings.
@@ -184,12 +185,6 @@ def _has_path_fn(name: str, planner: ob.Planner, ss: og.SimpleSetup) -> Callable
     return lambda: pdef.hasExactSolution()
 
 
-def _dedup(path: np.ndarray) -> np.ndarray:
-    keep = np.ones(len(path), dtype=bool)
-    keep[1:] = np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-12
-    return path[keep]
-
-
 def _length(path: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
@@ -265,7 +260,7 @@ def plan_joint_path(
             f"no collision-free path to {target} (joints {_fmt_q(qg)}) within {time_limit_s:g} s "
             f"(planner {name}, {status}); a larger time_limit_s or another planner may help"
         )
-    path = _dedup(path)
+    path = drop_repeats(path, 1e-12)
     if len(path) < 2 or np.max(np.abs(path[0] - qs)) > 1e-9 or np.max(np.abs(path[-1] - qg)) > 1e-9:
         raise PlanningError(f"{name} returned a path that does not join the start to {target}")
     path[0], path[-1] = qs, qg

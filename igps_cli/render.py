@@ -12,12 +12,12 @@ from rich.markup import escape
 from rich.table import Table
 
 if TYPE_CHECKING:
-    from igps_cli.batch import BatchResult, TableRow
-    from igps_cli.experiments import CompareResult
-    from igps_cli.kftest import KfTestResult
+    from igps_cli.experiments.batch import BatchResult, TableRow
+    from igps_cli.experiments.comparison import CompareResult
+    from igps_cli.experiments.kftest import KfTestResult
+    from igps_cli.experiments.tuning import Grid, TunePoint, TuneResult
     from igps_cli.report import Report
     from igps_cli.summary import Summary
-    from igps_cli.tuning import Grid, TunePoint, TuneResult
 
 
 def metrics_table(title: str, rows: list[tuple[str, str]]) -> Table:

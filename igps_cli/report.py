@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from igps_cli.errors import ConfigError
+from igps_cli.io.readers import read_poses, topic_counts
 from igps_cli.metrics import ErrorMetrics, error_metrics, target_error
-from igps_cli.recorder import read_poses, topic_counts
 from igps_cli.summary import read_summary
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from igps_cli import config as C
 from igps_cli.errors import OutputError, PlanningError, SimulationError
 from igps_cli.estimation.stage import EstimationStage
+from igps_cli.io.run_folder import create_unique_folder, write_json, write_text
 from igps_cli.kinematics import (
     JOINT_NAMES,
     IkSolver,
@@ -34,7 +35,6 @@ from igps_cli.kinematics import (
     require_ik,
 )
 from igps_cli.metrics import ErrorMetrics, error_metrics, nearest_on_polyline, target_error
-from igps_cli.run_folder import create_unique_folder, write_json, write_text
 from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_sensors, tick_ns
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
 from igps_cli.summary import Expectation, SensorCounts, Summary, TrajectoryFacts
@@ -682,7 +682,7 @@ def run_scenario(
     Returns:
         The metrics, the summary (as written to summary.json) and the run folder.
     """
-    from igps_cli.recorder import NullRecorder, Recorder
+    from igps_cli.io.recorder import NullRecorder, Recorder
 
     wall0 = time.perf_counter()
     run_dir = make_run_dir(Path(out_dir or cfg.output.dir), cfg.name, cfg.strategy) if write else None

@@ -41,19 +41,17 @@ colliding state (Bullet's penetration depth computation dominates).
 
 from __future__ import annotations
 
-import ctypes
 import itertools
 import math
-import os
-import sys
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 import pybullet as p
+
+from igps_cli.world import bullet_stdout_silenced
 
 _SIZE_LEN = {"box": 3, "sphere": 1, "cylinder": 2}
 #: Tolerance on the joint limits (rad): the URDF writes pi with 15 digits, users write math.pi.
@@ -107,31 +105,6 @@ class Obstacle:
     def label(self) -> str:
         """Human-readable name for collision reports, e.g. ``box 'table'``."""
         return f"{self.kind} {self.name!r}"
-
-
-@contextmanager
-def _stdout_to_stderr() -> Iterator[None]:
-    """Send C-level stdout (Bullet's b3Warning prints) to stderr while loading.
-
-    The CLI may print machine-readable output on stdout; a library must not pollute it. libc buffers
-    stdout when it is a pipe, so it is flushed before fd 1 is restored, or the text would leak out later.
-    """
-    try:
-        saved = os.dup(1)
-    except OSError:  # no fd 1 (daemonised): nothing to protect
-        yield
-        return
-    try:
-        sys.stdout.flush()
-        os.dup2(2, 1)
-        yield
-    finally:
-        try:
-            ctypes.CDLL(None).fflush(None)
-        except (OSError, AttributeError):
-            pass
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 def _create_obstacle_body(ob: Obstacle, client_id: int, visual: bool) -> int:
@@ -194,7 +167,7 @@ class PlanningScene:
     # ------------------------------------------------------------------------------------------ build
     def _build(self, urdf_path: Path) -> None:
         cid = self._cid
-        with _stdout_to_stderr():
+        with bullet_stdout_silenced():
             self._robot = p.loadURDF(
                 str(urdf_path), useFixedBase=True, flags=p.URDF_USE_SELF_COLLISION, physicsClientId=cid
             )

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from igps_cli.io.run_folder import read_json
 from igps_cli.metrics import ErrorMetrics
-from igps_cli.run_folder import read_json
 
 
 @dataclass(frozen=True)

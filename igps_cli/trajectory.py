@@ -22,14 +22,13 @@ from igps_cli.errors import PlanningError
 from igps_cli.kinematics import (
     Chain,
     IkSolver,
+    drop_repeats,
     fk,
     jacobian,
     jacobian_batch,
     matrix_from_rotvec,
     rotvec_from_matrix,
 )
-
-logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -122,14 +121,6 @@ def cartesian_path(
     return CartesianPath(q=np.array(rows))
 
 
-def _dedupe(path: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-    keep = [0]
-    for i in range(1, len(path)):
-        if np.abs(path[i] - path[keep[-1]]).max() > tol:
-            keep.append(i)
-    return path[keep]
-
-
 def retime(
     path: np.ndarray,
     *,
@@ -149,7 +140,7 @@ def retime(
     """
     ta.setup_logging("ERROR")
     logging.getLogger("toppra").setLevel(logging.ERROR)
-    path = _dedupe(np.asarray(path, dtype=float))
+    path = drop_repeats(np.asarray(path, dtype=float), 1e-9)
     if len(path) < 2:
         q = path[:1]
         z = np.zeros_like(q)

@@ -8,8 +8,10 @@ standing for the gearbox and link compliance, optionally with backlash), the joi
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from contextlib import contextmanager
@@ -20,27 +22,36 @@ import numpy as np
 
 from igps_cli.config import ErrorModelConfig, RobotConfig
 from igps_cli.errors import SimulationError
-from igps_cli.kinematics import JOINT_NAMES, quat_from_matrix, rot_rpy, transform
+from igps_cli.kinematics import JOINT_NAMES, rot_rpy, transform
 
 ARM_JOINTS = JOINT_NAMES
 TOOL_LINK = "tool0"
 
 
 @contextmanager
-def _quiet_stdout():
-    """Bullet prints b3Warnings to C-level stdout; keep machine-readable stdout clean."""
+def bullet_stdout_silenced():
+    """Bullet prints b3Warnings to C-level stdout while loading; keep the CLI's stdout machine-readable.
+
+    Its fd 1 goes to /dev/null meanwhile. libc buffers stdout when it is a pipe, so both buffers are
+    flushed before fd 1 is restored, or the text would leak out later.
+    """
     try:
-        fd = os.dup(1)
-    except OSError:
+        saved = os.dup(1)
+    except OSError:  # no fd 1 (daemonised): nothing to protect
         yield
         return
     try:
+        sys.stdout.flush()
         with open(os.devnull, "w") as devnull:
             os.dup2(devnull.fileno(), 1)
             yield
     finally:
-        os.dup2(fd, 1)
-        os.close(fd)
+        try:
+            ctypes.CDLL(None).fflush(None)
+        except (OSError, AttributeError):
+            pass
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 @dataclass(frozen=True)
@@ -159,7 +170,7 @@ def _load(p, client: int, urdf_text: str, flags: int) -> int:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(urdf_text)
-        with _quiet_stdout():
+        with bullet_stdout_silenced():
             return p.loadURDF(path, useFixedBase=True, flags=flags, physicsClientId=client)
     finally:
         os.unlink(path)
@@ -311,11 +322,6 @@ class World:
         st = self._p.getJointStates(self.body, self.motor_ids, physicsClientId=self.client)
         return np.array([s[0] for s in st]), np.array([s[1] for s in st])
 
-    def link_angles(self) -> np.ndarray:
-        """Link-side joint angles: motor angle plus spring deflection (the arm's true configuration)."""
-        q, _ = self.motor_state()
-        return q + self.deflection()
-
     def deflection(self) -> np.ndarray:
         """Spring deflection per joint (rad); zeros for a rigid robot."""
         out = np.zeros(6)
@@ -368,8 +374,3 @@ class NominalDynamics:
         if self.client is not None:
             self._p.disconnect(physicsClientId=self.client)
             self.client = None
-
-
-def pose_quat(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Position (3,) and quaternion xyzw (4,) of a 4x4 pose."""
-    return T[:3, 3].copy(), quat_from_matrix(T[:3, :3])

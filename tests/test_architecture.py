@@ -35,7 +35,7 @@ def test_only_world_and_scene_import_pybullet():
 
 @pytest.mark.parametrize("path", sorted((PKG / "strategies").glob("*.py")), ids=lambda p: p.name)
 def test_strategies_never_import_the_runner_or_the_world(path):
-    banned = {"igps_cli.runner", "igps_cli.world", "igps_cli.scene", "pybullet", "igps_cli.recorder"}
+    banned = {"igps_cli.runner", "igps_cli.world", "igps_cli.scene", "pybullet", "igps_cli.io.recorder"}
     assert not {m for m in imports(path) if m in banned or m.split(".")[0] == "pybullet"}
 
 

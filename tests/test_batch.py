@@ -22,9 +22,9 @@ import pytest
 import yaml
 from conftest import SHORT, far_waypoint_scenario, run_cli, write_yaml
 
-from igps_cli import batch as B
 from igps_cli.config import ConfigError, deep_merge
-from igps_cli.executors import DaskExecutor, ExecutorError, Job, make_executor
+from igps_cli.experiments import batch as B
+from igps_cli.experiments.executors import DaskExecutor, ExecutorError, Job, make_executor
 from igps_cli.metrics import ErrorMetrics
 
 # --------------------------------------------------------------------------------------------- helpers
@@ -307,8 +307,8 @@ def test_resume_recomputes_nothing(local_batch):
     assert json.loads((out / "batch.json").read_text())["counts"]["computed"] == 0
     # The same in a fresh process (the identity hash is stable across interpreters).
     r = subprocess.run(
-        [sys.executable, "-c", f"from igps_cli import batch as B; print(B.batch([{str(suite)!r}], "
-         f"out_dir={str(out)!r}, resume=True).computed)"],
+        [sys.executable, "-c", "from igps_cli.experiments import batch as B; "
+         f"print(B.batch([{str(suite)!r}], out_dir={str(out)!r}, resume=True).computed)"],
         capture_output=True, text=True, timeout=120, env={**os.environ, "PYTHONHASHSEED": "random"},
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
@@ -379,7 +379,7 @@ def test_executor_factory_arguments():
 
 def test_local_executor_does_not_import_dask():
     code = (
-        "import sys; from igps_cli import batch, executors; "
+        "import sys; from igps_cli.experiments import batch, executors; "
         "ex = executors.make_executor('local'); list(ex([], 2)); "
         "print('distributed' in sys.modules or 'dask' in sys.modules)"
     )

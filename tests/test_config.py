@@ -22,7 +22,7 @@ from igps_cli.config import (
     parse_value,
     with_overrides,
 )
-from igps_cli.kftest import load_kf_test
+from igps_cli.experiments.kftest import load_kf_test
 
 SHIPPED = sorted([*CONFIGS.glob("*.yaml"), *(CONFIGS / "ci").glob("*.yaml")])
 KF_TESTS = [p for p in SHIPPED if p.name.startswith("kf_")]

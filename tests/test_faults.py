@@ -8,7 +8,7 @@ from conftest import SHORT, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.errors import SimulationError
-from igps_cli.recorder import read_joint_states
+from igps_cli.io.readers import read_joint_states
 from igps_cli.runner import run_scenario
 
 BASE = {**SHORT, "strategy": "joint_loop"}

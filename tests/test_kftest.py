@@ -23,8 +23,8 @@ import yaml
 from conftest import CONFIGS, ROOT, write_yaml
 
 from igps_cli.errors import ConfigError
-from igps_cli.kftest import KfTestConfig, load_kf_test, run_kf_test, validate_kf_test
-from igps_cli.recorder import read_joint_states, read_metadata, topic_counts
+from igps_cli.experiments.kftest import KfTestConfig, load_kf_test, run_kf_test, validate_kf_test
+from igps_cli.io.readers import read_joint_states, read_metadata, topic_counts
 
 NAMES = ("kf_single", "kf_multirate", "kf_delayed")
 STEP_NS = 10_000_000  # 1 / f_o at 100 Hz
@@ -150,7 +150,7 @@ def test_same_numbers_in_fresh_processes(runs):
     code = textwrap.dedent(
         """
         import json
-        from igps_cli.kftest import load_kf_test, run_kf_test
+        from igps_cli.experiments.kftest import load_kf_test, run_kf_test
         r = run_kf_test(load_kf_test("configs/kf_delayed.yaml"), write=False)
         print(json.dumps({"fused": r.rms, "final": r.rms_final, **r.rms_by_sensor()}))
         """

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from igps_cli.metrics import error_metrics, rms, nearest_on_polyline, target_error
+from igps_cli.metrics import error_metrics, nearest_on_polyline, rms, target_error
 
 EXACT = 1e-12
 

@@ -10,7 +10,7 @@ from conftest import CONFIGS, SHORT, run_cli, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.errors import PlanningError
-from igps_cli.recorder import read_joint_states
+from igps_cli.io.readers import read_joint_states
 from igps_cli.runner import make_scene, run_scenario
 
 

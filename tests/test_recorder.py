@@ -1,4 +1,4 @@
-"""Tests of igps_cli.recorder against real MCAP files, decoded by mcap / mcap-ros2 independently."""
+"""igps_cli.io.recorder and .readers against real MCAP files, decoded by mcap / mcap-ros2 independently."""
 
 from __future__ import annotations
 
@@ -18,15 +18,8 @@ from mcap.writer import CompressionType
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
-from igps_cli.recorder import (
-    NullRecorder,
-    Recorder,
-    read_joint_states,
-    read_metadata,
-    read_poses,
-    read_vector3,
-    topic_counts,
-)
+from igps_cli.io.readers import read_joint_states, read_metadata, read_poses, read_vector3, topic_counts
+from igps_cli.io.recorder import NullRecorder, Recorder
 
 NAMES = (
     "shoulder_pan_joint",

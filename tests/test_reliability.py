@@ -12,7 +12,7 @@ import pytest
 from conftest import IGPS, SHORT, write_yaml
 
 from igps_cli.config import load_config
-from igps_cli.recorder import read_joint_states, topic_counts
+from igps_cli.io.readers import read_joint_states, topic_counts
 from igps_cli.report import report
 from igps_cli.runner import run_scenario
 

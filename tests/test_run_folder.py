@@ -13,7 +13,7 @@ import matplotlib
 import pytest
 
 from igps_cli.errors import OutputError
-from igps_cli.run_folder import create_unique_folder, dumps, loads, read_json, write_json
+from igps_cli.io.run_folder import create_unique_folder, dumps, loads, read_json, write_json
 
 
 def _strict_loads(text: str):
@@ -160,7 +160,7 @@ def test_a_nearly_full_disk_is_refused_and_the_folder_removed(tmp_path: Path) ->
 
 
 def test_plots_keep_the_callers_matplotlib_backend(tmp_path: Path) -> None:
-    from igps_cli.kftest import load_kf_test, run_kf_test
+    from igps_cli.experiments.kftest import load_kf_test, run_kf_test
 
     matplotlib.use("svg")  # anything but Agg
     try:
@@ -168,7 +168,7 @@ def test_plots_keep_the_callers_matplotlib_backend(tmp_path: Path) -> None:
         cfg = load_kf_test(Path(__file__).parent.parent / "configs" / "kf_delayed.yaml", {"duration_s": 1.0})
         r = run_kf_test(cfg, out_dir=tmp_path)
         assert (r.run_dir / "kf.png").stat().st_size > 1000
-        from igps_cli.tuning import Grid, TunePoint, TuneResult, plot_tune
+        from igps_cli.experiments.tuning import Grid, TunePoint, TuneResult, plot_tune
 
         point = TunePoint("k", {"model": "bias", "q": 1e-6}, 1.0, 2.0, 1e-4, 0.1, math.inf, 1)
         grid = Grid(values={"q": [1e-6]}, models=["bias"], seeds=(1,))

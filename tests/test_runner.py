@@ -11,8 +11,8 @@ from conftest import SHORT, URDF, far_waypoint_scenario, run_cli, write_yaml
 
 from igps_cli.config import load_config, validate_dict
 from igps_cli.errors import PlanningError
+from igps_cli.io.readers import read_joint_states, read_metadata, read_poses, read_vector3, topic_counts
 from igps_cli.kinematics import fk_batch, load_chain
-from igps_cli.recorder import read_joint_states, read_metadata, read_poses, read_vector3, topic_counts
 from igps_cli.runner import run_scenario
 
 CHAIN = load_chain(URDF)

@@ -7,10 +7,10 @@ import pytest
 from conftest import SHORT, write_yaml
 
 from igps_cli.config import load_config
-from igps_cli.experiments import compare
+from igps_cli.experiments.comparison import compare
+from igps_cli.io.readers import read_joint_states, read_poses
 from igps_cli.kinematics import matrix_from_rotvec, pose_from_list, transform
 from igps_cli.metrics import nearest_on_polyline
-from igps_cli.recorder import read_joint_states, read_poses
 from igps_cli.runner import run_scenario
 from igps_cli.strategies.joint_traj import accumulate_correction, offset_error
 from igps_cli.strategies.pre_plan import corrected_target, pose_error

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from igps_cli.cli import app
 from igps_cli.config import load_config
 from igps_cli.errors import ConfigError
-from igps_cli.tuning import (
+from igps_cli.experiments.tuning import (
     filter_properties,
     make_grid,
     measure_r,

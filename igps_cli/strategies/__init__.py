@@ -13,7 +13,6 @@ section of its name, validated by its ``Options`` model.
 from __future__ import annotations
 
 import functools
-import logging
 from importlib import metadata
 
 from igps_cli.errors import ConfigError
@@ -21,8 +20,6 @@ from igps_cli.strategies.base import LogSink, Move, Strategy, StrategyContext, T
 from igps_cli.strategies.joint_loop import JointLoop
 from igps_cli.strategies.joint_traj import JointTraj
 from igps_cli.strategies.pre_plan import PrePlan
-
-logger = logging.getLogger(__name__)
 
 ENTRY_POINT_GROUP = "igps.strategies"
 BUILTIN: dict[str, type[Strategy]] = {

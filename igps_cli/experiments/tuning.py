@@ -36,8 +36,8 @@ from igps_cli import config as C
 from igps_cli.errors import ConfigError
 from igps_cli.estimation import filter as E
 from igps_cli.estimation.models import FILTER_MODELS, build_filter_model
-from igps_cli.executors import LOCAL, Job, JobResult, default_jobs
-from igps_cli.run_folder import ensure_folder, read_json, write_json, write_text
+from igps_cli.experiments.executors import LOCAL, Job, JobResult, default_jobs
+from igps_cli.io.run_folder import ensure_folder, read_json, write_json, write_text
 from igps_cli.sensors.names import ENCODER, IGPS
 from igps_cli.strategies import registry
 from igps_cli.summary import Summary
@@ -484,7 +484,7 @@ def measure_r(cfg: C.ScenarioConfig, duration_s: float = 10.0) -> dict[str, list
 
     As the thesis did (5.2.4): in a static configuration, what the two sensors deliver to the filter.
     """
-    from igps_cli.recorder import NullRecorder
+    from igps_cli.io.recorder import NullRecorder
     from igps_cli.runner import Simulation
     from igps_cli.strategies import Strategy
 

@@ -40,8 +40,8 @@ from xml.etree import ElementTree as ET
 
 from igps_cli import config as C
 from igps_cli.errors import ConfigError, OutputError
-from igps_cli.executors import Execute, Job, JobResult, default_jobs, make_executor
-from igps_cli.run_folder import ensure_folder, read_json, write_json, write_text
+from igps_cli.experiments.executors import Execute, Job, JobResult, default_jobs, make_executor
+from igps_cli.io.run_folder import ensure_folder, read_json, write_json, write_text
 from igps_cli.summary import Expectation, Summary
 
 #: Bump when the meaning of a stored result changes, so old results are not reused by ``--resume``.

@@ -56,8 +56,8 @@ from igps_cli.estimation.filter import (
     check_psd,
     history_steps_for,
 )
+from igps_cli.io.run_folder import create_unique_folder, write_json, write_text
 from igps_cli.metrics import rms
-from igps_cli.run_folder import create_unique_folder, write_json, write_text
 
 __all__ = [
     "KfSensorConfig",
@@ -546,7 +546,7 @@ def run_kf_test(cfg: KfTestConfig, *, out_dir: Path | None = None, write: bool =
 
 def _simulate(cfg: KfTestConfig, model: KFModel, run_dir: Path | None, runner: Any) -> dict[str, Any]:
     """The loop; returns the KfTestResult fields other than summary and run_dir."""
-    from igps_cli.recorder import NullRecorder, Recorder
+    from igps_cli.io.recorder import NullRecorder, Recorder
 
     n, dim, f_o = cfg.steps, cfg.dim, cfg.output_rate_hz
     n_sensors = len(cfg.sensors)

@@ -1,4 +1,4 @@
-"""Fast MCAP logging in the ROS 2 profile, plus small readers for the logs it writes.
+"""Fast MCAP logging in the ROS 2 profile (the readers of these logs are in ``igps_cli.io.readers``).
 
 Why hand-written CDR: a run logs about ten topics at the control rate, and mcap-ros2's generic Python
 encoder (about 30 k messages/s) would make logging cost more than simulating. The handful of message
@@ -14,12 +14,7 @@ CDR rules implemented (XCDR1, little endian, as ROS 2 / Fast-CDR write it):
 * a sequence is a uint32 count, then its elements, each aligned to its own size (an empty float64
   sequence therefore adds no padding).
 
-The readers deliberately decode with mcap-ros2's own ``DecoderFactory`` rather than with the inverse of
-the encoder here, so that tests reading logs back double as an independent check of the encoder. They
-also read files cut short by a crash (no summary, no footer) by falling back to a streaming read that
-keeps every complete chunk.
-
-Only this module imports ``mcap``; the rest of the package deals with :class:`Recorder`,
+Only this module and ``readers`` import ``mcap``; the rest of the package deals with :class:`Recorder`,
 :class:`NullRecorder` and the ``read_*`` helpers.
 """
 
@@ -27,33 +22,16 @@ from __future__ import annotations
 
 import os
 import struct
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
 import numpy as np
-from mcap.exceptions import McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
-from mcap_ros2.decoder import DecoderFactory
 
-__all__ = [
-    "JointStateSeries",
-    "NullRecorder",
-    "PoseSeries",
-    "Recorder",
-    "Vector3Series",
-    "read_joint_states",
-    "read_metadata",
-    "read_poses",
-    "read_vector3",
-    "topic_counts",
-]
+__all__ = ["NullRecorder", "Recorder"]
 
 # --------------------------------------------------------------------------------------------------
 # Message definitions (ROS 2 Humble+ text, fields only) and the ros2msg schema texts built from them.
@@ -641,281 +619,3 @@ class NullRecorder:
 
     def string(self, topic: str, stamp_ns: int, log_ns: int, text: str) -> None:
         """Do nothing."""
-
-
-# --------------------------------------------------------------------------------------------------
-# Readers.
-
-# What a stream cut short can raise while reading its last, partial record: the library's EndOfFile
-# (an McapError), struct.error on a partially read length field, or ValueError-family decode errors.
-_TRUNCATION_ERRORS = (McapError, struct.error, ValueError, EOFError)
-_MAGIC = b"\x89MCAP0\r\n"
-
-
-@dataclass(frozen=True, eq=False)
-class JointStateSeries:
-    """All messages of one JointState topic, in log-time order.
-
-    Attributes:
-        stamp_ns: (N,) int64 header stamps.
-        log_ns: (N,) int64 MCAP log times.
-        names: Joint names (identical in every message).
-        position: (N, k) float64.
-        velocity: (N, k) float64, or (N, 0) when the messages carry no velocities.
-        effort: (N, k) float64, or (N, 0).
-    """
-
-    stamp_ns: np.ndarray
-    log_ns: np.ndarray
-    names: tuple[str, ...]
-    position: np.ndarray
-    velocity: np.ndarray
-    effort: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.stamp_ns.shape[0])
-
-
-@dataclass(frozen=True, eq=False)
-class PoseSeries:
-    """All messages of one PoseStamped topic, in log-time order.
-
-    Attributes:
-        stamp_ns: (N,) int64 header stamps.
-        log_ns: (N,) int64 MCAP log times.
-        frame_id: The (single) header.frame_id; empty when N == 0.
-        position: (N, 3) float64.
-        quat_xyzw: (N, 4) float64, ROS order x, y, z, w.
-    """
-
-    stamp_ns: np.ndarray
-    log_ns: np.ndarray
-    frame_id: str
-    position: np.ndarray
-    quat_xyzw: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.stamp_ns.shape[0])
-
-
-@dataclass(frozen=True, eq=False)
-class Vector3Series:
-    """All messages of one Vector3Stamped topic, in log-time order.
-
-    Attributes:
-        stamp_ns: (N,) int64 header stamps.
-        log_ns: (N,) int64 MCAP log times.
-        frame_id: The (single) header.frame_id; empty when N == 0.
-        xyz: (N, 3) float64.
-    """
-
-    stamp_ns: np.ndarray
-    log_ns: np.ndarray
-    frame_id: str
-    xyz: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.stamp_ns.shape[0])
-
-
-_Decoded = tuple[Message, Any]
-
-
-def _seeking_summary(f: IO[bytes]) -> SeekingReader | None:
-    """Return a seeking reader when the file is complete (trailing magic and a readable summary).
-
-    A crashed run leaves neither, and the seeking reader would then parse whatever bytes happen to sit
-    where the footer should be, so the trailing magic is checked first.
-    """
-    f.seek(0, os.SEEK_END)
-    if f.tell() < 8 + 8 + 8:
-        return None
-    f.seek(-8, os.SEEK_END)
-    if f.read(8) != _MAGIC:
-        return None
-    f.seek(0)
-    try:
-        reader = SeekingReader(f, decoder_factories=[DecoderFactory()])
-        summary = reader.get_summary()
-    except (*_TRUNCATION_ERRORS, OSError):
-        return None
-    return reader if summary is not None else None
-
-
-def _stream_records(f: IO[bytes]) -> Iterator[Any]:
-    """Yield records in file order, stopping quietly at a truncated tail (complete chunks are kept)."""
-    f.seek(0)
-    records = StreamReader(f).records
-    while True:
-        try:
-            record = next(records)
-        except StopIteration:
-            return
-        except _TRUNCATION_ERRORS:
-            return
-        yield record
-
-
-def _messages(path: str | os.PathLike[str], topic: str, schema_name: str) -> list[_Decoded]:
-    """Decode every message of ``topic`` in file order, checking that it carries ``schema_name``."""
-    with open(path, "rb") as f:
-        reader = _seeking_summary(f)
-        if reader is not None:
-            items = [
-                (schema, message, decoded)
-                for schema, _, message, decoded in reader.iter_decoded_messages(
-                    topics=[topic], log_time_order=False
-                )
-            ]
-        else:
-            items = list(_stream_decoded(_stream_records(f), topic))
-    for schema, _, _ in items[:1]:
-        got = schema.name if schema is not None else "no schema"
-        if got != schema_name:
-            raise ValueError(f"topic {topic!r} carries {got}, not {schema_name}")
-    return [(message, decoded) for _, message, decoded in items]
-
-
-def _stream_decoded(records: Iterator[Any], topic: str) -> Iterator[tuple[Schema | None, Message, Any]]:
-    """Decode the messages of one topic from a record stream, as the seeking reader would."""
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    decoders: dict[int, Callable[[bytes], Any]] = {}
-    factory = DecoderFactory()
-    for record in records:
-        if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            channels[record.id] = record
-        elif isinstance(record, Message):
-            channel = channels.get(record.channel_id)
-            if channel is None or channel.topic != topic:
-                continue
-            schema = schemas.get(channel.schema_id)
-            decoder = decoders.get(channel.id)
-            if decoder is None:
-                decoder = factory.decoder_for(channel.message_encoding, schema)
-                if decoder is None:
-                    raise ValueError(f"topic {topic!r}: no ROS 2 decoder for its encoding/schema")
-                decoders[channel.id] = decoder
-            yield schema, record, decoder(record.data)
-
-
-def _order(log_ns: np.ndarray) -> np.ndarray:
-    """Stable log-time order, the same whether the file was read by index or streamed."""
-    return np.argsort(log_ns, kind="stable")
-
-
-def _times(msgs: list[_Decoded]) -> tuple[np.ndarray, np.ndarray]:
-    stamp = np.array(
-        [m.header.stamp.sec * _NS_PER_S + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64
-    )
-    log = np.array([message.log_time for message, _ in msgs], dtype=np.int64)
-    return stamp, log
-
-
-def _single_frame(msgs: list[_Decoded], topic: str) -> str:
-    frames = {m.header.frame_id for _, m in msgs}
-    if len(frames) > 1:
-        raise ValueError(f"topic {topic!r} mixes frame ids {sorted(frames)}")
-    return frames.pop() if frames else ""
-
-
-def _stack(rows: list[Any], width: int, what: str, topic: str) -> np.ndarray:
-    if not rows:
-        return np.zeros((0, width))
-    lengths = {len(r) for r in rows}
-    if lengths == {0}:
-        return np.zeros((len(rows), 0))
-    if lengths != {width}:
-        raise ValueError(f"topic {topic!r}: {what} lengths {sorted(lengths)} do not all match {width} names")
-    return np.array(rows, dtype=np.float64).reshape(len(rows), width)
-
-
-def read_joint_states(path: str | os.PathLike[str], topic: str) -> JointStateSeries:
-    """Read every JointState of ``topic`` into arrays (also from a file cut short by a crash).
-
-    Raises:
-        ValueError: if the joint names or array lengths change between messages, or the topic holds
-            another message type.
-    """
-    msgs = _messages(path, topic, _JOINT_STATE)
-    names = tuple(msgs[0][1].name) if msgs else ()
-    for _, m in msgs:
-        if tuple(m.name) != names:
-            raise ValueError(f"topic {topic!r}: joint names change from {names} to {tuple(m.name)}")
-    stamp, log = _times(msgs)
-    k = len(names)
-    position = _stack([m.position for _, m in msgs], k, "position", topic)
-    velocity = _stack([m.velocity for _, m in msgs], k, "velocity", topic)
-    effort = _stack([m.effort for _, m in msgs], k, "effort", topic)
-    idx = _order(log)
-    return JointStateSeries(stamp[idx], log[idx], names, position[idx], velocity[idx], effort[idx])
-
-
-def read_poses(path: str | os.PathLike[str], topic: str) -> PoseSeries:
-    """Read every PoseStamped of ``topic`` into arrays (also from a file cut short by a crash).
-
-    Raises:
-        ValueError: if the messages use more than one frame_id, or the topic holds another type.
-    """
-    msgs = _messages(path, topic, _POSE_STAMPED)
-    stamp, log = _times(msgs)
-    position = np.array(
-        [[p.position.x, p.position.y, p.position.z] for p in (m.pose for _, m in msgs)], dtype=np.float64
-    )
-    quat = np.array([[o.x, o.y, o.z, o.w] for o in (m.pose.orientation for _, m in msgs)], dtype=np.float64)
-    idx = _order(log)
-    return PoseSeries(
-        stamp[idx],
-        log[idx],
-        _single_frame(msgs, topic),
-        position.reshape(-1, 3)[idx],
-        quat.reshape(-1, 4)[idx],
-    )
-
-
-def read_vector3(path: str | os.PathLike[str], topic: str) -> Vector3Series:
-    """Read every Vector3Stamped of ``topic`` into arrays (also from a file cut short by a crash).
-
-    Raises:
-        ValueError: if the messages use more than one frame_id, or the topic holds another type.
-    """
-    msgs = _messages(path, topic, _VECTOR3_STAMPED)
-    stamp, log = _times(msgs)
-    xyz = np.array([[m.vector.x, m.vector.y, m.vector.z] for _, m in msgs], dtype=np.float64)
-    idx = _order(log)
-    return Vector3Series(stamp[idx], log[idx], _single_frame(msgs, topic), xyz.reshape(-1, 3)[idx])
-
-
-def topic_counts(path: str | os.PathLike[str]) -> dict[str, int]:
-    """Number of messages per topic, from the summary statistics or, if absent, by streaming."""
-    counts: dict[str, int] = {}
-    with open(path, "rb") as f:
-        reader = _seeking_summary(f)
-        summary = reader.get_summary() if reader is not None else None
-        if summary is not None and summary.statistics is not None:
-            for channel_id, n in summary.statistics.channel_message_counts.items():
-                topic = summary.channels[channel_id].topic
-                counts[topic] = counts.get(topic, 0) + n
-            return counts
-        channels: dict[int, str] = {}
-        for record in _stream_records(f):
-            if isinstance(record, Channel):
-                channels[record.id] = record.topic
-            elif isinstance(record, Message):
-                topic = channels[record.channel_id]
-                counts[topic] = counts.get(topic, 0) + 1
-    return counts
-
-
-def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
-    """All Metadata records, name -> {key: value} (a later record of the same name wins)."""
-    out: dict[str, dict[str, str]] = {}
-    with open(path, "rb") as f:
-        reader = _seeking_summary(f)
-        records = reader.iter_metadata() if reader is not None else _stream_records(f)
-        for record in records:
-            if isinstance(record, Metadata):
-                out[record.name] = dict(record.metadata)
-    return out

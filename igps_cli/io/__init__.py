@@ -1,0 +1,1 @@
+"""Files: the MCAP log (ROS 2 CDR) and its readers, and the run folder (atomic, strict JSON)."""
