@@ -141,3 +141,19 @@ def test_failed_run_is_marked_and_its_log_stays_readable(tmp_path):
     assert summary["status"] == "failed" and "waypoint 1" in summary["error"]
     assert "metrics" not in summary
     assert topic_counts(d / "log.mcap")["/robot_description"] == 1
+
+
+def test_a_noted_signal_stops_one_run_not_every_later_one(tmp_path):
+    # A signal noted while a run simulates stops that run at its next tick; the next run of the same
+    # process (a pool worker runs many) must not inherit it.
+    import signal
+
+    from igps_cli import runner
+
+    cfg = validate_dict({**SHORT, "trajectory": {**SHORT["trajectory"], "start_settle_s": 0.1}}, "short")
+    runner.request_stop(signal.SIGTERM, None)
+    with pytest.raises(runner.Interrupted) as info:
+        run_scenario(cfg, write=False)
+    assert info.value.signum == signal.SIGTERM
+    again = run_scenario(cfg, write=False)
+    assert again.status == "complete" and again.metrics.samples > 0
