@@ -34,5 +34,16 @@ trajectory:
     - [0.45,  0.25, 0.25, 1.0, 0.0, 0.0, 0.0]
   max_tool_speed_m_s: 0.1
 sensors:
-  igps: {preset: igps}
+  igps:
+    preset: igps
+    # Idealised integration (the question this preset answers: what can a correction structure do when
+    # the sensor is only noisy?): the filter is told each reading's true sampling time, the sensor
+    # frame and the probe-to-tool0 offset are exact, a moving probe has no dynamic lag. The iGPS's
+    # rate, noise and latency stay the preset's. configs/thesis_ur5.yaml has the chain as it was.
+    stamp: sampled
+    dynamic_lag_s: 0.0
+    calibration_sigma_mm: 0.0
+    calibration_sigma_deg: 0.0
+    tool_offset_sigma_mm: 0.0
+    tool_offset_sigma_deg: 0.0
 kf: {model: bias}

@@ -143,7 +143,10 @@ class TrajectoryConfig(_Model):
     acceleration_limits_rad_s2: JointsPositive = Field(default_factory=lambda: list(UR5_ACCELERATION_LIMITS))
     max_tool_speed_m_s: Positive | None = None
     settle_s: Annotated[float, Field(ge=0.0, le=60.0)] = 0.5
+    #: at rest before the motion, neither corrected nor scored (the robot settles on its drives)
     start_settle_s: Annotated[float, Field(ge=0.0, le=60.0)] = 1.0
+    #: opt-in: a corrected hold at the start before the motion, scored on its own (``hold_metrics``)
+    correction_hold_s: Annotated[float, Field(ge=0.0, le=60.0)] = 0.0
     ik: Literal["analytic", "numeric"] = "analytic"
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
     obstacles: Annotated[list[ObstacleConfig], Field(max_length=100)] = Field(default_factory=list)
@@ -169,22 +172,56 @@ class EncoderConfig(_Model):
 
 
 IGPS_PRESETS: dict[str, dict[str, Any]] = {
-    # thesis Table 5.1 and section 2.1.3: 40-50 Hz, 0.2 mm RMS static, ~0.3 ms latency.
-    # Tracking degrades with speed (3-4 mm at 1 m/s): modelled as extra noise proportional to tool speed.
+    # The iGPS as the thesis's set-up had it (thesis 2.1, 4.2, 5.1, Table 5.6), each value sourced:
     "igps": {
+        # thesis Table 5.6 (and 2.1.2: the transmitters' fan beams rotate at 40-50 Hz)
         "rate_hz": 40.0,
+        # thesis Table 5.1: 0.2 mm RMS static; static tests 0.05-0.25 mm (thesis 2.1.3, refs [24][25][28])
         "position_noise_mm": 0.2,
+        # two i5 probes about 0.1 m apart, each 0.2 mm: about 0.2 / 100 rad ~ 0.1 deg between them, averaged
+        # over the frame-of-frames fit; 0.01 deg is the order the i5 frame-of-frames reports statically
         "orientation_noise_deg": 0.01,
-        "latency_s": 0.0003,
-        "speed_noise_mm_per_m_s": 3.3,
+        # Sampling to use: a position needs both fan beams of every transmitter, i.e. one rotation (25 ms
+        # at 40 Hz), then the position engine, the server, the network and a ROS tf broadcaster (a few ms).
+        # The thesis's "0.3 ms" is Depenthal's space-time deviation with hardware time-referencing
+        # (Depenthal & Schwendemann 2009, ref [25]), not a latency (DESIGN.md).
+        "latency_s": 0.030,
+        # thesis Table 5.6 sets delta_igps = 0 and tf stamps readings when they arrive: the filter is told
+        # the arrival time, not the sampling time
+        "stamp": "arrival",
+        "time_sync_error_s": 0.0,
+        # Wang et al. 2011 (thesis ref [21]): a MEAN tracking error of 3-4 mm at 1 m/s, i.e. systematic;
+        # a position lag of 3.3 ms gives 3.3 mm at 1 m/s and less below 0.1 m/s, as the study found
+        "dynamic_lag_s": 0.0033,
+        "speed_noise_mm_per_m_s": 0.0,
+        # thesis 4.2: the reference frame was set up with the i6 probe by probing points at the robot; each
+        # point is good to about 0.2 mm (Table 5.1), spread over about 0.5 m: 0.2 mm and 0.2/500 rad
+        # (0.02 deg) per axis, pivoting about the robot base where the points were probed
+        "calibration_pivot": "robot_base",
+        "calibration_sigma_mm": 0.2,
+        "calibration_sigma_deg": 0.02,
+        # the two i5 probes' frame-of-frames to tool0: measured once with the same system, the same
+        # 0.2 mm / 0.02 deg per axis
+        "tool_offset_sigma_mm": 0.2,
+        "tool_offset_sigma_deg": 0.02,
     },
-    # thesis Table 5.1: Kinect with ViSP tracking, 10-30 Hz, 7.9 mm RMS; a frame of latency is typical.
+    # thesis Table 5.1: Kinect with ViSP tracking, 10-30 Hz, 7.9 mm RMS static. A frame of latency (50 ms
+    # at 20 Hz) stamped on arrival, as any camera behind ROS without hardware sync; no dynamic-error study
+    # is cited. Its frame set up the same way as the iGPS's (same sigmas): the 7.9 mm noise dominates.
     "kinect": {
         "rate_hz": 20.0,
         "position_noise_mm": 7.9,
         "orientation_noise_deg": 1.0,
         "latency_s": 0.05,
+        "stamp": "arrival",
+        "time_sync_error_s": 0.0,
+        "dynamic_lag_s": 0.0,
         "speed_noise_mm_per_m_s": 0.0,
+        "calibration_pivot": "robot_base",
+        "calibration_sigma_mm": 0.2,
+        "calibration_sigma_deg": 0.02,
+        "tool_offset_sigma_mm": 0.2,
+        "tool_offset_sigma_deg": 0.02,
     },
 }
 
@@ -217,36 +254,72 @@ class SensorFaultsConfig(_Model):
 
 
 class IgpsConfig(_Model):
-    """The external tool-pose sensor (iGPS by default; `preset: kinect` for the thesis's camera)."""
+    """The external tool-pose sensor (iGPS by default; `preset: kinect` for the thesis's camera).
+
+    The measurement chain, from the true tool pose to what the filter is given:
+    the tool offset error (probe frame -> tool0), the dynamic lag of a moving probe, noise, the sensor's
+    own frame seen through the controller's calibrated transform (with its error about a pivot), the
+    latency to arrival, and the stamp the filter is told (sampling time, or arrival as in the thesis).
+    A preset fills every value it names unless the file sets it.
+    """
 
     preset: Literal["igps", "kinect"] = "igps"
     rate_hz: Positive = 40.0
     position_noise_mm: NonNeg = 0.2
     orientation_noise_deg: NonNeg = 0.01
-    latency_s: NonNeg = 0.0003
-    #: extra RMS position noise per m/s of tool speed (the iGPS loses accuracy when the probe moves fast)
-    speed_noise_mm_per_m_s: NonNeg = 3.3
+    #: the true age of a reading when it arrives at the controller (sampling -> available), s
+    latency_s: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.030
+    #: the stamp the filter is told: when the reading was taken, or when it arrived (thesis: arrival)
+    stamp: Literal["sampled", "arrival"] = "arrival"
+    #: an extra offset of that stamp from the truth (a residual clock offset), s
+    time_sync_error_s: Annotated[float, Field(ge=-10.0, le=10.0, allow_inf_nan=False)] = 0.0
+    #: a moving probe is reported where it was this long before the sampling instant (systematic), s
+    dynamic_lag_s: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.0033
+    #: extra RMS position noise per m/s of tool speed (random, on top of the systematic lag)
+    speed_noise_mm_per_m_s: NonNeg = 0.0
     ik_delay_s: NonNeg = 0.002
     #: pose of the iGPS world frame in the robot base frame: [x, y, z] m and [roll, pitch, yaw] deg.
     frame_position_m: Vec3 = Field(default_factory=lambda: [2.0, -1.0, -0.5])
     frame_rpy_deg: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 30.0])
-    #: error of the calibrated iGPS->robot transform the controller uses (the truth is exact).
+    #: error of the calibrated iGPS->robot transform the controller uses (the truth is exact): a fixed
+    #: part, plus a part drawn per seed with these sigmas (per axis)
     calibration_error_mm: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     calibration_error_deg: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    calibration_sigma_mm: NonNeg = 0.2
+    calibration_sigma_deg: NonNeg = 0.02
+    #: where the calibration's rotation error pivots: the robot base (a frame set up by probing at the
+    #: robot, as the thesis did) or the sensor frame's origin (a transform estimated there: its lever arm
+    #: is the distance to the robot, 2.3 m by default)
+    calibration_pivot: Literal["robot_base", "sensor_origin"] = "robot_base"
+    #: error of the believed probe -> tool0 offset, in the tool frame: fixed, plus drawn per seed
+    tool_offset_error_mm: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    tool_offset_error_deg: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    tool_offset_sigma_mm: NonNeg = 0.2
+    tool_offset_sigma_deg: NonNeg = 0.02
     dropouts: Annotated[list[DropoutConfig], Field(max_length=1000)] = Field(default_factory=list)
     #: random line-of-sight losses: on average this many per second, each ``dropout_duration_s`` long
     dropout_rate_hz: Annotated[float, Field(ge=0.0, le=100.0)] = 0.0
     dropout_duration_s: Annotated[float, Field(gt=0.0, le=60.0)] = 0.2
     faults: SensorFaultsConfig = Field(default_factory=SensorFaultsConfig)
 
-    @model_validator(mode="before")
+    @model_validator(mode="wrap")
     @classmethod
-    def _apply_preset(cls, data: Any) -> Any:
+    def _apply_preset(cls, data: Any, handler: Any) -> Any:
+        """Fill the preset's values under the file's, and do not count them as set by the user.
+
+        So a variant (``with_overrides``) that changes ``preset`` derives the new preset's values again,
+        as loading the file with that override does.
+        """
+        injected: set[str] = set()
         if isinstance(data, Mapping):
             preset = data.get("preset", "igps")
             if isinstance(preset, str) and preset in IGPS_PRESETS:
-                return {**IGPS_PRESETS[preset], **data}
-        return data
+                injected = set(IGPS_PRESETS[preset]) - set(data)
+                data = {**IGPS_PRESETS[preset], **data}
+        model = handler(data)
+        if injected:
+            object.__setattr__(model, "__pydantic_fields_set__", model.model_fields_set - injected)
+        return model
 
 
 class SensorsConfig(_Model):

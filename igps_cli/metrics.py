@@ -88,6 +88,11 @@ class ErrorMetrics:
     target_error_max_mm: float | None = None
     target_error_rms_mm: float | None = None
     samples: int = 0
+    #: the path error as the external sensor itself saw it (its readings that arrived while scored, in
+    #: the base frame through the calibrated transform): what the thesis's real-UR5 tables measured
+    sensor_path_max_mm: float | None = None
+    sensor_path_rms_mm: float | None = None
+    sensor_samples: int = 0
 
     def to_dict(self) -> dict:
         """Plain data for summary.json."""
@@ -105,15 +110,17 @@ def error_metrics(
     path: np.ndarray,
     target_position_mm: list[float] | None = None,
     target_orientation_deg: list[float] | None = None,
+    sensor_points: np.ndarray | None = None,
 ) -> ErrorMetrics:
-    """Path and tracking errors over the motion samples, plus the target errors measured after settling.
+    """Path and tracking errors over the scored samples, plus the target errors measured after settling.
 
     Args:
-        p_true: true tool positions at the motion ticks, shape (N, 3), m.
+        p_true: true tool positions at the scored ticks, shape (N, 3), m.
         p_desired: desired tool positions at the same ticks, shape (N, 3), m.
-        path: the desired path polyline, shape (M, 3), m.
+        path: the user's path polyline, shape (M, 3), m.
         target_position_mm: position error at each target (already measured), mm.
         target_orientation_deg: orientation error at each target, deg.
+        sensor_points: the external sensor's positions while scored, shape (K, 3), m (None: not given).
     """
     _, vec = nearest_on_polyline(p_true, path)
     dist_mm = np.linalg.norm(vec, axis=1) * 1e3
@@ -128,6 +135,23 @@ def error_metrics(
         target_position_mm=tp,
         target_orientation_deg=list(target_orientation_deg or []),
         target_error_max_mm=max(tp) if tp else None,
+        **_sensor_path(sensor_points, path),
         target_error_rms_mm=rms(np.array(tp)) if tp else None,
         samples=len(dist_mm),
     )
+
+
+def _sensor_path(points: np.ndarray | None, path: np.ndarray) -> dict:
+    """The sensor-measured path error: each reading's distance to the user's path (mm)."""
+    if points is None:
+        return {}
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    if not len(points):
+        return {"sensor_path_max_mm": math.nan, "sensor_path_rms_mm": math.nan, "sensor_samples": 0}
+    _, vec = nearest_on_polyline(points, path)
+    d_mm = np.linalg.norm(vec, axis=1) * 1e3
+    return {
+        "sensor_path_max_mm": float(d_mm.max()),
+        "sensor_path_rms_mm": rms(d_mm),
+        "sensor_samples": len(d_mm),
+    }

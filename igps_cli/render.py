@@ -40,9 +40,20 @@ def summary_rows(summary: Summary) -> list[tuple[str, str]]:
         ("tracking error max (mm)", f"{m.tracking_max_mm:.3f}"),
         ("tracking error RMS (mm)", f"{m.tracking_rms_mm:.3f}"),
     ]
+    if m.sensor_samples:
+        rows.append(
+            (
+                "path error seen by the sensor max / RMS (mm)",
+                f"{m.sensor_path_max_mm:.3f} / {m.sensor_path_rms_mm:.3f}",
+            )
+        )
     if m.target_position_mm:
         rows.append(("target error max (mm)", f"{m.target_error_max_mm:.3f}"))
         rows.append(("target orientation max (deg)", f"{max(m.target_orientation_deg):.4f}"))
+    sc = summary.scoring
+    if sc is not None:
+        first = "none" if sc.first_correction_s is None else f"{sc.first_correction_s:.3f}"
+        rows.append(("scored from (s) / first correction (s)", f"{sc.scoring_start_s:.3f} / {first}"))
     tr = summary.trajectory
     planning_s = tr.planning_time_s + tr.parametrization_time_s if tr else 0
     rows += [
@@ -73,11 +84,19 @@ def compare_table(result: CompareResult) -> Table:
     n = len(result.seeds)
     seeds_txt = f"seed {result.seeds[0]}" if n == 1 else f"seeds {result.seeds[0]}..{result.seeds[-1]}"
     table = Table(title=f"{result.name}: path error by strategy ({seeds_txt})", title_justify="left")
+    table.caption = (
+        "true: the real tool against the user's path; sensor: the same as the external sensor saw it "
+        "(its noise, latency, calibration and tool-offset errors included; the thesis's real-UR5 tables "
+        "were measured that way)"
+    )
     for col in (
         "strategy",
         "max (mm)",
         "RMS (mm)",
         "RMS % of baseline",
+        "sensor max (mm)",
+        "sensor RMS (mm)",
+        "sensor %",
         "target RMS (mm)",
         "target %",
         "run time (s)",
@@ -89,6 +108,9 @@ def compare_table(result: CompareResult) -> Table:
             _pm(row.path_max_mm, n),
             _pm(row.path_rms_mm, n),
             _pm(row.rms_percent_of_baseline, n, ".1f"),
+            _pm(row.sensor_path_max_mm, n),
+            _pm(row.sensor_path_rms_mm, n),
+            _pm(row.sensor_rms_percent_of_baseline, n, ".1f"),
             _pm(row.target_rms_mm, n),
             _pm(row.target_percent_of_baseline, n, ".1f"),
             f"{row.wall_s:.1f}",
@@ -213,6 +235,10 @@ def report_table(r: Report) -> Table:
         ("tracking error RMS (mm)", f"{m.tracking_rms_mm:.6f}"),
         ("motion samples", str(m.samples)),
     ]
+    if m.sensor_samples:
+        rows.append(("sensor-measured path error max (mm)", f"{m.sensor_path_max_mm:.6f}"))
+        rows.append(("sensor-measured path error RMS (mm)", f"{m.sensor_path_rms_mm:.6f}"))
+        rows.append(("sensor readings scored", str(m.sensor_samples)))
     if m.target_position_mm:
         rows.append(("target error max (mm)", f"{m.target_error_max_mm:.6f}"))
     return metrics_table(f"{r.log.parent.name}: rebuilt from the log", rows)

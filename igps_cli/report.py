@@ -1,8 +1,9 @@
 """``igps report``: rebuild a run's metrics and plots from its log alone.
 
-The log is the record: every number in summary.json can be recomputed from ``log.mcap`` (the true and
-desired tool poses at the motion ticks, the targets and the poses measured at them), by the same metric
-functions the runner uses, so the recomputed metrics equal the summary's to rounding.
+The log is the record: every number in summary.json can be recomputed from ``log.mcap`` (the user's path,
+the true and desired tool poses at the scored ticks, the targets and the poses measured at them, the
+sensor's readings and the calibrated frame the controller used), by the same metric functions the runner
+uses, so the recomputed metrics equal the summary's to rounding.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 
 from igps_cli.errors import ConfigError
 from igps_cli.io.readers import read_poses, topic_counts
+from igps_cli.kinematics import matrix_from_quat
 from igps_cli.metrics import ErrorMetrics, error_metrics, target_error
 from igps_cli.summary import read_summary
 
@@ -39,17 +41,24 @@ def _log_path(path: Path) -> Path:
 
 
 def metrics_from_log(log: Path) -> tuple[ErrorMetrics, dict[str, np.ndarray]]:
-    """The run's error metrics from the log, plus the arrays they were computed from (for the plots)."""
+    """The run's error metrics from the log, plus the arrays they were computed from (for the plots).
+
+    The scored ticks are those of ``/ee/motion``; the user's path is ``/ee/reference``; the true tool is
+    ``/ee/true`` at the scored ticks and the desired one ``/ee/desired``. The sensor-measured error takes
+    every ``/igps/pose`` reading delivered at a scored control tick (the first control tick at or after
+    its arrival), mapped to the base frame through ``/igps/frame_calibrated``, the controller's belief.
+    """
     counts = topic_counts(log)
-    if not counts.get("/ee/motion"):
-        raise ConfigError(f"{log}: the log has no /ee/motion messages (no motion was recorded)")
+    for topic in ("/ee/motion", "/ee/reference"):
+        if not counts.get(topic):
+            raise ConfigError(f"{log}: the log has no {topic} messages (no motion was recorded)")
     true = read_poses(log, "/ee/true")
+    desired = read_poses(log, "/ee/desired")
     motion = read_poses(log, "/ee/motion")
-    in_motion = np.isin(true.stamp_ns, motion.stamp_ns)
-    p_true = true.position[in_motion]
-    p_desired = motion.position[: len(p_true)]
-    keep = np.ones(len(p_desired), dtype=bool)
-    keep[1:] = np.any(p_desired[1:] != p_desired[:-1], axis=1)  # as the runner builds the path polyline
+    path = _polyline(read_poses(log, "/ee/reference").position)
+    scored = np.isin(true.stamp_ns, motion.stamp_ns)
+    p_true = true.position[scored]
+    p_desired = desired.position[np.isin(desired.stamp_ns, motion.stamp_ns)]
     pos, rot = [], []
     if counts.get("/ee/target"):
         target = read_poses(log, "/ee/target")
@@ -60,9 +69,34 @@ def metrics_from_log(log: Path) -> tuple[ErrorMetrics, dict[str, np.ndarray]]:
             )
             pos.append(p)
             rot.append(r)
-    m = error_metrics(p_true, p_desired, p_desired[keep], pos, rot)
-    t = (true.stamp_ns[in_motion] - true.stamp_ns[in_motion][0]) * 1e-9 if len(p_true) else np.zeros(0)
-    return m, {"t": t, "p_true": p_true, "p_desired": p_desired, "path": p_desired[keep]}
+    sensor = _sensor_points(log, counts, true.stamp_ns, motion.stamp_ns)
+    m = error_metrics(p_true, p_desired, path, pos, rot, sensor_points=sensor)
+    t = (true.stamp_ns[scored] - true.stamp_ns[scored][0]) * 1e-9 if len(p_true) else np.zeros(0)
+    return m, {"t": t, "p_true": p_true, "p_desired": p_desired, "path": path}
+
+
+def _polyline(points: np.ndarray) -> np.ndarray:
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = np.any(points[1:] != points[:-1], axis=1)  # as the runner builds the path polyline
+    return points[keep]
+
+
+def _sensor_points(log: Path, counts: dict, control_ns: np.ndarray, scored_ns: np.ndarray) -> np.ndarray:
+    """External-sensor positions (base frame, calibrated transform) delivered at scored control ticks."""
+    if not counts.get("/igps/pose") or not counts.get("/igps/frame_calibrated"):
+        return np.zeros((0, 3))
+    frame = read_poses(log, "/igps/frame_calibrated")
+    T = np.eye(4)
+    T[:3, :3] = matrix_from_quat(frame.quat_xyzw[0])
+    T[:3, 3] = frame.position[0]
+    readings = read_poses(log, "/igps/pose")
+    ticks = np.sort(control_ns)
+    at = np.searchsorted(ticks, readings.log_ns, side="left")  # delivered at the first tick >= arrival
+    ok = at < len(ticks)
+    delivered = np.full(len(at), -1, dtype=np.int64)
+    delivered[ok] = ticks[at[ok]]
+    keep = np.isin(delivered, scored_ns)
+    return (readings.position[keep] @ T[:3, :3].T) + T[:3, 3]
 
 
 def _flat(d: dict, prefix: str = "") -> dict[str, float]:

@@ -37,7 +37,7 @@ from igps_cli.kinematics import (
 from igps_cli.metrics import ErrorMetrics, error_metrics, nearest_on_polyline, target_error
 from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_sensors, tick_ns
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
-from igps_cli.summary import Expectation, SensorCounts, Summary, TrajectoryFacts
+from igps_cli.summary import Expectation, ScoringFacts, SensorCounts, Summary, TrajectoryFacts
 from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
 
 PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
@@ -107,12 +107,14 @@ class RunResult:
 
 @dataclass
 class _Trace:
-    """Per-control-tick arrays for the metrics (appended during motion ticks only)."""
+    """Per-control-tick arrays for the metrics (appended during scored ticks only)."""
 
     p_true: list = field(default_factory=list)
     p_desired: list = field(default_factory=list)
-    path: list = field(default_factory=list)
+    quat_desired: list = field(default_factory=list)
     ns: list = field(default_factory=list)  # the tick of each sample, ns
+    #: external-sensor positions (base frame, as the controller has them) that arrived while scored
+    p_sensor: list = field(default_factory=list)
 
 
 def package_versions() -> dict[str, str]:
@@ -165,8 +167,9 @@ def read_poses_file(path: Path) -> list[list[float]]:
 
 #: the run's independent random streams, from one seed: every part draws from its own, so changing one
 #: sensor's settings never reshuffles another's noise. Index 3 is unused (it was the strategies' before
-#: strategies became deterministic) and stays reserved so the fault stream keeps its values.
-STREAMS = ("errors", ENCODER, IGPS, "reserved", "faults")
+#: strategies became deterministic) and stays reserved so the later streams keep their values; a new
+#: stream goes at the end.
+STREAMS = ("errors", ENCODER, IGPS, "reserved", "faults", "calibration")
 
 
 class _TickProbe:
@@ -209,7 +212,7 @@ class Simulation:
         rngs = dict(
             zip(
                 STREAMS,
-                (np.random.default_rng(s) for s in np.random.SeedSequence(cfg.seed).spawn(5)),
+                (np.random.default_rng(s) for s in np.random.SeedSequence(cfg.seed).spawn(len(STREAMS))),
                 strict=True,
             )
         )
@@ -227,7 +230,9 @@ class Simulation:
         self.rotor_inertia = np.array(cfg.robot.errors.rotor_inertia_kgm2)
         #: a joint faster than this (rad/s) means the simulation diverged
         self.diverged_speed = self.chain.velocity_limits * 2.0 + 0.5
-        self.sensors = make_sensors(cfg, physics_hz, self.max_ticks, rngs, rngs["faults"])
+        self.sensors = make_sensors(
+            cfg, physics_hz, self.max_ticks, rngs, rngs["faults"], rngs["calibration"]
+        )
         self.tracker: PoseTracker = self.sensors[IGPS]  # type: ignore[assignment]
         self._with_controller = [s for s in self.sensors.values() if s.with_controller]
         self._asynchronous = [s for s in self.sensors.values() if not s.with_controller]
@@ -248,6 +253,13 @@ class Simulation:
         )
         self.k = 0
         self.trace = _Trace()
+        self.hold_trace = _Trace()  # the opt-in convergence hold before the motion, scored on its own
+        #: whether the strategy acts (from the motion on, or from an opt-in correction hold)
+        self.correcting = False
+        self.correction_start_k: int | None = None
+        self.scoring_start_k: int | None = None
+        self._log = ctx.log
+        self.hold_metrics: ErrorMetrics | None = None
         self.integ = np.zeros(6)
         self.last_enc: EncoderReading | None = None
         self.target_pos_mm: list[float] = []
@@ -290,6 +302,31 @@ class Simulation:
         self.world.set_servo_gains(J * w * w, 2 * z * J * w, self.chain.effort_limits, hf)
 
     # ---------------------------------------------------------------------------------- planning
+    def plan_trajectory(self, q_from: np.ndarray, move: Move) -> JointTrajectory:
+        """The trajectory a move would have, without counting it in the run's planning facts.
+
+        For the score's reference: the uncorrected plan of a move the strategy corrected.
+        """
+        stats = (
+            self.planning_time_s,
+            self.parametrization_time_s,
+            self.trajectory_duration_s,
+            self.path_length_rad,
+            self.peak_velocity.copy(),
+            list(self.planners),
+        )
+        try:
+            return self.plan_move(q_from, move)
+        finally:
+            (
+                self.planning_time_s,
+                self.parametrization_time_s,
+                self.trajectory_duration_s,
+                self.path_length_rad,
+                self.peak_velocity,
+                self.planners,
+            ) = stats
+
     def plan_move(self, q_from: np.ndarray, move: Move) -> JointTrajectory:
         """Joint path and trajectory for one move, timed into planning and parametrization."""
         tcfg = self.cfg.trajectory
@@ -362,7 +399,13 @@ class Simulation:
 
     # ---------------------------------------------------------------------------------- loop
     def run(self) -> ErrorMetrics:
-        """Execute the scenario; returns the metrics."""
+        """Execute the scenario; returns the metrics.
+
+        The strategy acts from the motion on (the thesis's Delta_1 = identity, delta_1 = 0), and scoring
+        starts there too; the estimator runs from power-up, as a real filter node does. The start hold
+        before it is neither corrected nor scored. ``trajectory.correction_hold_s`` (opt-in) inserts a
+        corrected hold before the motion, scored on its own (``hold_metrics``).
+        """
         cfg = self.cfg
         all_poses = target_poses(cfg) if cfg.trajectory.mode != "joints" else []
         q0, poses = self.start(all_poses)
@@ -373,28 +416,63 @@ class Simulation:
             raise PlanningError(f"the start state is not free: {what}")
         self.power_up(q0)
         self._log_static()
-        self.hold(q0, cfg.trajectory.start_settle_s, in_motion=False)
-        q_cmd_end = q0
+        self.hold(q0, cfg.trajectory.start_settle_s, scored=None)
+        self.correcting = True
+        self.correction_start_k = self.k
+        if cfg.trajectory.correction_hold_s > 0:
+            self.hold(q0, cfg.trajectory.correction_hold_s, scored="hold")
+        self.scoring_start_k = self.k
+        # The user's path: the straight lines between the waypoints, or the nominal FK of the uncorrected
+        # plan for poses and joints -- never a corrected command.
+        by_lines = cfg.trajectory.mode == "waypoints"
+        reference: list[np.ndarray] = [fk(self.chain, q0), *poses] if by_lines else []
+        q_cmd_end = q_ref_end = q0
         for move in moves:
-            move = self.strategy.goal(move)
-            traj = self.plan_move(q_cmd_end, move)
+            corrected = self.strategy.goal(move)
+            traj = self.plan_move(q_cmd_end, corrected)
+            if not by_lines:
+                ref_traj = traj if corrected is move else self.plan_trajectory(q_ref_end, move)
+                reference.extend(fk_batch(self.chain, ref_traj.q))
+                q_ref_end = ref_traj.q[-1]
             self._log_plan(traj)
-            self.follow(traj, move.reference)
+            self.follow(traj, corrected.reference)
             q_cmd_end = traj.q[-1]
-            self.hold(q_cmd_end, self.strategy.settle_s, in_motion=True, reference=move.reference)
+            self.hold(q_cmd_end, self.strategy.settle_s, scored="motion", reference=corrected.reference)
             if move.target is not None:
-                self.measure_target(move)
-            self.strategy.after_move(move, self.k)
-        tr = self.trace
-        if not tr.p_true:
+                self.measure_target(corrected)
+            self.strategy.after_move(corrected, self.k)
+        if not self.trace.p_true:
             raise PlanningError("the scenario has no motion (no targets or waypoints)")
-        p_true, path = np.array(tr.p_true), np.array(tr.path)
-        # The path-error vector needs the whole desired path, so it is logged once the motion is over,
-        # stamped (and log-timed) at the tick it belongs to.
-        _, err = nearest_on_polyline(p_true, path)
-        for ns, v in zip(tr.ns, err, strict=True):
-            self.rec.vector3("/ee/error", ns, ns, "base", v)
-        return error_metrics(p_true, np.array(tr.p_desired), path, self.target_pos_mm, self.target_rot_deg)
+        path = _polyline(np.array([T[:3, 3] for T in reference]))
+        self._log_reference(reference)
+        if self.hold_trace.p_true:
+            self.hold_metrics = self._score(self.hold_trace, path, log=False)
+        return self._score(self.trace, path, log=True, targets=True)
+
+    def _score(self, tr: _Trace, path: np.ndarray, *, log: bool, targets: bool = False) -> ErrorMetrics:
+        """The metrics of a scored window against the user's path; logs the error vectors."""
+        p_true = np.array(tr.p_true)
+        nearest, err = nearest_on_polyline(p_true, path)
+        if log:
+            # They need the whole path, so they are logged once the motion is over, stamped (and
+            # log-timed) at the tick they belong to: the reference point the score used, and the error.
+            for ns, c, q, v in zip(tr.ns, nearest, tr.quat_desired, err, strict=True):
+                self.rec.pose("/ee/motion", ns, ns, "base", c, q)
+                self.rec.vector3("/ee/error", ns, ns, "base", v)
+        return error_metrics(
+            p_true,
+            np.array(tr.p_desired),
+            path,
+            self.target_pos_mm if targets else [],
+            self.target_rot_deg if targets else [],
+            sensor_points=np.array(tr.p_sensor).reshape(-1, 3),
+        )
+
+    def _log_reference(self, reference: list[np.ndarray]) -> None:
+        """The user's path the score is measured against, one pose per vertex, at the scoring start."""
+        ns = tick_ns(self.scoring_start_k or 0, self.physics_hz)
+        for T in reference:
+            self.rec.pose("/ee/reference", ns, ns, "base", T[:3, 3], quat_from_matrix(T[:3, :3]))
 
     def power_up(self, q0: np.ndarray) -> None:
         """Put the arm at rest at q0 with its drives tuned and the controller's first reading in hand."""
@@ -423,41 +501,46 @@ class Simulation:
         self.rec.pose("/ee/target_true", ns, ns, "base", p, quat)
 
     def follow(self, traj: JointTrajectory, reference: tuple[np.ndarray, str] | None = None) -> None:
-        """Execute a trajectory sample by sample (one sample per control tick).
+        """Execute a trajectory sample by sample (one sample per control tick), scored.
 
-        ``reference`` maps the commanded tool path back onto the user's (pre_plan plans a corrected path;
-        the error is measured against the path the user asked for).
+        ``reference`` maps the commanded tool poses back into the user's frame (pre_plan plans a corrected
+        path) for the tracking error; the path error is measured against the user's path itself.
         """
         X = _map_reference(fk_batch(self.chain, traj.q), reference)
         for i in range(traj.n):
-            self.control_tick(traj.q[i], traj.qd[i], traj.qdd[i], X[i], in_motion=True)
+            self.control_tick(traj.q[i], traj.qd[i], traj.qdd[i], X[i], scored="motion")
 
     def hold(
         self,
         q: np.ndarray,
         duration_s: float,
         *,
-        in_motion: bool,
+        scored: str | None,
         reference: tuple[np.ndarray, str] | None = None,
     ) -> None:
-        """Hold a configuration (settling after a move counts as motion for the path error)."""
+        """Hold a configuration (settling after a move is scored with the motion; the start hold is not)."""
         X = _map_reference(fk(self.chain, q), reference)
         z = np.zeros(6)
         for _ in range(round(duration_s / self.dt_c)):
-            self.control_tick(q, z, z, X, in_motion=in_motion)
+            self.control_tick(q, z, z, X, scored=scored)
 
     def control_tick(
-        self, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, X_d: np.ndarray, *, in_motion: bool
+        self,
+        q_d: np.ndarray,
+        qd_d: np.ndarray,
+        qdd_d: np.ndarray,
+        X_d: np.ndarray,
+        *,
+        scored: str | None = None,
     ) -> None:
         """One controller period: sensors in, estimation, strategy, controller out, then physics."""
         k = self.k
         q_m, dq_m = self._check_health(k)
-        tick = self._sense(k, q_m, dq_m)
+        trace = {"motion": self.trace, "hold": self.hold_trace}.get(scored or "")
+        tick = self._sense(k, q_m, dq_m, trace)
         q_cmd, qd_cmd, q_fb = self._decide(tick, q_d, qd_d)
         tau_ff = self._actuate(q_cmd, qd_cmd, q_fb, qdd_d)
-        T_true = self._record(
-            k, tick.index, q_d, qd_d, qdd_d, X_d, q_cmd, qd_cmd, tau_ff, q_m, dq_m, in_motion
-        )
+        T_true = self._record(k, tick.index, q_d, qd_d, qdd_d, X_d, q_cmd, qd_cmd, tau_ff, q_m, dq_m, trace)
         self._count_contacts(k)
         self._step_physics(k, _TickProbe(q_m, dq_m, T_true))
         if self.progress is not None and tick.index % 25 == 0:
@@ -485,7 +568,7 @@ class Simulation:
             )
         return q_m, dq_m
 
-    def _sense(self, k: int, q_m: np.ndarray, dq_m: np.ndarray) -> Tick:
+    def _sense(self, k: int, q_m: np.ndarray, dq_m: np.ndarray, trace: _Trace | None) -> Tick:
         """Readings in: the controller's own sensors now, what has arrived, and the fused estimate."""
         ns = tick_ns(k, self.physics_hz)
         probe = _TickProbe(q_m, dq_m, None)  # a controller-synchronous sensor reads the motors only
@@ -509,6 +592,8 @@ class Simulation:
                 quat_from_matrix(r.T_sensor[:3, :3]),
             )
             poses.append(self.tracker.arrived_pose(r))
+            if trace is not None:
+                trace.p_sensor.append(poses[-1].T_base[:3, 3].copy())
         enc = self.last_enc
         estimate = self.estimation.update(k, enc, poses) if self.estimation is not None else None
         return Tick(k=k, index=k // self.cpt, encoder=enc, poses=tuple(poses), estimate=estimate)
@@ -516,10 +601,16 @@ class Simulation:
     def _decide(
         self, tick: Tick, q_d: np.ndarray, qd_d: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The strategy's hooks: the set-point and the feedback signal the controller acts on."""
+        """The strategy's hooks: the set-point and the feedback signal the controller acts on.
+
+        Before the correction starts the controller runs as ``none`` (the strategy only observes).
+        """
         self.strategy.observe(tick)
-        q_cmd, qd_cmd = self.strategy.setpoint(tick, q_d, qd_d)
-        q_fb = self.strategy.feedback(tick)
+        if self.correcting:
+            q_cmd, qd_cmd = self.strategy.setpoint(tick, q_d, qd_d)
+            q_fb = self.strategy.feedback(tick)
+        else:
+            q_cmd, qd_cmd, q_fb = q_d, qd_d, tick.encoder.q
         if not (np.isfinite(q_cmd).all() and np.isfinite(qd_cmd).all() and np.isfinite(q_fb).all()):
             # Never hand the drives a NaN: stop, saying where it came from.
             raise SimulationError(
@@ -559,7 +650,7 @@ class Simulation:
         tau_ff: np.ndarray,
         q_m: np.ndarray,
         dq_m: np.ndarray,
-        in_motion: bool,
+        trace: _Trace | None,
     ) -> np.ndarray:
         """Log this tick and trace it for the metrics; the true tool pose (truth: log and metrics only)."""
         ns = tick_ns(k, self.physics_hz)
@@ -573,13 +664,11 @@ class Simulation:
         quat_d, quat_true = quat_from_matrix(X_d[:3, :3]), quat_from_matrix(T_true[:3, :3])
         rec.pose("/ee/desired", ns, ns, "base", X_d[:3, 3], quat_d)
         rec.pose("/ee/true", ns, ns, "base", T_true[:3, 3], quat_true)
-        if in_motion:
-            self.trace.p_true.append(T_true[:3, 3].copy())
-            self.trace.p_desired.append(X_d[:3, 3].copy())
-            self.trace.ns.append(ns)
-            if not self.trace.path or np.any(self.trace.path[-1] != X_d[:3, 3]):
-                self.trace.path.append(X_d[:3, 3].copy())
-            rec.pose("/ee/motion", ns, ns, "base", X_d[:3, 3], quat_d)
+        if trace is not None:
+            trace.p_true.append(T_true[:3, 3].copy())
+            trace.p_desired.append(X_d[:3, 3].copy())
+            trace.quat_desired.append(quat_d)
+            trace.ns.append(ns)
         if ctick % 5 == 0:
             rec.tf("/tf", ns, ns, [("base", "tool0", T_true[:3, 3], quat_true)])
         return T_true
@@ -612,6 +701,18 @@ class Simulation:
         out.update(self.estimation.counts() if self.estimation is not None else {"ik_failures": 0})
         return out
 
+    def scoring_facts(self) -> ScoringFacts | None:
+        """When the correction started, when scoring started, the first correction that changed anything."""
+        if self.correction_start_k is None or self.scoring_start_k is None:
+            return None
+        first = self._log.first_correction_ns
+        return ScoringFacts(
+            correction_start_s=self.correction_start_k / self.physics_hz,
+            scoring_start_s=self.scoring_start_k / self.physics_hz,
+            first_correction_s=None if first is None else first * 1e-9,
+            scored_s=len(self.trace.ns) * self.dt_c,
+        )
+
     def warnings(self) -> list[str]:
         """What the run's set-up warns of (e.g. a sensor delay beyond the filter's history)."""
         return list(self.estimation.warnings) if self.estimation is not None else []
@@ -629,6 +730,10 @@ class Simulation:
                 ("world", IGPS, T[:3, 3], quat_from_matrix(T[:3, :3])),  # world = the robot base
             ],
         )
+        # What the controller believes that frame is (its calibration error included), for the sensor-
+        # measured metric: the experiment maps every reading through this, not through the truth.
+        Tc = self.tracker.T_base_sensor_calibrated
+        rec.pose("/igps/frame_calibrated", 0, 0, "base", Tc[:3, 3], quat_from_matrix(Tc[:3, :3]))
 
     def _log_plan(self, traj: JointTrajectory) -> None:
         ns = tick_ns(self.k, self.physics_hz)
@@ -645,6 +750,13 @@ def make_scene(cfg: C.ScenarioConfig):
         for o in cfg.trajectory.obstacles
     ]
     return PlanningScene(cfg.robot.urdf, obstacles)
+
+
+def _polyline(points: np.ndarray) -> np.ndarray:
+    """The points less consecutive repeats (a held pose adds no segment)."""
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = np.any(points[1:] != points[:-1], axis=1)
+    return points[keep]
 
 
 def densify(path: np.ndarray, step_rad: float) -> np.ndarray:
@@ -807,4 +919,6 @@ def _summary(
         sensors=sensors,
         sim_duration_s=sim.k / sim.physics_hz,
         warnings=tuple(sim.warnings()),
+        scoring=sim.scoring_facts(),
+        hold_metrics=sim.hold_metrics,
     )

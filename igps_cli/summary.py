@@ -12,7 +12,7 @@ summaries without importing the simulator.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -102,6 +102,24 @@ class SensorCounts:
 
 
 @dataclass(frozen=True)
+class ScoringFacts:
+    """When the correction started acting and when scoring started (s of simulated time).
+
+    Scoring starts no later than the first correction that changes anything (``first_correction_s``),
+    so no correction converges unseen (DESIGN.md "Scored window").
+    """
+
+    correction_start_s: float
+    scoring_start_s: float
+    first_correction_s: float | None
+    scored_s: float
+
+    def to_dict(self) -> dict[str, float | None]:
+        """The ``scoring`` object of summary.json."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
 class Expectation:
     """One bound of the scenario's ``expect:`` checked against the measured value (None: not measured)."""
 
@@ -151,6 +169,9 @@ class Summary:
     warnings: tuple[str, ...] | None = None
     baseline_path_rms_mm: float | None = None
     expectations: tuple[Expectation, ...] | None = None
+    scoring: ScoringFacts | None = None
+    #: the opt-in corrected hold before the motion (trajectory.correction_hold_s), scored on its own
+    hold_metrics: ErrorMetrics | None = None
 
     @property
     def expectations_failed(self) -> list[str] | None:
@@ -169,6 +190,10 @@ class Summary:
             out["sim_time_reached_s"] = self.sim_time_reached_s
         if self.metrics is not None:
             out["metrics"] = self.metrics.to_dict()
+        if self.scoring is not None:
+            out["scoring"] = self.scoring.to_dict()
+        if self.hold_metrics is not None:
+            out["hold_metrics"] = self.hold_metrics.to_dict()
         if self.trajectory is not None:
             out["trajectory"] = self.trajectory.to_dict()
         if self.sensors is not None:
@@ -204,6 +229,8 @@ class Summary:
             error=d.get("error"),
             sim_time_reached_s=d.get("sim_time_reached_s"),
             metrics=ErrorMetrics.from_dict(metrics) if metrics is not None else None,
+            scoring=ScoringFacts(**d["scoring"]) if d.get("scoring") else None,
+            hold_metrics=ErrorMetrics.from_dict(d["hold_metrics"]) if d.get("hold_metrics") else None,
             trajectory=TrajectoryFacts.from_dict(trajectory) if trajectory is not None else None,
             sensors=SensorCounts.from_dict(sensors) if sensors is not None else None,
             sim_duration_s=d.get("sim_duration_s"),

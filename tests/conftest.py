@@ -15,6 +15,17 @@ CONFIGS = ROOT / "configs"
 URDF = ROOT / "robots" / "ur5.urdf"
 IGPS = [sys.executable, "-m", "igps_cli"]
 
+#: The iGPS with an idealised chain (time-synchronised stamps, exact frame and tool offset, no dynamic
+#: lag): the strategies' mechanics are tested on it; the chain's own effects have tests of their own.
+IDEAL_IGPS = {
+    "stamp": "sampled",
+    "dynamic_lag_s": 0.0,
+    "calibration_sigma_mm": 0.0,
+    "calibration_sigma_deg": 0.0,
+    "tool_offset_sigma_mm": 0.0,
+    "tool_offset_sigma_deg": 0.0,
+}
+
 #: A 0.2 m line at 0.1 m/s, the flexible robot with payload: a run takes about a second.
 SHORT = {
     "name": "short",
@@ -30,6 +41,7 @@ SHORT = {
         "start_settle_s": 0.5,
         "settle_s": 0.3,
     },
+    "sensors": {"igps": dict(IDEAL_IGPS)},
     "kf": {"model": "bias"},
 }
 

@@ -368,11 +368,6 @@ def test_with_overrides_derives_the_preset_again(short_yaml):
     assert slow.sensors.igps.rate_hz == 10 and slow.sensors.igps.position_noise_mm == 7.9
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: preset values injected by IgpsConfig's before-validator count as set, so with_overrides "
-    "keeps the old preset's numbers whenever the YAML has a sensors.igps section",
-)
 def test_with_overrides_derives_the_preset_again_when_the_yaml_names_the_sensor():
     cfg = load_config(CONFIGS / "physical_like.yaml")  # sensors: {igps: {preset: igps}}
     kinect = with_overrides(cfg, {"sensors.igps.preset": "kinect"})

@@ -165,6 +165,10 @@ def test_error_metrics_of_a_hand_made_trace():
         "target_error_max_mm": 4.0,  # max(3, 4)
         "target_error_rms_mm": math.sqrt(12.5),  # sqrt((9 + 16) / 2)
         "samples": 4,
+        # no sensor readings given: no sensor-measured numbers
+        "sensor_path_max_mm": None,
+        "sensor_path_rms_mm": None,
+        "sensor_samples": 0,
     }
     d = m.to_dict()
     assert set(d) == set(expected)
@@ -212,3 +216,21 @@ def test_an_empty_trace_gives_no_numbers():
     for key in ("path_max_mm", "path_rms_mm", "tracking_max_mm", "tracking_rms_mm"):
         assert math.isnan(d[key]), key
     assert all(math.isnan(v) for v in d["path_rms_axis_mm"])
+
+
+def test_the_sensor_measured_path_error_by_hand():
+    # Readings beside the y-line at x = 0: 3 mm, 4 mm and on it -> max 4, RMS sqrt((9 + 16 + 0) / 3).
+    line = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    readings = np.array([[0.003, 0.2, 0.0], [0.0, 0.5, 0.004], [0.0, 0.9, 0.0]])
+    m = error_metrics(np.zeros((1, 3)), np.zeros((1, 3)), line, sensor_points=readings)
+    assert m.sensor_path_max_mm == pytest.approx(4.0, abs=EXACT)
+    assert m.sensor_path_rms_mm == pytest.approx(math.sqrt(25 / 3), abs=EXACT)
+    assert m.sensor_samples == 3
+    # a reading past the end of the path is measured to the end point, not to the infinite line
+    past = error_metrics(
+        np.zeros((1, 3)), np.zeros((1, 3)), line, sensor_points=np.array([[0.0, 1.003, 0.0]])
+    )
+    assert past.sensor_path_max_mm == pytest.approx(3.0, abs=EXACT)
+    # none arrived while scored: no number, and no pretend zero
+    empty = error_metrics(np.zeros((1, 3)), np.zeros((1, 3)), line, sensor_points=np.zeros((0, 3)))
+    assert math.isnan(empty.sensor_path_rms_mm) and empty.sensor_samples == 0

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import yaml
-from conftest import SHORT, URDF, far_waypoint_scenario, run_cli, write_yaml
+from conftest import IDEAL_IGPS, SHORT, URDF, far_waypoint_scenario, run_cli, write_yaml
 
 from igps_cli.config import load_config, validate_dict
 from igps_cli.errors import PlanningError
@@ -38,7 +38,7 @@ CONTRACT_TOPICS = (
 @pytest.fixture(scope="module")
 def joint_traj_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("run")
-    data = {**SHORT, "strategy": "joint_traj", "sensors": {"igps": {"latency_s": 0.02}}}
+    data = {**SHORT, "strategy": "joint_traj", "sensors": {"igps": {**IDEAL_IGPS, "latency_s": 0.02}}}
     cfg = load_config(write_yaml(tmp / "s.yaml", data))
     return run_scenario(cfg, out_dir=tmp / "runs")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SHORT, write_yaml
+from conftest import IDEAL_IGPS, SHORT, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.experiments.comparison import compare
@@ -123,10 +123,12 @@ def test_dropout_no_jump_error_grows_and_recovers(tmp_path, strategy):
         "trajectory": {
             **SHORT["trajectory"],
             "waypoints": [[0.30, 0.1, 0.25, 1, 0, 0, 0], [0.70, 0.1, 0.25, 1, 0, 0, 0]],
-            "start_settle_s": 1.5,
+            # converged before the motion (the opt-in corrected hold): this test is about the outage
+            "start_settle_s": 0.5,
+            "correction_hold_s": 1.0,
             "settle_s": 1.5,
         },
-        "sensors": {"igps": {"dropouts": [{"start_s": 2.5, "end_s": 4.0}]}},
+        "sensors": {"igps": {**IDEAL_IGPS, "dropouts": [{"start_s": 2.5, "end_s": 4.0}]}},
     }
     r = run_scenario(load_config(write_yaml(tmp_path / "d.yaml", data)), out_dir=tmp_path / "runs")
     log = r.run_dir / "log.mcap"

@@ -7,7 +7,7 @@ import pickle
 from pathlib import Path
 
 import pytest
-from conftest import SHORT, far_waypoint_scenario, run_cli, write_yaml
+from conftest import IDEAL_IGPS, SHORT, far_waypoint_scenario, run_cli, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.errors import PlanningError
@@ -22,7 +22,7 @@ def expected_run(tmp_path_factory):
     data = {
         **SHORT,
         "strategy": "joint_loop",
-        "sensors": {"igps": {"faults": {"outlier_rate": 0.05, "outlier_mm": 20.0}}},
+        "sensors": {"igps": {**IDEAL_IGPS, "faults": {"outlier_rate": 0.05, "outlier_mm": 20.0}}},
         "expect": {"path_rms_mm": {"max": 100.0}, "path_max_mm": {"max": 1e-6}},
     }
     cfg = load_config(write_yaml(tmp / "s.yaml", data))

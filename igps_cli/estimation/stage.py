@@ -73,7 +73,7 @@ class EstimationStage:
         del self._enc_hist[: max(0, len(self._enc_hist) - self.history - 2)]
         self.kf.add(ENCODER, enc.taken_tick // cpt, enc.q)
         for r in arrived:
-            seed = self._enc_at(r.taken_tick)
+            seed = self._enc_at(r.stamp_tick)
             seed = enc.q if seed is None else seed
             q_ik = (
                 None
@@ -82,7 +82,7 @@ class EstimationStage:
             )
             self.log.joint_state(
                 "/igps/joints",
-                tick_ns(r.taken_tick, self.physics_hz),
+                tick_ns(r.stamp_tick, self.physics_hz),  # the stamp the filter is told
                 tick_ns(r.arrival_tick + self.ik_delay_ticks, self.physics_hz),
                 JOINT_NAMES,
                 q_ik if q_ik is not None else np.full(6, np.nan),
@@ -90,14 +90,14 @@ class EstimationStage:
             if q_ik is None or np.abs(q_ik - seed).max() > 0.2:
                 self.ik_failures += 1
                 continue
-            self._ik_pending.append((r.arrival_tick + self.ik_delay_ticks, r.taken_tick, q_ik))
+            self._ik_pending.append((r.arrival_tick + self.ik_delay_ticks, r.stamp_tick, q_ik))
         ready = [p for p in self._ik_pending if p[0] <= k]
         self._ik_pending = [p for p in self._ik_pending if p[0] > k]
-        for _, taken, q_ik in ready:
-            j = round(taken / cpt)
+        for _, stamp, q_ik in ready:
+            j = round(stamp / cpt)
             # Move the reading from the instant it was taken to the filter step it is applied at, by the
             # encoders' motion in between (the two clocks do not coincide; at 0.3 rad/s 4 ms is 1 mrad).
-            qa, qb = self._enc_at(taken), self._enc_at(j * cpt)
+            qa, qb = self._enc_at(stamp), self._enc_at(j * cpt)
             z = q_ik + (qb - qa) if qa is not None and qb is not None else q_ik
             self.kf.add(IGPS, min(j, step), z)
         x, _ = self.kf.output()

@@ -30,6 +30,10 @@ class StrategyStats:
     target_percent_of_baseline: tuple[float, float] | None
     wall_s: float
     errors: tuple[str, ...]
+    #: the same, as the external sensor saw it (what the thesis's real-UR5 tables measured)
+    sensor_path_max_mm: tuple[float, float] | None = None
+    sensor_path_rms_mm: tuple[float, float] | None = None
+    sensor_rms_percent_of_baseline: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -127,7 +131,21 @@ def _stats(strategy: str, seeds: tuple[int, ...], results: dict[str, JobResult])
         else None,
         wall_s=sum(r.wall_s for r, _ in ok),
         errors=errors,
+        **_sensor_stats(m, bm),
     )
+
+
+def _sensor_stats(m: list, bm: list) -> dict:
+    """The sensor-measured columns, when every run of the row and of the baseline has them."""
+    if not all(a.sensor_samples for a in (*m, *bm)):
+        return {}
+    return {
+        "sensor_path_max_mm": _mean_std([a.sensor_path_max_mm for a in m]),
+        "sensor_path_rms_mm": _mean_std([a.sensor_path_rms_mm for a in m]),
+        "sensor_rms_percent_of_baseline": _mean_std(
+            [100 * a.sensor_path_rms_mm / b.sensor_path_rms_mm for a, b in zip(m, bm, strict=True)]
+        ),
+    }
 
 
 def compare_to_dict(res: CompareResult) -> dict:

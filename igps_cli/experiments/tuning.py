@@ -509,10 +509,10 @@ def measure_r(cfg: C.ScenarioConfig, duration_s: float = 10.0) -> dict[str, list
     try:
         q0, _ = sim.start([])
         sim.power_up(q0)
-        sim.hold(q0, 1.0, in_motion=False)  # settle first
+        sim.hold(q0, 1.0, scored=None)  # settle first
         rec.enc.clear()
         rec.ik_q.clear()
-        sim.hold(q0, duration_s, in_motion=False)
+        sim.hold(q0, duration_s, scored=None)
     finally:
         sim.close()
     enc, ik = np.array(rec.enc), np.array(rec.ik_q)

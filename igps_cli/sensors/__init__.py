@@ -54,9 +54,16 @@ def make_sensors(
     max_ticks: int,
     rngs: dict[str, np.random.Generator],
     fault_rng: np.random.Generator,
+    calibration_rng: np.random.Generator,
 ) -> dict[str, Sensor]:
-    """Every sensor of the scenario, each with its own noise generator (``rngs[name]``)."""
+    """Every sensor of the scenario, each with its own noise generator (``rngs[name]``).
+
+    Faults and the set-up's calibration errors come from generators of their own, so changing a fault
+    rate or a calibration sigma never reshuffles the noise.
+    """
     return {
-        name: kind.build(cfg, physics_hz, max_ticks, rngs[name], fault_rng=fault_rng)
+        name: kind.build(
+            cfg, physics_hz, max_ticks, rngs[name], fault_rng=fault_rng, calibration_rng=calibration_rng
+        )
         for name, kind in SENSOR_TYPES.items()
     }

@@ -38,13 +38,15 @@ class PoseReading:
 
 @dataclass(frozen=True)
 class ArrivedPose:
-    """A pose reading as the controller has it: its stamps and the pose in the robot base frame.
+    """A pose reading as the controller has it: its stamp, its arrival and the pose in the robot base frame.
 
-    The base-frame pose goes through the *calibrated* sensor->base transform (what the controller believes),
-    never the true one: this is all a strategy or the estimator ever sees of the external sensor.
+    ``stamp_tick`` is when the controller is told the reading was taken: the sampling time only with a
+    time-synchronised chain, otherwise its arrival (the thesis's tf). The base-frame pose goes through the
+    *calibrated* sensor->base transform (what the controller believes), never the true one: this is all a
+    strategy or the estimator ever sees of the external sensor.
     """
 
-    taken_tick: int
+    stamp_tick: int
     arrival_tick: int
     T_base: np.ndarray
     ik_fails: bool = False

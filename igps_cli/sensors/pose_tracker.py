@@ -21,7 +21,12 @@ if TYPE_CHECKING:
 
 
 class PoseTracker(Sensor):
-    """The iGPS: the true tool pose seen from its own world frame, with noise, latency and dropouts.
+    """The iGPS: the true tool pose seen from its own world frame, with its whole measurement chain.
+
+    Per reading: the believed probe -> tool0 offset's error (tool frame), a systematic lag of a moving
+    probe, white noise, outliers and stuck readings, a latency to arrival (plus jitter), dropouts. The
+    controller maps a reading to the base frame through its calibrated transform, whose error rotates
+    about ``calibration_pivot``; the stamp it is told is the sampling or the arrival time.
 
     ``position_noise_mm`` is the RMS of the 3-D position error (as the thesis's 0.2 mm static figure), so
     each axis gets sigma = position_noise_mm / sqrt(3); likewise for the orientation noise.
@@ -34,6 +39,7 @@ class PoseTracker(Sensor):
         n_ticks: int,
         rng: np.random.Generator,
         fault_rng: np.random.Generator | None = None,
+        calibration_rng: np.random.Generator | None = None,
     ) -> None:
         super().__init__()
         self.cfg = cfg
@@ -57,11 +63,23 @@ class PoseTracker(Sensor):
             rot_rpy(*np.radians(cfg.frame_rpy_deg)), np.array(cfg.frame_position_m)
         )
         self.T_sensor_base = np.linalg.inv(self.T_base_sensor)
-        #: what the controller believes that transform is (calibration error included)
-        cal = transform(
-            rot_rpy(*np.radians(cfg.calibration_error_deg)), np.array(cfg.calibration_error_mm) * 1e-3
-        )
-        self.T_base_sensor_calibrated = self.T_base_sensor @ cal
+        # The set-up's errors, drawn once per seed (their own generator: noise and faults stay the same).
+        cal_rng = calibration_rng if calibration_rng is not None else np.random.default_rng(0)
+        cal_mm = np.array(cfg.calibration_error_mm) + cal_rng.normal(0.0, cfg.calibration_sigma_mm, 3)
+        cal_deg = np.array(cfg.calibration_error_deg) + cal_rng.normal(0.0, cfg.calibration_sigma_deg, 3)
+        tool_mm = np.array(cfg.tool_offset_error_mm) + cal_rng.normal(0.0, cfg.tool_offset_sigma_mm, 3)
+        tool_deg = np.array(cfg.tool_offset_error_deg) + cal_rng.normal(0.0, cfg.tool_offset_sigma_deg, 3)
+        #: what the controller believes the sensor frame is: a base-frame error E, rotating about the pivot
+        #: (the robot base, or the sensor frame's origin with its lever arm), applied to the true transform
+        pivot = np.zeros(3) if cfg.calibration_pivot == "robot_base" else self.T_base_sensor[:3, 3]
+        R_e = rot_rpy(*np.radians(cal_deg))
+        E = transform(R_e, cal_mm * 1e-3 + pivot - R_e @ pivot)
+        self.T_base_sensor_calibrated = np.linalg.inv(E) @ self.T_base_sensor
+        self.calibration_error = E
+        #: the error of the believed probe -> tool0 offset: the sensor reports tool0 at T_tool @ this
+        self.T_tool_error = transform(rot_rpy(*np.radians(tool_deg)), tool_mm * 1e-3)
+        self.lag_s = cfg.dynamic_lag_s
+        self.stamp_offset_ticks = round(cfg.time_sync_error_s * physics_hz)
         self.ticks = [int(t) for t in schedule(cfg.rate_hz, physics_hz, n_ticks)]
         self._tick_set = set(self.ticks)
         self._last_delivered: np.ndarray | None = None
@@ -81,9 +99,10 @@ class PoseTracker(Sensor):
         rng: np.random.Generator,
         *,
         fault_rng: np.random.Generator | None = None,
+        calibration_rng: np.random.Generator | None = None,
     ) -> PoseTracker:
         """The scenario's iGPS (``sensors.igps``), scheduled over the whole allowed duration."""
-        return cls(cfg.sensors.igps, physics_hz, max_ticks, rng, fault_rng)
+        return cls(cfg.sensors.igps, physics_hz, max_ticks, rng, fault_rng, calibration_rng)
 
     def due(self, tick: int) -> bool:
         """At the ticks of its own rate (exact integer schedule)."""
@@ -108,9 +127,16 @@ class PoseTracker(Sensor):
             fresh.append(r)
         return fresh
 
+    def stamp_tick(self, reading: PoseReading) -> int:
+        """The tick the controller is told the reading was taken at (sampling or arrival, + sync error)."""
+        base = reading.taken_tick if self.cfg.stamp == "sampled" else reading.arrival_tick
+        return base + self.stamp_offset_ticks
+
     def arrived_pose(self, reading: PoseReading) -> ArrivedPose:
-        """The reading as the controller has it: stamps and the base-frame pose (calibrated transform)."""
-        return ArrivedPose(reading.taken_tick, reading.arrival_tick, self.to_base(reading), reading.ik_fails)
+        """The reading as the controller has it: its stamp and the base-frame pose (calibrated transform)."""
+        return ArrivedPose(
+            self.stamp_tick(reading), reading.arrival_tick, self.to_base(reading), reading.ik_fails
+        )
 
     def counts(self) -> dict[str, int]:
         """Counters for summary.json: readings, dropouts, in flight at the end, rejected, faults."""
@@ -129,13 +155,10 @@ class PoseTracker(Sensor):
 
     def read(self, tick: int, T_base_tool: np.ndarray) -> PoseReading | None:
         """A reading of the true tool pose taken now, or None during a dropout."""
-        speed = 0.0
+        velocity = np.zeros(3)  # of the tool, m/s, from the previous reading's instant
         if self._last is not None and tick > self._last[0]:
-            speed = (
-                float(np.linalg.norm(T_base_tool[:3, 3] - self._last[1]))
-                * self.physics_hz
-                / (tick - self._last[0])
-            )
+            velocity = (T_base_tool[:3, 3] - self._last[1]) * (self.physics_hz / (tick - self._last[0]))
+        speed = float(np.linalg.norm(velocity))
         self._last = (tick, T_base_tool[:3, 3].copy())
         sigma_p = self._sigma_p + self.cfg.speed_noise_mm_per_m_s * 1e-3 * speed / math.sqrt(3.0)
         # Draw the noise even when the reading is lost, so a dropout does not shift later noise samples.
@@ -149,7 +172,13 @@ class PoseTracker(Sensor):
         ik_fails = self.fault_rng.random() < f.ik_failure_rate
         if self.in_dropout(tick):
             return None
-        T = self.T_sensor_base @ T_base_tool
+        # What the probes report as tool0: offset by the error of the believed probe -> tool0 transform,
+        # and, moving, where it was dynamic_lag_s earlier (Wang et al.'s systematic tracking error).
+        T_seen = T_base_tool @ self.T_tool_error
+        if self.lag_s > 0.0:
+            T_seen = T_seen.copy()
+            T_seen[:3, 3] -= velocity * self.lag_s
+        T = self.T_sensor_base @ T_seen
         noisy = np.eye(4)
         noisy[:3, :3] = matrix_from_rotvec(dr) @ T[:3, :3]
         noisy[:3, 3] = T[:3, 3] + dp

@@ -40,15 +40,23 @@ class Move:
 class LogSink:
     """What a strategy may write to the run's log: joint vectors and base-frame poses, at a tick's time."""
 
+    CORRECTION = "/strategy/correction"
+
     def __init__(self, recorder) -> None:
         self._rec = recorder
+        #: when the first correction that changes anything was logged (the scored window must include it)
+        self.first_correction_ns: int | None = None
 
     def joints(self, topic: str, stamp_ns: int, q: np.ndarray) -> None:
         """A joint vector (rad) as sensor_msgs/JointState, stamped and log-timed ``stamp_ns``."""
+        if topic == self.CORRECTION and self.first_correction_ns is None and np.any(q != 0.0):
+            self.first_correction_ns = stamp_ns
         self._rec.joint_state(topic, stamp_ns, stamp_ns, JOINT_NAMES, q)
 
     def pose(self, topic: str, stamp_ns: int, T: np.ndarray) -> None:
         """A 4x4 pose in the base frame as geometry_msgs/PoseStamped."""
+        if topic == self.CORRECTION and self.first_correction_ns is None and np.any(T != np.eye(4)):
+            self.first_correction_ns = stamp_ns
         self._rec.pose(topic, stamp_ns, stamp_ns, "base", T[:3, 3], quat_from_matrix(T[:3, :3]))
 
 

@@ -13,5 +13,7 @@ class JointLoop(Strategy):
     uses_estimate = True
 
     def feedback(self, tick: Tick) -> np.ndarray:
-        """The fused joint angles."""
+        """The fused joint angles; what it adds to the encoders' feedback is logged as its correction."""
+        self.corrections += 1
+        self.ctx.log.joints("/strategy/correction", self.ctx.stamp_ns(tick.k), tick.estimate - tick.encoder.q)
         return tick.estimate

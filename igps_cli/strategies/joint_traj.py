@@ -17,11 +17,21 @@ from igps_cli.strategies.base import Strategy, Tick
 
 
 class JointTrajOptions(InputModel):
-    """Correction in the joint trajectory (thesis 3.2, Eq. 3.4-3.5 in the converging form)."""
+    """Correction in the joint trajectory (thesis 3.2, Eq. 3.4-3.5).
+
+    ``form: accumulate`` (default) is the converging form ``c <- c + gain * err``. ``form: as_printed`` is
+    thesis Eq. 3.4-3.5 as printed, ``c = err``: with ``reference: desired_minus_measured`` it alternates
+    between -e and 0 on a constant error e (it never converges); with ``sensor_offset`` it equals the
+    accumulating form at gain 1, because that reference does not contain the correction itself.
+    """
 
     setpoint_hz: Positive = 10.0
     gain: float = Field(default=1.0, gt=0.0, le=1.0)
     reference: Literal["sensor_offset", "desired_minus_measured"] = "sensor_offset"
+    form: Literal["accumulate", "as_printed"] = "accumulate"
+    #: a correction takes effect this long after it is computed (the robot driver's and the trajectory
+    #: interface's delay); 0 applies it at the set-point it was computed for
+    delay_s: float = Field(default=0.0, ge=0.0, le=10.0)
 
 
 def offset_error(c: np.ndarray, offset: np.ndarray) -> np.ndarray:
@@ -43,19 +53,29 @@ class JointTraj(Strategy):
     def __init__(self, ctx, options: JointTrajOptions | None = None) -> None:
         super().__init__(ctx, options or JointTrajOptions())
         self.every = max(1, round(1.0 / (self.options.setpoint_hz * ctx.dt_s)))
-        self.c = np.zeros(6)
+        self.delay_ticks = round(self.options.delay_s * ctx.physics_hz)
+        self.c = np.zeros(6)  # the correction computed last
+        self.applied = np.zeros(6)  # the correction in effect now
+        self._pending: list[tuple[int, np.ndarray]] = []  # (tick it takes effect, correction)
 
     def setpoint(self, tick: Tick, q_d: np.ndarray, qd_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Correct the set-point by the accumulated joint error, updated at the set-point rate."""
+        """Correct the set-point by the joint error, updated at the set-point rate, after the delay."""
         if tick.index % self.every == 0:
             opts = self.options
             if opts.reference == "sensor_offset":
                 # What the encoders cannot see: (fused arm angles) - (encoder angles) at the same instant.
-                err = offset_error(self.c, tick.estimate - tick.encoder.q)
+                raw = -(tick.estimate - tick.encoder.q)
             else:
-                # Thesis Eq. 3.4 with accumulation: q_d - q_a (includes the controller's tracking lag).
-                err = q_d - tick.estimate
-            self.c = accumulate_correction(self.c, err, opts.gain)
+                # Thesis Eq. 3.4: q_d - q_a (includes the controller's tracking lag and the correction).
+                raw = q_d - tick.estimate
+            if opts.form == "as_printed":
+                self.c = raw
+            else:
+                err = raw - self.c if opts.reference == "sensor_offset" else raw
+                self.c = accumulate_correction(self.c, err, opts.gain)
             self.corrections += 1
-            self.ctx.log.joints("/strategy/correction", self.ctx.stamp_ns(tick.k), self.c)
-        return q_d + self.c, qd_d
+            self._pending.append((tick.k + self.delay_ticks, self.c))
+        while self._pending and self._pending[0][0] <= tick.k:
+            self.applied = self._pending.pop(0)[1]
+            self.ctx.log.joints("/strategy/correction", self.ctx.stamp_ns(tick.k), self.applied)
+        return q_d + self.applied, qd_d

@@ -78,7 +78,7 @@ class PrePlan(Strategy):
         self.E = np.eye(4)
         self.T_cmd: np.ndarray | None = None
         self.settle_s = max(self.settle_s, self.options.settle_s)
-        self._recent: list[tuple[int, np.ndarray]] = []  # (taken tick, base-frame pose)
+        self._recent: list[tuple[int, np.ndarray]] = []  # (stamp tick, base-frame pose)
 
     def moves(self, q_start: np.ndarray, poses: list[np.ndarray]) -> list[Move]:
         """One move per target pose, so there is a settled pose to measure before each next one.
@@ -101,7 +101,7 @@ class PrePlan(Strategy):
 
     def observe(self, tick: Tick) -> None:
         """Keep the recent readings for averaging at the next target."""
-        self._recent.extend((r.taken_tick, r.T_base) for r in tick.poses)
+        self._recent.extend((r.stamp_tick, r.T_base) for r in tick.poses)
         del self._recent[:-_KEPT_READINGS]
 
     def average(self, k: int) -> np.ndarray | None:

@@ -1,0 +1,43 @@
+# The thesis's real set-up (sections 4.2, 5.3, 5.4; Tables 5.8 and 5.10): the physical-like UR5 with the
+# iGPS measurement chain as the thesis had it, the correction starting with the motion. No value here is
+# chosen to hit the thesis's tables; each has its source or argument beside it. Compare in the
+# sensor-measured metric (the thesis names no reference instrument: its errors were measured by the iGPS).
+#   igps compare configs/thesis_ur5.yaml --seeds 3
+extends: physical_like.yaml   # the robot: flexible joints, 2 kg payload, uncalibrated joint origins
+name: thesis_ur5
+strategy: joint_traj
+sensors:
+  igps:
+    preset: igps
+    # Every value the idealised physical_like.yaml switched off, back as the thesis had it (they are
+    # the igps preset's, restated here because this file extends that one):
+    stamp: arrival              # tf stamped on arrival; Table 5.6: delta_igps = 0 (the filter is not told)
+    latency_s: 0.030            # one 25 ms beam rotation at 40 Hz + position engine, server, network, tf
+    time_sync_error_s: 0.0      # nothing beyond stamping on arrival
+    dynamic_lag_s: 0.0033       # Wang et al. 2011 (thesis ref [21]): mean 3-4 mm at 1 m/s, systematic
+    calibration_pivot: robot_base   # thesis 4.2: the reference frame set up with the i6 probe at the robot
+    calibration_sigma_mm: 0.2   # per probed point 0.2 mm (Table 5.1), per axis
+    calibration_sigma_deg: 0.02 # 0.2 mm over the ~0.5 m the probed points spread: 4e-4 rad per axis
+    tool_offset_sigma_mm: 0.2   # the i5 frame-of-frames -> tool0 offset, measured with the same system
+    tool_offset_sigma_deg: 0.02
+kf:
+  # The thesis's own filter (Table 5.6, configs/thesis_kf.yaml) keeps its output on the encoders
+  # (K_igps ~ 1e-3) and leaves joint_traj at the baseline, yet its real UR5 reached 24 %: what ran must
+  # have let the iGPS through. The bias model is the filter that does, with the thesis's R and Q.
+  model: bias
+joint_traj:
+  setpoint_hz: 10.0           # MoveIt's trajectory point spacing, 0.1-0.2 s (thesis 4.2.2)
+  reference: sensor_offset    # see README "The thesis's equation forms" for desired_minus_measured
+  form: accumulate            # the converging form (DESIGN.md); as printed it alternates for ever
+  gain: 1.0
+  # Eq. 3.5: the error measured at point i corrects point i+1 (one 0.1 s set-point period later); the
+  # UR driver then streams it with servoj, lookahead_time 0.03 s over 0.008 s periods (ur_modern_driver's
+  # defaults): 0.1 + 0.03 + 0.008 s.
+  delay_s: 0.138
+pre_plan:
+  # "a sequence of poses along a straight line" (thesis 5.3): the count is not stated. 0.1 m apart on the
+  # 0.5 m line (6 poses), a hand-written poses2.txt; README shows 0.05 and 0.25 m too, so nothing here
+  # hangs on this choice.
+  target_spacing_m: 0.1
+  settle_s: 0.5               # at rest before measuring (the robot stops at each MoveIt goal)
+  average_window_s: 0.25      # 10 readings at 40 Hz averaged
