@@ -36,8 +36,9 @@ joint_traj:
   delay_s: 0.138
 pre_plan:
   # "a sequence of poses along a straight line" (thesis 5.3): the count is not stated. 0.1 m apart on the
-  # 0.5 m line (6 poses), a hand-written poses2.txt; README shows 0.05 and 0.25 m too, so nothing here
-  # hangs on this choice.
+  # 0.5 m line (6 poses), a hand-written poses2.txt. With joint moves between poses the spacing decides the
+  # result (README: 0.05 m gives 23 %, 0.25 m 171 % of the baseline); this is a guess, said as one.
   target_spacing_m: 0.1
+  between_targets: joint      # PoseMoveInterface (thesis 5.3): a joint move to each pose, not a line
   settle_s: 0.5               # at rest before measuring (the robot stops at each MoveIt goal)
   average_window_s: 0.25      # 10 readings at 40 Hz averaged

@@ -391,11 +391,14 @@ class ExpectConfig(_Model):
     """Bounds a CI job checks; `igps run` exits 1 when one fails.
 
     ``target_error_mm`` bounds the largest target error; ``rms_ratio_to_baseline`` runs the baseline
-    (strategy ``none``, same seed) as well and bounds path RMS / baseline path RMS.
+    (strategy ``none``, same seed) as well and bounds path RMS / baseline path RMS. The ``sensor_*``
+    bounds are on the path error as the external sensor measured it.
     """
 
     path_rms_mm: Bound | None = None
     path_max_mm: Bound | None = None
+    sensor_path_rms_mm: Bound | None = None
+    sensor_path_max_mm: Bound | None = None
     tracking_rms_mm: Bound | None = None
     target_error_mm: Bound | None = None
     rms_ratio_to_baseline: Bound | None = None

@@ -853,6 +853,8 @@ def check_expectations(
     values: dict[str, float | None] = {
         "path_rms_mm": metrics.path_rms_mm,
         "path_max_mm": metrics.path_max_mm,
+        "sensor_path_rms_mm": metrics.sensor_path_rms_mm,
+        "sensor_path_max_mm": metrics.sensor_path_max_mm,
         "tracking_rms_mm": metrics.tracking_rms_mm,
         "target_error_mm": metrics.target_error_max_mm,
     }
@@ -868,7 +870,7 @@ def check_expectations(
             continue
         v = values.get(name)
         if v is None:
-            message = f"{name}: no value (the scenario has no targets)"
+            message = f"{name}: no value (nothing was measured for it: no targets, or no sensor reading)"
             out.append(Expectation(name, None, bound.model_dump(), False, message))
             continue
         ok = (bound.max is None or v <= bound.max) and (bound.min is None or v >= bound.min)

@@ -172,3 +172,60 @@ def test_joint_loop_beats_joint_traj_where_the_error_moves(tmp_path):
             cfg = load_config(CONFIGS / "fast_line.yaml", {"strategy": strategy, "seed": seed})
             rms[strategy].append(run_scenario(cfg, write=False).metrics.path_rms_mm)
     assert np.mean(rms["joint_loop"]) < 0.9 * np.mean(rms["joint_traj"])
+
+
+def _ticks_on_a_plant_with_constant_error(strategy, e: np.ndarray, n: int):
+    """Drive a strategy alone (no world): the arm lands at q_cmd + e; the estimate measures it exactly."""
+    from igps_cli.sensors import EncoderReading
+    from igps_cli.strategies import Tick
+
+    q_d, qd = np.zeros(6), np.zeros(6)
+    q_cmd = q_d.copy()
+    out = []
+    for i in range(n):
+        k = i * strategy.every * 8  # one set-point update per call (8 physics ticks per control tick)
+        enc = EncoderReading(k, k, q_cmd.copy(), qd)
+        tick = Tick(k=k, index=i * strategy.every, encoder=enc, poses=(), estimate=q_cmd + e)
+        q_cmd, _ = strategy.setpoint(tick, q_d, qd)
+        out.append((q_cmd + e - q_d).copy())  # where the arm lands, against the desired
+    return out
+
+
+@pytest.mark.parametrize(
+    ("form", "reference", "converges"),
+    [
+        ("accumulate", "desired_minus_measured", True),
+        ("as_printed", "desired_minus_measured", False),  # thesis Eq. 3.4-3.5 as printed: e, 0, e, 0 ...
+        ("accumulate", "sensor_offset", True),
+        ("as_printed", "sensor_offset", True),  # its reference holds no correction: same as gain 1
+    ],
+)
+def test_the_thesis_equation_forms_on_a_constant_error(form, reference, converges):
+    from conftest import URDF
+
+    from igps_cli.kinematics import load_chain
+    from igps_cli.strategies import LogSink, StrategyContext
+    from igps_cli.strategies.joint_traj import JointTraj, JointTrajOptions
+
+    class _NoLog:
+        def joint_state(self, *args, **kwargs):
+            pass
+
+    cfg = load_config(write_yaml_tmp({**SHORT}))
+    ctx = StrategyContext(cfg.trajectory, load_chain(URDF), None, 1000, 0.008, LogSink(_NoLog()))
+    strategy = JointTraj(ctx, JointTrajOptions(reference=reference, form=form))
+    e = np.array([1e-3, -2e-3, 0.5e-3, 0, 0, 0])
+    # sensor_offset measures the encoder-invisible part: here the whole error e is that part
+    landed = _ticks_on_a_plant_with_constant_error(strategy, e, 6)
+    errors = [float(np.abs(x).max()) for x in landed]
+    if converges:
+        assert errors[-1] < 1e-12 and errors[-2] < 1e-12
+    else:
+        assert errors[1] == pytest.approx(2e-3) and errors[2] < 1e-12 and errors[3] == pytest.approx(2e-3)
+
+
+def write_yaml_tmp(data: dict):
+    import tempfile
+    from pathlib import Path
+
+    return write_yaml(Path(tempfile.mkdtemp()) / "s.yaml", data)

@@ -1,7 +1,10 @@
-# CI regression suite: correction in the joint trajectory (thesis 3.2) on the 0.2 m line.
-# Measured (seed 1): path RMS 0.12 mm = 0.022 of the baseline's 5.58 mm, path max 0.50 mm;
-# over seeds 1-6: ratio 0.020-0.035, max 0.40-0.52 mm. Bounds leave about 3x and 2x margin.
-extends: ../physical_like.yaml
+# CI regression suite: correction in the joint trajectory (thesis 3.2), the thesis's real set-up
+# (thesis_ur5.yaml: arrival-stamped iGPS, calibration and tool-offset errors, 0.138 s driver delay), on the
+# 0.2 m line. Measured, seeds 1-6: path RMS 1.77-2.02 mm = 0.317-0.362 of the baseline, path max 4.29 mm
+# (the start: the correction starts with the motion); sensor-measured RMS 1.76-1.95 mm. On this short
+# line the start transient weighs more than on the 0.5 m line (24 % there). Until this round the bound
+# was 0.1: the start hold had hidden the transient and the filter had been told exact sampling times.
+extends: ../thesis_ur5.yaml
 name: ci_joint_traj
 strategy: joint_traj
 trajectory:
@@ -10,5 +13,6 @@ trajectory:
     - [0.45,  0.10, 0.25, 1.0, 0.0, 0.0, 0.0]
 joint_traj: {setpoint_hz: 10.0, gain: 1.0, reference: sensor_offset}
 expect:
-  rms_ratio_to_baseline: {max: 0.1}
-  path_max_mm: {max: 1.0}
+  rms_ratio_to_baseline: {max: 0.5}
+  path_max_mm: {max: 5.5}
+  sensor_path_rms_mm: {max: 2.6}

@@ -33,6 +33,9 @@ class PrePlanOptions(InputModel):
     error_frame: Literal["world", "tool"] = "world"
     #: a Cartesian path is executed as targets this far apart (the thesis moved through poses on a line)
     target_spacing_m: Annotated[float, Field(gt=0.0, le=10.0)] = 0.05
+    #: how the arm moves from target to target on a Cartesian path: on the straight line, or as a joint
+    #: move to each pose (MoveIt's PoseMoveInterface, which the thesis used, section 4.1 and 5.3)
+    between_targets: Literal["cartesian", "joint"] = "cartesian"
 
     @model_validator(mode="after")
     def _window_fits(self) -> PrePlanOptions:
@@ -87,6 +90,8 @@ class PrePlan(Strategy):
         """
         if self.ctx.trajectory.mode == "waypoints":
             poses = split_lines(fk(self.ctx.chain, q_start), poses, self.options.target_spacing_m)
+            if self.options.between_targets == "joint":
+                return [Move("joint", i, poses=[T], target=T) for i, T in enumerate(poses)]
         return build_moves(self.ctx.trajectory, self.ctx.chain, poses, split=True)
 
     def goal(self, move: Move) -> Move:
