@@ -87,7 +87,7 @@ class _SignalGuard:
         self.simulating = simulating
 
     def __enter__(self):
-        from igps_cli.runner import raise_interrupted, request_stop
+        from igps_cli.signals import raise_interrupted, request_stop
 
         handler = request_stop if self.simulating else raise_interrupted
         self._old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -115,8 +115,8 @@ def _command(interrupted: str = "stopped"):
 
     ``interrupted`` says what is kept after SIGINT/SIGTERM (only commands under ``_running`` see one).
     """
-    from igps_cli.experiments.batch import InvalidBatch
-    from igps_cli.runner import Interrupted
+    from igps_cli.errors import InvalidBatch
+    from igps_cli.signals import Interrupted
 
     try:
         yield

@@ -452,9 +452,9 @@ class _ScenarioHead(_Model):
     @field_validator("strategy")
     @classmethod
     def _known_strategy(cls, v: str) -> str:
-        from igps_cli.strategies import registry
+        from igps_cli.strategies import BUILTIN, registry
 
-        if v not in registry():
+        if v not in BUILTIN and v not in registry():  # installed plug-ins are looked up only when needed
             raise ValueError(f"unknown strategy '{v}' (choose from {', '.join(registry())})")
         return v
 
@@ -490,26 +490,24 @@ class _ScenarioHead(_Model):
 
 
 def _strategy_has_options(name: str) -> bool:
-    from igps_cli.strategies import registry
+    from igps_cli.strategies import strategy_class
 
-    return registry()[name].Options is not None
+    return strategy_class(name).Options is not None
 
 
-def _scenario_model() -> type[_ScenarioHead]:
-    """The scenario schema, with one section per registered strategy that has options.
+def _scenario_model(strategies: Mapping[str, Any], name: str) -> type[_ScenarioHead]:
+    """The scenario schema, with one section per strategy that has options.
 
     Built from the strategy registry, so a strategy (built-in or installed) brings its own section,
     validated by its own ``Options`` model; the sections sit between ``kf`` and ``controller``.
     """
-    from igps_cli.strategies import registry
-
     sections: dict[str, Any] = {
-        name: (cls.Options, Field(default_factory=cls.Options))
-        for name, cls in registry().items()
+        key: (cls.Options, Field(default_factory=cls.Options))
+        for key, cls in strategies.items()
         if cls.Options is not None
     }
     return create_model(
-        "ScenarioConfig",
+        name,
         __base__=_ScenarioHead,
         __module__=__name__,
         __doc__="One experiment: robot, trajectory, sensors, filter, strategies' options, controller, "
@@ -527,8 +525,37 @@ DEFAULT_POSE = [0.40, -0.20, 0.30, 1.0, 0.0, 0.0, 0.0]
 
 
 # ---------------------------------------------------------------------------------------- loading
+def _builtin_scenario_model() -> type[_ScenarioHead]:
+    from igps_cli.strategies import BUILTIN
+
+    return _scenario_model(BUILTIN, "ScenarioConfig")
+
+
 #: One experiment: robot, trajectory, sensors, strategy, filter, controller, physics, output.
-ScenarioConfig = _scenario_model()
+ScenarioConfig = _builtin_scenario_model()
+#: The same with the sections of installed plug-in strategies (built when a scenario needs one).
+ScenarioConfigWithPlugins: type[_ScenarioHead] | None = None
+
+
+def scenario_model(data: Any = None) -> type[_ScenarioHead]:
+    """The schema a document needs: the built-in one, or the one with the installed plug-ins' sections.
+
+    The second when the document names a strategy or a section that is not built in.
+
+    Looking plug-ins up scans every installed package's metadata (about 40 ms), so commands that need
+    none do not pay for it.
+    """
+    global ScenarioConfigWithPlugins
+    from igps_cli.strategies import BUILTIN, registry
+
+    if isinstance(data, Mapping) and data.get("strategy", "none") in BUILTIN:
+        if all(key in ScenarioConfig.model_fields for key in data):
+            return ScenarioConfig
+    if len(registry()) == len(BUILTIN):
+        return ScenarioConfig
+    if ScenarioConfigWithPlugins is None:
+        ScenarioConfigWithPlugins = _scenario_model(registry(), "ScenarioConfigWithPlugins")
+    return ScenarioConfigWithPlugins
 
 
 def _format_loc(loc: tuple[Any, ...]) -> str:
@@ -659,7 +686,7 @@ def read_yaml(path: Path) -> dict[str, Any]:
 def validate_dict(data: dict[str, Any], source: str) -> ScenarioConfig:
     """Validate a scenario dict; errors name the source and the dotted field."""
     try:
-        return ScenarioConfig.model_validate(data)
+        return scenario_model(data).model_validate(data)
     except ValidationError as e:
         raise ConfigError(validation_message(source, e)) from None
     except RecursionError:
@@ -737,4 +764,4 @@ def to_yaml(cfg: ScenarioConfig) -> str:
 
 def json_schema() -> dict[str, Any]:
     """JSON Schema of the scenario file, for editors' YAML autocompletion."""
-    return ScenarioConfig.model_json_schema()
+    return scenario_model().model_json_schema()

@@ -23,3 +23,12 @@ class SimulationError(IgpsError):
 
 class OutputError(IgpsError):
     """The run folder or a result file cannot be written."""
+
+
+class InvalidBatch(ConfigError):
+    """Some scenarios or matrix points of a batch are invalid; ``problems`` has one message per problem."""
+
+    def __init__(self, problems: list[str] | tuple[str, ...], n_runs: int) -> None:
+        self.problems = list(problems)
+        head = f"{len(self.problems)} problem(s) in the batch ({n_runs} run(s) expanded); nothing was run"
+        super().__init__("\n".join([head, *self.problems]))

@@ -9,11 +9,8 @@ from __future__ import annotations
 
 import math
 import platform
-import signal
-import threading
 import time
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from importlib import metadata
 from pathlib import Path
@@ -36,62 +33,12 @@ from igps_cli.kinematics import (
 )
 from igps_cli.metrics import ErrorMetrics, error_metrics, nearest_on_polyline, target_error
 from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_sensors, tick_ns
+from igps_cli.signals import Interrupted, check_stop
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
 from igps_cli.summary import Expectation, ScoringFacts, SensorCounts, Summary, TrajectoryFacts
 from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
 
 PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
-
-
-class Interrupted(Exception):  # noqa: N818 - it is a signal, not an error
-    """SIGINT/SIGTERM arrived during a run; the run stops cleanly and the log is finalized."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)  # the only argument, so the exception pickles across processes
-        self.signum = int(signum)
-
-    def __str__(self) -> str:
-        return signal.Signals(self.signum).name
-
-
-def raise_interrupted(signum: int, frame: object) -> None:
-    """Signal handler for processes that only wait (sweep parents): stop now, through the clean-up path."""
-    raise Interrupted(signum)
-
-
-_STOP_REQUESTED: list[int] = []
-
-
-def request_stop(signum: int, frame: object) -> None:
-    """Signal handler for processes that simulate: note the signal, stop at the next control tick.
-
-    Raising inside the handler could land in the middle of writing a log record and leave a chunk half
-    written; the loop checks this flag at a safe point instead (every control tick, about 1 ms of wall time).
-    """
-    _STOP_REQUESTED.append(int(signum))
-
-
-@contextmanager
-def simulating_signals():
-    """While this process simulates, a signal that would raise at once is noted for the next tick instead."""
-    swapped = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            if signal.getsignal(sig) is raise_interrupted:
-                swapped[sig] = signal.signal(sig, request_stop)
-    try:
-        yield
-    finally:
-        for sig, handler in swapped.items():
-            signal.signal(sig, handler)
-
-
-def _check_stop() -> None:
-    if _STOP_REQUESTED:
-        # The noted signal is consumed here: it stops this run, not every later run of the process.
-        signum = _STOP_REQUESTED[0]
-        _STOP_REQUESTED.clear()
-        raise Interrupted(signum)
 
 
 @dataclass(frozen=True)
@@ -548,7 +495,7 @@ class Simulation:
 
     def _check_health(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Stop on a signal, on the duration limit or on a diverged state; the motor state now."""
-        _check_stop()
+        check_stop()
         if k >= self.max_ticks:
             raise SimulationError(
                 f"sim.max_duration_s = {self.cfg.sim.max_duration_s:g} s reached before the scenario ended"

@@ -16,6 +16,9 @@ import pytest
 import yaml
 from conftest import SHORT, write_yaml
 
+from igps_cli.config import load_config
+from igps_cli.runner import run_scenario
+
 PLUGIN = '''
 """A third-party package: strategies built on igps_cli.strategies only."""
 
@@ -56,6 +59,18 @@ nudge = igps_plugin_demo:Nudge
 """
 
 
+#: a 5 cm line: the plug-in tests are about who runs the strategy, not what it achieves
+TINY = {
+    **SHORT,
+    "trajectory": {
+        **SHORT["trajectory"],
+        "waypoints": [[0.45, -0.025, 0.25, 1.0, 0.0, 0.0, 0.0], [0.45, 0.025, 0.25, 1.0, 0.0, 0.0, 0.0]],
+        "start_settle_s": 0.2,
+        "settle_s": 0.2,
+    },
+}
+
+
 @pytest.fixture(scope="module")
 def plugin_path(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("site")
@@ -81,28 +96,27 @@ def igps(plugin_path: Path, *args: str, cwd: Path) -> subprocess.CompletedProces
 
 
 def test_a_null_subclass_runs_exactly_like_none(plugin_path, tmp_path):
-    scenario = write_yaml(tmp_path / "short.yaml", SHORT)
-    out = {}
-    for name in ("none", "null_sub"):
-        r = igps(
-            plugin_path,
-            "run",
-            str(scenario),
-            "--strategy",
-            name,
-            "--json",
-            "--quiet",
-            "--out",
-            "o",
-            cwd=tmp_path,
-        )
-        assert r.returncode == 0, r.stderr
-        out[name] = json.loads(r.stdout)["metrics"]
-    assert out["null_sub"] == out["none"]  # every metric, to the last bit
+    scenario = write_yaml(tmp_path / "short.yaml", TINY)
+    r = igps(
+        plugin_path,
+        "run",
+        str(scenario),
+        "--strategy",
+        "null_sub",
+        "--json",
+        "--quiet",
+        "--out",
+        "o",
+        cwd=tmp_path,
+    )
+    assert r.returncode == 0, r.stderr
+    null = json.loads(r.stdout)["metrics"]
+    none = run_scenario(load_config(scenario), write=False).metrics.to_dict()  # the built-in, in process
+    assert null == json.loads(json.dumps(none))  # every metric, to the last bit
 
 
 def test_plugin_strategies_in_compare_and_batch(plugin_path, tmp_path):
-    scenario = write_yaml(tmp_path / "short.yaml", SHORT)
+    scenario = write_yaml(tmp_path / "short.yaml", TINY)
     r = igps(
         plugin_path,
         "compare",
@@ -122,7 +136,7 @@ def test_plugin_strategies_in_compare_and_batch(plugin_path, tmp_path):
     assert rows["null_sub"]["path_rms_mm"] == rows["none"]["path_rms_mm"]
     # nudge with its default options also changes nothing; with a shift it does (below, in a batch)
     matrix = write_yaml(tmp_path / "m.yaml", {"strategy": ["null_sub", "nudge"]})
-    nudged = write_yaml(tmp_path / "nudged.yaml", {**SHORT, "name": "nudged", "nudge": {"shift_rad": 0.002}})
+    nudged = write_yaml(tmp_path / "nudged.yaml", {**TINY, "name": "nudged", "nudge": {"shift_rad": 0.002}})
     r = igps(
         plugin_path,
         "batch",
@@ -144,7 +158,7 @@ def test_plugin_strategies_in_compare_and_batch(plugin_path, tmp_path):
 
 
 def test_plugin_options_are_validated_by_its_own_model(plugin_path, tmp_path):
-    bad = write_yaml(tmp_path / "bad.yaml", {**SHORT, "strategy": "nudge", "nudge": {"shift_deg": 1.0}})
+    bad = write_yaml(tmp_path / "bad.yaml", {**TINY, "strategy": "nudge", "nudge": {"shift_deg": 1.0}})
     r = igps(plugin_path, "validate", str(bad), cwd=tmp_path)
     assert r.returncode == 2
     assert "nudge.shift_deg: unknown key" in r.stderr and "Traceback" not in r.stderr
@@ -160,7 +174,7 @@ def test_plugin_options_are_validated_by_its_own_model(plugin_path, tmp_path):
 
 
 def test_tune_kf_accepts_a_fusing_plugin_strategy(plugin_path, tmp_path):
-    data = {**SHORT, "strategy": "loop_clone"}
+    data = {**TINY, "strategy": "loop_clone"}
     scenario = write_yaml(tmp_path / "loop.yaml", data)
     r = igps(
         plugin_path,
@@ -176,5 +190,6 @@ def test_tune_kf_accepts_a_fusing_plugin_strategy(plugin_path, tmp_path):
     )
     assert r.returncode == 0, r.stderr
     result = json.loads(r.stdout)
-    assert len(result["points"]) == 2
+    # the swept point, and the scenario's own setting as the reference
+    assert sorted(p["params"]["q_bias"] for p in result["points"]) == [1e-9, 1e-8]
     assert yaml.safe_load(yaml.safe_dump(result))  # plain data

@@ -148,11 +148,11 @@ def test_a_noted_signal_stops_one_run_not_every_later_one(tmp_path):
     # process (a pool worker runs many) must not inherit it.
     import signal
 
-    from igps_cli import runner
+    from igps_cli import signals
 
     cfg = validate_dict({**SHORT, "trajectory": {**SHORT["trajectory"], "start_settle_s": 0.1}}, "short")
-    runner.request_stop(signal.SIGTERM, None)
-    with pytest.raises(runner.Interrupted) as info:
+    signals.request_stop(signal.SIGTERM, None)
+    with pytest.raises(signals.Interrupted) as info:
         run_scenario(cfg, write=False)
     assert info.value.signum == signal.SIGTERM
     again = run_scenario(cfg, write=False)

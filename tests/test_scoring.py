@@ -22,7 +22,7 @@ UNSEEN = {
     **SHORT,
     "trajectory": {
         **SHORT["trajectory"],
-        "waypoints": [[0.38, -0.12, 0.20, 1, 0, 0, 0], [0.52, 0.06, 0.20, 1, 0, 0, 0]],
+        "waypoints": [[0.40, -0.08, 0.20, 1, 0, 0, 0], [0.50, 0.04, 0.20, 1, 0, 0, 0]],
         "max_tool_speed_m_s": 0.08,
     },
     # the iGPS as the thesis had it: arrival stamps, calibration and tool-offset errors, dynamic lag

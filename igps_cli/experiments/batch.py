@@ -39,7 +39,7 @@ from typing import Any, Literal
 from xml.etree import ElementTree as ET
 
 from igps_cli import config as C
-from igps_cli.errors import ConfigError, OutputError
+from igps_cli.errors import ConfigError, InvalidBatch, OutputError
 from igps_cli.experiments.executors import Execute, Job, JobResult, default_jobs, make_executor
 from igps_cli.io.run_folder import ensure_folder, read_json, write_json, write_text
 from igps_cli.summary import Expectation, Summary
@@ -53,15 +53,6 @@ MATRIX_KEYS = ("strategy", "seed", "set")
 MAX_RUNS = 10_000
 
 Status = Literal["passed", "failed", "error"]
-
-
-class InvalidBatch(ConfigError):
-    """Some scenarios or matrix points of a batch are invalid; ``problems`` has one message per problem."""
-
-    def __init__(self, problems: Sequence[str], n_runs: int) -> None:
-        self.problems = list(problems)
-        head = f"{len(self.problems)} problem(s) in the batch ({n_runs} run(s) expanded); nothing was run"
-        super().__init__("\n".join([head, *self.problems]))
 
 
 # ------------------------------------------------------------------------------------------- matrix

@@ -57,7 +57,8 @@ class JobResult:
 
 def run_job(job: Job) -> JobResult:
     """Run one job (in a worker process): validate, run, summarize. Domain errors become results."""
-    from igps_cli.runner import run_scenario, simulating_signals
+    from igps_cli.runner import run_scenario
+    from igps_cli.signals import simulating_signals
 
     t0 = time.perf_counter()
     try:
@@ -80,7 +81,7 @@ def default_jobs() -> int:
 
 def _worker_init() -> None:
     """Workers leave Ctrl-C to the parent, and stop cleanly (run folder marked, log finalized) on SIGTERM."""
-    from igps_cli.runner import request_stop
+    from igps_cli.signals import request_stop
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, request_stop)
@@ -115,7 +116,7 @@ def run_job_guarded(job: Job) -> JobResult:
     Interactive commands let a bug raise (it is a bug, the traceback must be seen); a batch of a hundred runs
     must not lose ninety-nine results to one of them, so the traceback travels in the error text instead.
     """
-    from igps_cli.runner import Interrupted
+    from igps_cli.signals import Interrupted
 
     t0 = time.perf_counter()
     try:

@@ -58,6 +58,7 @@ from igps_cli.estimation.filter import (
 )
 from igps_cli.io.run_folder import create_unique_folder, write_json, write_text
 from igps_cli.metrics import rms
+from igps_cli.signals import Interrupted
 
 __all__ = [
     "KfSensorConfig",
@@ -533,7 +534,7 @@ def run_kf_test(cfg: KfTestConfig, *, out_dir: Path | None = None, write: bool =
     try:
         result = _simulate(cfg, model, run_dir, runner)
     except BaseException as e:
-        stopped = (KeyboardInterrupt, runner.Interrupted) if runner else (KeyboardInterrupt,)
+        stopped = (KeyboardInterrupt, Interrupted)
         status, error = ("interrupted" if isinstance(e, stopped) else "failed"), str(e)
         raise
     finally:

@@ -38,7 +38,7 @@ from igps_cli.estimation import filter as E
 from igps_cli.estimation.models import FILTER_MODELS, build_filter_model
 from igps_cli.experiments.executors import LOCAL, Job, JobResult, default_jobs
 from igps_cli.io.run_folder import ensure_folder, read_json, write_json, write_text
-from igps_cli.sensors.names import ENCODER, IGPS
+from igps_cli.names import ENCODER, IGPS
 from igps_cli.strategies import registry
 from igps_cli.summary import Summary
 

@@ -26,7 +26,7 @@ from igps_cli.sensors.pose_tracker import PoseTracker
 if TYPE_CHECKING:
     from igps_cli.config import ScenarioConfig
 
-from igps_cli.sensors.names import ENCODER, IGPS  # noqa: E402
+from igps_cli.names import ENCODER, IGPS  # noqa: E402
 
 #: every sensor of a run, in the order they are read and counted
 SENSOR_TYPES: dict[str, type[Sensor]] = {ENCODER: Encoder, IGPS: PoseTracker}

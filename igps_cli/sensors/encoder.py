@@ -6,8 +6,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from igps_cli.names import ENCODER
 from igps_cli.sensors.base import EncoderReading, Probe, Sensor
-from igps_cli.sensors.names import ENCODER
 
 if TYPE_CHECKING:
     from igps_cli.config import EncoderConfig, ScenarioConfig

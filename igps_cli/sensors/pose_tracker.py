@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from igps_cli.kinematics import matrix_from_rotvec, rot_rpy, transform
+from igps_cli.names import IGPS
 from igps_cli.sensors.base import ArrivedPose, PoseReading, Probe, Sensor, schedule
-from igps_cli.sensors.names import IGPS
 
 if TYPE_CHECKING:
     from igps_cli.config import IgpsConfig, ScenarioConfig

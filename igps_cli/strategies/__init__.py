@@ -73,6 +73,8 @@ def registry() -> dict[str, type[Strategy]]:
 
 def strategy_class(name: str) -> type[Strategy]:
     """The strategy registered as ``name``; ConfigError naming the known ones otherwise."""
+    if name in BUILTIN:
+        return BUILTIN[name]
     known = registry()
     if name not in known:
         raise ConfigError(f"unknown strategy '{name}' (choose from {', '.join(known)})")

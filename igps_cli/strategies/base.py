@@ -13,11 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
 
-import numpy as np
-
-from igps_cli.kinematics import JOINT_NAMES, fk, quat_from_matrix
-
 if TYPE_CHECKING:
+    import numpy as np
+
     from igps_cli.config import TrajectoryConfig
     from igps_cli.kinematics import Chain, IkSolver
     from igps_cli.schema import InputModel
@@ -49,13 +47,18 @@ class LogSink:
 
     def joints(self, topic: str, stamp_ns: int, q: np.ndarray) -> None:
         """A joint vector (rad) as sensor_msgs/JointState, stamped and log-timed ``stamp_ns``."""
-        if topic == self.CORRECTION and self.first_correction_ns is None and np.any(q != 0.0):
+        from igps_cli.kinematics import JOINT_NAMES
+
+        if topic == self.CORRECTION and self.first_correction_ns is None and any(q != 0.0):
             self.first_correction_ns = stamp_ns
         self._rec.joint_state(topic, stamp_ns, stamp_ns, JOINT_NAMES, q)
 
     def pose(self, topic: str, stamp_ns: int, T: np.ndarray) -> None:
         """A 4x4 pose in the base frame as geometry_msgs/PoseStamped."""
-        if topic == self.CORRECTION and self.first_correction_ns is None and np.any(T != np.eye(4)):
+        from igps_cli.kinematics import quat_from_matrix
+
+        moved = T[:3, 3].any() or (T[:3, :3] != [[1, 0, 0], [0, 1, 0], [0, 0, 1]]).any()
+        if topic == self.CORRECTION and self.first_correction_ns is None and moved:
             self.first_correction_ns = stamp_ns
         self._rec.pose(topic, stamp_ns, stamp_ns, "base", T[:3, 3], quat_from_matrix(T[:3, :3]))
 
@@ -106,6 +109,10 @@ class Tick:
 
 def build_moves(traj: TrajectoryConfig, chain: Chain, poses: list[np.ndarray], split: bool) -> list[Move]:
     """The scenario's motions: one Cartesian path (or one per waypoint when ``split``), or joint moves."""
+    import numpy as np
+
+    from igps_cli.kinematics import fk
+
     if traj.mode == "joints":
         return [
             Move("joint", i, q_goal=np.array(q, dtype=float), target=fk(chain, np.array(q, dtype=float)))

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
 from igps_cli.strategies.base import Strategy, Tick
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class JointLoop(Strategy):

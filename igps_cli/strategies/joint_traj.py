@@ -7,13 +7,15 @@ constant error e; accumulating it with 0 < k <= 1 converges (k = 1 cancels a con
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import numpy as np
 from pydantic import Field
 
 from igps_cli.schema import InputModel, Positive
 from igps_cli.strategies.base import Strategy, Tick
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class JointTrajOptions(InputModel):
@@ -51,6 +53,8 @@ class JointTraj(Strategy):
     uses_estimate = True
 
     def __init__(self, ctx, options: JointTrajOptions | None = None) -> None:
+        import numpy as np  # lazily: config imports strategies for their options; validating needs none
+
         super().__init__(ctx, options or JointTrajOptions())
         self.every = max(1, round(1.0 / (self.options.setpoint_hz * ctx.dt_s)))
         self.delay_ticks = round(self.options.delay_s * ctx.physics_hz)

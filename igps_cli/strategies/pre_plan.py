@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
-import numpy as np
 from pydantic import Field, model_validator
 
-from igps_cli.kinematics import fk, orthonormalize
 from igps_cli.schema import InputModel
 from igps_cli.strategies.base import Move, Strategy, StrategyContext, Tick, build_moves
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: readings kept for averaging at a target: 10 s at 40 Hz, far more than any averaging window
 _KEPT_READINGS = 400
@@ -46,6 +47,8 @@ class PrePlanOptions(InputModel):
 
 def pose_error(T_a: np.ndarray, T_cmd: np.ndarray, frame: str = "world") -> np.ndarray:
     """E with T_a = E T_cmd (world frame) or T_a = T_cmd E (tool frame): thesis Eq. 3.2 made explicit."""
+    import numpy as np  # lazily, as in every function here: config imports this file for its options
+
     return T_a @ np.linalg.inv(T_cmd) if frame == "world" else np.linalg.inv(T_cmd) @ T_a
 
 
@@ -55,6 +58,8 @@ def corrected_target(E: np.ndarray, T_d: np.ndarray, frame: str = "world") -> np
     Thesis Eq. 3.3 as printed, T_d E, multiplies by the error instead of its inverse and doubles a
     constant error; this is the form that cancels it (DESIGN.md).
     """
+    import numpy as np
+
     Einv = np.linalg.inv(E)
     return Einv @ T_d if frame == "world" else T_d @ Einv
 
@@ -77,6 +82,8 @@ class PrePlan(Strategy):
     Options = PrePlanOptions
 
     def __init__(self, ctx: StrategyContext, options: PrePlanOptions | None = None) -> None:
+        import numpy as np
+
         super().__init__(ctx, options or PrePlanOptions())
         self.E = np.eye(4)
         self.T_cmd: np.ndarray | None = None
@@ -88,6 +95,8 @@ class PrePlan(Strategy):
 
         A Cartesian path becomes targets ``target_spacing_m`` apart along its lines.
         """
+        from igps_cli.kinematics import fk
+
         if self.ctx.trajectory.mode == "waypoints":
             poses = split_lines(fk(self.ctx.chain, q_start), poses, self.options.target_spacing_m)
             if self.options.between_targets == "joint":
@@ -111,6 +120,10 @@ class PrePlan(Strategy):
 
     def average(self, k: int) -> np.ndarray | None:
         """Mean pose over the averaging window ending at tick k: mean position, projected mean rotation."""
+        import numpy as np
+
+        from igps_cli.kinematics import orthonormalize
+
         since = k - round(self.options.average_window_s * self.ctx.physics_hz)
         Ts = [T for taken, T in self._recent if taken >= since]
         if not Ts:

@@ -6,12 +6,16 @@ parameter no model has read before also needs its field in ``config.KfConfig`` (
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
 from igps_cli.errors import ConfigError
-from igps_cli.estimation.filter import KFModel
 from igps_cli.estimation.models import bias, constant_velocity, thesis
 from igps_cli.estimation.models.spec import FilterModelSpec
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from igps_cli.estimation.filter import KFModel
 
 FILTER_MODELS: dict[str, FilterModelSpec] = {m.SPEC.name: m.SPEC for m in (thesis, constant_velocity, bias)}
 
@@ -35,6 +39,8 @@ def build_filter_model(kf, dt_s: float, x0: np.ndarray | None = None) -> KFModel
         ConfigError: an unknown model, or a covariance that is not positive semi-definite or of the
             wrong size.
     """
+    import numpy as np
+
     spec = filter_model(kf.model)
     q0 = np.zeros(6) if x0 is None else np.asarray(x0, dtype=float)
     try:

@@ -6,14 +6,14 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from igps_cli.estimation.filter import KFModel, SensorModel, check_n_joints, initial_state, per_joint
 from igps_cli.estimation.models.spec import FilterModelSpec
-from igps_cli.sensors.names import ENCODER, IGPS
+from igps_cli.names import ENCODER, IGPS
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from igps_cli.config import KfConfig
+    from igps_cli.estimation.filter import KFModel
 
 
 def constant_velocity_model(
@@ -56,6 +56,11 @@ def constant_velocity_model(
     Returns:
         The validated model; output C = [I 0].
     """
+    # numpy and the filter (scipy) only when a model is built: config checks the names without them
+    import numpy as np
+
+    from igps_cli.estimation.filter import KFModel, SensorModel, check_n_joints, initial_state, per_joint
+
     n = check_n_joints(n_joints)
     if not (math.isfinite(dt_s) and dt_s > 0.0):
         raise ValueError(f"dt_s must be > 0, got {dt_s!r}")

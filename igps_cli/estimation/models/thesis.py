@@ -5,14 +5,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from igps_cli.estimation.filter import KFModel, SensorModel, check_n_joints, initial_state, per_joint
 from igps_cli.estimation.models.spec import FilterModelSpec
-from igps_cli.sensors.names import ENCODER, IGPS
+from igps_cli.names import ENCODER, IGPS
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from igps_cli.config import KfConfig
+    from igps_cli.estimation.filter import KFModel
 
 
 def thesis_model(
@@ -45,6 +45,11 @@ def thesis_model(
     Returns:
         The validated model; output C = I.
     """
+    # numpy and the filter (scipy) only when a model is built: config checks the names without them
+    import numpy as np
+
+    from igps_cli.estimation.filter import KFModel, SensorModel, check_n_joints, initial_state, per_joint
+
     n = check_n_joints(n_joints)
     eye = np.eye(n)
     return KFModel(
