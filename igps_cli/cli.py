@@ -416,6 +416,43 @@ KfConfigArg = Annotated[
 ]
 
 
+@app.command()
+def budget(
+    scenario: ConfigArg,
+    strategy: StrategyOpt = None,
+    sources: Annotated[
+        str | None, typer.Option("--sources", help="Comma-separated subset, e.g. payload,sensor_latency.")
+    ] = None,
+    seeds: Annotated[int, typer.Option("--seeds", min=1, help="Average over N seeds.")] = 1,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", min=1, help="Parallel runs (default: all cores).")
+    ] = None,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    executor: ExecutorOpt = "local",
+    scheduler: SchedulerOpt = None,
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
+) -> None:
+    """Where the residual error comes from: each error source removed, and alone, against the full run."""
+    from igps_cli.experiments import budget as B
+
+    with _command("finished runs are kept; the same command resumes"):
+        execute = _executor(executor, scheduler, jobs)
+        cfg = _load(scenario, set_, None, strategy)
+        picked = B.pick_sources([s.strip() for s in sources.split(",")] if sources else None)
+        n_runs = len(B.plan(cfg, picked)) * seeds
+        with _running(_show(quiet, json_), "runs", n_runs) as advance:
+            result = B.run_budget(
+                cfg, sources=picked, n_seeds=seeds, jobs=jobs, out_dir=out, execute=execute, on_result=advance
+            )
+    if json_:
+        print(dumps(result.to_dict()))
+        return
+    console.print(render.budget_table(result))
+    console.print(f"budget folder: {result.out_dir}  (budget.json, budget.png, runs/)", highlight=False)
+
+
 @app.command("kf-test")
 def kf_test(
     config: KfConfigArg, set_: SetOpt = None, seed: SeedOpt = None, out: OutOpt = None, json_: JsonOpt = False

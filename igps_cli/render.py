@@ -13,6 +13,7 @@ from rich.table import Table
 
 if TYPE_CHECKING:
     from igps_cli.experiments.batch import BatchResult, TableRow
+    from igps_cli.experiments.budget import BudgetResult
     from igps_cli.experiments.comparison import CompareResult
     from igps_cli.experiments.kftest import KfTestResult
     from igps_cli.experiments.tuning import Grid, TunePoint, TuneResult
@@ -242,3 +243,46 @@ def report_table(r: Report) -> Table:
     if m.target_position_mm:
         rows.append(("target error max (mm)", f"{m.target_error_max_mm:.6f}"))
     return metrics_table(f"{r.log.parent.name}: rebuilt from the log", rows)
+
+
+def budget_table(result: BudgetResult) -> Table:
+    """``igps budget``'s table: the active sources by what removing each buys, then the inactive ones."""
+    from igps_cli.experiments.budget import ranked
+
+    full = result.full
+    seeds = (
+        f"seed {result.seeds[0]}"
+        if len(result.seeds) == 1
+        else f"seeds {result.seeds[0]}..{result.seeds[-1]}"
+    )
+    table = Table(
+        title=f"{result.scenario}: error budget of {result.strategy} ({seeds}); full path RMS "
+        f"{full.path_rms_mm:.3f} mm, max {full.path_max_mm:.3f} mm",
+        title_justify="left",
+    )
+    table.caption = (
+        f"Contributions do not add: the sources interact. Root-sum-square of the 'alone' RMS values: "
+        f"{result.rss_alone_mm:.3f} mm, against the full {full.path_rms_mm:.3f} mm. With every source "
+        f"removed (the controller's floor): {result.all_removed.path_rms_mm:.3f} mm."
+    )
+    for col in (
+        "source",
+        "removed: RMS (mm)",
+        "removing it buys (mm)",
+        "alone: RMS (mm)",
+        "sensor RMS removed (mm)",
+    ):
+        table.add_column(col, justify="left" if col == "source" else "right")
+    for s in ranked(result):
+        sensor = s.removed.sensor_path_rms_mm
+        table.add_row(
+            s.name,
+            f"{s.removed.path_rms_mm:.3f}",
+            f"{full.path_rms_mm - s.removed.path_rms_mm:+.3f}",
+            f"{s.alone.path_rms_mm:.3f}",
+            "-" if sensor is None else f"{sensor:.3f}",
+        )
+    for s in result.sources:
+        if not s.active:
+            table.add_row(s.name, "not active", "", "", "")
+    return table

@@ -116,11 +116,17 @@ class PoseTracker(Sensor):
         """Arrived readings, less bit-identical repeats.
 
         A real sensor's noise never repeats a reading to the last bit: a repeat is a frozen sensor (or
-        measurement server), and the receiver drops it.
+        measurement server), and the receiver drops it. A noiseless sensor (an error budget switches the
+        noise off) repeats itself whenever the arm is still, which is no fault.
         """
+        noisy = self.cfg.position_noise_mm > 0 or self.cfg.orientation_noise_deg > 0
         fresh = []
         for r in super().deliver(tick):
-            if self._last_delivered is not None and np.array_equal(r.T_sensor, self._last_delivered):
+            if (
+                noisy
+                and self._last_delivered is not None
+                and np.array_equal(r.T_sensor, self._last_delivered)
+            ):
                 self.repeats_rejected += 1
                 continue
             self._last_delivered = r.T_sensor
