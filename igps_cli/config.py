@@ -171,6 +171,18 @@ class EncoderConfig(_Model):
     latency_s: NonNeg = 0.0
 
 
+#: The set-up of the thesis (4.2): the reference frame set up with the i6 probe by probing points at the
+#: robot; each point is good to about 0.2 mm (Table 5.1), spread over about 0.5 m: 0.2 mm and 0.2/500 rad
+#: (0.02 deg) per axis, pivoting about the robot base where the points were probed. The two i5 probes'
+#: frame-of-frames to tool0 offset measured once with the same system: the same 0.2 mm / 0.02 deg.
+_PROBED_SET_UP: dict[str, Any] = {
+    "calibration_pivot": "robot_base",
+    "calibration_sigma_mm": 0.2,
+    "calibration_sigma_deg": 0.02,
+    "tool_offset_sigma_mm": 0.2,
+    "tool_offset_sigma_deg": 0.02,
+}
+
 IGPS_PRESETS: dict[str, dict[str, Any]] = {
     # The iGPS as the thesis's set-up had it (thesis 2.1, 4.2, 5.1, Table 5.6), each value sourced:
     "igps": {
@@ -194,16 +206,7 @@ IGPS_PRESETS: dict[str, dict[str, Any]] = {
         # a position lag of 3.3 ms gives 3.3 mm at 1 m/s and less below 0.1 m/s, as the study found
         "dynamic_lag_s": 0.0033,
         "speed_noise_mm_per_m_s": 0.0,
-        # thesis 4.2: the reference frame was set up with the i6 probe by probing points at the robot; each
-        # point is good to about 0.2 mm (Table 5.1), spread over about 0.5 m: 0.2 mm and 0.2/500 rad
-        # (0.02 deg) per axis, pivoting about the robot base where the points were probed
-        "calibration_pivot": "robot_base",
-        "calibration_sigma_mm": 0.2,
-        "calibration_sigma_deg": 0.02,
-        # the two i5 probes' frame-of-frames to tool0: measured once with the same system, the same
-        # 0.2 mm / 0.02 deg per axis
-        "tool_offset_sigma_mm": 0.2,
-        "tool_offset_sigma_deg": 0.02,
+        **_PROBED_SET_UP,
     },
     # thesis Table 5.1: Kinect with ViSP tracking, 10-30 Hz, 7.9 mm RMS static. A frame of latency (50 ms
     # at 20 Hz) stamped on arrival, as any camera behind ROS without hardware sync; no dynamic-error study
@@ -217,11 +220,7 @@ IGPS_PRESETS: dict[str, dict[str, Any]] = {
         "time_sync_error_s": 0.0,
         "dynamic_lag_s": 0.0,
         "speed_noise_mm_per_m_s": 0.0,
-        "calibration_pivot": "robot_base",
-        "calibration_sigma_mm": 0.2,
-        "calibration_sigma_deg": 0.02,
-        "tool_offset_sigma_mm": 0.2,
-        "tool_offset_sigma_deg": 0.02,
+        **_PROBED_SET_UP,
     },
 }
 
