@@ -15,8 +15,9 @@ $(BIN)/igps: pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(BIN)/igps
 
+# On every core (pytest-xdist): the tests are independent runs in their own folders and processes.
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto
 
 lint: setup
 	$(BIN)/ruff check igps_cli tests
