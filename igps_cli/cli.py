@@ -342,6 +342,7 @@ def tune_kf(
     scenario: ConfigArg,
     q: SweepOpt = None,
     q_bias: SweepOpt = None,
+    q_bias_rate: SweepOpt = None,
     r_encoder: SweepOpt = None,
     r_igps: SweepOpt = None,
     model: Annotated[str | None, typer.Option(help="Filter models to sweep, e.g. thesis,bias.")] = None,
@@ -371,7 +372,13 @@ def tune_kf(
         cfg = _load(scenario, set_, None, strategy)
         if measure_r:
             return _print_measured_r(cfg, tuning.measure_r(cfg), json_)
-        sweeps = {"q": q, "q_bias": q_bias, "r_encoder": r_encoder, "r_igps": r_igps}
+        sweeps = {
+            "q": q,
+            "q_bias": q_bias,
+            "q_bias_rate": q_bias_rate,
+            "r_encoder": r_encoder,
+            "r_igps": r_igps,
+        }
         grid = tuning.make_grid(cfg, sweeps, model, seeds)
         with _running(_show(quiet, json_), "runs", tuning.count_runs(grid, search)) as advance:
             kwargs = {"out_dir": out, "jobs": jobs, "execute": execute, "on_result": advance}

@@ -336,6 +336,8 @@ class KfConfig(_Model):
     model: str = "thesis"
     q: Positive | JointsPositive = 1.0e-6
     q_bias: Positive = 1.0e-9
+    #: the bias_rate model's random walk of the offset's rate per step, (rad/s)^2
+    q_bias_rate: Positive = 1.0e-9
     r_encoder: Positive | JointsPositive = 1.0e-9
     r_igps: Positive | JointsPositive = 1.0e-6
     p0: Positive = 1.0e-4
@@ -411,6 +413,7 @@ class TuneConfig(_Model):
 
     q: Sweep | None = None
     q_bias: Sweep | None = None
+    q_bias_rate: Sweep | None = None
     r_encoder: Sweep | None = None
     r_igps: Sweep | None = None
     model: Annotated[list[str], Field(min_length=1)] | None = None

@@ -48,6 +48,23 @@ def _strip(data: object) -> object:
     return data
 
 
+def messages_digest(log: Path) -> str:
+    """sha256 over every message (topic, log time, publish time, payload) in the order written.
+
+    The log's metadata (the resolved scenario) is left out: when a change only adds a scenario key, the
+    file's bytes differ but every message can still be the same, which is what this tells apart.
+    """
+    from mcap.reader import make_reader
+
+    h = hashlib.sha256()
+    with open(log, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            h.update(channel.topic.encode())
+            h.update(message.log_time.to_bytes(8, "little") + message.publish_time.to_bytes(8, "little"))
+            h.update(len(message.data).to_bytes(8, "little") + message.data)
+    return h.hexdigest()
+
+
 def run_one(tree: Path, scenario: str, strategy: str) -> dict:
     """One run on one side: the log's sha256 and the summary minus timings (None when igps refused it)."""
     with tempfile.TemporaryDirectory(prefix="igps-same-") as out:
@@ -79,6 +96,7 @@ def run_one(tree: Path, scenario: str, strategy: str) -> dict:
         run_dir = folders[0]
         log = run_dir / "log.mcap"
         result["log_sha256"] = hashlib.sha256(log.read_bytes()).hexdigest() if log.exists() else None
+        result["messages_sha256"] = messages_digest(log) if log.exists() else None
         summary = run_dir / "summary.json"
         result["summary"] = _strip(json.loads(summary.read_text())) if summary.exists() else None
         return result
@@ -123,7 +141,7 @@ def reference(ref: str, jobs: int) -> tuple[str, dict[str, dict]]:
     """The reference commit's results, from the cache or from a fresh export of that commit."""
     sha = subprocess.run(["git", "rev-parse", ref], cwd=ROOT, capture_output=True, text=True, check=True)
     sha = sha.stdout.strip()
-    cache = ROOT / "runs" / ".same" / f"{sha}.json"
+    cache = ROOT / "runs" / ".same" / f"{sha}-v2.json"  # v2: with the messages' digest
     if cache.exists():
         return sha, json.loads(cache.read_text())
     archive = subprocess.run(["git", "archive", sha], cwd=ROOT, capture_output=True, check=True)
@@ -143,7 +161,7 @@ def main() -> int:
     args = ap.parse_args()
     sha, ref = reference(args.ref, args.jobs)
     new = working_tree(args.jobs)
-    bad = 0
+    bad = layout = 0
     for key in sorted(set(ref) | set(new)):
         a, b = ref.get(key), new.get(key)
         if a is None or b is None:
@@ -153,11 +171,15 @@ def main() -> int:
         if "error" in a and "error" in b and a["error"] == b["error"]:
             print(f"skip  {key}: refused on both sides ({a['error']})")
             continue
+        same_file = a.get("log_sha256") == b.get("log_sha256")
+        same_messages = same_file or (
+            a.get("messages_sha256") is not None and a.get("messages_sha256") == b.get("messages_sha256")
+        )
         problems = [
             what
             for what, same in (
                 ("exit code", a.get("exit") == b.get("exit")),
-                ("log.mcap sha256", a.get("log_sha256") == b.get("log_sha256")),
+                ("log.mcap messages", same_messages),
                 ("summary.json", a.get("summary") == b.get("summary")),
             )
             if not same
@@ -165,10 +187,15 @@ def main() -> int:
         if problems:
             bad += 1
             print(f"DIFF  {key}: {', '.join(problems)}")
-        else:
+        elif same_file:
             print(f"same  {key}  {(a.get('log_sha256') or 'no log')[:16]}")
+        else:
+            layout += 1
+            print(f"same  {key}  every message identical; the log's metadata (resolved scenario) differs")
     n = len(set(ref) | set(new))
     print(f"{n - bad} of {n} runs identical to {sha[:10]} (log.mcap sha256, summary.json minus timings)")
+    if layout:
+        print(f"  of them {layout} with identical messages but a changed resolved scenario in the metadata")
     return 1 if bad else 0
 
 

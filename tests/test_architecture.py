@@ -67,7 +67,7 @@ def test_the_registries_name_every_builtin():
     from igps_cli.strategies import registry
 
     assert list(registry())[:4] == ["none", "pre_plan", "joint_traj", "joint_loop"]
-    assert set(FILTER_MODELS) == {"thesis", "constant_velocity", "bias"}
+    assert set(FILTER_MODELS) == {"thesis", "constant_velocity", "bias", "bias_rate"}
     assert list(SENSOR_TYPES) == ["encoder", "igps"]
 
 

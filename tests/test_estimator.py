@@ -592,3 +592,42 @@ def test_bench_runs() -> None:
     result = bench_estimator(repeats=20)
     assert set(result) == {"predict_update_us", "delayed_replay_10_us"}
     assert all(v > 0 for v in result.values())
+
+
+def test_bias_rate_matches_filterpy_and_follows_a_drifting_offset_without_lag() -> None:
+    from igps_cli.estimation.models.bias_rate import bias_rate_model
+
+    # exact against filterpy on the same data, as every model
+    model = bias_rate_model(2, dt_s=0.008)
+    rng = np.random.default_rng(5)
+    est = Estimator(model, history_steps=0)
+    kf = KalmanFilter(dim_x=model.n, dim_z=2)
+    kf.x = model.x0.reshape(-1, 1).copy()
+    kf.P, kf.F, kf.Q = model.P0.copy(), model.F.copy(), model.Q.copy()
+    for k in range(200):
+        if k > 0:
+            kf.predict()
+            est.advance(k)
+        for s in model.sensors:
+            z = rng.normal(size=2) * 1e-3
+            est.add(s.name, k, z)
+            kf.update(z.reshape(-1, 1), R=s.R, H=s.H)
+        x, P = est.state()
+        assert_close(x, kf.x[:, 0])
+        assert_close(P, kf.P)
+    # an offset drifting at 1 mrad/s that only the iGPS sees (40 Hz, every third step): the random-walk
+    # offset of the bias model lags behind it; its rate as a state follows it
+    dt, n = 0.008, 2000
+    lag = {}
+    for name, m in (("bias", bias_model(1)), ("bias_rate", bias_rate_model(1, dt_s=dt))):
+        e = Estimator(m, history_steps=0)
+        out = []
+        for k in range(n):
+            if k:
+                e.advance(k)
+            e.add("encoder", k, np.zeros(1))
+            if k % 3 == 0:
+                e.add("igps", k, np.array([1e-3 * k * dt]))
+            out.append(e.output()[0][0])
+        lag[name] = abs(1e-3 * (n - 1) * dt - out[-1])
+    assert lag["bias_rate"] < 0.05 * lag["bias"]

@@ -81,7 +81,7 @@ __all__ = [
 STATUSES: tuple[str, ...] = ("applied", "gated", "downsampled", "rejected_old", "rejected_future")
 """Every status a reading can have; keys of each sensor's entry in :attr:`Estimator.counts`."""
 
-_KINDS = ("thesis", "constant_velocity", "bias", "custom")
+_KINDS = ("thesis", "constant_velocity", "bias", "bias_rate", "custom")
 _SYM_RTOL = 1e-12  # |A - A'| <= 1e-12 * max|A|
 _PSD_RTOL = 1e-12  # min eigenvalue >= -1e-12 * max |eigenvalue|
 

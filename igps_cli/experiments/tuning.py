@@ -42,7 +42,7 @@ from igps_cli.names import ENCODER, IGPS
 from igps_cli.strategies import registry
 from igps_cli.summary import Summary
 
-PARAMS = ("q", "q_bias", "r_encoder", "r_igps")
+PARAMS = ("q", "q_bias", "q_bias_rate", "r_encoder", "r_igps")
 
 
 def parse_sweep(text: str | list[float], what: str) -> list[float]:
@@ -121,7 +121,8 @@ def make_grid(
             )
     if not values and len(model_list) == 1:
         raise ConfigError(
-            "nothing to sweep: give --q, --q-bias, --r-encoder, --r-igps or --model (or a tune: section)"
+            "nothing to sweep: give --q, --q-bias, --q-bias-rate, --r-encoder, --r-igps or --model "
+            "(or a tune: section)"
         )
     n_seeds = seeds or tune.seeds
     return Grid(values, model_list, tuple(cfg.seed + i for i in range(n_seeds)))

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from igps_cli.errors import ConfigError
-from igps_cli.estimation.models import bias, constant_velocity, thesis
+from igps_cli.estimation.models import bias, bias_rate, constant_velocity, thesis
 from igps_cli.estimation.models.spec import FilterModelSpec
 
 if TYPE_CHECKING:
@@ -17,7 +17,9 @@ if TYPE_CHECKING:
 
     from igps_cli.estimation.filter import KFModel
 
-FILTER_MODELS: dict[str, FilterModelSpec] = {m.SPEC.name: m.SPEC for m in (thesis, constant_velocity, bias)}
+FILTER_MODELS: dict[str, FilterModelSpec] = {
+    m.SPEC.name: m.SPEC for m in (thesis, constant_velocity, bias, bias_rate)
+}
 
 __all__ = ["FILTER_MODELS", "FilterModelSpec", "build_filter_model", "filter_model"]
 
