@@ -49,9 +49,10 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-import pybullet as p
 
-from igps_cli.world import bullet_stdout_silenced
+from igps_cli.world import bullet_stdout_silenced, import_pybullet
+
+p = import_pybullet()
 
 _SIZE_LEN = {"box": 3, "sphere": 1, "cylinder": 2}
 #: Tolerance on the joint limits (rad): the URDF writes pi with 15 digits, users write math.pi.

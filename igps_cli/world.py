@@ -54,6 +54,31 @@ def bullet_stdout_silenced():
         os.close(saved)
 
 
+def import_pybullet():
+    """pybullet, with the build-time banner its C extension prints on stderr at import silenced.
+
+    The banner would land in every command's output (inside a progress line on a terminal) and in every
+    pool worker's. Only the import itself is silenced: pybullet's later messages go where they went.
+    """
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    try:
+        saved = os.dup(2)
+    except OSError:  # no fd 2: nothing to protect
+        import pybullet
+
+        return pybullet
+    try:
+        sys.stderr.flush()
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 2)
+            import pybullet
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    return pybullet
+
+
 @dataclass(frozen=True)
 class KinematicErrors:
     """Per-joint perturbation of the joint origins: translation (m) and rotation (rad, roll-pitch-yaw)."""
@@ -187,7 +212,7 @@ class World:
         physics_hz: float,
         solver_iterations: int = 50,
     ) -> None:
-        import pybullet as p
+        p = import_pybullet()
 
         self._p = p
         self.client = p.connect(p.DIRECT)
@@ -349,7 +374,7 @@ class NominalDynamics:
     """Rigid-body inverse dynamics of the NOMINAL model (what the controller believes), own client."""
 
     def __init__(self, nominal_urdf: Path) -> None:
-        import pybullet as p
+        p = import_pybullet()
 
         self._p = p
         self.client = p.connect(p.DIRECT)

@@ -124,6 +124,7 @@ def test_same_seed_same_numbers_in_new_processes(short_yaml, tmp_path):
     for i in range(2):
         r = run_cli("run", str(short_yaml), "--json", "--quiet", "--out", str(tmp_path / f"r{i}"))
         assert r.returncode == 0, r.stderr
+        assert "pybullet build time" not in r.stderr  # no library banner in a command's output
         outs.append(json.loads(r.stdout))
     assert outs[0]["metrics"] == outs[1]["metrics"]
     assert outs[0]["sensors"] == outs[1]["sensors"]
