@@ -51,6 +51,13 @@ def nearest_on_polyline(points: np.ndarray, path: np.ndarray, k: int = 6) -> tup
     return nearest, points - nearest
 
 
+def polyline(points: np.ndarray) -> np.ndarray:
+    """Points (M, 3) less consecutive exact repeats: a held pose adds no segment to a path."""
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = np.any(points[1:] != points[:-1], axis=1)
+    return points[keep]
+
+
 def target_error(
     p_true: np.ndarray, quat_true: np.ndarray, p_target: np.ndarray, quat_target: np.ndarray
 ) -> tuple[float, float]:

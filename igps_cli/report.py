@@ -17,7 +17,7 @@ import numpy as np
 from igps_cli.errors import ConfigError
 from igps_cli.io.readers import read_poses, topic_counts
 from igps_cli.kinematics import matrix_from_quat
-from igps_cli.metrics import ErrorMetrics, error_metrics, target_error
+from igps_cli.metrics import ErrorMetrics, error_metrics, polyline, target_error
 from igps_cli.summary import read_summary
 
 
@@ -55,7 +55,7 @@ def metrics_from_log(log: Path) -> tuple[ErrorMetrics, dict[str, np.ndarray]]:
     true = read_poses(log, "/ee/true")
     desired = read_poses(log, "/ee/desired")
     motion = read_poses(log, "/ee/motion")
-    path = _polyline(read_poses(log, "/ee/reference").position)
+    path = polyline(read_poses(log, "/ee/reference").position)  # as the runner builds it
     scored = np.isin(true.stamp_ns, motion.stamp_ns)
     p_true = true.position[scored]
     p_desired = desired.position[np.isin(desired.stamp_ns, motion.stamp_ns)]
@@ -73,12 +73,6 @@ def metrics_from_log(log: Path) -> tuple[ErrorMetrics, dict[str, np.ndarray]]:
     m = error_metrics(p_true, p_desired, path, pos, rot, sensor_points=sensor)
     t = (true.stamp_ns[scored] - true.stamp_ns[scored][0]) * 1e-9 if len(p_true) else np.zeros(0)
     return m, {"t": t, "p_true": p_true, "p_desired": p_desired, "path": path}
-
-
-def _polyline(points: np.ndarray) -> np.ndarray:
-    keep = np.ones(len(points), dtype=bool)
-    keep[1:] = np.any(points[1:] != points[:-1], axis=1)  # as the runner builds the path polyline
-    return points[keep]
 
 
 def _sensor_points(log: Path, counts: dict, control_ns: np.ndarray, scored_ns: np.ndarray) -> np.ndarray:

@@ -31,7 +31,7 @@ from igps_cli.kinematics import (
     quat_from_matrix,
     require_ik,
 )
-from igps_cli.metrics import ErrorMetrics, error_metrics, nearest_on_polyline, target_error
+from igps_cli.metrics import ErrorMetrics, error_metrics, nearest_on_polyline, polyline, target_error
 from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_sensors, tick_ns
 from igps_cli.signals import Interrupted, check_stop
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
@@ -390,7 +390,7 @@ class Simulation:
             self.strategy.after_move(corrected, self.k)
         if not self.trace.p_true:
             raise PlanningError("the scenario has no motion (no targets or waypoints)")
-        path = _polyline(np.array([T[:3, 3] for T in reference]))
+        path = polyline(np.array([T[:3, 3] for T in reference]))
         self._log_reference(reference)
         if self.hold_trace.p_true:
             self.hold_metrics = self._score(self.hold_trace, path, log=False)
@@ -697,13 +697,6 @@ def make_scene(cfg: C.ScenarioConfig):
         for o in cfg.trajectory.obstacles
     ]
     return PlanningScene(cfg.robot.urdf, obstacles)
-
-
-def _polyline(points: np.ndarray) -> np.ndarray:
-    """The points less consecutive repeats (a held pose adds no segment)."""
-    keep = np.ones(len(points), dtype=bool)
-    keep[1:] = np.any(points[1:] != points[:-1], axis=1)
-    return points[keep]
 
 
 def densify(path: np.ndarray, step_rad: float) -> np.ndarray:

@@ -238,15 +238,14 @@ def plan(cfg: C.ScenarioConfig, sources: tuple[ErrorSource, ...]) -> dict[str, C
     Raises:
         ConfigError: none of the sources is active in the scenario.
     """
-    active = [s for s in sources if s.active(cfg)]
+    all_active = [s for s in SOURCES if s.active(cfg)]
+    active = [s for s in sources if s in all_active]
     if not active:
         raise ConfigError(f"{cfg.name}: none of the sources is active in this scenario, nothing to budget")
     every_off: dict[str, Any] = {}
-    for s in SOURCES:  # the floor: every source off, not only the ones asked about
-        if s.active(cfg):
-            every_off.update(s.off)
+    for s in all_active:  # the floor: every source off, not only the ones asked about
+        every_off.update(s.off)
     runs = {"full": cfg, "all_removed": _variant(cfg, every_off, "every source removed")}
-    all_active = [s for s in SOURCES if s.active(cfg)]
     for s in active:
         runs[f"removed:{s.name}"] = _variant(cfg, s.off, f"without {s.name}")
         others: dict[str, Any] = {}
@@ -300,10 +299,13 @@ def run_budget(
     ensure_folder(folder / "runs")
     done: dict[str, Summary] = {}
     todo: list[Job] = []
+    #: each run's result file per seed, by run key
+    files: dict[str, list[str]] = {key: [] for key in runs}
     for key, rcfg in runs.items():
         for seed in seeds:
             scfg = _variant(rcfg, {"seed": seed}, key)
             fkey = _file_key(key, scfg, seed)
+            files[key].append(fkey)
             path = folder / "runs" / f"{fkey}.json"
             if path.is_file():
                 try:
@@ -329,7 +331,7 @@ def run_budget(
         raise ConfigError("budget: some runs failed, nothing summarised:\n" + "\n".join(errors))
 
     def measures(key: str) -> Measures:
-        return _measures([done[_file_key(key, _variant(runs[key], {"seed": s}, key), s)] for s in seeds])
+        return _measures([done[fkey] for fkey in files[key]])
 
     results = tuple(
         SourceResult(s.name, s.what, True, measures(f"removed:{s.name}"), measures(f"alone:{s.name}"))
