@@ -47,11 +47,12 @@ per reading (time constant ~32 readings, 0.26 s) and std(b) = 1.8e-4 rad; with t
 changing deflection faster and lets more iGPS noise through (the gain grows like sqrt(q_bias / R_igps)).
 
 Numerics: predict/update are written in numpy for speed (no per-call allocation except LAPACK's solution
-array): ``x = F x``, ``P = F P F' + Q``; ``S = H P H' + R``, ``K = P H' S^-1`` by one LU solve of
-``S [K' | S^-1 y] = [H P | y]`` (LAPACK ``dgesv`` called directly, the routine behind ``np.linalg.solve`` but
-without its ~4 us of overhead; no explicit inverse) and the Joseph form ``P = (I-KH) P (I-KH)' + K R K'``
-(the form filterpy uses; it keeps P symmetric PSD with the 1e3 contrast between R_enc and P). The tests
-compare it with filterpy's ``KalmanFilter`` on the same data to 1e-12. (A Cholesky solve, ``dposv``, is
+array): ``x = F x``, ``P = F P F' + Q``; ``S = H P H' + R``, ``K = P H' S^-1`` by one LU solve of ``S [K' |
+S^-1 y] = [H P | y]`` (``np.linalg.solve``: LAPACK ``dgesv``; no explicit inverse. scipy's ``lapack.dgesv`` is
+6 us faster a call but its import, scipy.linalg, costs 0.17 s before a run's first step; both return the same
+bits here, checked on 18,000 random systems and by ``make same``) and the Joseph form ``P = (I-KH) P (I-KH)' +
+K R K'`` (the form filterpy uses; it keeps P symmetric PSD with the 1e3 contrast between R_enc and P). The
+tests compare it with filterpy's ``KalmanFilter`` on the same data to 1e-12. (A Cholesky solve, ``dposv``, is
 slightly faster but rounds K differently; in a constant-velocity model with P0 = 1 and R = 1e-9 the first
 update cancels nine orders of magnitude and that rounding shows up as a 3e-12 relative difference in the
 velocity variance -- both answers are equally right, LU simply agrees with filterpy.)
@@ -65,7 +66,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
 
 __all__ = [
     "STATUSES",
@@ -608,12 +608,13 @@ class Estimator:
         w.S += w.R  # S = H P H' + R
         w.rhs[:, :n] = w.PHT.T  # H P (P symmetric)
         w.rhs[:, n] = w.y
-        _, _, sol, info = lapack.dgesv(w.S, w.rhs)  # S [K' | S^-1 y] = [H P | y] (LU, as np.linalg.solve)
-        if info != 0:
+        try:
+            sol = np.linalg.solve(w.S, w.rhs)  # S [K' | S^-1 y] = [H P | y] (LU)
+        except np.linalg.LinAlgError:
             raise np.linalg.LinAlgError(
                 f"sensor {w.model.name!r}: innovation covariance S = H P H' + R is singular "
                 "(R and P both degenerate)"
-            )
+            ) from None
         Si_y = sol[:, n]
         if w.gate2 is not None and float(w.y @ Si_y) > w.gate2:  # d^2 = y' S^-1 y > gate^2
             return False
