@@ -12,18 +12,17 @@ import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.console import Console
-from rich.markup import escape
 from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
 
-from igps_cli import render
 from igps_cli.errors import ConfigError, IgpsError
 from igps_cli.io.run_folder import dumps
 
 if TYPE_CHECKING:
+    from rich.console import Console
+
     from igps_cli import config as C  # imported where used: pydantic's models are most of `--help`'s time
 
 
@@ -111,8 +110,50 @@ def _root(
 
 
 # Piped output (CI logs, files) gets a wide table instead of rich's 80-column default.
-console = Console(width=None if sys.stdout.isatty() else 120)
-err_console = Console(stderr=True, width=None if sys.stderr.isatty() else 120)
+
+
+class _Console:
+    """A rich Console made at its first use.
+
+    rich and the tables cost about 35 ms of imports, which a run would otherwise pay before its first physics
+    step for output printed after its last.
+    """
+
+    def __init__(self, stderr: bool) -> None:
+        self._stderr = stderr
+        self._console: Console | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        if self._console is None:
+            from rich.console import Console
+
+            stream = sys.stderr if self._stderr else sys.stdout
+            self._console = Console(stderr=self._stderr, width=None if stream.isatty() else 120)
+        return getattr(self._console, name)
+
+
+console = _Console(stderr=False)
+err_console = _Console(stderr=True)
+
+
+class _Render:
+    """``igps_cli.render`` (rich tables), imported when the first table is printed."""
+
+    def __getattr__(self, name: str) -> Any:
+        from igps_cli import render as module
+
+        return getattr(module, name)
+
+
+render = _Render()
+
+
+def escape(text: str) -> str:
+    """Escape rich markup; rich is imported when something is printed."""
+    from rich.markup import escape as rich_escape
+
+    return rich_escape(text)
+
 
 ConfigArg = Annotated[
     Path, typer.Argument(help="Scenario YAML file.", show_default=False, metavar="SCENARIO")
