@@ -19,6 +19,15 @@ from typing import Protocol
 import numpy as np
 
 
+def clip_symmetric(x: np.ndarray, limit: float) -> np.ndarray:
+    """``np.clip(x, -limit, limit)`` for ``limit > 0``, without np.clip's 2-3 us of wrapper a call.
+
+    Bit for bit the same: both return x or a bound unchanged (they differ only on the sign of a zero
+    bound, and no bound here is zero).
+    """
+    return np.minimum(np.maximum(x, -limit), limit)
+
+
 class JointControlLaw(Protocol):
     """A joint controller's law: feedback in, motor set-point out, once per control period."""
 
@@ -56,9 +65,7 @@ class IntegralAction:
         """The motor set-point; the encoders are read only through ``q_fb`` (they are its feedback)."""
         e = q_cmd - q_fb
         if self.integral_time_s is not None:
-            self.integ = np.clip(
-                self.integ + e * (self.dt_s / self.integral_time_s), -self.LIMIT_RAD, self.LIMIT_RAD
-            )
+            self.integ = clip_symmetric(self.integ + e * (self.dt_s / self.integral_time_s), self.LIMIT_RAD)
         return q_cmd + self.feedback_gain * e + self.integ
 
 
@@ -133,14 +140,14 @@ class OffsetFeedForwardPI:
             self.fed = want
         else:
             step = self.offset_rate_limit_rad_s * self.dt_s
-            self.fed = self.fed + np.clip(want - self.fed, -step, step)
+            self.fed = self.fed + clip_symmetric(want - self.fed, step)
         e = q_cmd - q_fb
         if self.integral_time_s is not None:
             # What the feed-forward has still to apply is not an error for the integral to take up.
             # Anti-windup: the integral is held at its limit, never beyond, so it leaves it at once when
             # the error turns.
             lim = self.integral_limit_rad
-            self.integ = np.clip(
-                self.integ + (e + (want - self.fed)) * (self.dt_s / self.integral_time_s), -lim, lim
+            self.integ = clip_symmetric(
+                self.integ + (e + (want - self.fed)) * (self.dt_s / self.integral_time_s), lim
             )
         return q_cmd - self.fed + self.proportional_gain * e + self.integ

@@ -132,6 +132,18 @@ class _TickProbe:
         return self._T_tool
 
 
+def all_finite(*vectors: np.ndarray) -> bool:
+    """Whether every element of these small vectors is finite, checked every control tick.
+
+    A finite sum of Python floats means every term is finite (about 0.3 us a 6-vector, against 3 us for
+    ``np.isfinite(v).all()``); only a sum that is not (a NaN, an infinity, or finite terms that overflow)
+    is checked element by element.
+    """
+    if math.isfinite(sum(sum(v.tolist()) for v in vectors)):
+        return True
+    return all(bool(np.isfinite(v).all()) for v in vectors)
+
+
 class Simulation:
     """The closed loop of one run: world, sensors, estimation, strategy, controller, recorder.
 
@@ -178,6 +190,7 @@ class Simulation:
         self.rotor_inertia = np.array(cfg.robot.errors.rotor_inertia_kgm2)
         #: a joint faster than this (rad/s) means the simulation diverged
         self.diverged_speed = self.chain.velocity_limits * 2.0 + 0.5
+        self._diverged_speed = self.diverged_speed.tolist()
         self.sensors = make_sensors(
             cfg, physics_hz, self.max_ticks, rngs, rngs["faults"], rngs["calibration"]
         )
@@ -534,17 +547,18 @@ class Simulation:
                 f"sim.max_duration_s = {self.cfg.sim.max_duration_s:g} s reached before the scenario ended"
             )
         q_m, dq_m = self.world.motor_state()
-        if not (np.isfinite(q_m).all() and np.isfinite(dq_m).all()):
+        if not all_finite(q_m, dq_m):
             raise SimulationError(
                 f"the simulation diverged at t = {k / self.physics_hz:.3f} s: non-finite joint state"
             )
-        fast = np.nonzero(np.abs(dq_m) > self.diverged_speed)[0]
-        if len(fast):
-            j = fast[0]
-            raise SimulationError(
-                f"the simulation diverged at t = {k / self.physics_hz:.3f} s: {JOINT_NAMES[j]} turns at "
-                f"{dq_m[j]:.1f} rad/s (limit {self.chain.velocity_limits[j]:.2f}); check {self._suspects()}"
-            )
+        speeds = dq_m.tolist()  # Python floats: six comparisons a tick do not pay numpy's per-call overhead
+        for j, limit in enumerate(self._diverged_speed):
+            if abs(speeds[j]) > limit:
+                raise SimulationError(
+                    f"the simulation diverged at t = {k / self.physics_hz:.3f} s: {JOINT_NAMES[j]} turns at "
+                    f"{speeds[j]:.1f} rad/s (limit {self.chain.velocity_limits[j]:.2f}); "
+                    f"check {self._suspects()}"
+                )
         return q_m, dq_m
 
     def _suspects(self) -> str:
@@ -616,7 +630,7 @@ class Simulation:
             q_fb = self.strategy.feedback(tick)
         else:
             q_cmd, qd_cmd, q_fb = q_d, qd_d, tick.encoder.q
-        if not (np.isfinite(q_cmd).all() and np.isfinite(qd_cmd).all() and np.isfinite(q_fb).all()):
+        if not all_finite(q_cmd, qd_cmd, q_fb):
             # Never hand the drives a NaN: stop, saying where it came from.
             raise SimulationError(
                 f"strategy {self.cfg.strategy} produced a non-finite set-point or feedback at "
@@ -690,13 +704,13 @@ class Simulation:
         if k == 0 and self._first_step_file:
             with open(self._first_step_file, "a") as f:
                 f.write(f"{time.time():.6f} {time.process_time():.6f}\n")
+        step, asynchronous = w.step, self._asynchronous
         for i in range(k, k + self.cpt):
-            # At the control tick itself the state is the one already read for the log.
-            probe = at_control_tick if i == k else w
-            for sensor in self._asynchronous:
+            for sensor in asynchronous:
                 if sensor.due(i):
-                    sensor.take(i, probe)
-            w.step()
+                    # At the control tick itself the state is the one already read for the log.
+                    sensor.take(i, at_control_tick if i == k else w)
+            step()
         self.k = k + self.cpt
 
     def sensor_counts(self) -> dict[str, int]:

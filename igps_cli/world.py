@@ -323,8 +323,8 @@ class World:
             self._p.stepSimulation(physicsClientId=self.client)
         self._states = None
 
-    def step(self) -> np.ndarray:
-        """One physics step. Returns the motor torques applied (N m).
+    def step(self) -> None:
+        """One physics step.
 
         The drives close a motor-side PD loop at the physics rate around the controller's set-point (held
         with its velocity: first-order hold), as a UR joint drive does inside the 125 Hz interface; the
@@ -354,7 +354,6 @@ class World:
         self._set_torques(self.body, self.all_ids, self._torque_mode, forces=tau, physicsClientId=self.client)
         self._step_simulation(physicsClientId=self.client)
         self._states = None
-        return np.array(tau[:6])
 
     def _joint_states(self) -> tuple:
         """The state of every motor and spring joint, read once per physics step and shared.
@@ -385,10 +384,15 @@ class World:
         ls = self._p.getLinkState(
             self.body, self.tool_link, computeForwardKinematics=1, physicsClientId=self.client
         )
-        T = np.eye(4)
-        T[:3, :3] = np.array(self._p.getMatrixFromQuaternion(ls[5])).reshape(3, 3)
-        T[:3, 3] = ls[4]
-        return T
+        m, p = self._p.getMatrixFromQuaternion(ls[5]), ls[4]  # one array built from floats: 1.5 us, not 4
+        return np.array(
+            (
+                (m[0], m[1], m[2], p[0]),
+                (m[3], m[4], m[5], p[1]),
+                (m[6], m[7], m[8], p[2]),
+                (0.0, 0.0, 0.0, 1.0),
+            )
+        )
 
     def contacts_with(self, bodies: list[int]) -> int:
         """Number of contact points between the robot and the given bodies after the last step."""
