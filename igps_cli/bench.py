@@ -75,6 +75,37 @@ def bench_run_vs_physics(repeats: int = 3) -> dict[str, float]:
     }
 
 
+def bench_step_floor(steps: int, repeats: int = 3) -> dict[str, float]:
+    """What no per-tick optimisation can remove: the drives' and springs' physics steps, against bare ones.
+
+    The scenario's own robot, drives and springs (``Simulation.power_up``), a held set-point, ``steps``
+    calls of ``World.step`` (read the joints, the torques in Python, write them, step) and as many bare
+    steps, alternated; the minimum of each. A run's closed loop adds its control ticks to this.
+    """
+    from igps_cli.io.recorder import NullRecorder
+    from igps_cli.runner import Simulation
+
+    cfg = load_config(CONFIGS / "joint_traj.yaml")
+    q0 = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+    driven, bare = [], []
+    sim = Simulation(cfg, NullRecorder())
+    try:
+        w = sim.world
+        for _ in range(repeats):
+            sim.power_up(q0)
+            w.command(q0, np.zeros(6), sim.nominal.inverse_dynamics(q0, np.zeros(6), np.zeros(6)))
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                w.step()
+            driven.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            w.step_bare(steps)
+            bare.append(time.perf_counter() - t0)
+    finally:
+        sim.close()
+    return {"driven_s": min(driven), "bare_s": min(bare), "ratio": min(driven) / min(bare)}
+
+
 def _igps(*args: str, env: dict[str, str] | None = None, cwd: Path = REPO_ROOT) -> tuple[float, int]:
     """Wall time of one ``python -m igps_cli ...`` process, from launch to exit, and its exit code."""
     t0 = time.perf_counter()
@@ -203,6 +234,8 @@ def main() -> None:
     rows.append(
         ("ratio closed loop (no set-up, planning) / bare", f"{r['ratio_loop_to_bare']:.2f}x", "<= 2.5x")
     )
+    fl = bench_step_floor(r["physics_steps"])
+    rows.append(("  floor: the drives' and springs' steps alone / bare", f"{fl['ratio']:.2f}x", ""))
     st = bench_startup()
     rows.append(
         ("igps run joint_traj.yaml: launch to first physics step", f"{st['first_step_s']:.3f} s", "<= 0.5 s")
