@@ -106,6 +106,57 @@ def bench_step_floor(steps: int, repeats: int = 3) -> dict[str, float]:
     return {"driven_s": min(driven), "bare_s": min(bare), "ratio": min(driven) / min(bare)}
 
 
+#: (what is varied, its --set key, three values, the unit the cost is counted in): README "How a run's
+#: cost grows"
+GROWTH = (
+    ("trajectory.start_settle_s", (1.0, 4.0, 7.0), "simulated s"),
+    ("sim.physics_hz", (500, 1000, 2000), "physics step"),
+    ("sensors.igps.rate_hz", (10.0, 40.0, 100.0), "iGPS reading"),
+)
+
+
+def bench_growth(repeats: int = 2) -> list[dict[str, object]]:
+    """How a run's CPU time grows with simulated duration, physics rate and iGPS readings: 3 points each.
+
+    ``run_scenario(configs/joint_traj.yaml)`` with one setting changed, the minimum CPU time of ``repeats``,
+    beside bare stepping of as many steps, and the cost of one more unit (least squares over the three).
+    """
+    from igps_cli.runner import run_scenario
+    from igps_cli.world import World, sample_kinematic_errors
+
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        run_scenario(load_config(CONFIGS / "joint_traj.yaml"), out_dir=Path(tmp))  # the lazy imports, once
+        for key, values, unit in GROWTH:
+            run_s, bare_s, steps, units = [], [], [], []
+            for value in values:
+                cfg = load_config(CONFIGS / "joint_traj.yaml", {key: value})
+                cpu = []
+                for _ in range(repeats):
+                    c0 = time.process_time()
+                    r = run_scenario(cfg, out_dir=Path(tmp))
+                    cpu.append(time.process_time() - c0)
+                n = round(r.summary.sim_duration_s * cfg.sim.physics_hz)
+                errors = sample_kinematic_errors(cfg.robot.errors, np.random.default_rng(0))
+                with World(
+                    cfg.robot.urdf, cfg.robot, errors, cfg.sim.physics_hz, cfg.sim.solver_iterations
+                ) as w:
+                    w.reset(np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0]))
+                    c0 = time.process_time()
+                    w.step_bare(n)
+                    bare_s.append(time.process_time() - c0)
+                run_s.append(min(cpu))
+                steps.append(n)
+                readings = r.summary.sensors.igps_readings if r.summary.sensors else 0
+                units.append({"simulated s": r.summary.sim_duration_s, "physics step": n}.get(unit, readings))
+            slope = float(np.polyfit(units, run_s, 1)[0])
+            out.append(
+                {"key": key, "values": values, "unit": unit, "steps": steps, "units": units}
+                | {"run_cpu_s": run_s, "bare_cpu_s": bare_s, "slope_s_per_unit": slope}
+            )
+    return out
+
+
 def _igps(*args: str, env: dict[str, str] | None = None, cwd: Path = REPO_ROOT) -> tuple[float, int]:
     """Wall time of one ``python -m igps_cli ...`` process, from launch to exit, and its exit code."""
     t0 = time.perf_counter()
@@ -294,6 +345,16 @@ def main() -> None:
         )
     )
     rows.append(("same numbers on every executor", "yes" if b["same_numbers"] else "NO", "yes"))
+    for g in bench_growth():
+        rows.append(
+            (
+                f"CPU growth, {g['key']} {'/'.join(f'{v:g}' for v in g['values'])}",
+                f"{'/'.join(f'{v:.2f}' for v in g['run_cpu_s'])} s",
+                f"bare {'/'.join(f'{v:.2f}' for v in g['bare_cpu_s'])} s, "
+                f"{1e3 * float(g['slope_s_per_unit']):.3g} ms per {g['unit']} "
+                f"({'/'.join(f'{u:g}' for u in g['units'])})",
+            )
+        )
     width = max(len(a) for a, _, _ in rows)
     print(f"{'figure':<{width}}  {'measured':>12}  target")
     for a, b, c in rows:
