@@ -264,39 +264,147 @@ def test_cdr_bytes_equal_mcap_ros2_encoder(tmp_path: Path) -> None:
 
 
 def _write_through(
-    writer_class: type, stream: io.BytesIO, messages: list[tuple[int, int, bytes, int]]
-) -> bytes:
-    w = writer_class(stream, chunk_size=2048, compression=CompressionType.ZSTD)
-    w.start(profile="ros2", library="test")
-    w.add_metadata("m", {"k": "v"})
-    schema = w.register_schema(name="std_msgs/msg/String", encoding="ros2msg", data=b"string data\n")
-    channels = [w.register_channel(f"/t{i}", "cdr", schema, {"q": ""}) for i in range(3)]
-    for channel, log_ns, data, seq in messages:
-        w.add_message(channels[channel], log_ns, data, log_ns + 1, seq)
-    w.finish()
-    return stream.getvalue()
+    writer: Any, messages: list[tuple[int, int, bytes, int]], *, stop_at: int | None = None
+) -> None:
+    """Drive mcap's Writer interface: metadata and channels at the start and midway, many messages.
+
+    Halfway a schema whose record alone exceeds the chunk size is registered (mcap ends the chunk on
+    such a record too) with a channel on it; ``stop_at`` finishes the file that many messages in.
+    """
+    writer.start(profile="ros2", library="test")
+    writer.add_metadata("m", {"k": "v"})
+    schema = writer.register_schema(name="std_msgs/msg/String", encoding="ros2msg", data=b"string data\n")
+    channels = [writer.register_channel(f"/t{i}", "cdr", schema, {"q": ""}) for i in range(3)]
+    for i, (channel, log_ns, data, seq) in enumerate(messages[:stop_at]):
+        if i == len(messages) // 3:
+            writer.add_metadata("midway", {"a": "b", "c": ""})
+        if i == len(messages) // 2:
+            big = writer.register_schema(name="big", encoding="ros2msg", data=b"#" * 3000)
+            channels.append(writer.register_channel("/late", "cdr", big, {}))
+        writer.add_message(channels[channel % len(channels)], log_ns, data, log_ns + 1, seq)
+    writer.finish()
 
 
-def test_lean_message_path_writes_the_stock_writers_bytes() -> None:
-    """The recorder's own add_message (it uses mcap's private state) against mcap's, byte for byte.
+@pytest.mark.parametrize("stop_at", [None, 333, 0])
+def test_writer_writes_the_stock_writers_bytes(stop_at: int | None) -> None:
+    """The recorder's MCAP writer against mcap's own, byte for byte.
 
-    Several chunks, three channels, log times out of order and payloads of many sizes: every record the
-    summary and the indexes hold (statistics, chunk and message indexes, CRCs) must come out the same.
+    Several chunks, four channels (one registered late), metadata between chunks, log times out of order
+    and payloads of many sizes: every record the summary and the indexes hold (statistics, chunk and
+    message indexes, CRCs) must come out the same, also for a file finished in the middle of a chunk
+    (333 messages) and for one with no message at all.
     """
     from mcap.writer import Writer
 
-    from igps_cli.io.recorder import _ChunkedWriter
+    from igps_cli.io.recorder import _McapWriter
 
     rng = np.random.default_rng(3)
     messages = [
-        (int(rng.integers(3)), int(rng.integers(10**12)), rng.bytes(int(rng.integers(0, 300))), i)
+        (int(rng.integers(4)), int(rng.integers(10**12)), rng.bytes(int(rng.integers(0, 300))), i)
         for i in range(400)
     ]
-    stock = _write_through(Writer, io.BytesIO(), messages)
-    lean = _write_through(_ChunkedWriter, io.BytesIO(), messages)
-    with io.BytesIO(stock) as f:
-        assert make_reader(f).get_summary().statistics.chunk_count > 5  # the chunk roll-over is exercised
-    assert lean == stock
+    stock, lean = io.BytesIO(), io.BytesIO()
+    _write_through(
+        Writer(stock, chunk_size=2048, compression=CompressionType.ZSTD), messages, stop_at=stop_at
+    )
+    _write_through(_McapWriter(lean, chunk_size=2048), messages, stop_at=stop_at)
+    with io.BytesIO(stock.getvalue()) as f:
+        chunks = make_reader(f).get_summary().statistics.chunk_count
+    assert chunks == 0 if stop_at == 0 else chunks > (5 if stop_at is None else 2)
+    assert lean.getvalue() == stock.getvalue()
+
+
+def _run_like_log(path: Path, ticks: int, *, raise_at: int | None = None) -> None:
+    """A log with a run's mix, per 125 Hz control tick: four JointStates with one to three arrays, two
+    poses from matrix columns, an iGPS pose logged on arrival (log time after the stamp) on every third
+    tick, a TF on every fifth; after the motion, a pose and a vector per tick stamped back in time.
+
+    ``raise_at`` raises RuntimeError inside the ``with`` block at that tick (the file is still finished).
+    """
+    rng = np.random.default_rng(5)
+    dt = 8_000_000
+    with Recorder(path, metadata={"scenario": {"yaml": "a: 1\n"}, "igps": {"seed": "5"}}) as rec:
+        rec.string("/robot_description", 0, 0, "<robot name='ur5'/>" * 20)
+        rec.tf("/tf_static", 0, 0, [("world", "base", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))])
+        for k in range(ticks):
+            if k == raise_at:
+                raise RuntimeError("boom")
+            ns = k * dt
+            q, qd, qdd, tau = rng.normal(size=(4, 6))
+            T = np.eye(4)
+            T[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+            T[:3, 3] = rng.normal(size=3)
+            quat = rng.normal(size=4)
+            rec.joint_state("/joint_states/desired", ns, ns, NAMES, q, qd, qdd)
+            rec.joint_state("/joint_states/command", ns, ns, NAMES, q, qd, tau)
+            rec.joint_state("/joint_states/true", ns, ns, NAMES, q + 1e-3, qd)
+            rec.joint_state("/joint_states/encoder", max(ns - dt, 0), ns, NAMES, q, qd)
+            rec.joint_state("/joint_states/estimate", ns, ns, NAMES, q)
+            rec.pose("/ee/desired", ns, ns, "base", T[:3, 3], quat)
+            rec.pose("/ee/true", ns, ns, "base", T[:3, 3] + 1e-4, quat.tolist())
+            if k % 3 == 0:
+                rec.pose("/igps/pose", ns, ns + 3 * dt, "igps", T[:3, 3], quat)
+            if k % 5 == 0:
+                rec.tf("/tf", ns, ns, [("base", "tool0", T[:3, 3], quat)])
+            if k == ticks // 2:
+                rec.add_metadata("midway", {"tick": str(k)})
+        for k in range(ticks):
+            ns = k * dt
+            rec.pose("/ee/motion", ns, ns, "base", rng.normal(size=3), rng.normal(size=4))
+            rec.vector3("/ee/error", ns, ns, "base", rng.normal(size=3))
+
+
+def _stock_copy(path: Path) -> bytes:
+    """The same file written by mcap's own Writer: every record of the data section replayed in order."""
+    from mcap.records import Channel, DataEnd, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import Writer
+
+    out = io.BytesIO()
+    writer = Writer(out, chunk_size=Recorder.CHUNK_SIZE, compression=CompressionType.ZSTD)
+    with open(path, "rb") as f:
+        for record in StreamReader(f).records:
+            if isinstance(record, Header):
+                writer.start(profile=record.profile, library=record.library)
+            elif isinstance(record, Schema):
+                assert writer.register_schema(record.name, record.encoding, record.data) == record.id
+            elif isinstance(record, Channel):
+                channel_id = writer.register_channel(
+                    record.topic, record.message_encoding, record.schema_id, record.metadata
+                )
+                assert channel_id == record.id
+            elif isinstance(record, Message):
+                writer.add_message(
+                    record.channel_id, record.log_time, record.data, record.publish_time, record.sequence
+                )
+            elif isinstance(record, Metadata):
+                writer.add_metadata(record.name, record.metadata)
+            elif isinstance(record, DataEnd):
+                break
+    writer.finish()
+    return out.getvalue()
+
+
+@pytest.mark.parametrize("raise_at", [None, 700])
+def test_recorder_file_equals_the_stock_writers(tmp_path: Path, raise_at: int | None) -> None:
+    """A run-like log of many chunks, and one cut short by an exception mid-chunk, are the bytes mcap's
+    Writer writes for the same records (the payloads themselves are checked against mcap-ros2 above)."""
+    path = tmp_path / "run.mcap"
+    if raise_at is None:
+        _run_like_log(path, 1000)
+    else:
+        with pytest.raises(RuntimeError, match="boom"):
+            _run_like_log(path, 1000, raise_at=raise_at)
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary.statistics.chunk_count >= 5
+    assert summary.statistics.metadata_count == 3  # the midway one included
+    last = summary.chunk_indexes[-1]
+    assert last.uncompressed_size < Recorder.CHUNK_SIZE  # the last chunk was ended by finish()
+    assert path.read_bytes() == _stock_copy(path)
+    series = read_joint_states(path, "/joint_states/encoder")
+    assert len(series) == (1000 if raise_at is None else raise_at)
+    assert np.all(np.diff(series.log_ns) == 8_000_000)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -22,16 +22,31 @@ from __future__ import annotations
 
 import os
 import struct
+import zlib
 from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, Any, NoReturn
 
 import numpy as np
+import zstandard
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import MessageIndex
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC
 
 __all__ = ["NullRecorder", "Recorder"]
 
@@ -138,18 +153,29 @@ _MAX_STAMP_NS = (2**31) * _NS_PER_S  # header.stamp.sec is an int32
 _MAX_LOG_NS = 2**64  # MCAP log_time / publish_time are uint64
 _CACHE_SIZE = 1024
 
+#: the head of an MCAP Message record that a message struct packs in front of its CDR payload: the
+#: constant opcode, record length and channel id (one pre-packed argument), then sequence, log time and
+#: publish time
+_RECORD_HEAD_FMT = "<11sIQQ"
+_CONSTANT_HEAD = struct.Struct("<BQH")  # opcode, record length, channel id
+_OPCODE_AND_LENGTH = 9  # what an MCAP record length does not count
+_UINT32 = struct.Struct("<I")
+
 
 class _Layout:
     """Accumulates a little-endian struct format while tracking the CDR offset for alignment.
 
     The offset starts at 0 right after the encapsulation header, which is where CDR alignment is
-    measured from. The format itself begins with ``4s`` for that header.
+    measured from. The payload format begins with ``4s`` for that header. Strings and runs of float64
+    are single ``Ns`` fields: a string is passed already prefixed with its length, a float64 run as the
+    bytes of its little-endian values (an ndarray's ``tobytes()``), which is far cheaper than one
+    argument per value.
     """
 
     __slots__ = ("fmt", "offset")
 
     def __init__(self) -> None:
-        self.fmt = ["<4s"]
+        self.fmt = ["4s"]
         self.offset = 0
 
     def align(self, size: int) -> None:
@@ -158,26 +184,35 @@ class _Layout:
             self.fmt.append(f"{pad}x")
             self.offset += pad
 
-    def prim(self, code: str, size: int, count: int = 1) -> None:
-        """Append ``count`` primitives of one type, aligned to their size (nothing when count is 0)."""
-        if count:
-            self.align(size)
-            self.fmt.append(f"{count}{code}")
-            self.offset += size * count
+    def prim(self, code: str, size: int) -> None:
+        """Append one primitive, aligned to its size."""
+        self.align(size)
+        self.fmt.append(code)
+        self.offset += size
 
-    def string(self, encoded_with_nul: bytes) -> None:
-        """Append a CDR string: uint32 length (including NUL) then the bytes; both are pack arguments."""
-        self.prim("I", 4)
-        self.fmt.append(f"{len(encoded_with_nul)}s")
-        self.offset += len(encoded_with_nul)
+    def string(self, prefixed: bytes) -> None:
+        """Append a CDR string passed as one argument: its uint32 length (aligned to 4), then the bytes."""
+        self.align(4)
+        self.raw(len(prefixed))
+
+    def doubles(self, count: int) -> None:
+        """Append ``count`` float64s passed as one bytes argument (no padding when count is 0)."""
+        if count:
+            self.align(8)
+        self.raw(8 * count)
 
     def raw(self, nbytes: int) -> None:
         """Append an opaque, already encoded run of bytes passed as one pack argument."""
         self.fmt.append(f"{nbytes}s")
         self.offset += nbytes
 
-    def struct(self) -> struct.Struct:
-        return struct.Struct("".join(self.fmt))
+    def payload(self) -> struct.Struct:
+        """The struct of the CDR payload alone (encapsulation header first)."""
+        return struct.Struct("<" + "".join(self.fmt))
+
+    def record(self) -> struct.Struct:
+        """The struct of a whole MCAP Message record: the record head, then the CDR payload."""
+        return struct.Struct(_RECORD_HEAD_FMT + "".join(self.fmt))
 
 
 def _nul(text: str) -> bytes:
@@ -185,6 +220,12 @@ def _nul(text: str) -> bytes:
     if not isinstance(text, str):
         raise ValueError(f"expected a str, got {type(text).__name__}")
     return text.encode("utf-8") + b"\0"
+
+
+def _prefixed(text: str) -> bytes:
+    """A whole CDR string: the uint32 length (counting the NUL), the UTF-8 bytes and the NUL."""
+    encoded = _nul(text)
+    return _UINT32.pack(len(encoded)) + encoded
 
 
 def _header_layout(frame: bytes) -> _Layout:
@@ -203,27 +244,19 @@ def _names_block(frame_id: str, names: tuple[str, ...]) -> tuple[bytes, int]:
     Returns the bytes and the CDR offset at which they end, which fixes the alignment of the numeric
     arrays that follow.
     """
-    frame = _nul(frame_id)
-    encoded = [_nul(n) for n in names]
+    frame = _prefixed(frame_id)
+    encoded = [_prefixed(n) for n in names]
     lay = _header_layout(frame)
     lay.prim("I", 4)
     for e in encoded:
         lay.string(e)
-    full = lay.struct().pack(_ENCAPSULATION, 0, 0, len(frame), frame, len(encoded), *_interleave(encoded))
+    full = lay.payload().pack(_ENCAPSULATION, 0, 0, frame, len(encoded), *encoded)
     return full[12:], lay.offset  # drop encapsulation (4) and stamp (8)
-
-
-def _interleave(encoded: list[bytes]) -> list[Any]:
-    out: list[Any] = []
-    for e in encoded:
-        out.append(len(e))
-        out.append(e)
-    return out
 
 
 @lru_cache(maxsize=_CACHE_SIZE)
 def _joint_state_struct(block_len: int, block_end: int, n_pos: int, n_vel: int, n_eff: int) -> struct.Struct:
-    """Struct for a whole JointState: header stamp, the pre-encoded names block, then three arrays."""
+    """Record struct for a JointState: header stamp, the pre-encoded names block, then three arrays."""
     lay = _Layout()
     lay.prim("i", 4)
     lay.prim("I", 4)
@@ -231,23 +264,27 @@ def _joint_state_struct(block_len: int, block_end: int, n_pos: int, n_vel: int, 
     assert lay.offset == block_end
     for n in (n_pos, n_vel, n_eff):
         lay.prim("I", 4)
-        lay.prim("d", 8, n)
-    return lay.struct()
+        lay.doubles(n)
+    return lay.record()
 
 
 @lru_cache(maxsize=_CACHE_SIZE)
-def _stamped_struct(frame_id: str, n_doubles: int) -> tuple[struct.Struct, bytes]:
-    """Struct for Header + n float64 (PoseStamped: 7, Vector3Stamped: 3) and the encoded frame_id."""
-    frame = _nul(frame_id)
+def _stamped_struct(frame_id: str, runs: tuple[int, ...]) -> tuple[struct.Struct, bytes]:
+    """Record struct for a Header and float64 runs (PoseStamped: 3 + 4, Vector3Stamped: 3), and the frame.
+
+    The frame comes back as the prefixed string the struct takes.
+    """
+    frame = _prefixed(frame_id)
     lay = _header_layout(frame)
-    lay.prim("d", 8, n_doubles)
-    return lay.struct(), frame
+    for n in runs:
+        lay.doubles(n)
+    return lay.record(), frame
 
 
 @lru_cache(maxsize=_CACHE_SIZE)
 def _tf_struct(frames: tuple[tuple[str, str], ...]) -> tuple[struct.Struct, tuple[tuple[bytes, bytes], ...]]:
-    """Struct for a TFMessage with the given (parent, child) frame pairs, and their encoded names."""
-    encoded = tuple((_nul(p), _nul(c)) for p, c in frames)
+    """Record struct for a TFMessage with the given (parent, child) frame pairs, and their prefixed names."""
+    encoded = tuple((_prefixed(p), _prefixed(c)) for p, c in frames)
     lay = _Layout()
     lay.prim("I", 4)
     for parent, child in encoded:
@@ -255,11 +292,10 @@ def _tf_struct(frames: tuple[tuple[str, str], ...]) -> tuple[struct.Struct, tupl
         lay.prim("I", 4)
         lay.string(parent)
         lay.string(child)
-        lay.prim("d", 8, 7)
-    return lay.struct(), encoded
+        lay.doubles(3)
+        lay.doubles(4)
+    return lay.record(), encoded
 
-
-_STRING_HEAD = struct.Struct("<4sI")
 
 # --------------------------------------------------------------------------------------------------
 # Input checks shared by the write methods.
@@ -289,8 +325,43 @@ def _as_time(value: Any, what: str) -> int:
     return int(value)
 
 
+_F64 = np.dtype("<f8")
+
+
+@lru_cache(maxsize=64)
+def _doubles_struct(n: int) -> struct.Struct:
+    return struct.Struct(f"<{n}d")
+
+
+def _doubles(values: Any, what: str, n: int = -1) -> bytes:
+    """The little-endian float64 bytes of a 1-D array or a sequence of numbers (of ``n`` of them if given).
+
+    A float64 ndarray is copied out as it is (bit for bit what packing its values one by one gives);
+    anything else is packed value by value, which raises ``struct.error`` for what is not a real number.
+    """
+    if type(values) is np.ndarray and values.dtype is _F64 and values.ndim == 1:
+        data = values.tobytes()
+    elif type(values) is tuple and not values:  # an absent velocity or effort
+        data = b""
+    else:
+        data = _doubles_slow(values, what)
+    if n >= 0 and len(data) != 8 * n:
+        raise ValueError(f"{what} must have {n} elements, got {len(data) // 8}")
+    return data
+
+
+def _doubles_slow(values: Any, what: str) -> bytes:
+    if isinstance(values, np.ndarray):
+        if values.ndim != 1:
+            raise ValueError(f"{what} must be one-dimensional, got shape {values.shape}")
+        if values.dtype == _F64:
+            return values.tobytes()
+        values = values.tolist()
+    return _doubles_struct(len(values)).pack(*values)
+
+
 def _floats(values: Any, what: str) -> Sequence[Any]:
-    """Return something ``struct.pack`` can splat as float64s (numpy arrays become lists, fast path)."""
+    """The checks ``_doubles`` makes, without converting: to report the first of several problems."""
     if isinstance(values, np.ndarray):
         if values.ndim != 1:
             raise ValueError(f"{what} must be one-dimensional, got shape {values.shape}")
@@ -305,77 +376,280 @@ def _fixed(values: Any, n: int, what: str) -> Sequence[Any]:
     return values
 
 
+def _check_joint_lengths(topic: str, k: int, n_pos: int, n_vel: int, n_eff: int) -> None:
+    if (n_pos and n_pos != k) or (n_vel and n_vel != k) or (n_eff and n_eff != k):
+        raise ValueError(
+            f"{topic}: position/velocity/effort must be empty or have {k} elements (one per name), "
+            f"got {n_pos}/{n_vel}/{n_eff}"
+        )
+
+
 # --------------------------------------------------------------------------------------------------
 # Writer.
 
 #: a Message record's head: opcode, record length, channel id, sequence, log time, publish time
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 _MESSAGE_HEAD_LEN = 22  # what the record length counts besides the payload: 2 + 4 + 8 + 8
+_MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel id, entries length
+_ZSTD_LEVEL = 3  # zstandard.compress's default, which mcap's writer uses
 
 
-class _ChunkedWriter(Writer):
-    """mcap's Writer with a leaner ``add_message``: one struct pack into the open chunk.
+def _record_bytes(record: Any) -> bytes:
+    """An mcap.records record as bytes (for the records written once or once a chunk)."""
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.end()
 
-    The stock path builds a Message object and writes it field by field (5-6 us a message, as much as
-    the simulation step it records); this one does the same bookkeeping and writes the same bytes in
-    about half that. It reaches into the Writer's private state, so mcap is pinned (pyproject.toml) and
-    tests/test_recorder.py checks byte for byte that a log written through it equals the stock writer's.
-    """
 
-    def __init__(self, output: IO[bytes], *, chunk_size: int, compression: CompressionType) -> None:
-        super().__init__(output, chunk_size=chunk_size, compression=compression)
-        self._stats = self._Writer__statistics  # type: ignore[attr-defined]
-        self._chunk = self._Writer__chunk_builder  # type: ignore[attr-defined]
-        self._finalize_chunk = self._Writer__finalize_chunk  # type: ignore[attr-defined]
-        self._chunk_size = chunk_size
-
-    def add_message(
-        self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
-    ) -> None:
-        """As ``Writer.add_message`` with chunking on (always so here)."""
-        stats = self._stats
-        if stats.message_count == 0:
-            stats.message_start_time = log_time
-        else:
-            stats.message_start_time = min(log_time, stats.message_start_time)
-        stats.message_end_time = max(log_time, stats.message_end_time)
-        stats.channel_message_counts[channel_id] += 1
-        stats.message_count += 1
-        chunk = self._chunk
-        if chunk.num_messages == 0:
-            chunk.message_start_time = log_time
-        else:
-            chunk.message_start_time = min(chunk.message_start_time, log_time)
-        chunk.message_end_time = max(chunk.message_end_time, log_time)
-        buffer = chunk.record_writer._buffer
-        offset = buffer.tell()
-        index = chunk.message_indices.get(channel_id)
-        if index is None:
-            index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
-        index.records.append((log_time, offset))
-        chunk.num_messages += 1
-        buffer.write(
-            _MESSAGE_HEAD.pack(
-                Opcode.MESSAGE, _MESSAGE_HEAD_LEN + len(data), channel_id, sequence, log_time, publish_time
-            )
-        )
-        buffer.write(data)
-        if buffer.tell() > self._chunk_size:
-            self._finalize_chunk()
+_UNSET = object()  # a layout key no call matches
 
 
 class _Channel:
-    """Per-topic state: MCAP channel id, message type, next sequence number and encode caches."""
+    """Per-channel state: id, message type, next sequence number, message index and encode caches.
 
-    __slots__ = ("id", "schema", "seq", "names_key", "block", "block_end")
+    ``index`` is the open chunk's message index of the channel, flat (log time, offset in the chunk)
+    pairs.
+
+    ``key`` is what the cached record struct ``st`` and record head ``head`` were built for (the frame,
+    the names and array lengths, the frame pairs: whatever fixes the layout of this topic's type).
+    """
+
+    __slots__ = ("id", "schema", "seq", "index", "key", "st", "head", "extra", "counts")
 
     def __init__(self, channel_id: int, schema: str) -> None:
         self.id = channel_id
         self.schema = schema
         self.seq = 0
-        self.names_key: tuple[tuple[str, ...], str] | None = None  # (names, frame_id) of `block`
-        self.block = b""
-        self.block_end = 0
+        self.index: list[int] = []
+        self.key: Any = _UNSET
+        self.st: struct.Struct | None = None
+        self.head = b""
+        # the constant pack arguments of `key`: the prefixed frame (poses, vectors), the frame pairs
+        # (tf) or the frame and names block (joint states, with the array lengths in `counts`)
+        self.extra: Any = None
+        self.counts = (0, 0, 0)
+
+    def set_layout(self, key: Any, st: struct.Struct, extra: Any = None) -> None:
+        """Cache the record struct for ``key`` and the constant record head it goes with."""
+        self.key = key
+        self.st = st
+        self.head = _CONSTANT_HEAD.pack(Opcode.MESSAGE, st.size - _OPCODE_AND_LENGTH, self.id)
+        self.extra = extra
+
+
+class _McapWriter:
+    """Writes the bytes ``mcap.writer.Writer(stream, chunk_size=..., compression=ZSTD)`` writes, cheaper.
+
+    mcap's writer builds a Message object per message and writes every field, statistic and index entry
+    one by one (5-6 us a message, as much as the simulation step it records). Here a message arrives as
+    one finished record (:class:`Recorder` packs the record head with the payload) and costs a list append
+    or three: the chunk's records are joined, its statistics (message counts, start and end times) and its
+    message indexes built once per chunk. Chunks end where mcap ends them, on the first record after which
+    the chunk's uncompressed size exceeds ``chunk_size``, so no more than one chunk is ever held unwritten.
+
+    Only mcap's public record classes are used (for the records written once or once a chunk); mcap is
+    pinned (pyproject.toml) and tests/test_recorder.py checks byte for byte that files written through this
+    class equal the stock writer's, over many chunks, late channels, metadata and an unfinished chunk.
+    """
+
+    def __init__(self, stream: IO[bytes], *, chunk_size: int) -> None:
+        self._stream = stream
+        self._chunk_size = chunk_size
+        self._compressor = zstandard.ZstdCompressor(level=_ZSTD_LEVEL)
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._message_counts: dict[int, int] = {}  # channel id -> messages, in first-message order
+        self._message_count = 0
+        self._start_time = 0
+        self._end_time = 0
+        # The open chunk: its records, their total size, and the channels with a message in it in
+        # first-message order, which is the order mcap writes the message indexes in.
+        self._records: list[bytes] = []
+        self._size = 0
+        self._in_chunk: list[_Channel] = []
+
+    # -- the Writer's interface, as used here ------------------------------------------------------
+
+    def start(self, profile: str, library: str) -> None:
+        self._stream.write(MCAP0_MAGIC)
+        self._stream.write(_record_bytes(Header(profile, library)))
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Write a Metadata record at once (as mcap does: outside any chunk, the open one stays open)."""
+        offset = self._stream.tell()
+        record = _record_bytes(Metadata(name=name, metadata=data))
+        self._stream.write(record)
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(record), name=name))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, data=data, encoding=encoding, name=name)
+        self._schemas.append(schema)
+        self._add_record(_record_bytes(schema))
+        return schema.id
+
+    def register_channel(
+        self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str]
+    ) -> _Channel:
+        """As ``Writer.register_channel``, but the channel's state comes back, to be passed to messages."""
+        channel = Channel(
+            id=len(self._channels) + 1,
+            topic=topic,
+            message_encoding=message_encoding,
+            schema_id=schema_id,
+            metadata=metadata,
+        )
+        self._channels.append(channel)
+        self._add_record(_record_bytes(channel))
+        schema_name = self._schemas[schema_id - 1].name if schema_id else ""
+        return _Channel(channel.id, schema_name)
+
+    def add_message(
+        self, channel: _Channel, log_time: int, data: bytes, publish_time: int, sequence: int = 0
+    ) -> None:
+        """As ``Writer.add_message`` (the record head is packed here): for the rare message."""
+        head = _MESSAGE_HEAD.pack(
+            Opcode.MESSAGE, _MESSAGE_HEAD_LEN + len(data), channel.id, sequence, log_time, publish_time
+        )
+        channel.seq = sequence
+        self.add_record(channel, log_time, head + data)
+
+    def add_record(self, channel: _Channel, log_time: int, record: bytes) -> None:
+        """Add a finished Message record (head and payload) to the open chunk; advance ``channel.seq``.
+
+        The record was packed with ``channel.seq`` as its sequence number.
+        """
+        index = channel.index
+        if not index:
+            self._in_chunk.append(channel)
+        index.append(log_time)
+        index.append(self._size)
+        self._records.append(record)
+        self._size += len(record)
+        channel.seq = (channel.seq + 1) & 0xFFFFFFFF  # MCAP sequence is a uint32
+        if self._size > self._chunk_size:
+            self._end_chunk()
+
+    def finish(self) -> None:
+        """Write the last chunk, the data end and the summary, as ``Writer.finish``; the stream stays open."""
+        self._end_chunk()
+        stream = self._stream
+        stream.write(_record_bytes(DataEnd(0)))  # data section CRCs are off, as in mcap's default
+        summary_start = stream.tell()
+        builder = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+        statistics = Statistics(
+            attachment_count=0,
+            channel_count=len(self._channels),
+            channel_message_counts=self._message_counts,
+            chunk_count=len(self._chunk_indexes),
+            message_count=self._message_count,
+            message_end_time=self._end_time,
+            message_start_time=self._start_time,
+            metadata_count=len(self._metadata_indexes),
+            schema_count=len(self._schemas),
+        )
+        groups: tuple[tuple[Opcode, Sequence[Any]], ...] = (
+            (Opcode.SCHEMA, self._schemas),
+            (Opcode.CHANNEL, self._channels),
+            (Opcode.STATISTICS, (statistics,)),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, ()),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        )
+        for opcode, records in groups:
+            group_start = builder.count
+            for record in records:
+                record.write(builder)
+            offsets.append(
+                SummaryOffset(
+                    group_opcode=opcode,
+                    group_start=summary_start + group_start,
+                    group_length=builder.count - group_start,
+                )
+            )
+        summary_offset_start = summary_start + builder.count
+        for offset in offsets:
+            offset.write(builder)
+        summary = builder.end()
+        summary_start_field = summary_start if summary else 0
+        # The footer's CRC covers the summary and the footer's own fields up to the CRC.
+        crc = zlib.crc32(
+            struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start_field, summary_offset_start),
+            zlib.crc32(summary),
+        )
+        stream.write(summary)
+        footer = Footer(
+            summary_start=summary_start_field, summary_offset_start=summary_offset_start, summary_crc=crc
+        )
+        stream.write(_record_bytes(footer))
+        stream.write(MCAP0_MAGIC)
+
+    # -- chunks ------------------------------------------------------------------------------------
+
+    def _add_record(self, record: bytes) -> None:
+        """A schema or channel record: it goes into the open chunk, as mcap puts it."""
+        self._records.append(record)
+        self._size += len(record)
+        if self._size > self._chunk_size:
+            self._end_chunk()
+
+    def _end_chunk(self) -> None:
+        """Compress and write the open chunk and its message indexes; a chunk without messages waits."""
+        if not self._in_chunk:
+            return
+        data = b"".join(self._records)
+        compressed = self._compressor.compress(data)
+        indexes = [channel.index for channel in self._in_chunk]
+        start_time = min(min(index[0::2]) for index in indexes)
+        end_time = max(max(index[0::2]) for index in indexes)
+        chunk = Chunk(
+            compression="zstd",
+            data=compressed,
+            message_start_time=start_time,
+            message_end_time=end_time,
+            uncompressed_crc=zlib.crc32(data),
+            uncompressed_size=len(data),
+        )
+        stream = self._stream
+        chunk_start = stream.tell()
+        chunk_record = _record_bytes(chunk)
+        stream.write(chunk_record)
+        index_start = stream.tell()
+        index_offsets: dict[int, int] = {}
+        index_length = 0
+        for channel in self._in_chunk:
+            index = channel.index
+            n = len(index)
+            index_offsets[channel.id] = index_start + index_length
+            record = _MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 8 * n, channel.id, 8 * n)
+            stream.write(record)
+            stream.write(struct.pack(f"<{n}Q", *index))
+            index_length += len(record) + 8 * n
+            self._message_counts[channel.id] = self._message_counts.get(channel.id, 0) + n // 2
+            self._message_count += n // 2
+            index.clear()
+        if not self._chunk_indexes:
+            self._start_time = start_time
+        self._start_time = min(self._start_time, start_time)
+        self._end_time = max(self._end_time, end_time)
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=start_time,
+                message_end_time=end_time,
+                chunk_start_offset=chunk_start,
+                chunk_length=len(chunk_record),
+                message_index_offsets=index_offsets,
+                message_index_length=index_length,
+                compression="zstd",
+                compressed_size=len(compressed),
+                uncompressed_size=len(data),
+            )
+        )
+        self._records = []
+        self._size = 0
+        self._in_chunk = []
 
 
 class Recorder:
@@ -389,7 +663,8 @@ class Recorder:
     Every write method takes ``stamp_ns`` (when the sample was taken; becomes ``header.stamp``) and
     ``log_ns`` (when it became available; becomes the MCAP log_time and publish_time), both int
     nanoseconds. Channels are registered on the first write to a topic; reusing a topic with another
-    message type raises ValueError. Non-finite floats are written as given.
+    message type raises ValueError. Non-finite floats are written as given. Arrays are cheapest as 1-D
+    float64 ndarrays (their bytes are copied as they are); lists, tuples and other dtypes are converted.
 
     Args:
         path: File to create (overwritten if it exists).
@@ -404,10 +679,10 @@ class Recorder:
         self.path = Path(path)
         self._file: IO[bytes] | None = open(self.path, "wb")  # closed in finish()
         try:
-            self._writer = _ChunkedWriter(
-                self._file, chunk_size=self.CHUNK_SIZE, compression=CompressionType.ZSTD
-            )
+            self._writer = _McapWriter(self._file, chunk_size=self.CHUNK_SIZE)
             self._writer.start(profile="ros2", library=f"igps-recorder {LIBRARY_IDENTIFIER}")
+            # The message path: the writer's add_record, swapped for _refuse_message by finish().
+            self._add = self._writer.add_record
             self._schemas: dict[str, int] = {}
             self._channels: dict[str, _Channel] = {}
             for name, data in (metadata or {}).items():
@@ -436,6 +711,7 @@ class Recorder:
         """
         if self._file is None:
             return
+        self._add = self._refuse_message
         try:
             self._writer.finish()
         finally:
@@ -486,28 +762,22 @@ class Recorder:
         """
         sec, nanosec, log_ns = _split_stamp(stamp_ns, log_ns)
         ch = self._channel(topic, _JOINT_STATE)
-        key = (names if type(names) is tuple else tuple(names), frame_id)
-        if key != ch.names_key:
-            ch.block, ch.block_end = _names_block(frame_id, key[0])
-            ch.names_key = key
-        k = len(key[0])
-        position = _floats(position, "position")
-        velocity = _floats(velocity, "velocity")
-        effort = _floats(effort, "effort")
-        n_pos, n_vel, n_eff = len(position), len(velocity), len(effort)
-        if (n_pos and n_pos != k) or (n_vel and n_vel != k) or (n_eff and n_eff != k):
-            raise ValueError(
-                f"{topic}: position/velocity/effort must be empty or have {k} elements (one per name), "
-                f"got {n_pos}/{n_vel}/{n_eff}"
-            )
-        st = _joint_state_struct(len(ch.block), ch.block_end, n_pos, n_vel, n_eff)
+        names = names if type(names) is tuple else tuple(names)
         try:
-            data = st.pack(
-                _ENCAPSULATION, sec, nanosec, ch.block, n_pos, *position, n_vel, *velocity, n_eff, *effort
-            )
-        except struct.error as err:
-            raise ValueError(f"{topic}: joint values must be real numbers ({err})") from err
-        self._write(ch, log_ns, data)
+            pos = _doubles(position, "position")
+            vel = _doubles(velocity, "velocity")
+            eff = _doubles(effort, "effort")
+        except (struct.error, TypeError, ValueError) as err:
+            _raise_joint_state_error(topic, names, frame_id, (position, velocity, effort), err)
+        key = (names, frame_id, len(pos), len(vel), len(eff))
+        if key != ch.key:
+            _joint_state_layout(ch, topic, key)
+        n_pos, n_vel, n_eff = ch.counts
+        record = ch.st.pack(
+            ch.head, ch.seq, log_ns, log_ns, _ENCAPSULATION, sec, nanosec, ch.extra,
+            n_pos, pos, n_vel, vel, n_eff, eff,
+        )  # fmt: skip
+        self._add(ch, log_ns, record)
 
     def pose(
         self,
@@ -530,14 +800,17 @@ class Recorder:
         """
         sec, nanosec, log_ns = _split_stamp(stamp_ns, log_ns)
         ch = self._channel(topic, _POSE_STAMPED)
-        st, frame = _stamped_struct(frame_id, 7)
-        p = _fixed(position, 3, "position")
-        q = _fixed(quat_xyzw, 4, "quat_xyzw")
+        if frame_id != ch.key:
+            ch.set_layout(frame_id, *_stamped_struct(frame_id, (3, 4)))
         try:
-            data = st.pack(_ENCAPSULATION, sec, nanosec, len(frame), frame, *p, *q)
+            p = _doubles(position, "position", 3)
+            q = _doubles(quat_xyzw, "quat_xyzw", 4)
         except struct.error as err:
+            _fixed(position, 3, "position")
+            _fixed(quat_xyzw, 4, "quat_xyzw")
             raise ValueError(f"{topic}: pose values must be real numbers ({err})") from err
-        self._write(ch, log_ns, data)
+        record = ch.st.pack(ch.head, ch.seq, log_ns, log_ns, _ENCAPSULATION, sec, nanosec, ch.extra, p, q)
+        self._add(ch, log_ns, record)
 
     def vector3(
         self, topic: str, stamp_ns: int, log_ns: int, frame_id: str, xyz: Sequence[float] | np.ndarray
@@ -553,13 +826,15 @@ class Recorder:
         """
         sec, nanosec, log_ns = _split_stamp(stamp_ns, log_ns)
         ch = self._channel(topic, _VECTOR3_STAMPED)
-        st, frame = _stamped_struct(frame_id, 3)
-        v = _fixed(xyz, 3, "xyz")
+        if frame_id != ch.key:
+            ch.set_layout(frame_id, *_stamped_struct(frame_id, (3,)))
         try:
-            data = st.pack(_ENCAPSULATION, sec, nanosec, len(frame), frame, *v)
+            v = _doubles(xyz, "xyz", 3)
         except struct.error as err:
+            _fixed(xyz, 3, "xyz")
             raise ValueError(f"{topic}: vector values must be real numbers ({err})") from err
-        self._write(ch, log_ns, data)
+        record = ch.st.pack(ch.head, ch.seq, log_ns, log_ns, _ENCAPSULATION, sec, nanosec, ch.extra, v)
+        self._add(ch, log_ns, record)
 
     def tf(
         self,
@@ -578,17 +853,21 @@ class Recorder:
         """
         sec, nanosec, log_ns = _split_stamp(stamp_ns, log_ns)
         ch = self._channel(topic, _TF_MESSAGE)
-        st, encoded = _tf_struct(tuple((parent, child) for parent, child, _, _ in transforms))
-        args: list[Any] = [_ENCAPSULATION, len(encoded)]
-        for (parent, child), (_, _, translation, rotation) in zip(encoded, transforms, strict=True):
-            args += (sec, nanosec, len(parent), parent, len(child), child)
-            args += _fixed(translation, 3, "translation")
-            args += _fixed(rotation, 4, "rotation")
+        frames = tuple((parent, child) for parent, child, _, _ in transforms)
+        if frames != ch.key:
+            ch.set_layout(frames, *_tf_struct(frames))
+        args: list[Any] = [ch.head, ch.seq, log_ns, log_ns, _ENCAPSULATION, len(frames)]
         try:
-            data = st.pack(*args)
+            for (parent, child), (_, _, translation, rotation) in zip(ch.extra, transforms, strict=True):
+                args += (sec, nanosec, parent, child)
+                args.append(_doubles(translation, "translation", 3))
+                args.append(_doubles(rotation, "rotation", 4))
         except struct.error as err:
+            for _, _, translation, rotation in transforms:
+                _fixed(translation, 3, "translation")
+                _fixed(rotation, 4, "rotation")
             raise ValueError(f"{topic}: transform values must be real numbers ({err})") from err
-        self._write(ch, log_ns, data)
+        self._add(ch, log_ns, ch.st.pack(*args))
 
     def string(self, topic: str, stamp_ns: int, log_ns: int, text: str) -> None:
         """Log a std_msgs/msg/String (e.g. the URDF on ``/robot_description``).
@@ -597,8 +876,8 @@ class Recorder:
         """
         _, _, log_ns = _split_stamp(stamp_ns, log_ns)
         ch = self._channel(topic, _STRING)
-        encoded = _nul(text)
-        self._write(ch, log_ns, _STRING_HEAD.pack(_ENCAPSULATION, len(encoded)) + encoded)
+        self._check_open()
+        self._writer.add_message(ch, log_ns, _ENCAPSULATION + _prefixed(text), log_ns, ch.seq)
 
     # -- internals ---------------------------------------------------------------------------------
 
@@ -623,20 +902,43 @@ class Recorder:
             schema_id = self._writer.register_schema(name=schema, encoding="ros2msg", data=_SCHEMAS[schema])
             self._schemas[schema] = schema_id
         # The ros2 profile lists offered_qos_profiles as required channel metadata (rosbag2 writes it).
-        channel_id = self._writer.register_channel(
+        ch = self._channels[topic] = self._writer.register_channel(
             topic=topic,
             message_encoding="cdr",
             schema_id=schema_id,
             metadata={"offered_qos_profiles": offered_qos(topic)},
         )
-        ch = self._channels[topic] = _Channel(channel_id, schema)
         return ch
 
-    def _write(self, ch: _Channel, log_ns: int, data: bytes) -> None:
-        if self._file is None:
-            self._check_open()
-        self._writer.add_message(ch.id, log_ns, data, log_ns, ch.seq)
-        ch.seq = (ch.seq + 1) & 0xFFFFFFFF  # MCAP sequence is a uint32
+    def _refuse_message(self, channel: _Channel, log_ns: int, record: bytes) -> None:
+        """What ``_add`` becomes when the file is finished."""
+        raise RuntimeError(f"recorder for {self.path} is already finished")
+
+
+def _joint_state_layout(ch: _Channel, topic: str, key: tuple[Any, ...]) -> None:
+    """Check a JointState's names and array lengths (``key``) and cache its record struct on ``ch``."""
+    names, frame_id, pos_bytes, vel_bytes, eff_bytes = key
+    block, block_end = _names_block(frame_id, names)
+    counts = (pos_bytes // 8, vel_bytes // 8, eff_bytes // 8)
+    _check_joint_lengths(topic, len(names), *counts)
+    ch.set_layout(key, _joint_state_struct(len(block), block_end, *counts), block)
+    ch.counts = counts
+
+
+def _raise_joint_state_error(
+    topic: str, names: tuple[Any, ...], frame_id: Any, arrays: tuple[Any, Any, Any], err: Exception
+) -> NoReturn:
+    """Raise the first problem of a JointState in the order the checks are made: names, shapes, lengths.
+
+    The values' conversion failed (``err``); the checks are made again here in that order so that the
+    message does not depend on which array happened to be converted first.
+    """
+    _names_block(frame_id, names)
+    checked = [_floats(v, w) for v, w in zip(arrays, ("position", "velocity", "effort"), strict=True)]
+    _check_joint_lengths(topic, len(names), *(len(v) for v in checked))
+    if isinstance(err, struct.error):
+        raise ValueError(f"{topic}: joint values must be real numbers ({err})") from err
+    raise err
 
 
 class NullRecorder:
