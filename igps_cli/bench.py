@@ -186,6 +186,56 @@ def bench_obstacle() -> dict[str, float]:
     return best
 
 
+def bench_recorder(ticks: int = 857, repeats: int = 5) -> dict[str, float]:
+    """Per-message cost of the MCAP recorder on a run's mix of messages, file creation to finished file.
+
+    The mix is configs/joint_traj.yaml's per 125 Hz control tick (857 ticks): five JointStates with one
+    to three arrays, two poses from a matrix's columns, on every third tick an iGPS pose logged on arrival
+    with its joint solution, a TF on every fifth; after the motion a pose and an error vector per tick,
+    stamped back in time. The arguments are made beforehand, so only the recorder is timed (encoding,
+    chunking, zstd, indexes, the summary); the minimum over ``repeats`` files.
+    """
+    from igps_cli.io.recorder import Recorder
+    from igps_cli.kinematics import JOINT_NAMES
+
+    rng = np.random.default_rng(0)
+    dt = 8_000_000  # one control tick, ns
+    calls: list[tuple[str, tuple]] = []
+    for k in range(ticks):
+        ns = k * dt
+        q, qd, qdd, tau = rng.normal(size=(4, 6))
+        T = np.eye(4)
+        T[:3, 3] = rng.normal(size=3)
+        quat = rng.normal(size=4)
+        calls += [
+            ("joint_state", ("/joint_states/encoder", max(ns - dt, 0), ns, JOINT_NAMES, q, qd)),
+            ("joint_state", ("/joint_states/estimate", ns, ns, JOINT_NAMES, q + 1e-4)),
+            ("joint_state", ("/joint_states/desired", ns, ns, JOINT_NAMES, q, qd, qdd)),
+            ("joint_state", ("/joint_states/command", ns, ns, JOINT_NAMES, q, qd, tau)),
+            ("joint_state", ("/joint_states/true", ns, ns, JOINT_NAMES, q - 1e-4, qd)),
+            ("pose", ("/ee/desired", ns, ns, "base", T[:3, 3], quat)),
+            ("pose", ("/ee/true", ns, ns, "base", T[:3, 3], quat)),
+        ]
+        if k % 3 == 0:
+            calls.append(("pose", ("/igps/pose", ns, ns + 2 * dt, "igps", T[:3, 3], quat)))
+            calls.append(("joint_state", ("/igps/joints", ns, ns + 2 * dt, JOINT_NAMES, q)))
+        if k % 5 == 0:
+            calls.append(("tf", ("/tf", ns, ns, [("base", "tool0", T[:3, 3], quat)])))
+    for k in range(ticks):
+        calls.append(("pose", ("/ee/motion", k * dt, k * dt, "base", rng.normal(size=3), rng.normal(size=4))))
+        calls.append(("vector3", ("/ee/error", k * dt, k * dt, "base", rng.normal(size=3))))
+    best = float("inf")
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            with Recorder(Path(tmp) / "bench.mcap") as rec:
+                methods = {name: getattr(rec, name) for name in ("joint_state", "pose", "vector3", "tf")}
+                for name, args in calls:
+                    methods[name](*args)
+            best = min(best, time.perf_counter() - t0)
+    return {"messages": len(calls), "total_ms": 1e3 * best, "per_message_us": 1e6 * best / len(calls)}
+
+
 def main() -> None:
     """Print every figure with its target."""
     from igps_cli.estimation.filter import bench_estimator
@@ -234,6 +284,14 @@ def main() -> None:
     )
     rows.append(
         ("KF delayed reading, 10-step rewind (median)", f"{kf['delayed_replay_10_us']:.1f} us", "< 500 us")
+    )
+    mc = bench_recorder()
+    rows.append(
+        (
+            f"MCAP recorder, a run's mix of {mc['messages']:.0f} messages: per message",
+            f"{mc['per_message_us']:.2f} us",
+            "",
+        )
     )
     from igps_cli.experiments.batch import bench_batch
 

@@ -136,6 +136,66 @@ def test_non_finite_values_are_written_as_is(tmp_path: Path) -> None:
     assert math.isnan(msg.position[0]) and msg.position[1:] == [math.inf, -math.inf]
 
 
+def _payloads(path: Path) -> list[bytes]:
+    with open(path, "rb") as f:
+        return [m.data for _, _, m in make_reader(f).iter_messages(log_time_order=False)]
+
+
+def test_every_kind_of_array_writes_its_float64_values(tmp_path: Path) -> None:
+    """A float64 ndarray's bytes are copied as they are, anything else converted value by value: the
+    payloads must be the same whatever form the numbers come in (views, byte order, dtype, sequences)."""
+    m = np.arange(16, dtype=float).reshape(4, 4) / 7 - 1
+    forms = {
+        "float64": lambda v: np.array(v, dtype=np.float64),
+        "column view": lambda v: np.column_stack([v, v])[:, 1],  # not contiguous
+        "big endian": lambda v: np.array(v, dtype=">f8"),
+        "list": lambda v: list(v),
+        "tuple of numpy floats": lambda v: tuple(np.float64(x) for x in v),
+        "float32": lambda v: np.array(v, dtype=np.float32),
+        "int64": lambda v: np.round(np.asarray(v) * 100).astype(np.int64),
+    }
+
+    def payloads(name: str, form: Any) -> list[bytes]:
+        path = tmp_path / f"{name}.mcap"
+        with Recorder(path) as rec:
+            rec.joint_state("/js", 1, 2, NAMES[:4], form(m[0]), form(m[1]), form(m[2]))
+            rec.pose("/p", 1, 2, "base", form(m[2][:3]), form(m[3]))
+            rec.vector3("/v", 1, 2, "base", form(m[2][1:]))
+            rec.tf("/tf", 1, 2, [("a", "b", form(m[2][:3]), form(m[3]))])
+        return _payloads(path)
+
+    exact = payloads("exact", lambda v: np.asarray(v, dtype=np.float64))
+    for name, form in forms.items():
+        # against the float64 values the form stands for (rounded for float32, int64)
+        assert payloads(name, form) == payloads(f"{name}-twin", lambda v, f=form: np.asarray(f(v), float))
+        if name not in ("float32", "int64"):
+            assert payloads(name, form) == exact, name
+
+
+def test_first_problem_is_reported_in_check_order(tmp_path: Path) -> None:
+    """With several problems the message names the first in the order of the checks (names; shapes;
+    lengths; numbers), whichever array the conversion happens to reach first."""
+    with Recorder(tmp_path / "order.mcap") as rec:
+        with pytest.raises(ValueError, match="expected a str"):
+            rec.joint_state("/js", 0, 0, ("a", 1), None)  # type: ignore[arg-type]
+        with pytest.raises(ValueError, match="effort must be one-dimensional"):
+            rec.joint_state("/js", 0, 0, ("a",), None, [], np.zeros((1, 1)))  # type: ignore[arg-type]
+        with pytest.raises(ValueError, match="one per name"):
+            rec.joint_state("/js", 0, 0, ("a", "b", "c"), ["x", 1.0])
+        with pytest.raises(TypeError, match="len"):
+            rec.joint_state("/js", 0, 0, ("a",), ["x"], None)  # type: ignore[arg-type]
+        with pytest.raises(ValueError, match="xyz must have 3 elements"):
+            rec.vector3("/v", 0, 0, "base", ["x", 1.0])
+        with pytest.raises(ValueError, match="quat_xyzw must have 4 elements"):
+            rec.pose("/p", 0, 0, "base", ["x", 0, 0], [0, 0, 1])
+        with pytest.raises(ValueError, match="rotation must have 4 elements"):
+            rec.tf("/tf", 0, 0, [("a", "b", ["x", 0, 0], [0, 0, 0, 1]), ("b", "c", [0, 0, 0], [1])])
+        with pytest.raises(ValueError, match="/tf: transform values must be real numbers"):
+            rec.tf("/tf", 0, 0, [("a", "b", ["x", 0, 0], [0, 0, 0, 1])])
+        rec.joint_state("/js", 0, 0, ("a",), [1.0])  # still writes after all that
+    assert topic_counts(tmp_path / "order.mcap") == {"/js": 1}
+
+
 # --------------------------------------------------------------------------------------------------
 # Byte-for-byte against mcap-ros2's own encoder
 
@@ -175,6 +235,17 @@ def _case_list() -> list[tuple[str, str, dict[str, Any], Any]]:
                     "effort": e.tolist(),
                 }
                 cases.append((f"/js{n_names}", "joint_state", kwargs, msg))
+    for names in (("a", "b"), ("cc", "dd"), ("eee", "f"), ("a", "b")):  # same count, other names
+        pos = rng.normal(size=2)
+        cases.append(
+            (
+                "/js_renamed",
+                "joint_state",
+                {"stamp_ns": stamp, "log_ns": stamp, "names": names, "position": pos},
+                {"header": _header(stamp, ""), "name": list(names), "position": pos.tolist(),
+                 "velocity": [], "effort": []},
+            )
+        )  # fmt: skip
     for frame_len in range(0, 10):
         frame = "igps_world"[:frame_len]
         p, qq = rng.normal(size=3), rng.normal(size=4)
@@ -705,3 +776,12 @@ def test_reader_helpers(tmp_path: Path) -> None:
     assert read_poses(path, "/nothing").position.shape == (0, 3)
     with pytest.raises(ValueError, match="carries"):
         read_poses(path, "/kf/sensor_0")
+
+
+def test_recorder_bench_runs() -> None:
+    """``make bench``'s recorder figure runs on the recorder as it is (the mix of a run, counted)."""
+    from igps_cli.bench import bench_recorder
+
+    result = bench_recorder(ticks=30, repeats=1)
+    assert result["messages"] == 30 * 7 + 10 * 2 + 6 + 30 * 2  # per tick, every 3rd, every 5th, after
+    assert result["per_message_us"] > 0

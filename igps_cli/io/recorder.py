@@ -326,6 +326,7 @@ def _as_time(value: Any, what: str) -> int:
 
 
 _F64 = np.dtype("<f8")
+_NDARRAY = np.ndarray
 
 
 @lru_cache(maxsize=64)
@@ -339,7 +340,7 @@ def _doubles(values: Any, what: str, n: int = -1) -> bytes:
     A float64 ndarray is copied out as it is (bit for bit what packing its values one by one gives);
     anything else is packed value by value, which raises ``struct.error`` for what is not a real number.
     """
-    if type(values) is np.ndarray and values.dtype is _F64 and values.ndim == 1:
+    if type(values) is _NDARRAY and values.dtype is _F64 and values.ndim == 1:
         data = values.tobytes()
     elif type(values) is tuple and not values:  # an absent velocity or effort
         data = b""
@@ -452,6 +453,12 @@ class _McapWriter:
     class equal the stock writer's, over many chunks, late channels, metadata and an unfinished chunk.
     """
 
+    __slots__ = (
+        "_stream", "_chunk_size", "_compressor", "_schemas", "_channels", "_chunk_indexes",
+        "_metadata_indexes", "_message_counts", "_message_count", "_start_time", "_end_time",
+        "_records", "_size", "_in_chunk",
+    )  # fmt: skip
+
     def __init__(self, stream: IO[bytes], *, chunk_size: int) -> None:
         self._stream = stream
         self._chunk_size = chunk_size
@@ -523,12 +530,12 @@ class _McapWriter:
         index = channel.index
         if not index:
             self._in_chunk.append(channel)
-        index.append(log_time)
-        index.append(self._size)
+        size = self._size
+        index += (log_time, size)
         self._records.append(record)
-        self._size += len(record)
+        self._size = size = size + len(record)
         channel.seq = (channel.seq + 1) & 0xFFFFFFFF  # MCAP sequence is a uint32
-        if self._size > self._chunk_size:
+        if size > self._chunk_size:
             self._end_chunk()
 
     def finish(self) -> None:
