@@ -2,8 +2,12 @@
 
 Why hand-written CDR: a run logs about ten topics at the control rate, and mcap-ros2's generic Python
 encoder (about 30 k messages/s) would make logging cost more than simulating. The handful of message
-types used here have fixed layouts, so each payload is one ``struct.pack`` call with a format string
-that is built once per (type, frame ids, names, array lengths) and cached.
+types used here have fixed layouts, so each message is one ``struct.pack`` call, of its whole MCAP
+Message record (record head and CDR payload), with a format string that is built once per (type, frame
+ids, names, array lengths) and cached on the channel; float64 arrays go in as their bytes. The records
+go to :class:`_McapWriter`, which writes what mcap's own ``Writer`` writes but does its statistics and
+indexes once per chunk instead of once per message (a run's mix: 3.4 us a message with zstd, against
+5.7 us through mcap's ``add_message``; ``make bench``).
 
 CDR rules implemented (XCDR1, little endian, as ROS 2 / Fast-CDR write it):
 
@@ -625,18 +629,19 @@ class _McapWriter:
         stream.write(chunk_record)
         index_start = stream.tell()
         index_offsets: dict[int, int] = {}
+        index_records: list[bytes] = []
         index_length = 0
         for channel in self._in_chunk:
             index = channel.index
             n = len(index)
             index_offsets[channel.id] = index_start + index_length
-            record = _MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 8 * n, channel.id, 8 * n)
-            stream.write(record)
-            stream.write(struct.pack(f"<{n}Q", *index))
-            index_length += len(record) + 8 * n
+            head = _MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 8 * n, channel.id, 8 * n)
+            index_records += (head, struct.pack(f"<{n}Q", *index))
+            index_length += len(head) + 8 * n
             self._message_counts[channel.id] = self._message_counts.get(channel.id, 0) + n // 2
             self._message_count += n // 2
             index.clear()
+        stream.write(b"".join(index_records))
         if not self._chunk_indexes:
             self._start_time = start_time
         self._start_time = min(self._start_time, start_time)
