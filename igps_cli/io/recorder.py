@@ -888,8 +888,9 @@ class Recorder:
         """
         _, _, log_ns = _split_stamp(stamp_ns, log_ns)
         ch = self._channel(topic, _STRING)
+        data = _ENCAPSULATION + _prefixed(text)
         self._check_open()
-        self._writer.add_message(ch, log_ns, _ENCAPSULATION + _prefixed(text), log_ns, ch.seq)
+        self._writer.add_message(ch, log_ns, data, log_ns, ch.seq)
 
     # -- internals ---------------------------------------------------------------------------------
 
