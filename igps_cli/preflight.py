@@ -15,12 +15,16 @@ joint targets (self-collision), so ``igps validate`` of a waypoint scenario stay
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from igps_cli import config as C
 from igps_cli.errors import ConfigError, PlanningError
 from igps_cli.kinematics import Chain, IkSolver, fk, load_chain, pose_from_list, require_ik
+
+if TYPE_CHECKING:
+    from igps_cli.scene import PlanningScene
 
 #: Memory a run may plan on. A run keeps, per control tick, the metrics' trace and the trajectory's samples
 #: (about RUN_BYTES_PER_CONTROL_TICK), and per iGPS reading its schedule over sim.max_duration_s; 2 GB
@@ -181,7 +185,7 @@ def _check_collisions(cfg: C.ScenarioConfig, chain: Chain, path: np.ndarray, sou
                 where = "trajectory.start" if bad == 0 else "trajectory.waypoints"
                 raise ConfigError(
                     f"{source}: {where}: the tool path collides at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m "
-                    f"({what})"
+                    f"({what}){_obstacle_hint(scene, path[bad])}"
                 )
             return
         labels = ["the start"] + (
@@ -193,7 +197,17 @@ def _check_collisions(cfg: C.ScenarioConfig, chain: Chain, path: np.ndarray, sou
             what = scene.collisions(q)
             if what:
                 field = label if label != "the start" else "trajectory.start_joints"
-                raise ConfigError(f"{source}: {field}: the robot collides there ({'; '.join(what)})")
+                hint = _obstacle_hint(scene, q)
+                raise ConfigError(f"{source}: {field}: the robot collides there ({'; '.join(what)}){hint}")
+
+
+def _obstacle_hint(scene: PlanningScene, q: np.ndarray) -> str:
+    """Which obstacle fields to look at when the path runs into one: the obstacle may be the mistake."""
+    hit = scene.colliding_obstacles(q)
+    if not hit:
+        return ""
+    fields = ", ".join(f"trajectory.obstacles[{i}]" for i in hit)
+    return f"; or move {fields} (position_m, size_m)"
 
 
 def motion_lower_bound_s(cfg: C.ScenarioConfig, path: np.ndarray, tool_m: float) -> tuple[float, str]:

@@ -401,6 +401,20 @@ class PlanningScene:
                     out.append(f"{self._link_names[link]}–{self._obstacle_label(bid)}")
         return out
 
+    def colliding_obstacles(self, q: np.ndarray) -> list[int]:
+        """Indices (in the order given) of the obstacles the robot touches at ``q``, as :meth:`collisions`."""
+        q = self._check_q(q)
+        self._set_q(q)
+        robot = self._robot
+        return [
+            self._obstacle_index[bid]
+            for bid in self._obstacle_ids
+            if any(
+                self._pair_distance(robot, link, bid, -1, self._margin) < self._margin
+                for link in self._geometric
+            )
+        ]
+
     def min_obstacle_distance(self, q: np.ndarray, max_distance_m: float = 1.0) -> float:
         """Smallest robot-obstacle distance at ``q`` (m), ``inf`` if none is within ``max_distance_m``."""
         q = self._check_q(q)

@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from igps_cli.config import ConfigError, load_config
+from igps_cli.preflight import check_scenario as preflight_check
 from igps_cli.runner import run_scenario
 
 INVALID_EXAMPLES = 300
@@ -322,3 +323,13 @@ def test_valid_extremes_run_to_completion_through_the_cli(tmp_path, setting):
 def test_set_extremes_through_the_cli(tmp_path, short_yaml, text):
     r = run_cli("validate", str(short_yaml), "--set", f"sensors.igps.rate_hz={text}")
     assert r.returncode == 2 and "sensors.igps.rate_hz" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_an_obstacle_on_the_path_is_named_with_the_path(tmp_path):
+    """The case the sweep above found: a box moved onto the robot is named, not only the path it blocks."""
+    doc = copy.deepcopy(FULL)
+    doc["trajectory"]["obstacles"][0]["position_m"] = [0.0, 0.0, 0.0]
+    path = write_yaml(tmp_path / "onto.yaml", doc)
+    with pytest.raises(ConfigError, match=r"trajectory\.start.*trajectory\.obstacles\[0\] \(position_m"):
+        preflight_check(load_config(path), str(path))
+    _check_refused_or_bounded(doc, "trajectory.obstacles.position_m", tmp_path)
