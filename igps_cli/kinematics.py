@@ -68,7 +68,7 @@ def urdf_numbers(v: np.ndarray | list[float]) -> str:
     return " ".join(f"{float(x):.17g}" for x in v)
 
 
-def rot_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+def rot_axis_angle(axis: np.ndarray | tuple[float, float, float], angle: float) -> np.ndarray:
     """Rodrigues' rotation about a unit axis; shape (3, 3)."""
     x, y, z = axis
     c, s = math.cos(angle), math.sin(angle)
@@ -95,23 +95,26 @@ def matrix_from_quat(quat_xyzw: np.ndarray) -> np.ndarray:
 
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Quaternion (x, y, z, w) with w >= 0 of a rotation matrix (Shepperd's method, stable for all R)."""
-    m = R
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    """Quaternion (x, y, z, w) with w >= 0 of a rotation matrix (Shepperd's method, stable for all R).
+
+    In Python floats (the log calls it for two or three poses every control tick): the same IEEE
+    arithmetic on the same numbers as on numpy scalars, at less than half the cost.
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
+    tr = m00 + m11 + m22
     if tr > 0:
         s = 2.0 * math.sqrt(tr + 1.0)
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+        q = [(m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s]
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = [0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s]
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = [(m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s]
     else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    out = np.array(q)
-    return -out if out[3] < 0 else out
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = [(m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s]
+    return np.array([-v for v in q] if q[3] < 0 else q)
 
 
 def transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -161,10 +164,17 @@ def _rotvec_near_pi(R: np.ndarray) -> np.ndarray:
 
 def matrix_from_rotvec(w: np.ndarray) -> np.ndarray:
     """Rotation matrix of an axis-angle vector (rad)."""
-    angle = float(np.linalg.norm(w))
+    if isinstance(w, np.ndarray) and w.dtype == np.float64 and w.ndim == 1:
+        # |w| as np.linalg.norm computes it (the dot product of the raveled vector, its square root),
+        # without 1.5 us of wrapper: the iGPS draws a noise rotation for every reading
+        v = w.ravel(order="K")
+        angle = math.sqrt(v.dot(v))
+    else:
+        angle = float(np.linalg.norm(w))
     if angle < 1e-12:
         return np.eye(3)
-    return rot_axis_angle(np.asarray(w) / angle, angle)
+    x, y, z = np.asarray(w).tolist()
+    return rot_axis_angle((x / angle, y / angle, z / angle), angle)
 
 
 # --------------------------------------------------------------------------------------- chain
@@ -355,11 +365,6 @@ RZ_PI = np.diag([-1.0, -1.0, 1.0, 1.0])
 #: documentation); 2 cm keeps the seed inside Newton's basin while refusing a different robot.
 NEAR_DH_M = 0.02
 
-#: The solver returns angles in [-pi, pi]; one turn either way covers joint limits up to +-2 pi.
-_SHIFTS = np.array([-2 * math.pi, 0.0, 2 * math.pi])
-_EYE3 = np.eye(3)
-_EYE3.setflags(write=False)
-
 
 class IkSolver:
     """IK returning the joint solution closest to a seed, within the joint limits.
@@ -378,6 +383,8 @@ class IkSolver:
         self.refine = False
         # The joint-limit window of a solution, computed once: the analytic IK runs for every iGPS reading.
         self._lo, self._hi = chain.limits[:, 0] - 1e-9, chain.limits[:, 1] + 1e-9
+        #: the branch the last analytic solve chose: tried first next time (speed only, never the result)
+        self._branch = 0
         if kind == "analytic":
             import ur_analytic_ik
 
@@ -418,25 +425,20 @@ class IkSolver:
     def _solve_dh(self, T: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
         T_dh = RZ_PI @ T  # RZ_PI is its own inverse
         R = T_dh[:3, :3]
-        if np.abs(R.T @ R - _EYE3).max() > 1e-12:
+        g = (R.T @ R).tolist()  # R'R - I, compared as numpy compared it (the max of exact differences)
+        off = max(
+            abs(g[0][0] - 1.0), abs(g[0][1]), abs(g[0][2]),
+            abs(g[1][0]), abs(g[1][1] - 1.0), abs(g[1][2]),
+            abs(g[2][0]), abs(g[2][1]), abs(g[2][2] - 1.0),
+        )  # fmt: skip
+        if off > 1e-12 and not any(math.isnan(v) for row in g for v in row):  # numpy's max: NaN if any
             T_dh[:3, :3] = orthonormalize(R)
         sols = self._ur.inverse_kinematics(T_dh)
         if not sols:
             return None
-        # Every 2-pi shift of every joint of every branch, vectorised: (3 shifts, k branches, n joints).
-        S = np.asarray(sols, dtype=float)[None] + _SHIFTS[:, None, None]
-        dist = np.where((S >= self._lo) & (S <= self._hi), np.abs(S - seed), np.inf)
-        pick = np.argmin(dist, axis=0)  # best shift per branch and joint
-        # Plain fancy indexing: the same elements as take_along_axis, at a fraction of its set-up cost.
-        branch, joint = np.arange(S.shape[1])[:, None], np.arange(S.shape[2])
-        cand = S[pick, branch, joint]
-        d = dist[pick, branch, joint]
-        finite = np.isfinite(d)
-        ok = finite.all(axis=1)
-        if not ok.any():
-            return None
-        cost = np.where(ok, np.sum(np.where(finite, d, 0.0) ** 2, axis=1), np.inf)
-        return cand[int(np.argmin(cost))].copy()
+        seed = np.asarray(seed, dtype=float)
+        q, self._branch = _closest_branch(sols, seed, self._lo, self._hi, self._branch)
+        return q
 
     def _solve_numeric(self, Ts: np.ndarray, seeds: np.ndarray) -> list[np.ndarray | None]:
         import pytorch_kinematics as pk
@@ -475,6 +477,104 @@ class IkSolver:
             best = min(cands, key=lambda q, s=seed: float(np.sum((q - s) ** 2)))
             out.append(_polish(self.chain, T, best))
         return out
+
+
+def _closest_branch(
+    sols: list[np.ndarray], seed: np.ndarray, lo: np.ndarray, hi: np.ndarray, first: int = 0
+) -> tuple[np.ndarray | None, int]:
+    """The IK branch closest to ``seed``, each joint turned by the 2 pi (within the limits) nearest to it.
+
+    Per branch and joint the candidates are the angle - 2 pi, + 0 and + 2 pi (the solver returns angles in
+    [-pi, pi]; one turn either way covers limits up to +-2 pi); the nearest one inside ``[lo, hi]`` is kept
+    (the first on a tie); a branch with a joint that has none is out. Of the others, the one with the least
+    sum of squared distances, the first on a tie. Returns it (None if no branch is in) and its index.
+
+    This is :func:`_closest_branch_numpy` (35 us a call, nearly all of it numpy's per-call overhead on
+    small 3-D temporaries) in Python floats at a fraction of the cost, with the same result to the bit:
+    the same IEEE sums, differences and comparisons, and three exact shortcuts. A joint within 3 rad of the
+    seed, its angle inside the limits, keeps that angle (a turn is at least 2 pi - 3 rad away: no other
+    candidate is nearer). Branch costs are summed in Python, numpy deciding a near tie (1e-12 relative:
+    six non-negative terms summed in any order agree to 6 ulp, and the order is numpy's business). A branch
+    whose partial cost already exceeds the best complete one (times the tie margin) is dropped; starting
+    with branch ``first`` (the last winner) makes that happen after a joint or two.
+    """
+    seed_l = seed.tolist()
+    vals = [sol.tolist() for sol in sols]
+    joints = list(zip(seed_l, lo.tolist(), hi.tolist(), strict=True))
+    k = len(vals)
+    order = [first, *range(first), *range(first + 1, k)] if 0 < first < k else range(k)
+    branches: list[int] = []  # the complete ones, with their costs
+    costs: list[float] = []
+    bound = math.inf  # a branch costing more than this can neither be the best nor tie with it
+    for b in order:
+        cost = 0.0
+        for v, (s, lo_j, hi_j) in zip(vals[b], joints, strict=True):
+            d = abs(v - s)  # = |(v + 0) - s|: the sign of a zero does not survive abs
+            if not (d < 3.0 and lo_j <= v <= hi_j):
+                d = _turned(v, s, lo_j, hi_j)[1]
+                if d == math.inf:  # no turn of this joint within the limits (or a NaN): not this branch
+                    break
+            cost += d * d
+            if cost > bound:
+                break
+        else:
+            branches.append(b)
+            costs.append(cost)
+            bound = min(bound, cost * _TIE)
+    if not branches:
+        return None, first
+    best = min(costs)
+    if sum(1 for c in costs if c <= best * _TIE) > 1:  # a near tie: numpy decides, as it did
+        return _closest_branch_numpy(sols, seed, lo, hi)
+    pick = branches[costs.index(best)]
+    out = []
+    for v, (s, lo_j, hi_j) in zip(vals[pick], joints, strict=True):
+        out.append(v + 0.0 if abs(v - s) < 3.0 and lo_j <= v <= hi_j else _turned(v, s, lo_j, hi_j)[0])
+    return np.array(out), pick
+
+
+#: costs within this factor of the least are a tie that numpy's own sum decides (see _closest_branch)
+_TIE = 1.0 + 1e-12
+#: The solver returns angles in [-pi, pi]; one turn either way covers joint limits up to +-2 pi.
+_SHIFTS = np.array([-2 * math.pi, 0.0, 2 * math.pi])
+
+
+def _turned(v: float, s: float, lo: float, hi: float) -> tuple[float, float]:
+    """Of ``v - 2 pi, v + 0, v + 2 pi`` the one inside ``[lo, hi]`` nearest to ``s`` and its distance.
+
+    The first on a tie; ``(inf, inf)`` if none is inside (or ``v`` or ``s`` is NaN).
+    """
+    c, d = math.inf, math.inf
+    for turned in (v - 2 * math.pi, v + 0.0, v + 2 * math.pi):
+        if lo <= turned <= hi:
+            d_turned = abs(turned - s)
+            if d_turned < d:
+                c, d = turned, d_turned
+    return c, d
+
+
+def _closest_branch_numpy(
+    sols: list[np.ndarray], seed: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray | None, int]:
+    """:func:`_closest_branch` vectorised: every 2-pi shift of every joint of every branch at once.
+
+    The reference the Python version must equal to the bit (``tests/test_kinematics.py``), and the judge
+    of its near ties.
+    """
+    S = np.asarray(sols, dtype=float)[None] + _SHIFTS[:, None, None]  # (3 shifts, k branches, n joints)
+    dist = np.where((S >= lo) & (S <= hi), np.abs(S - seed), np.inf)
+    pick = np.argmin(dist, axis=0)  # best shift per branch and joint
+    # Plain fancy indexing: the same elements as take_along_axis, at a fraction of its set-up cost.
+    branch, joint = np.arange(S.shape[1])[:, None], np.arange(S.shape[2])
+    cand = S[pick, branch, joint]
+    d = dist[pick, branch, joint]
+    finite = np.isfinite(d)
+    ok = finite.all(axis=1)
+    if not ok.any():
+        return None, 0
+    cost = np.where(ok, np.sum(np.where(finite, d, 0.0) ** 2, axis=1), np.inf)
+    b = int(np.argmin(cost))
+    return cand[b].copy(), b
 
 
 def _polish(chain: Chain, T: np.ndarray, q: np.ndarray, iterations: int = 5) -> np.ndarray:

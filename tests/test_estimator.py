@@ -24,6 +24,7 @@ from igps_cli.estimation.filter import (
     Estimator,
     KFModel,
     SensorModel,
+    _lu_solve,
     bench_estimator,
     check_history,
     history_steps_for,
@@ -631,3 +632,64 @@ def test_bias_rate_matches_filterpy_and_follows_a_drifting_offset_without_lag() 
             out.append(e.output()[0][0])
         lag[name] = abs(1e-3 * (n - 1) * dt - out[-1])
     assert lag["bias_rate"] < 0.05 * lag["bias"]
+
+
+# --------------------------------------------------------------------------------------------------------
+# the per-tick fast paths give the bits of the general ones
+
+
+def test_the_filters_lu_solve_gives_np_linalg_solves_bits() -> None:
+    # The filter calls LAPACK's dgesv gufunc without np.linalg.solve's wrapper (a run solves 1,500 times):
+    # the same routine, so the same bits, on systems as ill-scaled as the filter's (P ~ 1e-9 .. 1).
+    rng = np.random.default_rng(7)
+    for m, cols in ((6, 13), (6, 19), (12, 25), (1, 3)):
+        for _ in range(200):
+            A = rng.normal(size=(m, m))
+            S = A @ A.T * 10.0 ** rng.integers(-10, 1) + rng.uniform(1e-12, 1e-6) * np.eye(m)
+            rhs = rng.normal(size=(m, cols)) * 10.0 ** rng.integers(-9, 2)
+            out = np.empty((m, cols))
+            _lu_solve(S, rhs, out)
+            assert out.tobytes() == np.linalg.solve(S, rhs).tobytes()
+
+
+def test_a_singular_innovation_covariance_is_an_error_naming_the_sensor() -> None:
+    # nothing uncertain and a noiseless sensor: S = H P H' + R = 0
+    model = KFModel(
+        kind="custom",
+        F=np.eye(2),
+        Q=np.zeros((2, 2)),
+        x0=np.zeros(2),
+        P0=np.zeros((2, 2)),
+        C=np.eye(2),
+        sensors=(SensorModel("exact", np.eye(2), np.zeros((2, 2))),),
+    )
+    est = Estimator(model, history_steps=2)
+    with pytest.raises(np.linalg.LinAlgError, match="'exact'.*singular"):
+        est.add("exact", 0, [1.0, 2.0])
+
+
+@pytest.mark.parametrize("make_model", [bias_model, thesis_model, constant_velocity_model])
+def test_add_own_is_add_without_the_checks(make_model) -> None:
+    # The estimation stage's entry: the same state, to the bit, and the same statuses and counts as the
+    # public add, through current, delayed, replacing and too-old readings.
+    model = make_model(6)
+    rng = np.random.default_rng(11)
+    public, own = Estimator(model, history_steps=4), Estimator(model, history_steps=4)
+    enc, igps = own.index("encoder"), own.index("igps")
+    for k in range(120):
+        public.advance(k)
+        own.advance(k)
+        readings = [("encoder", enc, k, rng.normal(size=6) * 1e-3)]
+        if k % 3 == 0:  # late by 0..6 steps: some replay, some are too old
+            readings.append(("igps", igps, k - int(rng.integers(0, 7)), rng.normal(size=6) * 1e-3))
+        if k % 10 == 5:  # a second reading of the same step replaces the first
+            readings.append(("encoder", enc, k, rng.normal(size=6) * 1e-3))
+        for name, i, taken, z in readings:
+            assert public.add(name, taken, z) == own.add_own(i, taken, z.copy())
+        for a, b in zip(public.state(), own.state(), strict=True):
+            assert a.tobytes() == b.tobytes()
+        assert public.output_mean().tobytes() == own.output()[0].tobytes()
+    assert public.counts == own.counts
+    assert own.counts["igps"]["rejected_old"] > 0 and own.counts["encoder"]["downsampled"] > 0
+    with pytest.raises(ValueError, match="unknown sensor"):
+        own.index("lidar")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -12,14 +14,19 @@ from igps_cli.errors import ConfigError, PlanningError
 from igps_cli.kinematics import (
     RZ_PI,
     IkSolver,
+    _closest_branch,
+    _closest_branch_numpy,
     fk,
     fk_batch,
     jacobian,
     load_chain,
     matrix_from_quat,
+    matrix_from_rotvec,
     pose_from_list,
     quat_from_matrix,
     require_ik,
+    rot_axis_angle,
+    rot_rpy,
 )
 
 CHAIN = load_chain(URDF)
@@ -92,6 +99,64 @@ def test_analytic_ik_tolerates_a_slightly_non_orthonormal_rotation():
     T = fk(CHAIN, Q[3])
     T[:3, :3] += 1e-7
     assert ik.solve(T, Q[3]) is not None
+
+
+def test_the_branch_choice_in_python_floats_is_the_vectorised_ones_to_the_bit():
+    # _closest_branch (Python floats, shortcuts, the last winner tried first) against the numpy version
+    # it replaces: solver-like branches, exact ties (a wrist singularity repeats branches), NaN, angles
+    # at +-pi and -0.0, seeds near and far, limits +-pi (the UR URDFs), +-2 pi (turns matter) and tight.
+    rng = np.random.default_rng(17)
+    for case in range(4000):
+        k = int(rng.integers(1, 9))
+        sols = [rng.uniform(-np.pi, np.pi, 6) for _ in range(k)]
+        if case % 5 == 0 and k > 1:
+            sols[int(rng.integers(k))] = sols[0].copy()
+        if case % 17 == 0:
+            sols[int(rng.integers(k))][int(rng.integers(6))] = np.nan
+        if case % 7 == 0:
+            sols[0][int(rng.integers(6))] = rng.choice([np.pi, -np.pi, -0.0])
+        near = sols[int(rng.integers(k))] + rng.normal(0.0, rng.choice([0.01, 1.0, 4.0]), 6)
+        seed = near if case % 4 else rng.uniform(-7.0, 7.0, 6)
+        limit = (np.pi, 2 * np.pi, 1.5)[case % 3] + 1e-9
+        lo, hi = np.full(6, -limit), np.full(6, limit)
+        expected, _ = _closest_branch_numpy(sols, seed, lo, hi)
+        for first in (0, int(rng.integers(1, 9))):
+            got, _ = _closest_branch(sols, seed, lo, hi, first)
+            assert (got is None) == (expected is None)
+            assert got is None or got.tobytes() == expected.tobytes()
+
+
+def test_rotation_helpers_in_python_floats_keep_numpys_bits():
+    # quat_from_matrix and matrix_from_rotvec run on Python floats: the numpy-scalar originals are the
+    # reference, on random rotations, the four branches of Shepperd's method and rotation vectors of all
+    # sizes (the iGPS's noise rotation is ~1e-4 rad).
+    def quat_numpy(m):
+        tr = m[0, 0] + m[1, 1] + m[2, 2]
+        if tr > 0:
+            s = 2.0 * math.sqrt(tr + 1.0)
+            q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+        elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+            s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+            q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+        elif m[1, 1] > m[2, 2]:
+            s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+            q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+        else:
+            s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+            q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
+        out = np.array(q)
+        return -out if out[3] < 0 else out
+
+    rng = np.random.default_rng(19)
+    for case in range(3000):
+        w = rng.normal(0.0, (1e-13, 1e-4, 1.0, 3.0)[case % 4], 3)
+        angle = float(np.linalg.norm(w))
+        expected = np.eye(3) if angle < 1e-12 else rot_axis_angle(np.asarray(w) / angle, angle)
+        assert matrix_from_rotvec(w).tobytes() == expected.tobytes()
+        R = rot_rpy(*rng.choice([0.0, np.pi / 2, np.pi, -np.pi / 2], 3)) if case % 3 == 0 else expected
+        T = np.eye(4)
+        T[:3, :3] = R
+        assert quat_from_matrix(T[:3, :3]).tobytes() == quat_numpy(T[:3, :3]).tobytes()
 
 
 def test_numeric_and_analytic_ik_agree():

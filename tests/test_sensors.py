@@ -149,3 +149,19 @@ def test_encoder_quantization_and_noise():
     r = enc.read(5, np.full(6, 0.12345), np.zeros(6))
     np.testing.assert_allclose(r.q, 0.1234, atol=1e-12)
     assert r.taken_tick == 5 and r.arrival_tick == 5
+
+
+def test_readings_are_delivered_by_arrival_and_the_rest_stay_in_flight():
+    # Jitter reorders readings in flight: deliver gives those arrived, ordered by arrival (ties in the
+    # order taken), and keeps the others; one reading in flight (the usual case) takes a short path.
+    enc = Encoder(EncoderConfig(), 1000.0, np.random.default_rng(0))
+    assert enc.deliver(0) == []
+    enc.in_flight = [enc.read(0, np.zeros(6), np.zeros(6))]
+    assert enc.deliver(-1) == [] and len(enc.in_flight) == 1
+    assert [r.taken_tick for r in enc.deliver(0)] == [0] and enc.in_flight == []
+    for taken, arrival in ((1, 9), (2, 5), (3, 7), (4, 5), (5, 20)):
+        r = enc.read(taken, np.zeros(6), np.zeros(6))
+        enc.in_flight.append(type(r)(taken, arrival, r.q, r.dq))
+    assert [r.taken_tick for r in enc.deliver(8)] == [2, 4, 3]
+    assert [r.taken_tick for r in enc.in_flight] == [1, 5]
+    assert [r.taken_tick for r in enc.deliver(30)] == [1, 5] and enc.in_flight == []

@@ -48,9 +48,10 @@ changing deflection faster and lets more iGPS noise through (the gain grows like
 
 Numerics: predict/update are written in numpy for speed (no per-call allocation except LAPACK's solution
 array): ``x = F x``, ``P = F P F' + Q``; ``S = H P H' + R``, ``K = P H' S^-1`` by one LU solve of ``S [K' |
-S^-1 y] = [H P | y]`` (``np.linalg.solve``: LAPACK ``dgesv``; no explicit inverse. scipy's ``lapack.dgesv`` is
-6 us faster a call but its import, scipy.linalg, costs 0.17 s before a run's first step; both return the same
-bits here, checked on 18,000 random systems and by ``make same``) and the Joseph form ``P = (I-KH) P (I-KH)' +
+S^-1 y] = [H P | y]`` (LAPACK ``dgesv``, the gufunc of ``np.linalg.solve`` called without that function's
+argument handling, :func:`_lu_solve`; no explicit inverse. scipy's ``lapack.dgesv`` would cost its import,
+scipy.linalg, 0.17 s before a run's first step; it returns the same bits here, checked on 18,000 random
+systems and by ``make same``) and the Joseph form ``P = (I-KH) P (I-KH)' +
 K R K'`` (the form filterpy uses; it keeps P symmetric PSD with the 1e3 contrast between R_enc and P). The
 tests compare it with filterpy's ``KalmanFilter`` on the same data to 1e-12. (A Cholesky solve, ``dposv``, is
 slightly faster but rounds K differently; in a constant-velocity model with P0 = 1 and R = 1e-9 the first
@@ -363,9 +364,35 @@ class _Reading:
 
 
 class _SensorWork:
-    """Per-sensor constants (H, H', R, gate^2) and scratch buffers for the in-place update."""
+    """Per-sensor constants (H, H', R, gate^2), scratch buffers for the in-place update, and their views.
 
-    __slots__ = ("model", "H", "HT", "R", "m", "gate2", "hx", "y", "PHT", "S", "rhs", "KR", "tmp_nm")
+    The views (``rhs_hp``, ``rhs_y``, ``Si_y``, ``KT``, ``K``) are taken once: slicing is a Python call per
+    update, and each view has the strides the fresh arrays of the straightforward code had, so every BLAS
+    call sees the same operands.
+    """
+
+    __slots__ = (
+        "model",
+        "H",
+        "HT",
+        "R",
+        "m",
+        "gate2",
+        "hx",
+        "y",
+        "PHT",
+        "PHT_T",
+        "S",
+        "rhs",
+        "rhs_hp",
+        "rhs_y",
+        "sol",
+        "Si_y",
+        "KT",
+        "K",
+        "KR",
+        "counts",
+    )
 
     def __init__(self, model: SensorModel, n: int) -> None:
         m = model.H.shape[0]
@@ -378,10 +405,15 @@ class _SensorWork:
         self.hx = np.empty(m)
         self.y = np.empty(m)
         self.PHT = np.empty((n, m))
+        self.PHT_T = self.PHT.T  # H P (P symmetric)
         self.S = np.empty((m, m))
         self.rhs = np.empty((m, n + 1))  # [H P | y]: one solve gives K' and S^-1 y
+        self.rhs_hp, self.rhs_y = self.rhs[:, :n], self.rhs[:, n]
+        self.sol = np.empty((m, n + 1))  # [K' | S^-1 y]
+        self.Si_y, self.KT = self.sol[:, n], self.sol[:, :n]
+        self.K = self.KT.T  # K = P H' S^-1
         self.KR = np.empty((n, m))
-        self.tmp_nm = np.empty((n, m))
+        self.counts: dict[str, int] = {}  # the estimator's counts of this sensor (set by the estimator)
 
 
 class Estimator:
@@ -434,7 +466,11 @@ class Estimator:
         self._tmp_nn = np.empty((n, n))
         self._KH = np.empty((n, n))
         self._IKH = np.empty((n, n))
+        self._IKH_T = self._IKH.T
         self._counts = {s.name: dict.fromkeys(STATUSES, 0) for s in model.sensors}
+        for w in self._work:
+            w.counts = self._counts[w.model.name]
+        self._last_sensor = self._n_sensors - 1
 
     # -- public API ------------------------------------------------------------------------------------------
 
@@ -509,9 +545,7 @@ class Estimator:
         Raises:
             ValueError: Unknown sensor, wrong shape or non-finite values of ``z``.
         """
-        i = self._names.get(sensor)
-        if i is None:
-            raise ValueError(f"unknown sensor {sensor!r}; the model has {list(self._names)}")
+        i = self.index(sensor)
         work = self._work[i]
         zz = np.array(z, dtype=float)  # a copy: the reading is stored for replays
         if zz.shape != (work.m,):
@@ -521,7 +555,33 @@ class Estimator:
                 raise ValueError(f"z of sensor {sensor!r} has shape {zz.shape}, expected ({work.m},)")
         if not np.isfinite(zz).all():
             raise ValueError(f"z of sensor {sensor!r} contains non-finite values")
-        counts = self._counts[sensor]
+        return self._insert(i, taken_k, zz, stamp)
+
+    def index(self, sensor: str) -> int:
+        """The position of ``sensor`` in ``model.sensors``: the key of :meth:`add_own`.
+
+        Raises:
+            ValueError: Unknown sensor.
+        """
+        i = self._names.get(sensor)
+        if i is None:
+            raise ValueError(f"unknown sensor {sensor!r}; the model has {list(self._names)}")
+        return i
+
+    def add_own(self, i: int, taken_k: int, z: np.ndarray) -> str:
+        """:meth:`add` for a caller whose readings are already right: the estimation stage, every tick.
+
+        ``i`` is :meth:`index` of the sensor; ``z`` must be a finite float64 array of shape (m,) that the
+        caller will not change afterwards (it is kept, not copied, for replays). No stamp. The public
+        :meth:`add` checks (and copies) what an outside caller gives; the stage makes its readings itself
+        and checks them once, so here they go straight to the filter.
+        """
+        return self._insert(i, taken_k, z, None)
+
+    def _insert(self, i: int, taken_k: int, z: np.ndarray, stamp: float | None) -> str:
+        """Store reading ``z`` of sensor ``i`` at its step and apply it (now, or by a replay)."""
+        work = self._work[i]
+        counts = work.counts
         if taken_k > self._step:
             counts["rejected_future"] += 1
             return "rejected_future"
@@ -529,7 +589,7 @@ class Estimator:
             counts["rejected_old"] += 1
             return "rejected_old"
 
-        reading = _Reading(zz, stamp)
+        reading = _Reading(z, stamp)
         slot = self._slots[taken_k % self._L]
         previous = slot[i]
         if previous is not None:
@@ -541,9 +601,13 @@ class Estimator:
             previous.status = "downsampled"
         slot[i] = reading
 
-        if taken_k == self._step and previous is None and all(r is None for r in slot[i + 1 :]):
+        if (
+            taken_k == self._step
+            and previous is None
+            and (i == self._last_sensor or all(r is None for r in slot[i + 1 :]))
+        ):
             # fast path: a reading of the current step that comes last in canonical order
-            self._decide(reading, self._update(work, reading.z), counts)
+            self._decide(reading, self._update(work, z), counts)
         else:
             self._replay(taken_k)
         return reading.status
@@ -555,6 +619,10 @@ class Estimator:
     def output(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the reported joint angles and their covariance, ``(C x, C P C')``."""
         return self._C @ self._x, self._C @ self._P @ self._C.T  # y = C x, P_y = C P C'
+
+    def output_mean(self) -> np.ndarray:
+        """The reported joint angles ``C x`` alone (a new array): ``output()[0]`` without ``C P C'``."""
+        return self._C @ self._x
 
     # -- internals -------------------------------------------------------------------------------------------
 
@@ -582,7 +650,7 @@ class Estimator:
             for i, reading in enumerate(self._slots[slot]):
                 if reading is not None and reading.status != "downsampled":
                     work = self._work[i]
-                    self._decide(reading, self._update(work, reading.z), self._counts[work.model.name])
+                    self._decide(reading, self._update(work, reading.z), work.counts)
             if k == self._step:
                 return
             k += 1
@@ -600,35 +668,62 @@ class Estimator:
 
     def _update(self, w: _SensorWork, z: np.ndarray) -> bool:
         """Measurement update in place; returns False (state untouched) if the reading is gated."""
-        x, P, n = self._x, self._P, self._x.shape[0]
-        np.matmul(w.H, x, out=w.hx)
+        x, P = self._x, self._P
+        matmul = np.matmul
+        matmul(w.H, x, out=w.hx)
         np.subtract(z, w.hx, out=w.y)  # y = z - H x
-        np.matmul(P, w.HT, out=w.PHT)  # P H'
-        np.matmul(w.H, w.PHT, out=w.S)
+        matmul(P, w.HT, out=w.PHT)  # P H'
+        matmul(w.H, w.PHT, out=w.S)
         w.S += w.R  # S = H P H' + R
-        w.rhs[:, :n] = w.PHT.T  # H P (P symmetric)
-        w.rhs[:, n] = w.y
+        np.copyto(w.rhs_hp, w.PHT_T)  # H P (P symmetric)
+        np.copyto(w.rhs_y, w.y)
         try:
-            sol = np.linalg.solve(w.S, w.rhs)  # S [K' | S^-1 y] = [H P | y] (LU)
+            _lu_solve(w.S, w.rhs, w.sol)  # S [K' | S^-1 y] = [H P | y] (LU)
         except np.linalg.LinAlgError:
             raise np.linalg.LinAlgError(
                 f"sensor {w.model.name!r}: innovation covariance S = H P H' + R is singular "
                 "(R and P both degenerate)"
             ) from None
-        Si_y = sol[:, n]
-        if w.gate2 is not None and float(w.y @ Si_y) > w.gate2:  # d^2 = y' S^-1 y > gate^2
+        if w.gate2 is not None and float(w.y @ w.Si_y) > w.gate2:  # d^2 = y' S^-1 y > gate^2
             return False
-        KT = sol[:, :n]  # K' = S^-1 H P, i.e. K = P H' S^-1
-        np.matmul(w.PHT, Si_y, out=self._tmp_n)
+        tmp_nn, IKH = self._tmp_nn, self._IKH
+        matmul(w.PHT, w.Si_y, out=self._tmp_n)
         x += self._tmp_n  # x = x + K y
-        np.matmul(KT.T, w.H, out=self._KH)  # K H
-        np.subtract(self._I, self._KH, out=self._IKH)  # I - K H
-        np.matmul(self._IKH, P, out=self._tmp_nn)  # (I-KH) P
-        np.matmul(self._tmp_nn, self._IKH.T, out=P)  # (I-KH) P (I-KH)'
-        np.matmul(KT.T, w.R, out=w.KR)  # K R
-        np.matmul(w.KR, KT, out=self._tmp_nn)  # K R K'
-        P += self._tmp_nn  # P = (I-KH) P (I-KH)' + K R K'  (Joseph form)
+        matmul(w.K, w.H, out=self._KH)  # K H
+        np.subtract(self._I, self._KH, out=IKH)  # I - K H
+        matmul(IKH, P, out=tmp_nn)  # (I-KH) P
+        matmul(tmp_nn, self._IKH_T, out=P)  # (I-KH) P (I-KH)'
+        matmul(w.K, w.R, out=w.KR)  # K R
+        matmul(w.KR, w.KT, out=tmp_nn)  # K R K'
+        P += tmp_nn  # P = (I-KH) P (I-KH)' + K R K'  (Joseph form)
         return True
+
+
+def _lu_solve(S: np.ndarray, rhs: np.ndarray, out: np.ndarray) -> None:
+    """``S X = rhs`` into ``out`` by LAPACK ``dgesv``: ``np.linalg.solve``'s own routine, without its wrapper.
+
+    ``np.linalg.solve`` is this gufunc under this ``np.errstate`` (LAPACK's "singular" becomes LinAlgError)
+    plus 2-3 us of argument conversion the filter does not need (it solves 1,500 times a run, on float64
+    arrays it owns). The gufunc is numpy's private ``numpy.linalg._umath_linalg.solve``; without it, the
+    public function. ``tests/test_estimator.py`` checks that both give the same bits and the same error.
+    """
+    if _GESV is None:
+        np.copyto(out, np.linalg.solve(S, rhs))
+        return
+    with np.errstate(call=_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        _GESV(S, rhs, out, signature="dd->d")
+
+
+def _singular(err: str, flag: int) -> None:
+    raise np.linalg.LinAlgError("Singular matrix")
+
+
+try:
+    from numpy.linalg import _umath_linalg
+
+    _GESV = _umath_linalg.solve
+except (ImportError, AttributeError):  # pragma: no cover - a numpy without it: the public function
+    _GESV = None
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -25,10 +25,6 @@ if TYPE_CHECKING:
     from igps_cli.kinematics import IkSolver
 
 
-def _tick_of(entry: tuple[int, np.ndarray]) -> int:
-    return entry[0]
-
-
 class EstimationStage:
     """Encoders and iGPS-IK angles fused into the arm's joint angles, once per control tick."""
 
@@ -50,7 +46,10 @@ class EstimationStage:
         self.ik_delay_ticks = round(igps.ik_delay_s * physics_hz)
         self.ik_failures = 0
         self._ik_pending: list[tuple[int, int, np.ndarray]] = []  # (available tick, taken tick, q_ik)
-        self._enc_hist: list[tuple[int, np.ndarray]] = []
+        # The recent encoder readings, oldest first: their ticks and angles in two lists, so that bisect
+        # searches plain ints (no key function per probe).
+        self._enc_ticks: list[int] = []
+        self._enc_qs: list[np.ndarray] = []
         self._enc_in_order = True  # whether the history's ticks never decrease
         self.estimate = np.zeros(6)  # replaced once the first encoder reading arrives
         self._started = False
@@ -58,38 +57,51 @@ class EstimationStage:
 
     def _enc_at(self, tick: int) -> np.ndarray | None:
         """Encoder angles interpolated at a physics tick (readings are at control ticks)."""
-        h = self._enc_hist
+        ticks, qs = self._enc_ticks, self._enc_qs
         if self._enc_in_order:
             # Ticks never decrease: bisect for the first pair around ``tick``, the one the scan finds.
-            j = bisect.bisect_left(h, tick, key=_tick_of)
-            i = max(j - 1, 0)
-            if i + 1 >= len(h) or not h[i][0] <= tick <= h[i + 1][0]:
+            i = bisect.bisect_left(ticks, tick) - 1
+            if i < 0:
+                i = 0
+            if i + 1 >= len(ticks) or not ticks[i] <= tick <= ticks[i + 1]:
                 return None
-            (t0, q0), (t1, q1) = h[i], h[i + 1]
-            return q0 + (q1 - q0) * ((tick - t0) / max(t1 - t0, 1))
-        for (t0, q0), (t1, q1) in zip(h[:-1], h[1:], strict=True):
-            if t0 <= tick <= t1:
-                return q0 + (q1 - q0) * ((tick - t0) / max(t1 - t0, 1))
-        return None
+        else:
+            for i in range(len(ticks) - 1):
+                if ticks[i] <= tick <= ticks[i + 1]:
+                    break
+            else:
+                return None
+        t0, t1, q0 = ticks[i], ticks[i + 1], qs[i]
+        return q0 + (qs[i + 1] - q0) * ((tick - t0) / max(t1 - t0, 1))
+
+    def _start(self, enc: EncoderReading) -> None:
+        """Start the filter at the first encoder reading (the arm is at rest, the offset unknown)."""
+        x0 = np.concatenate([enc.q, np.zeros(self.kf.model.n - 6)])
+        self.kf = Estimator(replace(self.kf.model, x0=x0), history_steps=self.history)
+        self._encoder_i, self._igps_i = self.kf.index(ENCODER), self.kf.index(IGPS)
+        self._started = True
 
     def update(self, k: int, enc: EncoderReading, arrived: list[ArrivedPose]) -> np.ndarray:
         """Advance the filter to this control tick with the readings available now; the fused angles."""
         cpt = self.cpt
         step = k // cpt
         if not self._started:
-            # Start the filter at the first encoder reading (the arm is at rest, the offset unknown).
-            x0 = np.concatenate([enc.q, np.zeros(self.kf.model.n - 6)])
-            self.kf = Estimator(replace(self.kf.model, x0=x0), history_steps=self.history)
-            self._started = True
+            self._start(enc)
         if step == self._last_step:
             return self.estimate
         self._last_step = step
-        self.kf.advance(step)
-        if self._enc_hist and enc.taken_tick < self._enc_hist[-1][0]:
+        kf = self.kf
+        kf.advance(step)
+        ticks, qs = self._enc_ticks, self._enc_qs
+        if ticks and enc.taken_tick < ticks[-1]:
             self._enc_in_order = False  # a reading overtaken by an older one: _enc_at scans from then on
-        self._enc_hist.append((enc.taken_tick, enc.q))
-        del self._enc_hist[: max(0, len(self._enc_hist) - self.history - 2)]
-        self.kf.add(ENCODER, enc.taken_tick // cpt, enc.q)
+        ticks.append(enc.taken_tick)
+        qs.append(enc.q)
+        drop = len(ticks) - self.history - 2
+        if drop > 0:
+            del ticks[:drop], qs[:drop]
+        # The encoder's own readings (finite float64 (6,), never changed after): no check or copy needed.
+        kf.add_own(self._encoder_i, enc.taken_tick // cpt, enc.q)
         for r in arrived:
             seed = self._enc_at(r.stamp_tick)
             seed = enc.q if seed is None else seed
@@ -105,20 +117,29 @@ class EstimationStage:
                 JOINT_NAMES,
                 q_ik if q_ik is not None else np.full(6, np.nan),
             )
-            if q_ik is None or np.abs(q_ik - seed).max() > 0.2:
+            if q_ik is None:
+                self.ik_failures += 1
+                continue
+            jump = float(np.abs(q_ik - seed).max())
+            if jump != jump:  # NaN (max propagates it): what Estimator.add refuses
+                raise ValueError(f"z of sensor {IGPS!r} contains non-finite values")
+            if jump > 0.2:
                 self.ik_failures += 1
                 continue
             self._ik_pending.append((r.arrival_tick + self.ik_delay_ticks, r.stamp_tick, q_ik))
-        ready = [p for p in self._ik_pending if p[0] <= k]
-        self._ik_pending = [p for p in self._ik_pending if p[0] > k]
-        for _, stamp, q_ik in ready:
-            j = round(stamp / cpt)
-            # Move the reading from the instant it was taken to the filter step it is applied at, by the
-            # encoders' motion in between (the two clocks do not coincide; at 0.3 rad/s 4 ms is 1 mrad).
-            qa, qb = self._enc_at(stamp), self._enc_at(j * cpt)
-            z = q_ik + (qb - qa) if qa is not None and qb is not None else q_ik
-            self.kf.add(IGPS, min(j, step), z)
-        x, _ = self.kf.output()
+        if self._ik_pending:
+            ready = [p for p in self._ik_pending if p[0] <= k]
+            if ready:
+                self._ik_pending = [p for p in self._ik_pending if p[0] > k]
+            for _, stamp, q_ik in ready:
+                j = round(stamp / cpt)
+                # Move the reading from the instant it was taken to the filter step it is applied at, by the
+                # encoders' motion in between (the two clocks do not coincide; at 0.3 rad/s 4 ms is 1 mrad).
+                qa, qb = self._enc_at(stamp), self._enc_at(j * cpt)
+                z = q_ik + (qb - qa) if qa is not None and qb is not None else q_ik
+                # Finite (q_ik was checked above, the encoder angles are) and the stage's own array.
+                kf.add_own(self._igps_i, min(j, step), z)
+        x = kf.output_mean()
         self.estimate = x
         ns = tick_ns(k, self.physics_hz)
         self.log.joint_state("/joint_states/estimate", ns, ns, JOINT_NAMES, x)

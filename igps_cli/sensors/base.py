@@ -82,6 +82,10 @@ def schedule(rate_hz: float, physics_hz: float, n_ticks: int) -> np.ndarray:
     return ticks[ticks < n_ticks]
 
 
+def _arrival_tick(reading: Any) -> int:
+    return reading.arrival_tick
+
+
 class Sensor:
     """One sensor: when it samples, what it reads, and the readings taken but not yet delivered.
 
@@ -119,9 +123,17 @@ class Sensor:
 
     def deliver(self, tick: int) -> list[Any]:
         """The readings that have arrived by ``tick``, in order of arrival (they leave the queue)."""
-        arrived = sorted((r for r in self.in_flight if r.arrival_tick <= tick), key=lambda r: r.arrival_tick)
+        flight = self.in_flight
+        if not flight:
+            return []
+        if len(flight) == 1:  # the usual case, without the sort and the two passes
+            if flight[0].arrival_tick <= tick:
+                self.in_flight = []
+                return flight
+            return []
+        arrived = sorted((r for r in flight if r.arrival_tick <= tick), key=_arrival_tick)
         if arrived:
-            self.in_flight = [r for r in self.in_flight if r.arrival_tick > tick]
+            self.in_flight = [r for r in flight if r.arrival_tick > tick]
         return arrived
 
     def counts(self) -> dict[str, int]:

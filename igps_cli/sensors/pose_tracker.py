@@ -86,6 +86,8 @@ class PoseTracker(Sensor):
         self.repeats_rejected = 0
         self._sigma_p = cfg.position_noise_mm * 1e-3 / math.sqrt(3.0)
         self._sigma_r = math.radians(cfg.orientation_noise_deg) / math.sqrt(3.0)
+        self._speed_noise = cfg.speed_noise_mm_per_m_s
+        self._noisy = cfg.position_noise_mm > 0 or cfg.orientation_noise_deg > 0
         self._last: tuple[int, np.ndarray] | None = None
 
     name = IGPS
@@ -119,14 +121,14 @@ class PoseTracker(Sensor):
         measurement server), and the receiver drops it. A noiseless sensor (an error budget switches the
         noise off) repeats itself whenever the arm is still, which is no fault.
         """
-        noisy = self.cfg.position_noise_mm > 0 or self.cfg.orientation_noise_deg > 0
+        arrived = super().deliver(tick)
+        if not arrived:
+            return arrived
         fresh = []
-        for r in super().deliver(tick):
-            if (
-                noisy
-                and self._last_delivered is not None
-                and np.array_equal(r.T_sensor, self._last_delivered)
-            ):
+        for r in arrived:
+            last = self._last_delivered
+            # (a == b).all(): np.array_equal on two 4x4 arrays, without its wrapper
+            if self._noisy and last is not None and bool((r.T_sensor == last).all()):
                 self.repeats_rejected += 1
                 continue
             self._last_delivered = r.T_sensor
@@ -161,28 +163,32 @@ class PoseTracker(Sensor):
 
     def read(self, tick: int, T_base_tool: np.ndarray) -> PoseReading | None:
         """A reading of the true tool pose taken now, or None during a dropout."""
-        velocity = np.zeros(3)  # of the tool, m/s, from the previous reading's instant
+        p = T_base_tool[:3, 3]
         if self._last is not None and tick > self._last[0]:
-            velocity = (T_base_tool[:3, 3] - self._last[1]) * (self.physics_hz / (tick - self._last[0]))
-        speed = float(np.linalg.norm(velocity))
-        self._last = (tick, T_base_tool[:3, 3].copy())
-        sigma_p = self._sigma_p + self.cfg.speed_noise_mm_per_m_s * 1e-3 * speed / math.sqrt(3.0)
+            # of the tool, m/s, from the previous reading's instant
+            velocity = (p - self._last[1]) * (self.physics_hz / (tick - self._last[0]))
+        else:
+            velocity = np.zeros(3)
+        self._last = (tick, p.copy())
+        sigma_p = self._sigma_p
+        if self._speed_noise:  # 0 * speed adds an exact 0: the norm only matters with this noise
+            sigma_p = sigma_p + self._speed_noise * 1e-3 * float(np.linalg.norm(velocity)) / math.sqrt(3.0)
         # Draw the noise even when the reading is lost, so a dropout does not shift later noise samples.
         dp = self.rng.normal(0.0, 1.0, 3) * sigma_p
         dr = self.rng.normal(0.0, self._sigma_r, 3)
         f = self.cfg.faults
         # Fault draws come from their own generator, every reading, so faults never shift the noise.
-        spike = self.fault_rng.random() < f.outlier_rate
-        direction = self.fault_rng.normal(0.0, 1.0, 3)
-        extra = abs(self.fault_rng.normal(0.0, f.jitter_s)) if f.jitter_s > 0 else 0.0
-        ik_fails = self.fault_rng.random() < f.ik_failure_rate
-        if self.in_dropout(tick):
+        fault_rng = self.fault_rng
+        spike = fault_rng.random() < f.outlier_rate
+        direction = fault_rng.normal(0.0, 1.0, 3)
+        extra = abs(fault_rng.normal(0.0, f.jitter_s)) if f.jitter_s > 0 else 0.0
+        ik_fails = fault_rng.random() < f.ik_failure_rate
+        if self.windows and self.in_dropout(tick):
             return None
         # What the probes report as tool0: offset by the error of the believed probe -> tool0 transform,
         # and, moving, where it was dynamic_lag_s earlier (Wang et al.'s systematic tracking error).
         T_seen = T_base_tool @ self.T_tool_error
         if self.lag_s > 0.0:
-            T_seen = T_seen.copy()
             T_seen[:3, 3] -= velocity * self.lag_s
         T = self.T_sensor_base @ T_seen
         noisy = np.eye(4)
@@ -191,12 +197,13 @@ class PoseTracker(Sensor):
         if spike:
             noisy[:3, 3] += direction / np.linalg.norm(direction) * f.outlier_mm * 1e-3
             self.fault_counts["outliers"] += 1
-        t = tick / self.physics_hz
-        if self._last_reading is not None and any(w.start_s <= t < w.end_s for w in f.stuck):
-            noisy = self._last_reading.copy()
-            self.fault_counts["stuck"] += 1
-        else:
-            self._last_reading = noisy.copy()
+        if f.stuck:
+            t = tick / self.physics_hz
+            if self._last_reading is not None and any(w.start_s <= t < w.end_s for w in f.stuck):
+                noisy = self._last_reading.copy()
+                self.fault_counts["stuck"] += 1
+            else:
+                self._last_reading = noisy.copy()
         self.fault_counts["ik_failures_injected"] += int(ik_fails)
         arrival = tick + self.latency_ticks + round(extra * self.physics_hz)
         return PoseReading(tick, arrival, noisy, ik_fails)
