@@ -31,6 +31,7 @@ from igps_cli.estimation.filter import (
     steady_state_gains,
 )
 from igps_cli.estimation.models.bias import bias_model
+from igps_cli.estimation.models.bias_rate import bias_rate_model
 from igps_cli.estimation.models.constant_velocity import constant_velocity_model
 from igps_cli.estimation.models.thesis import thesis_model
 
@@ -693,3 +694,39 @@ def test_add_own_is_add_without_the_checks(make_model) -> None:
     assert own.counts["igps"]["rejected_old"] > 0 and own.counts["encoder"]["downsampled"] > 0
     with pytest.raises(ValueError, match="unknown sensor"):
         own.index("lidar")
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        bias_model(6, gate_igps=3.0),
+        thesis_model(6),
+        constant_velocity_model(6, encoder_velocity=True),
+        bias_rate_model(6, gate_igps=3.0),
+    ],
+    ids=["bias", "thesis", "constant_velocity", "bias_rate"],
+)
+def test_the_block_selection_update_is_the_matrix_products_to_the_bit(model) -> None:
+    # Every shipped model's H is made of identity and zero blocks and its R is diagonal, so the update
+    # selects and adds instead of multiplying by H and R: x and P must be the products' to the last bit
+    # (zeros' signs included), through multi-rate, late and gated readings.
+    rng = np.random.default_rng(23)
+    fast, general = Estimator(model, history_steps=6), Estimator(model, history_steps=6)
+    assert all(w.blocks is not None and w.r_diag is not None for w in fast._work)
+    for w in general._work:
+        w.blocks = w.r_diag = None  # the plain products of every H and R
+    q, offset = np.zeros(6), rng.normal(0.0, 2e-3, 6)
+    m_enc = model.sensors[0].H.shape[0]
+    for k in range(600):
+        fast.advance(k)
+        general.advance(k)
+        q = q + rng.normal(0.0, 1e-3, 6)
+        readings = [("encoder", k, np.concatenate([q, rng.normal(0.0, 1e-2, m_enc - 6)]))]
+        if k % 3 == 0:
+            outlier = rng.normal(0.0, 0.1, 6) if rng.random() < 0.05 else 0.0
+            readings.append(("igps", k - int(rng.integers(0, 8)), q + offset + outlier))
+        for name, taken, z in readings:
+            assert fast.add(name, taken, z) == general.add(name, taken, z)
+        for a, b in zip(fast.state(), general.state(), strict=True):
+            assert a.tobytes() == b.tobytes()
+    assert fast.counts == general.counts

@@ -369,6 +369,15 @@ class _SensorWork:
     The views (``rhs_hp``, ``rhs_y``, ``Si_y``, ``KT``, ``K``) are taken once: slicing is a Python call per
     update, and each view has the strides the fresh arrays of the straightforward code had, so every BLAS
     call sees the same operands.
+
+    Every shipped model's H is a row of m x m blocks, each the identity or zero, at most two of them the
+    identity (encoder [I 0], iGPS [I I], thesis I, ...), and its R is diagonal. Then the products with H
+    and R only select, add two numbers or multiply two: ``H x`` is ``x_a`` or ``x_a + x_b`` rounded once
+    whatever order BLAS sums the zeros in, ``I - K H`` is ``I - K`` on the selected columns and I elsewhere,
+    ``K R`` is ``K_ij R_jj``. So :meth:`Estimator._update` takes those blocks (``blocks``) instead of the
+    products: the same numbers; only an exact zero may come out with the other sign, and a signed zero
+    only ever meets +, -, x and LAPACK's pivoting by magnitude, so no other number can change (the run's
+    log, which records the estimate, is bit-identical: ``make same``). Any other H or R: the products.
     """
 
     __slots__ = (
@@ -392,6 +401,14 @@ class _SensorWork:
         "K",
         "KR",
         "counts",
+        "blocks",
+        "r_diag",
+        "IKH",
+        "IKH_T",
+        "xs",
+        "P_cols",
+        "PHT_rows",
+        "IKH_cols",
     )
 
     def __init__(self, model: SensorModel, n: int) -> None:
@@ -414,6 +431,39 @@ class _SensorWork:
         self.K = self.KT.T  # K = P H' S^-1
         self.KR = np.empty((n, m))
         self.counts: dict[str, int] = {}  # the estimator's counts of this sensor (set by the estimator)
+        self.blocks = _identity_blocks(self.H)
+        R = self.R
+        self.r_diag = np.diag(R).copy() if np.array_equal(R, np.diag(np.diag(R))) else None
+        self.IKH = np.eye(n)  # I - K H; with blocks, only the selected columns ever change
+        self.IKH_T = self.IKH.T
+        self.xs: list[np.ndarray] = []
+        self.P_cols: list[np.ndarray] = []
+        self.PHT_rows: list[np.ndarray] = []
+        self.IKH_cols: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def bind(self, x: np.ndarray, P: np.ndarray, eye: np.ndarray) -> None:
+        """Views of the estimator's state (``x``, ``P``: updated in place, never replaced) on H's blocks."""
+        if self.blocks is None:
+            return
+        self.xs = [x[b] for b in self.blocks]
+        self.P_cols = [P[:, b] for b in self.blocks]
+        self.PHT_rows = [self.PHT[b, :] for b in self.blocks]
+        self.IKH_cols = [(eye[:, b], self.IKH[:, b]) for b in self.blocks]
+
+
+def _identity_blocks(H: np.ndarray) -> tuple[slice, ...] | None:
+    """The state slices H selects if H is a row of m x m identity or zero blocks, one or two identities."""
+    m, n = H.shape
+    if n % m:
+        return None
+    eye, blocks = np.eye(m), []
+    for start in range(0, n, m):
+        block = H[:, start : start + m]
+        if np.array_equal(block, eye):
+            blocks.append(slice(start, start + m))
+        elif np.any(block):
+            return None
+    return tuple(blocks) if 1 <= len(blocks) <= 2 else None
 
 
 class Estimator:
@@ -450,7 +500,6 @@ class Estimator:
         self._F_is_identity = bool(np.array_equal(model.F, np.eye(n)))
         self._Q = np.ascontiguousarray(model.Q)
         self._C = np.ascontiguousarray(model.C)
-        self._I = np.eye(n)
         # ring buffer of priors (x_k^-, P_k^-) and of the readings taken at each step, indexed by k % L
         self._xp = np.empty((self._L, n))
         self._Pp = np.empty((self._L, n, n))
@@ -460,13 +509,14 @@ class Estimator:
         # posterior at the current step (working arrays, updated in place)
         self._x = np.array(model.x0, dtype=float)
         self._P = np.array(model.P0, dtype=float)
+        self._I = np.eye(n)
+        for w in self._work:
+            w.bind(self._x, self._P, self._I)
         self._step = 0
         # scratch
         self._tmp_n = np.empty(n)
         self._tmp_nn = np.empty((n, n))
         self._KH = np.empty((n, n))
-        self._IKH = np.empty((n, n))
-        self._IKH_T = self._IKH.T
         self._counts = {s.name: dict.fromkeys(STATUSES, 0) for s in model.sensors}
         for w in self._work:
             w.counts = self._counts[w.model.name]
@@ -670,11 +720,22 @@ class Estimator:
         """Measurement update in place; returns False (state untouched) if the reading is gated."""
         x, P = self._x, self._P
         matmul = np.matmul
-        matmul(w.H, x, out=w.hx)
-        np.subtract(z, w.hx, out=w.y)  # y = z - H x
-        matmul(P, w.HT, out=w.PHT)  # P H'
-        matmul(w.H, w.PHT, out=w.S)
-        w.S += w.R  # S = H P H' + R
+        if w.blocks is None:
+            matmul(w.H, x, out=w.hx)
+            np.subtract(z, w.hx, out=w.y)  # y = z - H x
+            matmul(P, w.HT, out=w.PHT)  # P H'
+            matmul(w.H, w.PHT, out=w.S)
+            w.S += w.R  # S = H P H' + R
+        elif len(w.xs) == 1:  # H selects one block (see _SensorWork): H x = x_a, P H' = P_:a, H P H' = P_aa
+            np.subtract(z, w.xs[0], out=w.y)
+            np.copyto(w.PHT, w.P_cols[0])
+            np.add(w.PHT_rows[0], w.R, out=w.S)
+        else:  # two blocks: H x = x_a + x_b, P H' = P_:a + P_:b, H (P H') = its rows a + rows b
+            np.add(w.xs[0], w.xs[1], out=w.hx)
+            np.subtract(z, w.hx, out=w.y)
+            np.add(w.P_cols[0], w.P_cols[1], out=w.PHT)
+            np.add(w.PHT_rows[0], w.PHT_rows[1], out=w.S)
+            w.S += w.R
         np.copyto(w.rhs_hp, w.PHT_T)  # H P (P symmetric)
         np.copyto(w.rhs_y, w.y)
         try:
@@ -686,14 +747,21 @@ class Estimator:
             ) from None
         if w.gate2 is not None and float(w.y @ w.Si_y) > w.gate2:  # d^2 = y' S^-1 y > gate^2
             return False
-        tmp_nn, IKH = self._tmp_nn, self._IKH
+        tmp_nn = self._tmp_nn
         matmul(w.PHT, w.Si_y, out=self._tmp_n)
         x += self._tmp_n  # x = x + K y
-        matmul(w.K, w.H, out=self._KH)  # K H
-        np.subtract(self._I, self._KH, out=IKH)  # I - K H
-        matmul(IKH, P, out=tmp_nn)  # (I-KH) P
-        matmul(tmp_nn, self._IKH_T, out=P)  # (I-KH) P (I-KH)'
-        matmul(w.K, w.R, out=w.KR)  # K R
+        if w.blocks is None:
+            matmul(w.K, w.H, out=self._KH)  # K H
+            np.subtract(self._I, self._KH, out=w.IKH)  # I - K H
+        else:
+            for eye_cols, IKH_cols in w.IKH_cols:
+                np.subtract(eye_cols, w.K, out=IKH_cols)  # I - K H: K on each selected block
+        matmul(w.IKH, P, out=tmp_nn)  # (I-KH) P
+        matmul(tmp_nn, w.IKH_T, out=P)  # (I-KH) P (I-KH)'
+        if w.r_diag is None:
+            matmul(w.K, w.R, out=w.KR)  # K R
+        else:
+            np.multiply(w.K, w.r_diag, out=w.KR)  # K R = K_ij R_jj
         matmul(w.KR, w.KT, out=tmp_nn)  # K R K'
         P += tmp_nn  # P = (I-KH) P (I-KH)' + K R K'  (Joseph form)
         return True
