@@ -165,6 +165,82 @@ def bench_cartesian_ik() -> dict[str, float]:
     return {"points": len(path.q), "total_ms": 1e3 * statistics.median(times)}
 
 
+def bench_sensing(ticks: int = 1000, repeats: int = 5) -> dict[str, float]:
+    """Per-call cost of the sensing and estimation path of a run, on joint_traj.yaml's own set-up.
+
+    The real encoder and iGPS of the scenario read a moving arm (the true tool pose from the chain's FK);
+    what arrives goes through the estimation stage (IK, filter) as in a run. Each figure is the least over
+    ``repeats`` of the mean over the calls: the stage per control tick (an iGPS reading every third one),
+    the analytic IK per reading, and the two sensors' ``read`` per reading.
+    """
+    from igps_cli.config import controller_urdf, with_strategy_kf
+    from igps_cli.estimation.stage import EstimationStage
+    from igps_cli.io.recorder import NullRecorder
+    from igps_cli.kinematics import IkSolver, fk, load_chain
+    from igps_cli.sensors import ENCODER, IGPS, make_sensors
+
+    cfg = load_config(CONFIGS / "joint_traj.yaml")
+    physics_hz = int(cfg.sim.physics_hz)
+    cpt = round(physics_hz / cfg.controller.rate_hz)
+    urdf = controller_urdf(cfg)
+    chain = load_chain(urdf)
+    home = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+
+    def q_at(i: int) -> np.ndarray:  # a slow swing of every joint, 0.2 rad
+        return home + 0.2 * np.sin(np.full(6, i / physics_hz))
+
+    clock = time.perf_counter
+    best = {"stage_tick_us": np.inf, "ik_solve_us": np.inf, "igps_read_us": np.inf, "encoder_read_us": np.inf}
+    for _ in range(repeats):
+        rngs = [np.random.default_rng(s) for s in range(4)]
+        sensors = make_sensors(
+            cfg, physics_hz, ticks * cpt, {ENCODER: rngs[0], IGPS: rngs[1]}, rngs[2], rngs[3]
+        )
+        encoder, tracker = sensors[ENCODER], sensors[IGPS]
+        ik = IkSolver(chain, urdf, cfg.trajectory.ik, cfg.robot.model)
+        stage = EstimationStage(with_strategy_kf(cfg), ik, physics_hz, cpt, NullRecorder())
+        t_stage = t_igps = t_enc = 0.0
+        n_igps = 0
+        for k in range(0, ticks * cpt, cpt):
+            t0 = clock()
+            enc = encoder.read(k, q_at(k), np.zeros(6))
+            t_enc += clock() - t0
+            arrived = [tracker.arrived_pose(r) for r in tracker.deliver(k)]
+            t0 = clock()
+            stage.update(k, enc, arrived)
+            t_stage += clock() - t0
+            for i in range(k, k + cpt):
+                if tracker.due(i):
+                    T = fk(chain, q_at(i))
+                    t0 = clock()
+                    tracker.take(i, _PoseProbe(T))
+                    t_igps += clock() - t0
+                    n_igps += 1
+        poses = [(fk(chain, q_at(i)), q_at(i) + 1e-3) for i in range(0, ticks * cpt, 3 * cpt)]
+        t0 = clock()
+        for T, seed in poses:
+            ik.solve(T, seed)
+        t_ik = clock() - t0
+        row = {
+            "stage_tick_us": 1e6 * t_stage / ticks,
+            "ik_solve_us": 1e6 * t_ik / len(poses),
+            "igps_read_us": 1e6 * t_igps / max(n_igps, 1),
+            "encoder_read_us": 1e6 * t_enc / ticks,
+        }
+        best = {key: min(best[key], row[key]) for key in best}
+    return best
+
+
+class _PoseProbe:
+    """The true tool pose for one reading (what the runner's probe gives a sensor)."""
+
+    def __init__(self, T: np.ndarray) -> None:
+        self._T = T
+
+    def tool_pose(self) -> np.ndarray:
+        return self._T
+
+
 def bench_obstacle() -> dict[str, float]:
     """Planning and parametrization time on configs/obstacle.yaml, apart from the simulation."""
     from igps_cli.runner import run_scenario
@@ -234,6 +310,12 @@ def main() -> None:
     )
     rows.append(
         ("KF delayed reading, 10-step rewind (median)", f"{kf['delayed_replay_10_us']:.1f} us", "< 500 us")
+    )
+    se = bench_sensing()
+    rows.append(("estimation stage per control tick (IK, filter)", f"{se['stage_tick_us']:.1f} us", ""))
+    rows.append(("  analytic IK of an iGPS reading", f"{se['ik_solve_us']:.1f} us", ""))
+    rows.append(
+        ("iGPS reading / encoder reading", f"{se['igps_read_us']:.1f} / {se['encoder_read_us']:.1f} us", "")
     )
     from igps_cli.experiments.batch import bench_batch
 

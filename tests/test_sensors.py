@@ -165,3 +165,12 @@ def test_readings_are_delivered_by_arrival_and_the_rest_stay_in_flight():
     assert [r.taken_tick for r in enc.deliver(8)] == [2, 4, 3]
     assert [r.taken_tick for r in enc.in_flight] == [1, 5]
     assert [r.taken_tick for r in enc.deliver(30)] == [1, 5] and enc.in_flight == []
+
+
+def test_the_sensing_bench_runs():
+    # make bench's per-call figures of the sensing path (no timing asserted: speed goals are not tests)
+    from igps_cli.bench import bench_sensing
+
+    r = bench_sensing(ticks=30, repeats=1)
+    assert set(r) == {"stage_tick_us", "ik_solve_us", "igps_read_us", "encoder_read_us"}
+    assert all(math.isfinite(v) and v > 0 for v in r.values())

@@ -124,13 +124,14 @@ class Sensor:
     def deliver(self, tick: int) -> list[Any]:
         """The readings that have arrived by ``tick``, in order of arrival (they leave the queue)."""
         flight = self.in_flight
-        if not flight:
+        for r in flight:  # most ticks nothing has arrived: one look at each reading, no sort
+            if r.arrival_tick <= tick:
+                break
+        else:
             return []
-        if len(flight) == 1:  # the usual case, without the sort and the two passes
-            if flight[0].arrival_tick <= tick:
-                self.in_flight = []
-                return flight
-            return []
+        if len(flight) == 1:  # the usual case when one has: no sort, no second pass
+            self.in_flight = []
+            return flight
         arrived = sorted((r for r in flight if r.arrival_tick <= tick), key=_arrival_tick)
         if arrived:
             self.in_flight = [r for r in flight if r.arrival_tick > tick]

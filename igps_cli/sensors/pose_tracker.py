@@ -19,6 +19,9 @@ from igps_cli.sensors.base import ArrivedPose, PoseReading, Probe, Sensor, sched
 if TYPE_CHECKING:
     from igps_cli.config import IgpsConfig, ScenarioConfig
 
+_EYE4 = np.eye(4)
+_EYE4.setflags(write=False)
+
 
 class PoseTracker(Sensor):
     """The iGPS: the true tool pose seen from its own world frame, with its whole measurement chain.
@@ -191,7 +194,7 @@ class PoseTracker(Sensor):
         if self.lag_s > 0.0:
             T_seen[:3, 3] -= velocity * self.lag_s
         T = self.T_sensor_base @ T_seen
-        noisy = np.eye(4)
+        noisy = _EYE4.copy()
         noisy[:3, :3] = matrix_from_rotvec(dr) @ T[:3, :3]
         noisy[:3, 3] = T[:3, 3] + dp
         if spike:
