@@ -202,8 +202,9 @@ def bench_sensing(ticks: int = 1000, repeats: int = 5) -> dict[str, float]:
         t_stage = t_igps = t_enc = 0.0
         n_igps = 0
         for k in range(0, ticks * cpt, cpt):
+            q, dq = q_at(k), np.zeros(6)
             t0 = clock()
-            enc = encoder.read(k, q_at(k), np.zeros(6))
+            enc = encoder.read(k, q, dq)
             t_enc += clock() - t0
             arrived = [tracker.arrived_pose(r) for r in tracker.deliver(k)]
             t0 = clock()
