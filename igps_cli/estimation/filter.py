@@ -46,17 +46,18 @@ per reading (time constant ~32 readings, 0.26 s) and std(b) = 1.8e-4 rad; with t
 (about 0.1 mm at a 0.5 m lever), against 1e-3 rad for a single iGPS reading. A larger q_bias tracks a
 changing deflection faster and lets more iGPS noise through (the gain grows like sqrt(q_bias / R_igps)).
 
-Numerics: predict/update are written in numpy for speed (no per-call allocation except LAPACK's solution
-array): ``x = F x``, ``P = F P F' + Q``; ``S = H P H' + R``, ``K = P H' S^-1`` by one LU solve of ``S [K' |
-S^-1 y] = [H P | y]`` (LAPACK ``dgesv``, the gufunc of ``np.linalg.solve`` called without that function's
-argument handling, :func:`_lu_solve`; no explicit inverse. scipy's ``lapack.dgesv`` would cost its import,
-scipy.linalg, 0.17 s before a run's first step; it returns the same bits here, checked on 18,000 random
-systems and by ``make same``) and the Joseph form ``P = (I-KH) P (I-KH)' +
-K R K'`` (the form filterpy uses; it keeps P symmetric PSD with the 1e3 contrast between R_enc and P). The
-tests compare it with filterpy's ``KalmanFilter`` on the same data to 1e-12. (A Cholesky solve, ``dposv``, is
-slightly faster but rounds K differently; in a constant-velocity model with P0 = 1 and R = 1e-9 the first
-update cancels nine orders of magnitude and that rounding shows up as a 3e-12 relative difference in the
-velocity variance -- both answers are equally right, LU simply agrees with filterpy.)
+Numerics: predict/update are written in numpy for speed (no per-call allocation; products with an H of
+identity and zero blocks and a diagonal R are selections, see ``_SensorWork``): ``x = F x``,
+``P = F P F' + Q``; ``S = H P H' + R``, ``K = P H' S^-1`` by one LU solve of ``S [K' | S^-1 y] = [H P | y]``
+(LAPACK ``dgesv``, the gufunc of ``np.linalg.solve`` called without that function's argument handling,
+:func:`_lu_solve`; no explicit inverse. scipy's ``lapack.dgesv`` would cost its import, scipy.linalg, 0.17 s
+before a run's first step; it returns the same bits here, checked on 18,000 random systems and by
+``make same``) and the Joseph form ``P = (I-KH) P (I-KH)' + K R K'`` (the form filterpy uses; it keeps P
+symmetric PSD with the 1e3 contrast between R_enc and P). The tests compare it with filterpy's
+``KalmanFilter`` on the same data to 1e-12. (A Cholesky solve, ``dposv``, is slightly faster but rounds K
+differently; in a constant-velocity model with P0 = 1 and R = 1e-9 the first update cancels nine orders of
+magnitude and that rounding shows up as a 3e-12 relative difference in the velocity variance -- both answers
+are equally right, LU simply agrees with filterpy.)
 """
 
 from __future__ import annotations
