@@ -730,3 +730,27 @@ def test_the_block_selection_update_is_the_matrix_products_to_the_bit(model) -> 
         for a, b in zip(fast.state(), general.state(), strict=True):
             assert a.tobytes() == b.tobytes()
     assert fast.counts == general.counts
+
+
+@pytest.mark.parametrize("copy_of", ["deepcopy", "pickle"])
+def test_a_copied_estimator_goes_on_like_the_original(copy_of) -> None:
+    # The update works on views of the state and of its buffers; a copy (a sweep may pickle one) must get
+    # views of its own arrays, not stale copies of the original's.
+    import copy
+    import pickle
+
+    rng = np.random.default_rng(29)
+    est = Estimator(bias_model(6, gate_igps=3.0), history_steps=4)
+    for k in range(10):
+        est.advance(k)
+        est.add("encoder", k, rng.normal(size=6) * 1e-3)
+    twin = copy.deepcopy(est) if copy_of == "deepcopy" else pickle.loads(pickle.dumps(est))
+    for k in range(10, 40):
+        readings = [("encoder", k, rng.normal(size=6) * 1e-3), ("igps", k - k % 4, rng.normal(size=6) * 1e-3)]
+        for e in (est, twin):
+            e.advance(k)
+            for name, taken, z in readings:
+                e.add(name, taken, z)
+        for a, b in zip(est.state(), twin.state(), strict=True):
+            assert a.tobytes() == b.tobytes()
+    assert twin.counts == est.counts and twin.counts["igps"]["applied"] > 0

@@ -423,24 +423,38 @@ class _SensorWork:
         self.hx = np.empty(m)
         self.y = np.empty(m)
         self.PHT = np.empty((n, m))
-        self.PHT_T = self.PHT.T  # H P (P symmetric)
         self.S = np.empty((m, m))
         self.rhs = np.empty((m, n + 1))  # [H P | y]: one solve gives K' and S^-1 y
-        self.rhs_hp, self.rhs_y = self.rhs[:, :n], self.rhs[:, n]
         self.sol = np.empty((m, n + 1))  # [K' | S^-1 y]
-        self.Si_y, self.KT = self.sol[:, n], self.sol[:, :n]
-        self.K = self.KT.T  # K = P H' S^-1
         self.KR = np.empty((n, m))
         self.counts: dict[str, int] = {}  # the estimator's counts of this sensor (set by the estimator)
         self.blocks = _identity_blocks(self.H)
         R = self.R
         self.r_diag = np.diag(R).copy() if np.array_equal(R, np.diag(np.diag(R))) else None
         self.IKH = np.eye(n)  # I - K H; with blocks, only the selected columns ever change
+        self._views()
+
+    def _views(self) -> None:
+        """The views of the buffers above (again after a copy: a copied view no longer aliases them)."""
+        n = self.PHT.shape[0]
+        self.PHT_T = self.PHT.T  # H P (P symmetric)
+        self.rhs_hp, self.rhs_y = self.rhs[:, :n], self.rhs[:, n]
+        self.Si_y, self.KT = self.sol[:, n], self.sol[:, :n]
+        self.K = self.KT.T  # K = P H' S^-1
         self.IKH_T = self.IKH.T
         self.xs: list[np.ndarray] = []
         self.P_cols: list[np.ndarray] = []
         self.PHT_rows: list[np.ndarray] = []
         self.IKH_cols: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def __getstate__(self) -> dict[str, object]:
+        """What a copy or a pickle keeps: the buffers, not their views (see :meth:`_views`)."""
+        return {name: getattr(self, name) for name in _SENSOR_WORK_STATE}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        for name, value in state.items():
+            setattr(self, name, value)
+        self._views()
 
     def bind(self, x: np.ndarray, P: np.ndarray, eye: np.ndarray) -> None:
         """Views of the estimator's state (``x``, ``P``: updated in place, never replaced) on H's blocks."""
@@ -450,6 +464,13 @@ class _SensorWork:
         self.P_cols = [P[:, b] for b in self.blocks]
         self.PHT_rows = [self.PHT[b, :] for b in self.blocks]
         self.IKH_cols = [(eye[:, b], self.IKH[:, b]) for b in self.blocks]
+
+
+#: the attributes of a _SensorWork that are not views
+_SENSOR_WORK_STATE = (
+    "model", "H", "HT", "R", "m", "gate2", "hx", "y", "PHT", "S", "rhs", "sol", "KR", "counts", "blocks",
+    "r_diag", "IKH",
+)  # fmt: skip
 
 
 def _identity_blocks(H: np.ndarray) -> tuple[slice, ...] | None:
@@ -522,6 +543,12 @@ class Estimator:
         for w in self._work:
             w.counts = self._counts[w.model.name]
         self._last_sensor = self._n_sensors - 1
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        """After a copy or an unpickle: the sensors' views of the state point at the copy's arrays."""
+        self.__dict__.update(state)
+        for w in self._work:
+            w.bind(self._x, self._P, self._I)
 
     # -- public API ------------------------------------------------------------------------------------------
 
