@@ -754,3 +754,32 @@ def test_a_copied_estimator_goes_on_like_the_original(copy_of) -> None:
         for a, b in zip(est.state(), twin.state(), strict=True):
             assert a.tobytes() == b.tobytes()
     assert twin.counts == est.counts and twin.counts["igps"]["applied"] > 0
+
+
+@pytest.mark.parametrize("make_model", [bias_model, thesis_model, bias_rate_model])
+def test_late_readings_give_the_on_time_filters_state_to_the_bit(make_model) -> None:
+    # A late reading re-runs its step from the state stored before its sensor (or the prior) and every
+    # later step from its prior: the same operations on the same numbers as a filter that had every
+    # reading on time, so, once the late ones are in, the same bits. Readings arrive up to 5 steps late,
+    # out of order, sometimes twice for one step (the later-added one kept), some encoder steps late too.
+    rng = np.random.default_rng(31)
+    model = make_model(6)
+    late, on_time = Estimator(model, history_steps=6), Estimator(model, history_steps=0)
+    pending: list[tuple[int, str, int, np.ndarray]] = []  # (arrival step, sensor, taken step, z)
+    for k in range(300):
+        taken = [("encoder", rng.normal(size=6) * 1e-3, int(rng.integers(0, 3)) if k % 7 == 0 else 0)]
+        if k % 3 == 0:
+            taken.append(("igps", rng.normal(size=6) * 1e-3, int(rng.integers(0, 6))))
+        if k % 11 == 0:
+            taken.append(("igps", rng.normal(size=6) * 1e-3, int(rng.integers(0, 6))))
+        late.advance(k)
+        on_time.advance(k)
+        for name, z, delay in sorted(taken, key=lambda t: t[2]):  # on time: by taken order, as arrived
+            on_time.add(name, k, z)
+            pending.append((k + delay, name, k, z))
+        for item in [p for p in pending if p[0] == k]:
+            late.add(item[1], item[2], item[3])
+        pending = [p for p in pending if p[0] > k]
+        if all(p[2] > k for p in pending):  # nothing taken by now is still in flight
+            for a, b in zip(late.state(), on_time.state(), strict=True):
+                assert a.tobytes() == b.tobytes()
