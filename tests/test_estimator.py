@@ -24,12 +24,14 @@ from igps_cli.estimation.filter import (
     Estimator,
     KFModel,
     SensorModel,
+    _lu_solve,
     bench_estimator,
     check_history,
     history_steps_for,
     steady_state_gains,
 )
 from igps_cli.estimation.models.bias import bias_model
+from igps_cli.estimation.models.bias_rate import bias_rate_model
 from igps_cli.estimation.models.constant_velocity import constant_velocity_model
 from igps_cli.estimation.models.thesis import thesis_model
 
@@ -631,3 +633,153 @@ def test_bias_rate_matches_filterpy_and_follows_a_drifting_offset_without_lag() 
             out.append(e.output()[0][0])
         lag[name] = abs(1e-3 * (n - 1) * dt - out[-1])
     assert lag["bias_rate"] < 0.05 * lag["bias"]
+
+
+# --------------------------------------------------------------------------------------------------------
+# the per-tick fast paths give the bits of the general ones
+
+
+def test_the_filters_lu_solve_gives_np_linalg_solves_bits() -> None:
+    # The filter calls LAPACK's dgesv gufunc without np.linalg.solve's wrapper (a run solves 1,500 times):
+    # the same routine, so the same bits, on systems as ill-scaled as the filter's (P ~ 1e-9 .. 1).
+    rng = np.random.default_rng(7)
+    for m, cols in ((6, 13), (6, 19), (12, 25), (1, 3)):
+        for _ in range(200):
+            A = rng.normal(size=(m, m))
+            S = A @ A.T * 10.0 ** rng.integers(-10, 1) + rng.uniform(1e-12, 1e-6) * np.eye(m)
+            rhs = rng.normal(size=(m, cols)) * 10.0 ** rng.integers(-9, 2)
+            out = np.empty((m, cols))
+            _lu_solve(S, rhs, out)
+            assert out.tobytes() == np.linalg.solve(S, rhs).tobytes()
+
+
+def test_a_singular_innovation_covariance_is_an_error_naming_the_sensor() -> None:
+    # nothing uncertain and a noiseless sensor: S = H P H' + R = 0
+    model = KFModel(
+        kind="custom",
+        F=np.eye(2),
+        Q=np.zeros((2, 2)),
+        x0=np.zeros(2),
+        P0=np.zeros((2, 2)),
+        C=np.eye(2),
+        sensors=(SensorModel("exact", np.eye(2), np.zeros((2, 2))),),
+    )
+    est = Estimator(model, history_steps=2)
+    with pytest.raises(np.linalg.LinAlgError, match="'exact'.*singular"):
+        est.add("exact", 0, [1.0, 2.0])
+
+
+@pytest.mark.parametrize("make_model", [bias_model, thesis_model, constant_velocity_model])
+def test_add_own_is_add_without_the_checks(make_model) -> None:
+    # The estimation stage's entry: the same state, to the bit, and the same statuses and counts as the
+    # public add, through current, delayed, replacing and too-old readings.
+    model = make_model(6)
+    rng = np.random.default_rng(11)
+    public, own = Estimator(model, history_steps=4), Estimator(model, history_steps=4)
+    enc, igps = own.index("encoder"), own.index("igps")
+    for k in range(120):
+        public.advance(k)
+        own.advance(k)
+        readings = [("encoder", enc, k, rng.normal(size=6) * 1e-3)]
+        if k % 3 == 0:  # late by 0..6 steps: some replay, some are too old
+            readings.append(("igps", igps, k - int(rng.integers(0, 7)), rng.normal(size=6) * 1e-3))
+        if k % 10 == 5:  # a second reading of the same step replaces the first
+            readings.append(("encoder", enc, k, rng.normal(size=6) * 1e-3))
+        for name, i, taken, z in readings:
+            assert public.add(name, taken, z) == own.add_own(i, taken, z.copy())
+        for a, b in zip(public.state(), own.state(), strict=True):
+            assert a.tobytes() == b.tobytes()
+        assert public.output_mean().tobytes() == own.output()[0].tobytes()
+    assert public.counts == own.counts
+    assert own.counts["igps"]["rejected_old"] > 0 and own.counts["encoder"]["downsampled"] > 0
+    with pytest.raises(ValueError, match="unknown sensor"):
+        own.index("lidar")
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        bias_model(6, gate_igps=3.0),
+        thesis_model(6),
+        constant_velocity_model(6, encoder_velocity=True),
+        bias_rate_model(6, gate_igps=3.0),
+    ],
+    ids=["bias", "thesis", "constant_velocity", "bias_rate"],
+)
+def test_the_block_selection_update_is_the_matrix_products_to_the_bit(model) -> None:
+    # Every shipped model's H is made of identity and zero blocks and its R is diagonal, so the update
+    # selects and adds instead of multiplying by H and R: x and P must be the products' to the last bit
+    # (zeros' signs included), through multi-rate, late and gated readings.
+    rng = np.random.default_rng(23)
+    fast, general = Estimator(model, history_steps=6), Estimator(model, history_steps=6)
+    assert all(w.blocks is not None and w.r_diag is not None for w in fast._work)
+    for w in general._work:
+        w.blocks = w.r_diag = None  # the plain products of every H and R
+    q, offset = np.zeros(6), rng.normal(0.0, 2e-3, 6)
+    m_enc = model.sensors[0].H.shape[0]
+    for k in range(600):
+        fast.advance(k)
+        general.advance(k)
+        q = q + rng.normal(0.0, 1e-3, 6)
+        readings = [("encoder", k, np.concatenate([q, rng.normal(0.0, 1e-2, m_enc - 6)]))]
+        if k % 3 == 0:
+            outlier = rng.normal(0.0, 0.1, 6) if rng.random() < 0.05 else 0.0
+            readings.append(("igps", k - int(rng.integers(0, 8)), q + offset + outlier))
+        for name, taken, z in readings:
+            assert fast.add(name, taken, z) == general.add(name, taken, z)
+        for a, b in zip(fast.state(), general.state(), strict=True):
+            assert a.tobytes() == b.tobytes()
+    assert fast.counts == general.counts
+
+
+@pytest.mark.parametrize("copy_of", ["deepcopy", "pickle"])
+def test_a_copied_estimator_goes_on_like_the_original(copy_of) -> None:
+    # The update works on views of the state and of its buffers; a copy (a sweep may pickle one) must get
+    # views of its own arrays, not stale copies of the original's.
+    import copy
+    import pickle
+
+    rng = np.random.default_rng(29)
+    est = Estimator(bias_model(6, gate_igps=3.0), history_steps=4)
+    for k in range(10):
+        est.advance(k)
+        est.add("encoder", k, rng.normal(size=6) * 1e-3)
+    twin = copy.deepcopy(est) if copy_of == "deepcopy" else pickle.loads(pickle.dumps(est))
+    for k in range(10, 40):
+        readings = [("encoder", k, rng.normal(size=6) * 1e-3), ("igps", k - k % 4, rng.normal(size=6) * 1e-3)]
+        for e in (est, twin):
+            e.advance(k)
+            for name, taken, z in readings:
+                e.add(name, taken, z)
+        for a, b in zip(est.state(), twin.state(), strict=True):
+            assert a.tobytes() == b.tobytes()
+    assert twin.counts == est.counts and twin.counts["igps"]["applied"] > 0
+
+
+@pytest.mark.parametrize("make_model", [bias_model, thesis_model, bias_rate_model])
+def test_late_readings_give_the_on_time_filters_state_to_the_bit(make_model) -> None:
+    # A late reading re-runs its step from the state stored before its sensor (or the prior) and every
+    # later step from its prior: the same operations on the same numbers as a filter that had every
+    # reading on time, so, once the late ones are in, the same bits. Readings arrive up to 5 steps late,
+    # out of order, sometimes twice for one step (the later-added one kept), some encoder steps late too.
+    rng = np.random.default_rng(31)
+    model = make_model(6)
+    late, on_time = Estimator(model, history_steps=6), Estimator(model, history_steps=0)
+    pending: list[tuple[int, str, int, np.ndarray]] = []  # (arrival step, sensor, taken step, z)
+    for k in range(300):
+        taken = [("encoder", rng.normal(size=6) * 1e-3, int(rng.integers(0, 3)) if k % 7 == 0 else 0)]
+        if k % 3 == 0:
+            taken.append(("igps", rng.normal(size=6) * 1e-3, int(rng.integers(0, 6))))
+        if k % 11 == 0:
+            taken.append(("igps", rng.normal(size=6) * 1e-3, int(rng.integers(0, 6))))
+        late.advance(k)
+        on_time.advance(k)
+        for name, z, delay in sorted(taken, key=lambda t: t[2]):  # on time: by taken order, as arrived
+            on_time.add(name, k, z)
+            pending.append((k + delay, name, k, z))
+        for item in [p for p in pending if p[0] == k]:
+            late.add(item[1], item[2], item[3])
+        pending = [p for p in pending if p[0] > k]
+        if all(p[2] > k for p in pending):  # nothing taken by now is still in flight
+            for a, b in zip(late.state(), on_time.state(), strict=True):
+                assert a.tobytes() == b.tobytes()

@@ -46,16 +46,18 @@ per reading (time constant ~32 readings, 0.26 s) and std(b) = 1.8e-4 rad; with t
 (about 0.1 mm at a 0.5 m lever), against 1e-3 rad for a single iGPS reading. A larger q_bias tracks a
 changing deflection faster and lets more iGPS noise through (the gain grows like sqrt(q_bias / R_igps)).
 
-Numerics: predict/update are written in numpy for speed (no per-call allocation except LAPACK's solution
-array): ``x = F x``, ``P = F P F' + Q``; ``S = H P H' + R``, ``K = P H' S^-1`` by one LU solve of ``S [K' |
-S^-1 y] = [H P | y]`` (``np.linalg.solve``: LAPACK ``dgesv``; no explicit inverse. scipy's ``lapack.dgesv`` is
-6 us faster a call but its import, scipy.linalg, costs 0.17 s before a run's first step; both return the same
-bits here, checked on 18,000 random systems and by ``make same``) and the Joseph form ``P = (I-KH) P (I-KH)' +
-K R K'`` (the form filterpy uses; it keeps P symmetric PSD with the 1e3 contrast between R_enc and P). The
-tests compare it with filterpy's ``KalmanFilter`` on the same data to 1e-12. (A Cholesky solve, ``dposv``, is
-slightly faster but rounds K differently; in a constant-velocity model with P0 = 1 and R = 1e-9 the first
-update cancels nine orders of magnitude and that rounding shows up as a 3e-12 relative difference in the
-velocity variance -- both answers are equally right, LU simply agrees with filterpy.)
+Numerics: predict/update are written in numpy for speed (no per-call allocation; products with an H of
+identity and zero blocks and a diagonal R are selections, see ``_SensorWork``): ``x = F x``,
+``P = F P F' + Q``; ``S = H P H' + R``, ``K = P H' S^-1`` by one LU solve of ``S [K' | S^-1 y] = [H P | y]``
+(LAPACK ``dgesv``, the gufunc of ``np.linalg.solve`` called without that function's argument handling,
+:func:`_lu_solve`; no explicit inverse. scipy's ``lapack.dgesv`` would cost its import, scipy.linalg, 0.17 s
+before a run's first step; it returns the same bits here, checked on 18,000 random systems and by
+``make same``) and the Joseph form ``P = (I-KH) P (I-KH)' + K R K'`` (the form filterpy uses; it keeps P
+symmetric PSD with the 1e3 contrast between R_enc and P). The tests compare it with filterpy's
+``KalmanFilter`` on the same data to 1e-12. (A Cholesky solve, ``dposv``, is slightly faster but rounds K
+differently; in a constant-velocity model with P0 = 1 and R = 1e-9 the first update cancels nine orders of
+magnitude and that rounding shows up as a 3e-12 relative difference in the velocity variance -- both answers
+are equally right, LU simply agrees with filterpy.)
 """
 
 from __future__ import annotations
@@ -363,9 +365,52 @@ class _Reading:
 
 
 class _SensorWork:
-    """Per-sensor constants (H, H', R, gate^2) and scratch buffers for the in-place update."""
+    """Per-sensor constants (H, H', R, gate^2), scratch buffers for the in-place update, and their views.
 
-    __slots__ = ("model", "H", "HT", "R", "m", "gate2", "hx", "y", "PHT", "S", "rhs", "KR", "tmp_nm")
+    The views (``rhs_hp``, ``rhs_y``, ``Si_y``, ``KT``, ``K``) are taken once: slicing is a Python call per
+    update, and each view has the strides the fresh arrays of the straightforward code had, so every BLAS
+    call sees the same operands.
+
+    Every shipped model's H is a row of m x m blocks, each the identity or zero, at most two of them the
+    identity (encoder [I 0], iGPS [I I], thesis I, ...), and its R is diagonal. Then the products with H
+    and R only select, add two numbers or multiply two: ``H x`` is ``x_a`` or ``x_a + x_b`` rounded once
+    whatever order BLAS sums the zeros in, ``I - K H`` is ``I - K`` on the selected columns and I elsewhere,
+    ``K R`` is ``K_ij R_jj``. So :meth:`Estimator._update` takes those blocks (``blocks``) instead of the
+    products: the same numbers; only an exact zero may come out with the other sign, and a signed zero
+    only ever meets +, -, x and LAPACK's pivoting by magnitude, so no other number can change (the run's
+    log, which records the estimate, is bit-identical: ``make same``). Any other H or R: the products.
+    """
+
+    __slots__ = (
+        "model",
+        "H",
+        "HT",
+        "R",
+        "m",
+        "gate2",
+        "hx",
+        "y",
+        "PHT",
+        "PHT_T",
+        "S",
+        "rhs",
+        "rhs_hp",
+        "rhs_y",
+        "sol",
+        "Si_y",
+        "KT",
+        "K",
+        "KR",
+        "counts",
+        "blocks",
+        "r_diag",
+        "IKH",
+        "IKH_T",
+        "xs",
+        "P_cols",
+        "PHT_rows",
+        "IKH_cols",
+    )
 
     def __init__(self, model: SensorModel, n: int) -> None:
         m = model.H.shape[0]
@@ -380,8 +425,67 @@ class _SensorWork:
         self.PHT = np.empty((n, m))
         self.S = np.empty((m, m))
         self.rhs = np.empty((m, n + 1))  # [H P | y]: one solve gives K' and S^-1 y
+        self.sol = np.empty((m, n + 1))  # [K' | S^-1 y]
         self.KR = np.empty((n, m))
-        self.tmp_nm = np.empty((n, m))
+        self.counts: dict[str, int] = {}  # the estimator's counts of this sensor (set by the estimator)
+        self.blocks = _identity_blocks(self.H)
+        R = self.R
+        self.r_diag = np.diag(R).copy() if np.array_equal(R, np.diag(np.diag(R))) else None
+        self.IKH = np.eye(n)  # I - K H; with blocks, only the selected columns ever change
+        self._views()
+
+    def _views(self) -> None:
+        """The views of the buffers above (again after a copy: a copied view no longer aliases them)."""
+        n = self.PHT.shape[0]
+        self.PHT_T = self.PHT.T  # H P (P symmetric)
+        self.rhs_hp, self.rhs_y = self.rhs[:, :n], self.rhs[:, n]
+        self.Si_y, self.KT = self.sol[:, n], self.sol[:, :n]
+        self.K = self.KT.T  # K = P H' S^-1
+        self.IKH_T = self.IKH.T
+        self.xs: list[np.ndarray] = []
+        self.P_cols: list[np.ndarray] = []
+        self.PHT_rows: list[np.ndarray] = []
+        self.IKH_cols: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def __getstate__(self) -> dict[str, object]:
+        """What a copy or a pickle keeps: the buffers, not their views (see :meth:`_views`)."""
+        return {name: getattr(self, name) for name in _SENSOR_WORK_STATE}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        for name, value in state.items():
+            setattr(self, name, value)
+        self._views()
+
+    def bind(self, x: np.ndarray, P: np.ndarray, eye: np.ndarray) -> None:
+        """Views of the estimator's state (``x``, ``P``: updated in place, never replaced) on H's blocks."""
+        if self.blocks is None:
+            return
+        self.xs = [x[b] for b in self.blocks]
+        self.P_cols = [P[:, b] for b in self.blocks]
+        self.PHT_rows = [self.PHT[b, :] for b in self.blocks]
+        self.IKH_cols = [(eye[:, b], self.IKH[:, b]) for b in self.blocks]
+
+
+#: the attributes of a _SensorWork that are not views
+_SENSOR_WORK_STATE = (
+    "model", "H", "HT", "R", "m", "gate2", "hx", "y", "PHT", "S", "rhs", "sol", "KR", "counts", "blocks",
+    "r_diag", "IKH",
+)  # fmt: skip
+
+
+def _identity_blocks(H: np.ndarray) -> tuple[slice, ...] | None:
+    """The state slices H selects if H is a row of m x m identity or zero blocks, one or two identities."""
+    m, n = H.shape
+    if n % m:
+        return None
+    eye, blocks = np.eye(m), []
+    for start in range(0, n, m):
+        block = H[:, start : start + m]
+        if np.array_equal(block, eye):
+            blocks.append(slice(start, start + m))
+        elif np.any(block):
+            return None
+    return tuple(blocks) if 1 <= len(blocks) <= 2 else None
 
 
 class Estimator:
@@ -418,7 +522,6 @@ class Estimator:
         self._F_is_identity = bool(np.array_equal(model.F, np.eye(n)))
         self._Q = np.ascontiguousarray(model.Q)
         self._C = np.ascontiguousarray(model.C)
-        self._I = np.eye(n)
         # ring buffer of priors (x_k^-, P_k^-) and of the readings taken at each step, indexed by k % L
         self._xp = np.empty((self._L, n))
         self._Pp = np.empty((self._L, n, n))
@@ -428,13 +531,24 @@ class Estimator:
         # posterior at the current step (working arrays, updated in place)
         self._x = np.array(model.x0, dtype=float)
         self._P = np.array(model.P0, dtype=float)
+        self._I = np.eye(n)
+        for w in self._work:
+            w.bind(self._x, self._P, self._I)
         self._step = 0
         # scratch
         self._tmp_n = np.empty(n)
         self._tmp_nn = np.empty((n, n))
         self._KH = np.empty((n, n))
-        self._IKH = np.empty((n, n))
         self._counts = {s.name: dict.fromkeys(STATUSES, 0) for s in model.sensors}
+        for w in self._work:
+            w.counts = self._counts[w.model.name]
+        self._last_sensor = self._n_sensors - 1
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        """After a copy or an unpickle: the sensors' views of the state point at the copy's arrays."""
+        self.__dict__.update(state)
+        for w in self._work:
+            w.bind(self._x, self._P, self._I)
 
     # -- public API ------------------------------------------------------------------------------------------
 
@@ -509,9 +623,7 @@ class Estimator:
         Raises:
             ValueError: Unknown sensor, wrong shape or non-finite values of ``z``.
         """
-        i = self._names.get(sensor)
-        if i is None:
-            raise ValueError(f"unknown sensor {sensor!r}; the model has {list(self._names)}")
+        i = self.index(sensor)
         work = self._work[i]
         zz = np.array(z, dtype=float)  # a copy: the reading is stored for replays
         if zz.shape != (work.m,):
@@ -521,7 +633,33 @@ class Estimator:
                 raise ValueError(f"z of sensor {sensor!r} has shape {zz.shape}, expected ({work.m},)")
         if not np.isfinite(zz).all():
             raise ValueError(f"z of sensor {sensor!r} contains non-finite values")
-        counts = self._counts[sensor]
+        return self._insert(i, taken_k, zz, stamp)
+
+    def index(self, sensor: str) -> int:
+        """The position of ``sensor`` in ``model.sensors``: the key of :meth:`add_own`.
+
+        Raises:
+            ValueError: Unknown sensor.
+        """
+        i = self._names.get(sensor)
+        if i is None:
+            raise ValueError(f"unknown sensor {sensor!r}; the model has {list(self._names)}")
+        return i
+
+    def add_own(self, i: int, taken_k: int, z: np.ndarray) -> str:
+        """:meth:`add` for a caller whose readings are already right: the estimation stage, every tick.
+
+        ``i`` is :meth:`index` of the sensor; ``z`` must be a finite float64 array of shape (m,) that the
+        caller will not change afterwards (it is kept, not copied, for replays). No stamp. The public
+        :meth:`add` checks (and copies) what an outside caller gives; the stage makes its readings itself
+        and checks them once, so here they go straight to the filter.
+        """
+        return self._insert(i, taken_k, z, None)
+
+    def _insert(self, i: int, taken_k: int, z: np.ndarray, stamp: float | None) -> str:
+        """Store reading ``z`` of sensor ``i`` at its step and apply it (now, or by a replay)."""
+        work = self._work[i]
+        counts = work.counts
         if taken_k > self._step:
             counts["rejected_future"] += 1
             return "rejected_future"
@@ -529,7 +667,7 @@ class Estimator:
             counts["rejected_old"] += 1
             return "rejected_old"
 
-        reading = _Reading(zz, stamp)
+        reading = _Reading(z, stamp)
         slot = self._slots[taken_k % self._L]
         previous = slot[i]
         if previous is not None:
@@ -541,9 +679,13 @@ class Estimator:
             previous.status = "downsampled"
         slot[i] = reading
 
-        if taken_k == self._step and previous is None and all(r is None for r in slot[i + 1 :]):
+        if (
+            taken_k == self._step
+            and previous is None
+            and (i == self._last_sensor or all(r is None for r in slot[i + 1 :]))
+        ):
             # fast path: a reading of the current step that comes last in canonical order
-            self._decide(reading, self._update(work, reading.z), counts)
+            self._decide(reading, self._update(work, z), counts)
         else:
             self._replay(taken_k)
         return reading.status
@@ -555,6 +697,10 @@ class Estimator:
     def output(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the reported joint angles and their covariance, ``(C x, C P C')``."""
         return self._C @ self._x, self._C @ self._P @ self._C.T  # y = C x, P_y = C P C'
+
+    def output_mean(self) -> np.ndarray:
+        """The reported joint angles ``C x`` alone (a new array): ``output()[0]`` without ``C P C'``."""
+        return self._C @ self._x
 
     # -- internals -------------------------------------------------------------------------------------------
 
@@ -582,7 +728,7 @@ class Estimator:
             for i, reading in enumerate(self._slots[slot]):
                 if reading is not None and reading.status != "downsampled":
                     work = self._work[i]
-                    self._decide(reading, self._update(work, reading.z), self._counts[work.model.name])
+                    self._decide(reading, self._update(work, reading.z), work.counts)
             if k == self._step:
                 return
             k += 1
@@ -600,35 +746,80 @@ class Estimator:
 
     def _update(self, w: _SensorWork, z: np.ndarray) -> bool:
         """Measurement update in place; returns False (state untouched) if the reading is gated."""
-        x, P, n = self._x, self._P, self._x.shape[0]
-        np.matmul(w.H, x, out=w.hx)
-        np.subtract(z, w.hx, out=w.y)  # y = z - H x
-        np.matmul(P, w.HT, out=w.PHT)  # P H'
-        np.matmul(w.H, w.PHT, out=w.S)
-        w.S += w.R  # S = H P H' + R
-        w.rhs[:, :n] = w.PHT.T  # H P (P symmetric)
-        w.rhs[:, n] = w.y
+        x, P = self._x, self._P
+        matmul = np.matmul
+        if w.blocks is None:
+            matmul(w.H, x, out=w.hx)
+            np.subtract(z, w.hx, out=w.y)  # y = z - H x
+            matmul(P, w.HT, out=w.PHT)  # P H'
+            matmul(w.H, w.PHT, out=w.S)
+            w.S += w.R  # S = H P H' + R
+        elif len(w.xs) == 1:  # H selects one block (see _SensorWork): H x = x_a, P H' = P_:a, H P H' = P_aa
+            np.subtract(z, w.xs[0], out=w.y)
+            np.copyto(w.PHT, w.P_cols[0])
+            np.add(w.PHT_rows[0], w.R, out=w.S)
+        else:  # two blocks: H x = x_a + x_b, P H' = P_:a + P_:b, H (P H') = its rows a + rows b
+            np.add(w.xs[0], w.xs[1], out=w.hx)
+            np.subtract(z, w.hx, out=w.y)
+            np.add(w.P_cols[0], w.P_cols[1], out=w.PHT)
+            np.add(w.PHT_rows[0], w.PHT_rows[1], out=w.S)
+            w.S += w.R
+        np.copyto(w.rhs_hp, w.PHT_T)  # H P (P symmetric)
+        np.copyto(w.rhs_y, w.y)
         try:
-            sol = np.linalg.solve(w.S, w.rhs)  # S [K' | S^-1 y] = [H P | y] (LU)
+            _lu_solve(w.S, w.rhs, w.sol)  # S [K' | S^-1 y] = [H P | y] (LU)
         except np.linalg.LinAlgError:
             raise np.linalg.LinAlgError(
                 f"sensor {w.model.name!r}: innovation covariance S = H P H' + R is singular "
                 "(R and P both degenerate)"
             ) from None
-        Si_y = sol[:, n]
-        if w.gate2 is not None and float(w.y @ Si_y) > w.gate2:  # d^2 = y' S^-1 y > gate^2
+        if w.gate2 is not None and float(w.y @ w.Si_y) > w.gate2:  # d^2 = y' S^-1 y > gate^2
             return False
-        KT = sol[:, :n]  # K' = S^-1 H P, i.e. K = P H' S^-1
-        np.matmul(w.PHT, Si_y, out=self._tmp_n)
+        tmp_nn = self._tmp_nn
+        matmul(w.PHT, w.Si_y, out=self._tmp_n)
         x += self._tmp_n  # x = x + K y
-        np.matmul(KT.T, w.H, out=self._KH)  # K H
-        np.subtract(self._I, self._KH, out=self._IKH)  # I - K H
-        np.matmul(self._IKH, P, out=self._tmp_nn)  # (I-KH) P
-        np.matmul(self._tmp_nn, self._IKH.T, out=P)  # (I-KH) P (I-KH)'
-        np.matmul(KT.T, w.R, out=w.KR)  # K R
-        np.matmul(w.KR, KT, out=self._tmp_nn)  # K R K'
-        P += self._tmp_nn  # P = (I-KH) P (I-KH)' + K R K'  (Joseph form)
+        if w.blocks is None:
+            matmul(w.K, w.H, out=self._KH)  # K H
+            np.subtract(self._I, self._KH, out=w.IKH)  # I - K H
+        else:
+            for eye_cols, IKH_cols in w.IKH_cols:
+                np.subtract(eye_cols, w.K, out=IKH_cols)  # I - K H: K on each selected block
+        matmul(w.IKH, P, out=tmp_nn)  # (I-KH) P
+        matmul(tmp_nn, w.IKH_T, out=P)  # (I-KH) P (I-KH)'
+        if w.r_diag is None:
+            matmul(w.K, w.R, out=w.KR)  # K R
+        else:
+            np.multiply(w.K, w.r_diag, out=w.KR)  # K R = K_ij R_jj
+        matmul(w.KR, w.KT, out=tmp_nn)  # K R K'
+        P += tmp_nn  # P = (I-KH) P (I-KH)' + K R K'  (Joseph form)
         return True
+
+
+def _lu_solve(S: np.ndarray, rhs: np.ndarray, out: np.ndarray) -> None:
+    """``S X = rhs`` into ``out`` by LAPACK ``dgesv``: ``np.linalg.solve``'s own routine, without its wrapper.
+
+    ``np.linalg.solve`` is this gufunc under this ``np.errstate`` (LAPACK's "singular" becomes LinAlgError)
+    plus 2-3 us of argument conversion the filter does not need (it solves 1,500 times a run, on float64
+    arrays it owns). The gufunc is numpy's private ``numpy.linalg._umath_linalg.solve``; without it, the
+    public function. ``tests/test_estimator.py`` checks that both give the same bits and the same error.
+    """
+    if _GESV is None:
+        np.copyto(out, np.linalg.solve(S, rhs))
+        return
+    with np.errstate(call=_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        _GESV(S, rhs, out, signature="dd->d")
+
+
+def _singular(err: str, flag: int) -> None:
+    raise np.linalg.LinAlgError("Singular matrix")
+
+
+try:
+    from numpy.linalg import _umath_linalg
+
+    _GESV = _umath_linalg.solve
+except (ImportError, AttributeError):  # pragma: no cover - a numpy without it: the public function
+    _GESV = None
 
 
 # ----------------------------------------------------------------------------------------------------------
