@@ -5,7 +5,11 @@ BIN := $(VENV)/bin
 
 .PHONY: setup test lint bench smoke clean same
 
+# Bytecode compiled once here: where PYTHONDONTWRITEBYTECODE is set (Docker images, this machine) Python
+# never caches it itself, and every command would compile igps's modules again (0.1 s of its start-up).
+# compileall only rewrites what is stale.
 setup: $(BIN)/igps
+	$(BIN)/python -m compileall -q igps_cli
 
 # torch first and pinned: an unpinned torch (pulled by pytorch-kinematics) would fetch a multi-GB CUDA build.
 $(BIN)/igps: pyproject.toml
