@@ -639,7 +639,19 @@ def test_bias_rate_matches_filterpy_and_follows_a_drifting_offset_without_lag() 
 # the per-tick fast paths give the bits of the general ones
 
 
-def test_the_filters_lu_solve_gives_np_linalg_solves_bits() -> None:
+@pytest.fixture(params=["private gufunc", "public fallback"])
+def solve_path(request, monkeypatch):
+    """Both ways the filter solves: numpy's private gufunc, and the public function it falls back to."""
+    from igps_cli.estimation import filter as kf
+
+    if request.param == "public fallback":
+        monkeypatch.setattr(kf, "_GESV", None)
+    else:
+        assert kf._GESV is not None  # this numpy has it, and it passed the import-time check
+    return request.param
+
+
+def test_the_filters_lu_solve_gives_np_linalg_solves_bits(solve_path) -> None:
     # The filter calls LAPACK's dgesv gufunc without np.linalg.solve's wrapper (a run solves 1,500 times):
     # the same routine, so the same bits, on systems as ill-scaled as the filter's (P ~ 1e-9 .. 1).
     rng = np.random.default_rng(7)
@@ -653,7 +665,7 @@ def test_the_filters_lu_solve_gives_np_linalg_solves_bits() -> None:
             assert out.tobytes() == np.linalg.solve(S, rhs).tobytes()
 
 
-def test_a_singular_innovation_covariance_is_an_error_naming_the_sensor() -> None:
+def test_a_singular_innovation_covariance_is_an_error_naming_the_sensor(solve_path) -> None:
     # nothing uncertain and a noiseless sensor: S = H P H' + R = 0
     model = KFModel(
         kind="custom",

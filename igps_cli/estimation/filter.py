@@ -66,6 +66,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -814,12 +815,25 @@ def _singular(err: str, flag: int) -> None:
     raise np.linalg.LinAlgError("Singular matrix")
 
 
-try:
-    from numpy.linalg import _umath_linalg
+def _private_gesv() -> Any:
+    """The private solve gufunc of numpy if it is there and answers as ``np.linalg.solve`` does, else None.
 
-    _GESV = _umath_linalg.solve
-except (ImportError, AttributeError):  # pragma: no cover - a numpy without it: the public function
-    _GESV = None
+    numpy is not pinned: a release that renames it or changes its call falls back to the public function
+    instead of failing a run.
+    """
+    try:
+        from numpy.linalg import _umath_linalg
+
+        gesv = _umath_linalg.solve
+        S, rhs = np.array([[4.0, 1.0], [1.0, 3.0]]), np.array([[1.0, 0.5], [2.0, -1.0]])
+        out = np.empty((2, 2))
+        gesv(S, rhs, out, signature="dd->d")
+    except Exception:  # pragma: no cover - another numpy
+        return None
+    return gesv if out.tobytes() == np.linalg.solve(S, rhs).tobytes() else None
+
+
+_GESV = _private_gesv()
 
 
 # ----------------------------------------------------------------------------------------------------------
