@@ -68,5 +68,8 @@ def bag_metadata(log: Path) -> dict:
 def write_bag_metadata(log: Path) -> Path:
     """Write ``metadata.yaml`` beside ``log`` (atomically) and return its path."""
     path = log.parent / METADATA
-    write_text(path, yaml.safe_dump(bag_metadata(log), sort_keys=False))
+    # libyaml's emitter where PyYAML has it (a fifth of the pure-Python one's 10 ms a run): the same
+    # document, though it folds the long QoS strings at other places than the Python emitter does.
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+    write_text(path, yaml.dump(bag_metadata(log), Dumper=dumper, sort_keys=False))
     return path
