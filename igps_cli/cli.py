@@ -199,7 +199,17 @@ SchedulerOpt = Annotated[
 
 
 def _fail(message: str, code: int = 2) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, markup=True, soft_wrap=True)
+    """Print the one-line error a bad input gets, and the exit to raise.
+
+    Into a pipe or a file as plain text: rich would only strip its colour there, and its import (25 ms)
+    is a tenth of what a bad input costs. The message is text, never markup (a field like
+    ``joints[i]`` must print as it is).
+    """
+    if not sys.stderr.isatty():
+        sys.stderr.write(f"error: {message}\n")
+        sys.stderr.flush()
+    else:
+        err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
 
 
