@@ -176,7 +176,7 @@ def bench_startup(repeats: int = 3) -> dict[str, float]:
     Each is the minimum over ``repeats`` fresh processes. The first physics step is the wall-clock time the
     run writes to ``IGPS_FIRST_STEP_FILE``, less the time just before the process was launched.
     """
-    first, first_cpu, whole, help_s, bad_s = [], [], [], [], []
+    first, first_cpu, whole, help_s, bad_s, key_s = [], [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         mark = Path(tmp) / "first-step"
         for _ in range(repeats):
@@ -201,12 +201,19 @@ def bench_startup(repeats: int = 3) -> dict[str, float]:
             if code != 2:
                 raise RuntimeError(f"bench_startup: igps run missing.yaml exited with {code}, not 2")
             bad_s.append(wall)
+            typo = Path(tmp) / "typo.yaml"  # a mistake only the scenario models find
+            typo.write_text(f"extends: {CONFIGS / 'joint_traj.yaml'}\nsensors:\n  igps:\n    rate_hzz: 40\n")
+            wall, code = _igps("run", str(typo))
+            if code != 2:
+                raise RuntimeError(f"bench_startup: igps run with an unknown key exited with {code}, not 2")
+            key_s.append(wall)
     return {
         "first_step_s": min(first),
         "first_step_cpu_s": min(first_cpu),
         "run_command_s": min(whole),
         "help_s": min(help_s),
         "bad_input_s": min(bad_s),
+        "unknown_key_s": min(key_s),
     }
 
 
@@ -422,6 +429,7 @@ def main() -> None:
     rows.append(("igps run joint_traj.yaml: whole command", f"{st['run_command_s']:.3f} s", ""))
     rows.append(("igps --help", f"{st['help_s']:.3f} s", "<= 0.3 s"))
     rows.append(("igps run missing.yaml (bad input, exit 2)", f"{st['bad_input_s']:.3f} s", "<= 0.3 s"))
+    rows.append(("igps run, an unknown key (bad input, exit 2)", f"{st['unknown_key_s']:.3f} s", "<= 0.3 s"))
     ob = bench_obstacle()
     rows.append(("obstacle.yaml: OMPL planning", f"{ob['planning_s']:.3f} s", ""))
     rows.append(("obstacle.yaml: toppra parametrization", f"{ob['parametrization_s']:.3f} s", ""))
