@@ -191,16 +191,21 @@ def _drive(
 ) -> np.ndarray:
     """Outputs (steps, 6) of the filter fed by readings ``truth(k, sensor)`` at their rates and delays."""
     est = E.Estimator(model, history_steps=history)
-    arrivals: dict[int, list[tuple[str, int, np.ndarray]]] = {}
+    index = {name: est.index(name) for name in schedule}
+    arrivals: dict[int, list[tuple[int, int, np.ndarray]]] = {}
     out = np.zeros((steps, 6))
     for k in range(steps):
         for name, (every, delay) in schedule.items():
             if k % every == 0:
-                arrivals.setdefault(k + delay, []).append((name, k, truth(k, name)))
+                z = np.asarray(truth(k, name), dtype=np.float64)
+                arrivals.setdefault(k + delay, []).append((index[name], k, z))
         est.advance(k)
-        for name, taken, z in arrivals.pop(k, []):
-            est.add(name, taken, z)
-        out[k] = est.output()[0][:6]
+        # The stage's entry (add_own, output_mean): the readings are made here, finite and never changed,
+        # so the public checks and copies, and the output covariance nobody reads, are skipped (the same
+        # state to the bit: tests/test_estimator.py). A sweep works out 4,750 filter steps a point.
+        for i, taken, z in arrivals.pop(k, []):
+            est.add_own(i, taken, z)
+        out[k] = est.output_mean()[:6]
     return out
 
 
