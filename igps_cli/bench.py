@@ -15,9 +15,23 @@ from pathlib import Path
 
 import numpy as np
 
-from igps_cli.config import REPO_ROOT, load_config
+from igps_cli.config import REPO_ROOT, ScenarioConfig, load_config
 
 CONFIGS = REPO_ROOT / "configs"
+#: the arm's pose for bare stepping and the micro-benchmarks' seed (upright, elbow bent)
+HOME = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+
+
+def _bare_stepping(cfg: ScenarioConfig, steps: int) -> tuple[float, float]:
+    """Wall and CPU seconds of ``steps`` bare PyBullet steps of the scenario's true robot (no drives)."""
+    from igps_cli.world import World, sample_kinematic_errors
+
+    errors = sample_kinematic_errors(cfg.robot.errors, np.random.default_rng(0))
+    with World(cfg.robot.urdf, cfg.robot, errors, cfg.sim.physics_hz, cfg.sim.solver_iterations) as w:
+        w.reset(HOME)
+        t0, c0 = time.perf_counter(), time.process_time()
+        w.step_bare(steps)
+        return time.perf_counter() - t0, time.process_time() - c0
 
 
 def bench_run_vs_physics(repeats: int = 3) -> dict[str, float]:
@@ -28,10 +42,8 @@ def bench_run_vs_physics(repeats: int = 3) -> dict[str, float]:
     (from the call to the first physics step, marked through ``IGPS_FIRST_STEP_FILE``) and its planning.
     """
     from igps_cli.runner import FIRST_STEP_ENV, run_scenario
-    from igps_cli.world import World, sample_kinematic_errors
 
     cfg = load_config(CONFIGS / "joint_traj.yaml")
-    errors = sample_kinematic_errors(cfg.robot.errors, np.random.default_rng(0))
     walls, setup, plan, bare, steps = [], [], [], [], 0
     cpu_run, cpu_bare = [], []  # CPU seconds of this process: less moved by a busy machine than wall time
     saved = os.environ.get(FIRST_STEP_ENV)
@@ -49,14 +61,9 @@ def bench_run_vs_physics(repeats: int = 3) -> dict[str, float]:
                 tr = r.summary.trajectory
                 plan.append(tr.planning_time_s + tr.parametrization_time_s)
                 steps = round(r.summary.sim_duration_s * cfg.sim.physics_hz)
-                with World(
-                    cfg.robot.urdf, cfg.robot, errors, cfg.sim.physics_hz, cfg.sim.solver_iterations
-                ) as w:
-                    w.reset(np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0]))
-                    t0, c0 = time.perf_counter(), time.process_time()
-                    w.step_bare(steps)
-                    bare.append(time.perf_counter() - t0)
-                    cpu_bare.append(time.process_time() - c0)
+                wall, cpu = _bare_stepping(cfg, steps)
+                bare.append(wall)
+                cpu_bare.append(cpu)
     finally:
         if saved is None:
             os.environ.pop(FIRST_STEP_ENV, None)
@@ -86,7 +93,7 @@ def bench_step_floor(steps: int, repeats: int = 3) -> dict[str, float]:
     from igps_cli.runner import Simulation
 
     cfg = load_config(CONFIGS / "joint_traj.yaml")
-    q0 = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+    q0 = HOME
     driven, bare = [], []
     sim = Simulation(cfg, NullRecorder())
     try:
@@ -122,7 +129,6 @@ def bench_growth(repeats: int = 2) -> list[dict[str, object]]:
     beside bare stepping of as many steps, and the cost of one more unit (least squares over the three).
     """
     from igps_cli.runner import run_scenario
-    from igps_cli.world import World, sample_kinematic_errors
 
     out = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -137,14 +143,7 @@ def bench_growth(repeats: int = 2) -> list[dict[str, object]]:
                     r = run_scenario(cfg, out_dir=Path(tmp))
                     cpu.append(time.process_time() - c0)
                 n = round(r.summary.sim_duration_s * cfg.sim.physics_hz)
-                errors = sample_kinematic_errors(cfg.robot.errors, np.random.default_rng(0))
-                with World(
-                    cfg.robot.urdf, cfg.robot, errors, cfg.sim.physics_hz, cfg.sim.solver_iterations
-                ) as w:
-                    w.reset(np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0]))
-                    c0 = time.process_time()
-                    w.step_bare(n)
-                    bare_s.append(time.process_time() - c0)
+                bare_s.append(_bare_stepping(cfg, n)[1])
                 run_s.append(min(cpu))
                 steps.append(n)
                 readings = r.summary.sensors.igps_readings if r.summary.sensors else 0
@@ -245,7 +244,7 @@ def bench_cartesian_ik() -> dict[str, float]:
     ik = IkSolver(chain, REPO_ROOT / "robots" / "ur5.urdf", "analytic")
     a = pose_from_list([0.45, -0.25, 0.25, 1.0, 0.0, 0.0, 0.0])
     b = pose_from_list([0.45, 0.25, 0.25, 1.0, 0.0, 0.0, 0.0])
-    q0 = ik.solve(a, np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0]))
+    q0 = ik.solve(a, HOME)
     times = []
     for _ in range(5):
         t0 = time.perf_counter()
@@ -273,7 +272,7 @@ def bench_sensing(ticks: int = 1000, repeats: int = 5) -> dict[str, float]:
     cpt = round(physics_hz / cfg.controller.rate_hz)
     urdf = controller_urdf(cfg)
     chain = load_chain(urdf)
-    home = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+    home = HOME
 
     def q_at(i: int) -> np.ndarray:  # a slow swing of every joint, 0.2 rad
         return home + 0.2 * np.sin(np.full(6, i / physics_hz))

@@ -109,9 +109,6 @@ def _root(
     """Simulated experiments on end-effector (iGPS) feedback for a UR5: run, compare, tune, batch."""
 
 
-# Piped output (CI logs, files) gets a wide table instead of rich's 80-column default.
-
-
 class _Console:
     """A rich Console made at its first use.
 
@@ -128,6 +125,7 @@ class _Console:
             from rich.console import Console
 
             stream = sys.stderr if self._stderr else sys.stdout
+            # Piped output (CI logs, files) gets a wide table instead of rich's 80-column default.
             self._console = Console(stderr=self._stderr, width=None if stream.isatty() else 120)
         return getattr(self._console, name)
 

@@ -188,9 +188,8 @@ class Simulation:
         self.first_contact_s: float | None = None
         self.max_ticks = int(cfg.sim.max_duration_s * physics_hz)
         self.rotor_inertia = np.array(cfg.robot.errors.rotor_inertia_kgm2)
-        #: a joint faster than this (rad/s) means the simulation diverged
-        self.diverged_speed = self.chain.velocity_limits * 2.0 + 0.5
-        self._diverged_speed = self.diverged_speed.tolist()
+        #: a joint faster than this (rad/s) means the simulation diverged (Python floats: checked every tick)
+        self._diverged_speed = (self.chain.velocity_limits * 2.0 + 0.5).tolist()
         self.sensors = make_sensors(
             cfg, physics_hz, self.max_ticks, rngs, rngs["faults"], rngs["calibration"]
         )

@@ -395,24 +395,23 @@ class PlanningScene:
             for a, b in sorted(self._self_pairs)
             if self._pair_distance(robot, a, robot, b, 0.0) < 0.0
         ]
-        for bid in self._obstacle_ids:
-            for link in self._geometric:
-                if self._pair_distance(robot, link, bid, -1, self._margin) < self._margin:
-                    out.append(f"{self._link_names[link]}–{self._obstacle_label(bid)}")
+        labels = self._link_names
+        out += [f"{labels[link]}–{self._obstacle_label(bid)}" for link, bid in self._obstacle_contacts()]
         return out
 
     def colliding_obstacles(self, q: np.ndarray) -> list[int]:
         """Indices (in the order given) of the obstacles the robot touches at ``q``, as :meth:`collisions`."""
-        q = self._check_q(q)
-        self._set_q(q)
-        robot = self._robot
+        self._set_q(self._check_q(q))
+        return list(dict.fromkeys(self._obstacle_index[bid] for _, bid in self._obstacle_contacts()))
+
+    def _obstacle_contacts(self) -> list[tuple[int, int]]:
+        """(robot link, obstacle body) pairs within the margin at the configuration set last."""
+        robot, margin = self._robot, self._margin
         return [
-            self._obstacle_index[bid]
+            (link, bid)
             for bid in self._obstacle_ids
-            if any(
-                self._pair_distance(robot, link, bid, -1, self._margin) < self._margin
-                for link in self._geometric
-            )
+            for link in self._geometric
+            if self._pair_distance(robot, link, bid, -1, margin) < margin
         ]
 
     def min_obstacle_distance(self, q: np.ndarray, max_distance_m: float = 1.0) -> float:
