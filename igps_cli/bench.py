@@ -235,6 +235,32 @@ def bench_tune_cold(repeats: int = 2) -> dict[str, float]:
     return {"jobs1_wall_s": one, "jobs2_wall_s": two, "speedup": one / two}
 
 
+def bench_batch_commands(repeats: int = 2) -> dict[str, float]:
+    """``igps batch`` as a user waits for it, launch to exit: ``--jobs 1`` against ``--jobs 2``.
+
+    The eight runs of ``bench_batch`` (configs/ci over seeds 1 and 2, slowed to about 2 s a run, no
+    expectations), alternated so that both see the same machine; the minimum of each. Whole commands count
+    what each pays for its imports: the serial one in its first run, the pool in its fork server.
+    """
+    from igps_cli.experiments.batch import BENCH_SPEED_M_S
+
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        matrix = Path(tmp) / "matrix.yaml"
+        matrix.write_text("seed: [1, 2]\n")
+        for _ in range(repeats):
+            for jobs in (1, 2):
+                out = Path(tmp) / f"batch-{jobs}-{len(walls[jobs])}"
+                args = ("batch", str(CONFIGS / "ci"), "--matrix", str(matrix), "--jobs", str(jobs))
+                sets = ("--set", f"trajectory.max_tool_speed_m_s={BENCH_SPEED_M_S}", "--set", "expect=null")
+                wall, code = _igps(*args, *sets, "--quiet", "--out", str(out))
+                if code != 0:
+                    raise RuntimeError(f"bench_batch_commands: igps batch --jobs {jobs} exited with {code}")
+                walls[jobs].append(wall)
+    one, two = min(walls[1]), min(walls[2])
+    return {"jobs1_wall_s": one, "jobs2_wall_s": two, "speedup": one / two}
+
+
 def bench_cartesian_ik() -> dict[str, float]:
     """IK of a 1 mm-step Cartesian path over 0.5 m with the analytic solver."""
     from igps_cli.kinematics import IkSolver, load_chain, pose_from_list
@@ -472,12 +498,27 @@ def main() -> None:
     b = bench_batch()
     rows.append(
         (
-            f"batch, {b['runs']:.0f} runs: jobs=1 / jobs=2 wall",
+            f"run_batch in this process, {b['runs']:.0f} runs: jobs=1 / jobs=2 wall",
             f"{b['serial_wall_s']:.1f} / {b['pool_wall_s']:.1f} s",
             "",
         )
     )
-    rows.append(("batch speed-up jobs=2 vs jobs=1", f"{b['speedup_jobs2_vs_jobs1']:.2f}x", ">= 1.9x"))
+    rows.append(
+        (
+            "  its speed-up (imports done before the serial one; the pool pays its server's)",
+            f"{b['speedup_jobs2_vs_jobs1']:.2f}x",
+            "",
+        )
+    )
+    bc = bench_batch_commands()
+    rows.append(
+        (
+            f"igps batch, {b['runs']:.0f} runs: --jobs 1 / --jobs 2, launch to exit",
+            f"{bc['jobs1_wall_s']:.1f} / {bc['jobs2_wall_s']:.1f} s",
+            "",
+        )
+    )
+    rows.append(("igps batch speed-up --jobs 2 vs --jobs 1", f"{bc['speedup']:.2f}x", ">= 1.9x"))
     rows.append(
         (
             "Dask per-run overhead vs pool (running LocalCluster)",

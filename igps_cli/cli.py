@@ -269,7 +269,8 @@ def _show(quiet: bool, json_: bool) -> bool:
 
 
 def _executor(kind: str, scheduler: str | None, jobs: int | None):
-    from igps_cli.experiments.executors import default_jobs, make_executor, start_worker_server
+    from igps_cli.experiments.executors import make_executor
+    from igps_cli.experiments.pool_server import default_jobs, start_worker_server
 
     execute = make_executor(kind, scheduler=scheduler, jobs=jobs)
     if kind == "local" and (jobs or default_jobs()) > 1:
@@ -924,12 +925,47 @@ def _quiet_library_warnings() -> None:
     warnings.filterwarnings("ignore", category=UserWarning, module="matplotlib")
 
 
+#: the commands that run their jobs on a process pool (``_executor``)
+POOL_COMMANDS = frozenset({"compare", "batch", "tune-kf", "budget"})
+
+
+def _pool_ahead(args: list[str]) -> bool:
+    """Whether this command line will run a local process pool: then its fork server starts before typer.
+
+    The server's second of imports (the runner, toppra, scipy) then runs on the other core while this
+    process imports typer and the scenario models and validates, instead of after: the first runs of a
+    sweep start about half a second sooner. A guess from the raw arguments, erring towards no: a wrong yes
+    costs one idle server that exits with igps; ``_executor`` starts the server anyway when a pool runs.
+    """
+    if not args or args[0] not in POOL_COMMANDS or "--help" in args:
+        return False
+    options: dict[str, str] = {}
+    for i, arg in enumerate(args):
+        name, eq, value = arg.partition("=")
+        if name in ("--jobs", "--executor", "--scheduler"):
+            options[name] = value if eq else (args[i + 1] if i + 1 < len(args) else "")
+    from igps_cli.experiments.pool_server import default_jobs
+
+    jobs = options.get("--jobs")
+    if jobs is not None and not (jobs.isdigit() and int(jobs) > 1):
+        return False
+    return (
+        options.get("--executor", "local") == "local"
+        and "--scheduler" not in options
+        and (jobs is not None or default_jobs() > 1)
+    )
+
+
 def main() -> None:
     """Console-script entry point: exit 0/1/2, 3 for a bug (one line, the traceback saved), 128+N a signal."""
     # Bullet and ur-analytic-ik write warnings to C-level stdout; keep our stdout for tables and JSON.
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     _quiet_library_warnings()
     try:
+        if _pool_ahead(sys.argv[1:]):
+            from igps_cli.experiments.pool_server import start_worker_server
+
+            start_worker_server()
         app()
     except KeyboardInterrupt:  # Ctrl-C outside a command's guard (while importing, say): nothing to keep
         err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)

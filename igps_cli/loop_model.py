@@ -159,7 +159,8 @@ def from_scenario(cfg, q: np.ndarray, **changes) -> JointLoopModel:
     from pathlib import Path
 
     from igps_cli import config as C
-    from igps_cli.experiments.tuning import filter_properties, sweepable
+    from igps_cli.estimation.properties import filter_properties
+    from igps_cli.experiments.tuning import sweepable
     from igps_cli.world import KinematicErrors, NominalDynamics, build_true_urdf
 
     jl = sweepable(C.with_overrides(cfg, {"strategy": "joint_loop"}, f"{cfg.name} (joint_loop)"))

@@ -46,9 +46,9 @@ from igps_cli.experiments.executors import (
     Execute,
     Job,
     JobResult,
-    default_jobs,
     make_executor,
 )
+from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import ensure_folder, read_json, write_json, write_text
 from igps_cli.summary import Expectation, Summary
 

@@ -25,7 +25,8 @@ import numpy as np
 
 from igps_cli import config as C
 from igps_cli.errors import ConfigError
-from igps_cli.experiments.executors import LOCAL, Job, JobResult, default_jobs
+from igps_cli.experiments.executors import LOCAL, Job, JobResult
+from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import ensure_folder, read_json, write_json
 from igps_cli.summary import Summary
 

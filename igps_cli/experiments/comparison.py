@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from igps_cli import config as C
-from igps_cli.experiments.executors import LOCAL, Job, JobResult, default_jobs
+from igps_cli.experiments.executors import LOCAL, Job, JobResult
+from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import create_unique_folder, write_json
 from igps_cli.strategies import registry
 

@@ -24,24 +24,30 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Literal
 
 from igps_cli import config as C
 from igps_cli.errors import IgpsError
+from igps_cli.experiments.pool_server import default_jobs, pool_context
 from igps_cli.signals import check_stop
 from igps_cli.summary import Summary
 
 
 @dataclass(frozen=True)
 class Job:
-    """One run: a key for the results, the scenario as data, and the parent folder of its run folder."""
+    """One run: a key for the results, the scenario as data, and the parent folder of its run folder.
+
+    ``task`` is what the worker does with the scenario: ``"run"`` (simulate it) or ``"filter_properties"``
+    (its filter's own properties, no simulation: a sweep's other half-second of CPU a point, which must
+    spread over the workers as the runs do, not wait in the parent).
+    """
 
     key: str
     scenario: dict
     out_dir: str | None
     source: str = "job"
+    task: Literal["run", "filter_properties"] = "run"
 
 
 @dataclass(frozen=True)
@@ -56,6 +62,8 @@ class JobResult:
     #: True when the run did not finish for a reason outside the scenario (its worker died, the cluster went
     #: away): ``batch --resume`` runs it again, while a scenario's own error is a result and is kept.
     lost: bool = False
+    #: what a ``filter_properties`` job computed (no summary: nothing was simulated)
+    values: dict[str, float] | None = None
 
 
 def run_job(job: Job) -> JobResult:
@@ -66,6 +74,11 @@ def run_job(job: Job) -> JobResult:
     t0 = time.perf_counter()
     try:
         cfg = C.validate_dict(job.scenario, job.source)
+        if job.task == "filter_properties":
+            from igps_cli.estimation.properties import filter_properties
+
+            values = filter_properties(cfg)
+            return JobResult(job.key, None, None, None, time.perf_counter() - t0, values=values)
         with simulating_signals():
             r = run_scenario(
                 cfg, out_dir=Path(job.out_dir) if job.out_dir else None, write=job.out_dir is not None
@@ -75,11 +88,6 @@ def run_job(job: Job) -> JobResult:
         )
     except IgpsError as e:
         return JobResult(job.key, None, str(e), None, time.perf_counter() - t0)
-
-
-def default_jobs() -> int:
-    """All cores of the machine."""
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
 
 def _worker_init(parent_pid: int) -> None:
@@ -185,32 +193,6 @@ def _exit_when_idle(signum: int) -> None:
     os._exit(128 + signum)
 
 
-def _context():
-    """Workers fork from a clean server process that has imported the simulation once.
-
-    Not plain fork: the parent may hold pybullet, OMPL or BLAS threads that a fork would copy half-way.
-    forkserver starts one fresh process, preloads the runner and toppra (``igps_cli.experiments.preload``:
-    most of a second of imports, scipy above all) and forks every worker from it, so a pool starts in
-    milliseconds, not seconds.
-    """
-    ctx = get_context("forkserver")
-    ctx.set_forkserver_preload(["igps_cli.experiments.preload"])
-    return ctx
-
-
-def start_worker_server() -> None:
-    """Start the pools' fork server now, so that its imports run while the caller is still setting up.
-
-    A command that will run a pool calls this first thing: the server's most of a second of imports
-    (``igps_cli.experiments.preload``) then overlaps the command's own (the scenario, the grid, the plan)
-    instead of delaying the first run. Harmless if no pool follows: the server exits with this process.
-    """
-    from multiprocessing import forkserver
-
-    _context()
-    forkserver.ensure_running()
-
-
 # ------------------------------------------------------------------------------------ executor factory
 #: What ``compare``, ``tune-kf`` and ``batch`` call to run jobs: (jobs, workers) -> results as they finish.
 Execute = Callable[[list[Job], int], Iterator[JobResult]]
@@ -257,8 +239,8 @@ class LocalExecutor:
     At most ``workers`` jobs are in flight, so when a worker dies (the pool breaks, and Python cannot say
     which job killed it) only the jobs in flight are charged an attempt; each is run again in a fresh pool
     up to ``retries`` times, then reported as a lost run. With one worker, jobs run in this process.
-    Workers come from ``_context()``; when the consumer stops (an interrupt), pending jobs are cancelled and
-    the running ones get SIGTERM, so each finalizes its log and marks its run folder interrupted.
+    Workers come from ``pool_context()``; when the consumer stops (an interrupt), pending jobs are cancelled
+    and the running ones get SIGTERM, so each finalizes its log and marks its run folder interrupted.
     """
 
     jobs: int | None = None
@@ -276,7 +258,7 @@ class LocalExecutor:
         todo = list(jobs)
         while todo:
             pool = ProcessPoolExecutor(
-                max_workers=n, mp_context=_context(), initializer=_worker_init, initargs=(os.getpid(),)
+                max_workers=n, mp_context=pool_context(), initializer=_worker_init, initargs=(os.getpid(),)
             )
             with pool:
                 queue = list(reversed(todo))

@@ -1,17 +1,11 @@
 """Kalman-filter tuning (thesis 5.2.4): measure R, sweep Q/R/model on the closed loop, or search them.
 
-Each point of a sweep is a full closed-loop run of the scenario's strategy, plus two properties of the
-filter alone, computed from its model with the same parameters:
-
-- **steady output deviation**: the standard deviation of the filter's output (the arm's joint angles) when
-  the arm stands still and the sensors deliver noise of their R, after the filter has converged; the
-  largest over the joints, rad.
-- **response time**: after a unit step of the true joint angle at t = 0, seen by every sensor at its rate
-  and delay (noise-free), the time until the output stays within 5 % of the step; the slowest joint, s.
-  This is the thesis's notion (both sensors measure the same angle).
-- **offset response**: the same for a step that only the end-effector sensor sees (the arm deflects, the
-  motors do not move): how fast the filter takes up what the encoders cannot see. The thesis's model never
-  does (inf: the fused value stays on the encoders); the ``bias`` model does, at a pace set by q_bias.
+Each point of a sweep is a full closed-loop run of the scenario's strategy, plus properties of the filter
+alone, computed from its model with the same parameters (``igps_cli.estimation.properties``): the steady
+output deviation, the response time to a step both sensors see, and the offset response to a step only the
+end-effector sensor sees. The thesis's model never takes up an offset (inf: the fused value stays on the
+encoders); the ``bias`` model does, at a pace set by q_bias. Both kinds of work are jobs of the executor,
+so a sweep spreads them over every worker.
 
 The thesis's finding: smaller Q lowers the output deviation but slows the response; larger R does the same.
 Points are kept as files in the output folder as they finish, so an interrupted sweep resumes where it
@@ -20,26 +14,28 @@ stopped when the same command runs again.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
+import importlib
 import io
 import itertools
 import json
 import math
 import threading
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from igps_cli import config as C
 from igps_cli.errors import ConfigError
-from igps_cli.estimation import filter as E
-from igps_cli.estimation.models import FILTER_MODELS, build_filter_model
-from igps_cli.experiments.executors import LOCAL, Job, JobResult, default_jobs
+from igps_cli.estimation.models import FILTER_MODELS
+from igps_cli.estimation.properties import filter_properties
+from igps_cli.experiments.executors import LOCAL, Job, JobResult
+from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import ensure_folder, read_json, write_json, write_text
-from igps_cli.names import ENCODER, IGPS
 from igps_cli.strategies import registry
 from igps_cli.summary import Summary
 
@@ -177,77 +173,6 @@ def point_config(cfg: C.ScenarioConfig, point: dict) -> C.ScenarioConfig:
 # ------------------------------------------------------------------------------- filter properties
 
 
-def _sensor_schedule(cfg: C.ScenarioConfig, dt_s: float) -> dict[str, tuple[int, int]]:
-    """Per sensor: (every how many filter steps it reads, its delay in steps)."""
-    igps = cfg.sensors.igps
-    return {
-        ENCODER: (max(1, round(1 / (cfg.sensors.encoder.rate_hz * dt_s))), 0),
-        IGPS: (max(1, round(1 / (igps.rate_hz * dt_s))), round((igps.latency_s + igps.ik_delay_s) / dt_s)),
-    }
-
-
-def _drive(
-    model: E.KFModel, schedule: dict, steps: int, truth: Callable[[int, str], np.ndarray], history: int
-) -> np.ndarray:
-    """Outputs (steps, 6) of the filter fed by readings ``truth(k, sensor)`` at their rates and delays."""
-    est = E.Estimator(model, history_steps=history)
-    index = {name: est.index(name) for name in schedule}
-    arrivals: dict[int, list[tuple[int, int, np.ndarray]]] = {}
-    out = np.zeros((steps, 6))
-    for k in range(steps):
-        for name, (every, delay) in schedule.items():
-            if k % every == 0:
-                z = np.asarray(truth(k, name), dtype=np.float64)
-                arrivals.setdefault(k + delay, []).append((index[name], k, z))
-        est.advance(k)
-        # The stage's entry (add_own, output_mean): the readings are made here, finite and never changed,
-        # so the public checks and copies, and the output covariance nobody reads, are skipped (the same
-        # state to the bit: tests/test_estimator.py). A sweep works out 4,750 filter steps a point.
-        for i, taken, z in arrivals.pop(k, []):
-            est.add_own(i, taken, z)
-        out[k] = est.output_mean()[:6]
-    return out
-
-
-def filter_properties(cfg: C.ScenarioConfig, seed: int = 0) -> dict[str, float]:
-    """Steady output deviation (rad) and the two 5 % response times (s) of the scenario's filter."""
-    dt = 1.0 / cfg.controller.rate_hz
-    model = build_filter_model(cfg.kf, dt)
-    schedule = _sensor_schedule(cfg, dt)
-    history = max(2, max(d for _, d in schedule.values()) + 2)
-    r = {ENCODER: np.broadcast_to(cfg.kf.r_encoder, 6), IGPS: np.broadcast_to(cfg.kf.r_igps, 6)}
-    rng = np.random.default_rng(seed)
-    n_static = int(8.0 / dt)
-    noise = {s: rng.normal(0.0, 1.0, (n_static, 6)) * np.sqrt(r[s]) for s in r}
-    static = _drive(model, schedule, n_static, lambda k, s: noise[s][k], history)
-    deviation = float(static[n_static // 2 :].std(axis=0).max())
-    # Steps from a converged filter: 5 s at rest first, so the initial covariance plays no part.
-    n_warm, n_step = int(5.0 / dt), int(10.0 / dt)
-    zero = replace(model, x0=np.zeros(model.n))
-
-    def step(k: int, sensor: str, only: str | None = None) -> np.ndarray:
-        on = k >= n_warm and (only is None or sensor == only)
-        return np.ones(6) if on else np.zeros(6)
-
-    both = _drive(zero, schedule, n_warm + n_step, step, history)[n_warm:]
-    only_ee = _drive(zero, schedule, n_warm + n_step, lambda k, s: step(k, s, IGPS), history)[n_warm:]
-    return {
-        "output_std_rad": deviation,
-        "response_time_s": _settle_time(both, dt),
-        "offset_response_s": _settle_time(only_ee, dt),
-    }
-
-
-def _settle_time(y: np.ndarray, dt: float, band: float = 0.05) -> float:
-    """Time after which every joint's output stays within ``band`` of the unit step (inf: never, in 10 s)."""
-    outside = np.nonzero(np.abs(y - 1.0).max(axis=1) > band)[0]
-    if not len(outside):
-        return 0.0
-    if outside[-1] == len(y) - 1:
-        return math.inf
-    return float((outside[-1] + 1) * dt)
-
-
 # ---------------------------------------------------------------------------------------- sweeping
 
 
@@ -327,12 +252,24 @@ def run_points(
     jobs: int | None = None,
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
+    properties: bool = False,
 ) -> tuple[dict[str, JobResult], int]:
-    """Closed-loop runs for every point and seed; results stored as files, finished ones not recomputed."""
+    """Closed-loop runs for every point and seed; results stored as files, finished ones not recomputed.
+
+    With ``properties``, each point's filter properties are jobs of the same executor, after the runs:
+    half a second of CPU a point, spread over the workers instead of waiting in one thread of this process
+    (on two cores that was a third of a cold 3 x 3 grid's wall time). Their files are what
+    ``_cached_properties`` reads; a property job that fails leaves none, so the error shows there.
+
+    Returns:
+        The runs' results by key, and how many runs were computed (property jobs not counted).
+    """
     done: dict[str, JobResult] = {}
     todo: list[Job] = []
+    unknown: dict[str, Path] = {}  # property jobs: key -> the file of their values
     for point in points:
         pcfg = point_config(cfg, point)
+        data = pcfg.model_dump(mode="json", exclude_unset=True)
         for seed in seeds:
             key = _key(cfg, point, seed)
             path = folder / "points" / f"{key}.json"
@@ -342,19 +279,33 @@ def run_points(
                     continue
                 except (OSError, ValueError, KeyError, TypeError):
                     pass  # unreadable (or of an older format): run it again
-            data = C.apply_overrides(pcfg.model_dump(mode="json", exclude_unset=True), {"seed": seed})
-            todo.append(Job(key, data, None, source=f"tune point {point}"))
+            todo.append(Job(key, C.apply_overrides(data, {"seed": seed}), None, source=f"tune point {point}"))
+        path = _properties_path(cfg, point, folder)
+        if properties and path.stem not in unknown and not path.is_file():
+            unknown[path.stem] = path
+            todo.append(Job(path.stem, data, None, source=f"tune point {point}", task="filter_properties"))
+    n_runs = len(todo) - len(unknown)
+    todo.sort(key=lambda job: job.task != "run")  # stable: the runs first, as before, then the properties
     for r in execute(todo, jobs or default_jobs()):
+        if r.key in unknown:
+            if r.values is not None:
+                write_json(unknown[r.key], r.values, indent=None)
+            continue
         write_json(folder / "points" / f"{r.key}.json", _point_to_dict(r), indent=None)
         done[r.key] = r
         if on_result is not None:
             on_result(r)
-    return done, len(todo)
+    return done, n_runs
+
+
+def _properties_path(cfg: C.ScenarioConfig, point: dict, folder: Path) -> Path:
+    """Where a point's filter properties are kept (they do not depend on the seed)."""
+    return folder / "points" / f"filter-{_key(cfg, point, -1)}.json"
 
 
 def _cached_properties(cfg: C.ScenarioConfig, point: dict, folder: Path) -> dict[str, float]:
-    """Filter properties of a point, kept in the sweep folder (they do not depend on the seed)."""
-    path = folder / "points" / f"filter-{_key(cfg, point, -1)}.json"
+    """Filter properties of a point, kept in the sweep folder; computed here if no job left them."""
+    path = _properties_path(cfg, point, folder)
     try:
         return read_json(path)
     except (OSError, ValueError):
@@ -402,28 +353,34 @@ def tune_grid(
     points = grid.points()
     reference = {"model": cfg.kf.model, **{p: getattr(cfg.kf, p) for p in grid.values}}
     all_points = points + ([reference] if reference not in points else [])
-    props = None
     if (jobs or default_jobs()) > 1:
-        # The filter's own properties need no simulation (1-2 s a point, a local RNG): worked out here while
-        # the workers run, instead of one after another once they are done. A daemon, so a stop signal
-        # never waits for it; the rows below read the files it writes, or compute what it has not.
-        props = threading.Thread(
-            target=lambda: [_cached_properties(cfg, p, folder) for p in all_points],
-            name="igps-filter-properties",
-            daemon=True,
-        )
-        props.start()
+        _import_plotting_meanwhile()
     done, computed = run_points(
-        cfg, all_points, grid.seeds, folder, jobs=jobs, execute=execute, on_result=on_result
+        cfg, all_points, grid.seeds, folder, jobs=jobs, execute=execute, on_result=on_result, properties=True
     )
-    if props is not None:
-        props.join()
     rows = [_summarize_point(cfg, p, grid.seeds, done, folder) for p in points]
     rows.sort(key=lambda r: (r.runs == 0 or math.isnan(r.path_rms_mm), r.path_rms_mm))
     base = _summarize_point(cfg, reference, grid.seeds, done, folder)
     result = TuneResult(tuple(rows), folder, computed, base, total=len(all_points) * len(grid.seeds))
     write_tune(result, grid)
     return result
+
+
+def _import_plotting_meanwhile() -> None:
+    """Import what ``plot_tune`` needs in a thread, while this process only waits for the workers.
+
+    matplotlib takes about 0.4 s to import; after the sweep it would be that much more of waiting, here it
+    runs beside the workers. A daemon: a stop signal never waits for it.
+    """
+    threading.Thread(target=_import_plotting, name="igps-import-matplotlib", daemon=True).start()
+
+
+def _import_plotting() -> None:
+    # Only a head start: if it fails (a run in this process importing toppra holds matplotlib's stand-in,
+    # see trajectory.import_toppra), plot_tune imports the modules itself and reports any real error.
+    with contextlib.suppress(Exception):
+        for name in ("matplotlib.figure", "matplotlib.backends.backend_agg"):
+            importlib.import_module(name)
 
 
 def write_tune(result: TuneResult, grid: Grid) -> None:

@@ -1,0 +1,45 @@
+"""The process pools' fork server: started as early as a command can, so its imports overlap the command's.
+
+Light on purpose (os and multiprocessing only): ``igps_cli.cli.main`` imports it before typer has parsed
+anything, when the command line already says a pool will run. The pools themselves live in
+``igps_cli.experiments.executors``.
+"""
+
+from __future__ import annotations
+
+import os
+from multiprocessing import get_context
+
+#: what the fork server imports once, before it forks any worker (the runner and toppra)
+PRELOAD = "igps_cli.experiments.preload"
+
+
+def default_jobs() -> int:
+    """All cores of the machine."""
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def pool_context():
+    """Workers fork from a clean server process that has imported the simulation once.
+
+    Not plain fork: the parent may hold pybullet, OMPL or BLAS threads that a fork would copy half-way.
+    forkserver starts one fresh process, preloads the runner and toppra (``igps_cli.experiments.preload``:
+    most of a second of imports, scipy above all) and forks every worker from it, so a pool starts in
+    milliseconds, not seconds.
+    """
+    ctx = get_context("forkserver")
+    ctx.set_forkserver_preload([PRELOAD])
+    return ctx
+
+
+def start_worker_server() -> None:
+    """Start the pools' fork server now, so that its imports run while the caller is still setting up.
+
+    A command that will run a pool calls this first thing: the server's second of imports then overlaps
+    the command's own (typer, the scenario models, validation) instead of delaying the first run. Harmless
+    if no pool follows: the server exits with this process. Idempotent.
+    """
+    from multiprocessing import forkserver
+
+    pool_context()
+    forkserver.ensure_running()

@@ -1,0 +1,133 @@
+"""Where a sweep's work runs: the filter's properties as executor jobs, and the pool's fork server early."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import SHORT, write_yaml
+
+from igps_cli import config as C
+from igps_cli.cli import _pool_ahead
+from igps_cli.config import load_config
+from igps_cli.estimation import filter as E
+from igps_cli.estimation.models import build_filter_model
+from igps_cli.estimation.properties import filter_properties, sensor_schedule, settle_time
+from igps_cli.experiments.executors import Job, make_executor, run_job
+from igps_cli.experiments.tuning import _properties_path, point_config, run_points, tune_folder
+from igps_cli.io.run_folder import read_json
+from igps_cli.names import ENCODER, IGPS
+
+TUNE = {**SHORT, "strategy": "joint_loop", "kf": {"model": "bias"}}
+
+
+def _drive(model, schedule, steps, truth, history):
+    """The filter fed from step 0 by ``truth`` (the straightforward form: one drive, nothing shared)."""
+    est = E.Estimator(model, history_steps=history)
+    arrivals: dict[int, list] = {}
+    out = np.zeros((steps, 6))
+    for k in range(steps):
+        for name, (every, delay) in schedule.items():
+            if k % every == 0:
+                arrivals.setdefault(k + delay, []).append((name, k, np.array(truth(k, name), dtype=float)))
+        est.advance(k)
+        for name, taken, z in arrivals.pop(k, []):
+            est.add(name, taken, z)
+        out[k] = est.output()[0][:6]
+    return out
+
+
+def _reference_properties(cfg: C.ScenarioConfig) -> dict[str, float]:
+    """filter_properties without the shared rest before the steps: three independent drives."""
+    from dataclasses import replace
+
+    dt = 1.0 / cfg.controller.rate_hz
+    model = build_filter_model(cfg.kf, dt)
+    schedule = sensor_schedule(cfg, dt)
+    history = max(2, max(d for _, d in schedule.values()) + 2)
+    r = {ENCODER: np.broadcast_to(cfg.kf.r_encoder, 6), IGPS: np.broadcast_to(cfg.kf.r_igps, 6)}
+    rng = np.random.default_rng(0)
+    n_static = int(8.0 / dt)
+    noise = {s: rng.normal(0.0, 1.0, (n_static, 6)) * np.sqrt(r[s]) for s in r}
+    static = _drive(model, schedule, n_static, lambda k, s: noise[s][k], history)
+    n_warm, n_step = int(5.0 / dt), int(10.0 / dt)
+    zero = replace(model, x0=np.zeros(model.n))
+
+    def step(k, s, only=None):
+        return np.ones(6) if k >= n_warm and (only is None or s == only) else np.zeros(6)
+
+    both = _drive(zero, schedule, n_warm + n_step, step, history)[n_warm:]
+    only_ee = _drive(zero, schedule, n_warm + n_step, lambda k, s: step(k, s, IGPS), history)[n_warm:]
+    return {
+        "output_std_rad": float(static[n_static // 2 :].std(axis=0).max()),
+        "response_time_s": settle_time(both, dt),
+        "offset_response_s": settle_time(only_ee, dt),
+    }
+
+
+@pytest.mark.parametrize("point", [{"model": "bias", "q_bias": 1e-8}, {"model": "thesis", "q": 1e-8}])
+def test_branching_the_rest_gives_the_independent_drives_to_the_bit(tmp_path, point):
+    # The two step responses share their rest: filtered once, then the filter is copied. A copy whose
+    # views still pointed at the original's arrays (the block-H update) would give other numbers here.
+    cfg = point_config(load_config(write_yaml(tmp_path / "t.yaml", TUNE)), point)
+    assert filter_properties(cfg) == _reference_properties(cfg)
+
+
+def test_a_properties_job_computes_in_the_worker_what_the_parent_would(tmp_path):
+    cfg = point_config(load_config(write_yaml(tmp_path / "t.yaml", TUNE)), {"model": "bias", "q_bias": 1e-9})
+    data = cfg.model_dump(mode="json", exclude_unset=True)
+    r = run_job(Job("p", data, None, task="filter_properties"))
+    assert r.error is None and r.summary is None
+    assert r.values == filter_properties(cfg)
+
+
+def test_run_points_leaves_every_points_properties_from_the_pool(tmp_path):
+    cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))
+    folder = tune_folder(cfg, tmp_path / "out")
+    points = [{"model": "bias", "q_bias": q} for q in (1e-9, 1e-7)]
+    seen: list[str] = []
+    done, computed = run_points(
+        cfg,
+        points,
+        (1,),
+        folder,
+        jobs=2,
+        execute=make_executor("local", jobs=2),
+        on_result=lambda r: seen.append(r.key),
+        properties=True,
+    )
+    assert computed == 2 and len(done) == 2 and len(seen) == 2  # the property jobs are not runs
+    for point in points:
+        assert read_json(_properties_path(cfg, point, folder)) == filter_properties(point_config(cfg, point))
+    # Nothing left to do: neither runs nor properties are computed again.
+    _, again = run_points(cfg, points, (1,), folder, jobs=2, execute=make_executor("local", jobs=2))
+    assert again == 0
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["batch", "configs/ci", "--jobs", "2"], True),
+        (["batch", "configs/ci", "--jobs=2"], True),
+        (["tune-kf", "s.yaml", "--q", "1e-9:1e-7:3", "--jobs", "2"], True),
+        (["compare", "s.yaml", "--jobs", "4"], True),
+        (["budget", "s.yaml", "--jobs", "2"], True),
+        (["batch", "configs/ci", "--jobs", "1"], False),
+        (["batch", "configs/ci", "--jobs=1"], False),
+        (["batch", "configs/ci", "--jobs"], False),
+        (["batch", "configs/ci", "--jobs", "two"], False),
+        (["batch", "configs/ci", "--jobs", "2", "--executor", "dask"], False),
+        (["batch", "configs/ci", "--jobs", "2", "--scheduler", "tcp://h:8786"], False),
+        (["batch", "--help"], False),
+        (["run", "configs/joint_traj.yaml"], False),
+        (["validate", "s.yaml", "--jobs", "2"], False),
+        ([], False),
+    ],
+)
+def test_the_fork_server_starts_before_typer_only_for_a_local_pool(args, expected):
+    assert _pool_ahead(args) is expected
+
+
+def test_without_jobs_the_pool_is_ahead_on_a_machine_with_cores():
+    from igps_cli.experiments.pool_server import default_jobs
+
+    assert _pool_ahead(["batch", "configs/ci"]) is (default_jobs() > 1)
