@@ -27,8 +27,9 @@ lint: setup
 	$(BIN)/ruff check igps_cli tests
 	$(BIN)/ruff format --check igps_cli tests
 
+# One OpenBLAS thread, as the igps command sets for itself and its workers (igps_cli.cli.main).
 bench: setup
-	$(BIN)/python -m igps_cli.bench
+	OPENBLAS_NUM_THREADS=$${OPENBLAS_NUM_THREADS:-1} $(BIN)/python -m igps_cli.bench
 
 # A refactor or a speed-up proves itself: every shipped scenario x strategy byte-identical to REF.
 REF ?= HEAD

@@ -960,6 +960,12 @@ def main() -> None:
     """Console-script entry point: exit 0/1/2, 3 for a bug (one line, the traceback saved), 128+N a signal."""
     # Bullet and ur-analytic-ik write warnings to C-level stdout; keep our stdout for tables and JSON.
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    # One OpenBLAS thread (read when numpy loads, below; inherited by every worker), unless the user set a
+    # number. igps's products are 6- and 12-square, below OpenBLAS's threading threshold, yet its idle
+    # workers spin after the few larger calls: 0.2-0.25 s of CPU a run of configs/joint_traj.yaml, taken
+    # from the run beside it in a sweep (two runs at once were 5 % slower each; the numbers are the same,
+    # `make same`). Dask sets the same for its workers.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     _quiet_library_warnings()
     try:
         if _pool_ahead(sys.argv[1:]):

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import SHORT, write_yaml
@@ -17,6 +22,7 @@ from igps_cli.experiments.tuning import _properties_path, point_config, run_poin
 from igps_cli.io.run_folder import read_json
 from igps_cli.names import ENCODER, IGPS
 
+REPO = Path(__file__).resolve().parent.parent
 TUNE = {**SHORT, "strategy": "joint_loop", "kf": {"model": "bias"}}
 
 
@@ -131,3 +137,42 @@ def test_without_jobs_the_pool_is_ahead_on_a_machine_with_cores():
     from igps_cli.experiments.pool_server import default_jobs
 
     assert _pool_ahead(["batch", "configs/ci"]) is (default_jobs() > 1)
+
+
+_THREADS_AFTER = """
+import sys
+sys.argv = ["igps", *sys.argv[1:]]
+from igps_cli.cli import main
+try:
+    main()
+except SystemExit:
+    pass
+import numpy as np
+a = np.random.default_rng(0).random((400, 400))
+a @ a  # large enough for OpenBLAS to use every thread it has
+print([line.split()[1] for line in open("/proc/self/status") if line.startswith("Threads")][0])
+"""
+
+
+def _threads(*args: str, env: dict[str, str]) -> int:
+    proc = subprocess.run(
+        [sys.executable, "-c", _THREADS_AFTER, *args], capture_output=True, text=True, env=env, check=True
+    )
+    return int(proc.stdout.split()[-1])
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="thread count read from /proc")
+def test_igps_runs_numpy_on_one_blas_thread_unless_the_user_sets_one():
+    # OpenBLAS's idle workers spin after a threaded call: beside another run of a sweep they take its CPU.
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    plain = _threads("--help", env={**env, "OPENBLAS_NUM_THREADS": "2"})
+    if plain < 2:
+        pytest.skip("this numpy's BLAS starts no threads of its own")
+    assert _threads("validate", str(REPO / "configs" / "joint_traj.yaml"), env=env) == 1
+    # the user's own setting is kept
+    assert (
+        _threads(
+            "validate", str(REPO / "configs" / "joint_traj.yaml"), env={**env, "OPENBLAS_NUM_THREADS": "2"}
+        )
+        == 2
+    )
