@@ -20,13 +20,16 @@ import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from igps_cli import config as C
 from igps_cli.estimation import filter as E
 from igps_cli.estimation.models import build_filter_model
 from igps_cli.names import ENCODER, IGPS
+
+if TYPE_CHECKING:
+    from igps_cli import config as C
 
 #: the static drive (output deviation over its second half), the rest before a step, the step's window
 STATIC_S, WARM_S, STEP_S = 8.0, 5.0, 10.0
