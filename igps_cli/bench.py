@@ -216,49 +216,46 @@ def bench_startup(repeats: int = 3) -> dict[str, float]:
     }
 
 
-def bench_tune_cold(repeats: int = 2) -> dict[str, float]:
-    """``igps tune-kf`` on a cold 3 x 3 grid (a fresh process, no point computed yet): --jobs 1 against 2.
+def _jobs_speedup(name: str, *args: str, repeats: int) -> dict[str, float]:
+    """Whole ``igps`` commands, launch to exit, with ``--jobs 1`` against ``--jobs 2``.
 
-    Whole commands, launch to exit, alternated so that both see the same machine; the minimum of each.
+    Alternated so that both see the same machine, each in a fresh output folder; the minimum of each.
     """
-    grid = ["--q-bias", "1e-10:1e-8:3", "--r-igps", "1e-7:1e-5:3"]
     walls: dict[int, list[float]] = {1: [], 2: []}
     for _ in range(repeats):
         for jobs in (1, 2):
             with tempfile.TemporaryDirectory() as tmp:
-                args = ("tune-kf", str(CONFIGS / "joint_traj.yaml"), *grid, "--jobs", str(jobs))
-                wall, code = _igps(*args, "--quiet", "--out", tmp)
+                wall, code = _igps(*args, "--jobs", str(jobs), "--quiet", "--out", tmp)
             if code != 0:
-                raise RuntimeError(f"bench_tune_cold: igps tune-kf --jobs {jobs} exited with {code}")
+                raise RuntimeError(f"{name}: igps {args[0]} --jobs {jobs} exited with {code}")
             walls[jobs].append(wall)
     one, two = min(walls[1]), min(walls[2])
     return {"jobs1_wall_s": one, "jobs2_wall_s": two, "speedup": one / two}
+
+
+def bench_tune_cold(repeats: int = 2) -> dict[str, float]:
+    """``igps tune-kf`` on a cold 3 x 3 grid (a fresh process, no point computed yet): --jobs 1 against 2."""
+    grid = ("--q-bias", "1e-10:1e-8:3", "--r-igps", "1e-7:1e-5:3")
+    return _jobs_speedup(
+        "bench_tune_cold", "tune-kf", str(CONFIGS / "joint_traj.yaml"), *grid, repeats=repeats
+    )
 
 
 def bench_batch_commands(repeats: int = 2) -> dict[str, float]:
     """``igps batch`` as a user waits for it, launch to exit: ``--jobs 1`` against ``--jobs 2``.
 
     The eight runs of ``bench_batch`` (configs/ci over seeds 1 and 2, slowed to about 2 s a run, no
-    expectations), alternated so that both see the same machine; the minimum of each. Whole commands count
-    what each pays for its imports: the serial one in its first run, the pool in its fork server.
+    expectations). Whole commands count what each pays for its imports: the serial one in its first run,
+    the pool in its fork server.
     """
     from igps_cli.experiments.batch import BENCH_SPEED_M_S
 
-    walls: dict[int, list[float]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
         matrix = Path(tmp) / "matrix.yaml"
         matrix.write_text("seed: [1, 2]\n")
-        for _ in range(repeats):
-            for jobs in (1, 2):
-                out = Path(tmp) / f"batch-{jobs}-{len(walls[jobs])}"
-                args = ("batch", str(CONFIGS / "ci"), "--matrix", str(matrix), "--jobs", str(jobs))
-                sets = ("--set", f"trajectory.max_tool_speed_m_s={BENCH_SPEED_M_S}", "--set", "expect=null")
-                wall, code = _igps(*args, *sets, "--quiet", "--out", str(out))
-                if code != 0:
-                    raise RuntimeError(f"bench_batch_commands: igps batch --jobs {jobs} exited with {code}")
-                walls[jobs].append(wall)
-    one, two = min(walls[1]), min(walls[2])
-    return {"jobs1_wall_s": one, "jobs2_wall_s": two, "speedup": one / two}
+        sets = ("--set", f"trajectory.max_tool_speed_m_s={BENCH_SPEED_M_S}", "--set", "expect=null")
+        args = ("batch", str(CONFIGS / "ci"), "--matrix", str(matrix), *sets)
+        return _jobs_speedup("bench_batch_commands", *args, repeats=repeats)
 
 
 def bench_cartesian_ik() -> dict[str, float]:

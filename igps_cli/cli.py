@@ -270,10 +270,10 @@ def _show(quiet: bool, json_: bool) -> bool:
 
 def _executor(kind: str, scheduler: str | None, jobs: int | None):
     from igps_cli.experiments.executors import make_executor
-    from igps_cli.experiments.pool_server import default_jobs, start_worker_server
+    from igps_cli.experiments.pool_server import runs_pool, start_worker_server
 
     execute = make_executor(kind, scheduler=scheduler, jobs=jobs)
-    if kind == "local" and (jobs or default_jobs()) > 1:
+    if runs_pool(kind, jobs):
         start_worker_server()
     return execute
 
@@ -944,16 +944,12 @@ def _pool_ahead(args: list[str]) -> bool:
         name, eq, value = arg.partition("=")
         if name in ("--jobs", "--executor", "--scheduler"):
             options[name] = value if eq else (args[i + 1] if i + 1 < len(args) else "")
-    from igps_cli.experiments.pool_server import default_jobs
+    from igps_cli.experiments.pool_server import runs_pool
 
     jobs = options.get("--jobs")
-    if jobs is not None and not (jobs.isdigit() and int(jobs) > 1):
-        return False
-    return (
-        options.get("--executor", "local") == "local"
-        and "--scheduler" not in options
-        and (jobs is not None or default_jobs() > 1)
-    )
+    if "--scheduler" in options or (jobs is not None and not (jobs.isdigit() and int(jobs) >= 1)):
+        return False  # a cluster's workers, or a value typer will refuse
+    return runs_pool(options.get("--executor", "local"), int(jobs) if jobs is not None else None)
 
 
 def main() -> None:

@@ -121,6 +121,7 @@ def test_run_points_leaves_every_points_properties_from_the_pool(tmp_path):
         (["batch", "configs/ci", "--jobs=1"], False),
         (["batch", "configs/ci", "--jobs"], False),
         (["batch", "configs/ci", "--jobs", "two"], False),
+        (["batch", "configs/ci", "--jobs", "0"], False),
         (["batch", "configs/ci", "--jobs", "2", "--executor", "dask"], False),
         (["batch", "configs/ci", "--jobs", "2", "--scheduler", "tcp://h:8786"], False),
         (["batch", "--help"], False),

@@ -9,9 +9,9 @@
 - **offset response**: the same for a step that only the end-effector sensor sees (the arm deflects, the
   motors do not move): how fast the filter takes up what the encoders cannot see.
 
-A point costs about half a second of CPU (4,750 filter steps with their rewinds), so a sweep computes them
-on its workers beside the closed-loop runs (``igps_cli.experiments.executors``, task
-``filter_properties``); they depend on the point, not on the seed.
+A point costs about a third of a second of CPU (4,125 filter steps with their rewinds: the two steps share
+their rest), so a sweep computes them on its workers beside the closed-loop runs
+(``igps_cli.experiments.executors``, task ``filter_properties``); they depend on the point, not the seed.
 """
 
 from __future__ import annotations

@@ -19,6 +19,14 @@ def default_jobs() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
 
+def runs_pool(executor: str, jobs: int | None) -> bool:
+    """Whether a command with this ``--executor`` and ``--jobs`` (None: all cores) runs a local process pool.
+
+    With one job the local executor runs in the command's own process; Dask brings its own workers.
+    """
+    return executor == "local" and (jobs or default_jobs()) > 1
+
+
 def pool_context():
     """Workers fork from a clean server process that has imported the simulation once.
 

@@ -170,9 +170,6 @@ def point_config(cfg: C.ScenarioConfig, point: dict) -> C.ScenarioConfig:
     return C.with_overrides(cfg, {f"kf.{k}": v for k, v in point.items()}, f"tune point {point}")
 
 
-# ------------------------------------------------------------------------------- filter properties
-
-
 # ---------------------------------------------------------------------------------------- sweeping
 
 
@@ -265,8 +262,9 @@ def run_points(
         The runs' results by key, and how many runs were computed (property jobs not counted).
     """
     done: dict[str, JobResult] = {}
-    todo: list[Job] = []
-    unknown: dict[str, Path] = {}  # property jobs: key -> the file of their values
+    runs: list[Job] = []
+    property_jobs: list[Job] = []
+    property_files: dict[str, Path] = {}  # a property job's key -> the file of its values
     for point in points:
         pcfg = point_config(cfg, point)
         data = pcfg.model_dump(mode="json", exclude_unset=True)
@@ -279,23 +277,23 @@ def run_points(
                     continue
                 except (OSError, ValueError, KeyError, TypeError):
                     pass  # unreadable (or of an older format): run it again
-            todo.append(Job(key, C.apply_overrides(data, {"seed": seed}), None, source=f"tune point {point}"))
-        path = _properties_path(cfg, point, folder)
-        if properties and path.stem not in unknown and not path.is_file():
-            unknown[path.stem] = path
-            todo.append(Job(path.stem, data, None, source=f"tune point {point}", task="filter_properties"))
-    n_runs = len(todo) - len(unknown)
-    todo.sort(key=lambda job: job.task != "run")  # stable: the runs first, as before, then the properties
-    for r in execute(todo, jobs or default_jobs()):
-        if r.key in unknown:
+            runs.append(Job(key, C.apply_overrides(data, {"seed": seed}), None, source=f"tune point {point}"))
+        props = _properties_path(cfg, point, folder)
+        if properties and not props.is_file():
+            property_files[props.stem] = props
+            property_jobs.append(
+                Job(props.stem, data, None, source=f"tune point {point}", task="filter_properties")
+            )
+    for r in execute(runs + property_jobs, jobs or default_jobs()):
+        if r.key in property_files:
             if r.values is not None:
-                write_json(unknown[r.key], r.values, indent=None)
+                write_json(property_files[r.key], r.values, indent=None)
             continue
         write_json(folder / "points" / f"{r.key}.json", _point_to_dict(r), indent=None)
         done[r.key] = r
         if on_result is not None:
             on_result(r)
-    return done, n_runs
+    return done, len(runs)
 
 
 def _properties_path(cfg: C.ScenarioConfig, point: dict, folder: Path) -> Path:
