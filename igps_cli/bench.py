@@ -113,6 +113,152 @@ def bench_step_floor(steps: int, repeats: int = 3) -> dict[str, float]:
     return {"driven_s": min(driven), "bare_s": min(bare), "ratio": min(driven) / min(bare)}
 
 
+#: What a closed loop exists to do: each part's methods ("module:Class.method"), timed where the runner
+#: calls them, inside the control ticks of a real run (``bench_loop_parts``). None calls another of these.
+LOOP_PARTS: dict[str, tuple[str, ...]] = {
+    "physics, drives and springs": ("igps_cli.world:World.step",),
+    "encoder and iGPS readings": (
+        "igps_cli.sensors.encoder:Encoder.read",
+        "igps_cli.sensors.pose_tracker:PoseTracker.read",
+    ),
+    "filter": tuple(f"igps_cli.estimation.filter:Estimator.{m}" for m in ("advance", "add_own")),
+    "IK": ("igps_cli.kinematics:IkSolver.solve",),
+    "dynamics and truth": (
+        "igps_cli.world:NominalDynamics.inverse_dynamics",
+        "igps_cli.world:World.tool_pose",
+        "igps_cli.world:World.motor_state",
+    ),
+    "log": tuple(f"igps_cli.io.recorder:Recorder.{m}" for m in ("joint_state", "pose", "tf")),
+}
+
+
+def loop_part_methods() -> list[tuple[str, type, str]]:
+    """(part, class, method name) of every method of :data:`LOOP_PARTS`."""
+    import importlib
+
+    out = []
+    for part, methods in LOOP_PARTS.items():
+        for spec in methods:
+            module, qualified = spec.split(":")
+            cls_name, method = qualified.split(".")
+            out.append((part, getattr(importlib.import_module(module), cls_name), method))
+    return out
+
+
+class _PartTimers:
+    """Timers for :func:`bench_loop_parts`: wrapped methods add their time to a part inside a control tick."""
+
+    def __init__(self) -> None:
+        self.parts = dict.fromkeys(LOOP_PARTS, 0.0)
+        self.calls = 0  # timed part calls, each adding one timer's cost to the loop
+        self.loop_s = 0.0
+        self.ticks = 0
+        self._inside = False
+
+    def part(self, fn, part: str):
+        """``fn`` timed under ``part`` when called inside a control tick."""
+        clock = time.perf_counter
+
+        def timed(*args, **kwargs):
+            if not self._inside:
+                return fn(*args, **kwargs)
+            self.calls += 1
+            t0 = clock()
+            out = fn(*args, **kwargs)
+            self.parts[part] += clock() - t0
+            return out
+
+        return timed
+
+    def tick(self, fn):
+        """``Simulation.control_tick`` timed, the parts' timers on while it runs."""
+        clock = time.perf_counter
+
+        def timed(*args, **kwargs):
+            self._inside = True
+            t0 = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.loop_s += clock() - t0
+                self.ticks += 1
+                self._inside = False
+
+        return timed
+
+
+def bench_loop_parts(repeats: int = 3) -> dict[str, object]:
+    """Where a closed loop's time goes: its own parts against everything between them, in a real run.
+
+    ``run_scenario(configs/joint_traj.yaml)`` with each method of :data:`LOOP_PARTS` and
+    ``Simulation.control_tick`` wrapped in a timer (class attributes, put back afterwards; the run and its
+    numbers are the usual ones). The loop is the time inside the control ticks; a part counts only there,
+    not in set-up, planning or scoring. The timers' own cost (calibrated on an empty call) is taken off the
+    loop. The fastest of ``repeats`` loops with its parts, and the fastest of as many bare steppings of its
+    robot (one after each run). The parts are what no
+    rearrangement of the runner removes without changing a number; the rest is the runner, the strategy,
+    the control law and the estimation stage's own code.
+    """
+    from igps_cli.runner import Simulation, run_scenario
+
+    cfg = load_config(CONFIGS / "joint_traj.yaml")
+    best: dict[str, object] | None = None
+    bare: list[float] = []
+    for _ in range(repeats):
+        timers = _PartTimers()
+        saved = [(Simulation, "control_tick", Simulation.__dict__["control_tick"])]
+        Simulation.control_tick = timers.tick(Simulation.__dict__["control_tick"])
+        for part, cls, method in loop_part_methods():
+            saved.append((cls, method, cls.__dict__[method]))
+            setattr(cls, method, timers.part(cls.__dict__[method], part))
+        try:
+            with tempfile.TemporaryDirectory() as tmp:
+                r = run_scenario(cfg, out_dir=Path(tmp))
+        finally:
+            for cls, method, fn in saved:
+                setattr(cls, method, fn)
+        bare.append(_bare_stepping(cfg, round(r.summary.sim_duration_s * cfg.sim.physics_hz))[0])
+        loop_s = timers.loop_s - timers.calls * _timer_cost()
+        row = {"loop_s": loop_s, "ticks": timers.ticks, "parts_s": timers.parts}
+        if best is None or loop_s < best["loop_s"]:
+            best = row  # the fastest loop, with its own parts; the fastest bare stepping, as elsewhere
+    assert best is not None
+    parts_s = sum(best["parts_s"].values())
+    bare_s = min(bare)
+    return best | {
+        "bare_s": bare_s,
+        "own_parts_s": parts_s,
+        "ratio_loop_to_bare": best["loop_s"] / bare_s,
+        "ratio_parts_to_bare": parts_s / bare_s,
+        "rest_per_tick_us": 1e6 * (best["loop_s"] - parts_s) / best["ticks"],
+    }
+
+
+def _timer_cost(n: int = 20000) -> float:
+    """Seconds a part's timer adds to a call beyond what it measures (least of 3 tries, an empty call)."""
+    timers = _PartTimers()
+    timers._inside = True
+    part = next(iter(timers.parts))
+
+    def empty() -> None:
+        return None
+
+    timed = timers.part(empty, part)
+    clock = time.perf_counter
+    costs = []
+    for _ in range(3):
+        t0 = clock()
+        for _ in range(n):
+            empty()
+        plain = clock() - t0
+        timers.parts[part] = 0.0
+        t0 = clock()
+        for _ in range(n):
+            timed()
+        costs.append((clock() - t0 - plain - timers.parts[part]) / n)
+    return max(0.0, min(costs))
+
+
 #: (what is varied, its --set key, three values, the unit the cost is counted in): README "How a run's
 #: cost grows"
 GROWTH = (
@@ -443,6 +589,16 @@ def main() -> None:
     )
     fl = bench_step_floor(r["physics_steps"])
     rows.append(("  floor: the drives' and springs' steps alone / bare", f"{fl['ratio']:.2f}x", ""))
+    lp = bench_loop_parts()
+    rows.append(
+        ("the control ticks of a run, timed inside it / bare", f"{lp['ratio_loop_to_bare']:.2f}x", "")
+    )
+    rows.append(("  of which the loop's own parts / bare", f"{lp['ratio_parts_to_bare']:.2f}x", ""))
+    for part, seconds in lp["parts_s"].items():
+        rows.append((f"    {part}", f"{seconds / lp['bare_s']:.2f}x", ""))
+    rows.append(
+        ("  the runner's code between them, per control tick", f"{lp['rest_per_tick_us']:.0f} us", "")
+    )
     st = bench_startup()
     rows.append(
         ("igps run joint_traj.yaml: launch to first physics step", f"{st['first_step_s']:.3f} s", "<= 0.5 s")
