@@ -13,4 +13,4 @@ joint_traj:
   setpoint_hz: 10.0         # MoveIt's trajectory point spacing (thesis 4.2.2)
   gain: 1.0
   reference: sensor_offset  # (fused arm angles) - (encoder angles): what the encoders cannot see
-  form: accumulate          # the converging form of thesis Eq. 3.4-3.5 (DESIGN.md)
+  form: accumulate          # the converging form of thesis Eq. 3.4-3.5 (docs/DESIGN.md)

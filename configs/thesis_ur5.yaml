@@ -28,7 +28,7 @@ kf:
 joint_traj:
   setpoint_hz: 10.0           # MoveIt's trajectory point spacing, 0.1-0.2 s (thesis 4.2.2)
   reference: sensor_offset    # see README "The thesis's equation forms" for desired_minus_measured
-  form: accumulate            # the converging form (DESIGN.md); as printed it alternates for ever
+  form: accumulate            # the converging form (docs/DESIGN.md); as printed it alternates for ever
   gain: 1.0
   # Eq. 3.5: the error measured at point i corrects point i+1 (one 0.1 s set-point period later); the
   # UR driver then streams it with servoj, lookahead_time 0.03 s over 0.008 s periods (ur_modern_driver's

@@ -390,7 +390,7 @@ IGPS_PRESETS: dict[str, dict[str, Any]] = {
         # Sampling to use: a position needs both fan beams of every transmitter, i.e. one rotation (25 ms
         # at 40 Hz), then the position engine, the server, the network and a ROS tf broadcaster (a few ms).
         # The thesis's "0.3 ms" is Depenthal's space-time deviation with hardware time-referencing
-        # (Depenthal & Schwendemann 2009, ref [25]), not a latency (DESIGN.md).
+        # (Depenthal & Schwendemann 2009, ref [25]), not a latency (docs/DESIGN.md).
         "latency_s": 0.030,
         # thesis Table 5.6 sets delta_igps = 0 and tf stamps readings when they arrive: the filter is told
         # the arrival time, not the sampling time

@@ -1,4 +1,4 @@
-"""Error metrics of a run (DESIGN.md "Metrics"), pure functions of arrays, in millimetres and degrees.
+"""Error metrics of a run (docs/DESIGN.md "Metrics"), pure functions of arrays, in millimetres and degrees.
 
 - Path error: distance from the true tool position to the nearest point of the desired Cartesian path
   (nominal FK of the desired trajectory, a polyline through its control-rate samples). Ignores lag along

@@ -147,7 +147,7 @@ def all_finite(*vectors: np.ndarray) -> bool:
 class Simulation:
     """The closed loop of one run: world, sensors, estimation, strategy, controller, recorder.
 
-    Each control tick runs the named steps of the data flow (DESIGN.md) in order: :meth:`_check_health`,
+    Each control tick runs the named steps of the data flow (docs/DESIGN.md) in order: :meth:`_check_health`,
     :meth:`_sense`, :meth:`_decide`, :meth:`_actuate`, :meth:`_record`, :meth:`_step_physics`.
     """
 

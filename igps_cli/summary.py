@@ -106,7 +106,7 @@ class ScoringFacts:
     """When the correction started acting and when scoring started (s of simulated time).
 
     Scoring starts no later than the first correction that changes anything (``first_correction_s``),
-    so no correction converges unseen (DESIGN.md "Scored window").
+    so no correction converges unseen (docs/DESIGN.md "Scored window").
     """
 
     correction_start_s: float
@@ -147,7 +147,7 @@ class Expectation:
 
 @dataclass(frozen=True)
 class Summary:
-    """What a run reports about itself (DESIGN.md "Metrics"); written as ``summary.json``.
+    """What a run reports about itself (docs/DESIGN.md "Metrics"); written as ``summary.json``.
 
     Optional parts are None when the run never got there: ``metrics`` when it failed or was interrupted,
     ``trajectory``/``sensors``/``sim_*``/``warnings`` when the simulation was never built, ``expectations``

@@ -98,3 +98,28 @@ def test_a_filter_model_is_built_from_its_registry_entry():
     assert model.n == 12 and model.Q[6, 6] == 2e-9 and model.x0[0] == 0.1
     assert filter_model("bias").link_side_output and not filter_model("thesis").link_side_output
     assert "q_bias" in filter_model("bias").params and "q_bias" not in filter_model("thesis").params
+
+
+def test_every_design_note_the_code_cites_is_in_the_repository():
+    """Comments cite docs/DESIGN.md and its sections: a fresh clone must hold the file and those headings."""
+    import re
+
+    root = PKG.parent
+    design = root / "docs" / "DESIGN.md"
+    notes = design.read_text()
+    headings = [line.lstrip("#").strip() for line in notes.splitlines() if line.startswith("#")]
+    cited = 0
+    sources = [*PKG.rglob("*.py"), *(root / "configs").rglob("*.yaml"), *(root / "tests").glob("*.py")]
+    for path in [*sources, root / "README.md"]:
+        if path.name == "test_architecture.py":  # this test's own text
+            continue
+        for m in re.finditer(r"(\S*)DESIGN\.md(?:\s*\"([^\"]+)\")?", path.read_text()):
+            cited += 1
+            assert m.group(1).endswith("docs/"), (
+                f"{path.relative_to(root)}: {m.group(0)!r} is not docs/DESIGN.md"
+            )
+            section = m.group(2)
+            if section is not None:  # a named part: a heading starts with it, or it is a bold term there
+                found = any(h.startswith(section) for h in headings) or f"**{section}**" in notes
+                assert found, f"{path.relative_to(root)}: {section!r} is not in docs/DESIGN.md"
+    assert cited >= 10  # the comments that cite it (joint_traj's form, the metrics, the scored window, ...)

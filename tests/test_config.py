@@ -1,4 +1,4 @@
-"""The scenario schema's contract (DESIGN.md "Scenario keys"), through the YAML / load_config surface.
+"""The scenario schema's contract (docs/DESIGN.md "Scenario keys"), through the YAML / load_config surface.
 
 No simulation runs here: every test loads and validates documents only.
 """
@@ -395,7 +395,7 @@ def test_defaults_are_the_thesis_set_up(tmp_path):
     path = tmp_path / "minimal.yaml"
     path.write_text("name: minimal\n")
     cfg = load_config(path)
-    # DESIGN.md / config docstring: encoder 125 Hz, iGPS 40 Hz, joint control 125 Hz,
+    # docs/DESIGN.md / config docstring: encoder 125 Hz, iGPS 40 Hz, joint control 125 Hz,
     # R_encoder 1e-9, R_igps 1e-6, Q 1e-6
     assert cfg.sensors.encoder.rate_hz == 125.0
     assert cfg.sensors.igps.preset == "igps" and cfg.sensors.igps.rate_hz == 40.0

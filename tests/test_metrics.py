@@ -1,4 +1,4 @@
-"""Error metrics (DESIGN.md "Metrics") against hand-computed values; the arithmetic is next to each number."""
+"""Error metrics (docs/DESIGN.md "Metrics") against hand-computed values, each with its arithmetic."""
 
 from __future__ import annotations
 

@@ -109,7 +109,7 @@ def test_thesis_filter_model_cannot_correct_what_the_encoders_miss(tmp_path):
     base = run_scenario(
         load_config(write_yaml(tmp_path / "b.yaml", {**SHORT, "strategy": "none"})), write=False
     ).metrics
-    # R_encoder = 1e-9 against R_igps = 1e-6: the fused value sits on the encoders (DESIGN.md).
+    # R_encoder = 1e-9 against R_igps = 1e-6: the fused value sits on the encoders (docs/DESIGN.md).
     assert thesis.path_rms_mm > 0.9 * base.path_rms_mm
 
 

@@ -58,7 +58,7 @@ def test_gravity_sag_matches_statics(payload_kg):
     np.testing.assert_allclose(deflection[:4], predicted_defl[:4], rtol=0.03, atol=1e-7)
     assert measured[2] < 0  # the arm sags
     np.testing.assert_allclose(measured, predicted, rtol=0.05, atol=2e-5)
-    assert 0.5e-3 < np.linalg.norm(measured) < 5e-3  # millimetres, as DESIGN.md's statics estimate
+    assert 0.5e-3 < np.linalg.norm(measured) < 5e-3  # millimetres, as docs/DESIGN.md's statics estimate
 
 
 def test_kinematic_errors_are_seeded_and_move_the_tool():

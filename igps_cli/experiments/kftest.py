@@ -19,7 +19,7 @@ Determinism: the truth and every sensor draw from their own generator, spawned f
 sensors, on the delays, or on the process. (Changing a delay keeps every reading; the undelayed and delayed
 thesis configs share their seed, and the delayed run's final estimate equals the undelayed live one.)
 
-The log follows DESIGN.md: ``/kf/true`` and ``/kf/estimate`` every step (stamp = log time), and one
+The log follows docs/DESIGN.md: ``/kf/true`` and ``/kf/estimate`` every step (stamp = log time), and one
 ``/kf/sensor_<i>`` per sensor (i = its index in ``sensors``, from 0), stamped when the reading was taken and
 logged when it arrived; all sensor_msgs/msg/JointState with names ``x0, x1, ...``.
 """

@@ -1,4 +1,4 @@
-"""Correction in the joint trajectory (thesis 3.2), in the converging form of DESIGN.md.
+"""Correction in the joint trajectory (thesis 3.2), in the converging form of docs/DESIGN.md.
 
 ``c <- c + k * (measured offset)`` at the set-point rate, ``q_cmd = q_d + c``. Thesis Eq. 3.4-3.5 as printed
 uses the measured error directly as the next correction, which alternates between -e and 0 for ever on a

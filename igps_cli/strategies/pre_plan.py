@@ -3,7 +3,7 @@
 The correction takes the form that cancels the error: ``T_cmd,i+1 = E_i^-1 T_d,i+1`` (world frame, default).
 
 Thesis Eq. 3.3 as printed multiplies by the error instead of its inverse and doubles a constant error
-(DESIGN.md). Whether E composes on the left (world frame) or the right (tool frame) matters when the
+(docs/DESIGN.md). Whether E composes on the left (world frame) or the right (tool frame) matters when the
 orientation changes between targets: ``error_frame``.
 """
 
@@ -57,7 +57,7 @@ def corrected_target(E: np.ndarray, T_d: np.ndarray, frame: str = "world") -> np
     """The command that lands on T_d under the error E: E^-1 T_d (world) or T_d E^-1 (tool).
 
     Thesis Eq. 3.3 as printed, T_d E, multiplies by the error instead of its inverse and doubles a
-    constant error; this is the form that cancels it (DESIGN.md).
+    constant error; this is the form that cancels it (docs/DESIGN.md).
     """
     import numpy as np
 

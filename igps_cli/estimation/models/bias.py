@@ -1,4 +1,4 @@
-"""Motor-side angles plus an offset only the end-effector sensor sees (DESIGN.md: why the encoder wins)."""
+"""Motor-side angles plus an offset only the end-effector sensor sees (docs/DESIGN.md: the encoder wins)."""
 
 from __future__ import annotations
 
