@@ -13,7 +13,7 @@ import time
 import pytest
 from conftest import IGPS, SHORT, run_cli, write_yaml
 
-from igps_cli.config import load_config, with_overrides
+from igps_cli.config import load_config
 from igps_cli.experiments.budget import SOURCES, plan, run_budget
 from igps_cli.runner import run_scenario
 
@@ -75,15 +75,21 @@ def test_the_toy_budget_has_its_known_contributions(toy):
     assert (result.out_dir / "budget.png").stat().st_size > 10_000
 
 
-def test_removing_a_source_that_is_not_active_changes_nothing(toy):
+def test_a_source_the_scenario_does_not_have_costs_no_run_and_reports_none(toy):
     cfg, result = toy
     full = run_scenario(cfg, write=False).metrics
     assert full.path_rms_mm == result.full.path_rms_mm  # the budget's "full" is the scenario's own run
-    for source in SOURCES:
-        if source.name in ("backlash", "payload", "dropouts_and_faults"):
-            assert not source.active(cfg)
-            off = run_scenario(with_overrides(cfg, dict(source.off)), write=False).metrics
-            assert off == full, source.name
+    inactive = {"backlash", "payload", "dropouts_and_faults"}
+    assert inactive <= {s.name for s in SOURCES if not s.active(cfg)}
+    runs = plan(cfg, SOURCES)
+    # the full run, the floor, and a "removed" and an "alone" run for each of the two active sources only
+    assert set(runs) == {"full", "all_removed"} | {
+        f"{kind}:{name}" for kind in ("removed", "alone") for name in ("frame_calibration", "tool_offset")
+    }
+    assert result.computed == len(runs) * len(result.seeds)
+    for s in result.sources:
+        if s.name in inactive:
+            assert (s.active, s.removed, s.alone) == (False, None, None), s.name
 
 
 def test_full_equals_igps_run_to_the_last_digit(tmp_path):

@@ -7,6 +7,7 @@ files below through the real CLI, and VALID_EXAMPLES generated valid scenarios r
 from __future__ import annotations
 
 import copy
+import json
 import math
 import time
 
@@ -23,9 +24,19 @@ from igps_cli.runner import run_scenario
 INVALID_EXAMPLES = 300
 VALID_EXAMPLES = 8
 
-#: Leaf fields and a value each must refuse.
+
+def _numeric(text: str) -> bool:
+    """Whether a string reads as a number (pydantic's lax mode takes "+5" or "1e3" for one, as meant)."""
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+#: Leaf fields and a value each must refuse (no text that reads as a number, no list of the right length).
 BAD_VALUES = st.one_of(
-    st.text(min_size=1, max_size=8).filter(lambda s: not s.strip().lstrip("-").replace(".", "").isdigit()),
+    st.text(min_size=1, max_size=8).filter(lambda s: not _numeric(s)),
     st.just(-1.0),
     st.just(float("nan")),
     st.just(float("inf")),
@@ -76,14 +87,11 @@ def test_invalid_documents_name_the_field(tmp_path, field, value, extra):
     path = tmp_path / "fuzz.yaml"
     path.write_text(yaml.safe_dump(doc, allow_unicode=True))
     t0 = time.monotonic()
-    try:
+    with pytest.raises(ConfigError) as caught:  # every generated value is wrong for every field listed
         load_config(path)
-    except ConfigError as e:
-        msg = str(e)
-        assert str(path) in msg
-        assert field.split(".")[0] in msg or "rate_hzz" in msg, msg
-    else:  # a few generated values are legal (a bare list for a per-joint field, a big seed ...)
-        assert not (isinstance(value, float) and not math.isfinite(value)), (field, value)
+    msg = str(caught.value)
+    assert str(path) in msg
+    assert field.split(".")[0] in msg or "rate_hzz" in msg, msg
     assert time.monotonic() - t0 < 1.5
 
 
@@ -92,7 +100,8 @@ HOSTILE = {
     "alias bomb": "a: &a [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n"
     + "".join(f"{n}: &{n} [{', '.join(['*' + p] * 9)}]\n" for p, n in zip("abcdefg", "bcdefgh", strict=False))
     + "trajectory:\n  waypoints: *h\n",
-    "python object": "name: !!python/object/apply:os.system ['echo pwned']\n",
+    # an unsafe loader would run the command and leave the file (the test fills in its path)
+    "python object": "name: !!python/object/apply:os.system ['touch {pwned}']\n",
     "deep nesting": "robot: " + "[" * 5000 + "]" * 5000 + "\n",
     "not a mapping": "- just\n- a list\n",
     "tabs": "robot:\n\tpayload_kg: 1\n",
@@ -102,7 +111,7 @@ HOSTILE = {
 @pytest.mark.parametrize("case", list(HOSTILE))
 def test_hostile_files_exit_2_quickly(tmp_path, case):
     path = tmp_path / "hostile.yaml"
-    path.write_text(HOSTILE[case])
+    path.write_text(HOSTILE[case].replace("{pwned}", str(tmp_path / "pwned")))
     t0 = time.monotonic()
     r = run_cli("validate", str(path), timeout=60)
     assert r.returncode == 2, r.stderr
@@ -315,8 +324,9 @@ def test_valid_extremes_run_to_completion_through_the_cli(tmp_path, setting):
         "run", str(path), "--set", setting, "--quiet", "--json", "--out", str(tmp_path / "r"), timeout=300
     )
     assert "Traceback" not in r.stderr, r.stderr
-    # completes (0), or is refused naming the field (2): nothing in between
-    assert r.returncode == 0 or (r.returncode == 2 and setting.split("=")[0] in r.stderr), r.stderr
+    # a limit of the schema is a value it takes: the run completes, it is not refused
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["status"] == "complete"
 
 
 @pytest.mark.parametrize("text", ["0", "1e-9", "1e300", "-1", "true", ".nan", ".inf"])

@@ -98,7 +98,10 @@ def test_analytic_ik_tolerates_a_slightly_non_orthonormal_rotation():
     ik = IkSolver(CHAIN, URDF, "analytic")
     T = fk(CHAIN, Q[3])
     T[:3, :3] += 1e-7
-    assert ik.solve(T, Q[3]) is not None
+    sol = ik.solve(T, Q[3])
+    assert sol is not None
+    # the rotation is kept, only made orthonormal: the same arm pose, to the size of the perturbation
+    np.testing.assert_allclose(sol, Q[3], atol=1e-6)
 
 
 def test_the_branch_choice_in_python_floats_is_the_vectorised_ones_to_the_bit():

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 import yaml
@@ -74,33 +75,40 @@ def test_interrupted_run_finalizes_its_log_and_marks_the_folder(tmp_path, sig, c
 
 
 def test_interrupted_compare_keeps_finished_runs(tmp_path):
+    """SIGTERM after the first strategy's run has finished and during the second: the first stays whole."""
     slow = write_yaml(tmp_path / "slow.yaml", {**LONG, "name": "cmp"})
-    proc = _start(
-        [
-            "compare",
-            str(slow),
-            "--out",
-            str(tmp_path / "out"),
-            "--jobs",
-            "2",
-            "--quiet",
-            "--strategies",
-            "none,joint_traj,joint_loop",
-        ],
-        tmp_path,
-    )
+    out = tmp_path / "out"
+    strategies = ["--strategies", "none,joint_traj"]
+    proc = _start(["compare", str(slow), "--out", str(out), "--jobs", "1", "--quiet", *strategies], tmp_path)
+
+    def status(summary: Path) -> str | None:
+        try:
+            return json.loads(summary.read_text())["status"]
+        except (OSError, ValueError, KeyError):  # not written yet, or being replaced
+            return None
+
     try:
-        assert _wait_for(lambda: len(list((tmp_path / "out").glob("*/*/log.mcap"))) >= 2)
-        time.sleep(1.0)
+        # one run complete and the next one under way (its folder made), then the signal
+        assert _wait_for(
+            lambda: (
+                any(status(s) == "complete" for s in out.glob("*/*/summary.json"))
+                and len(list(out.glob("*/*/log.mcap"))) >= 2
+            ),
+            timeout_s=120,
+        )
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=90)
     finally:
         proc.kill()
     assert proc.returncode == 143, err
-    folders = list((tmp_path / "out").glob("*/*/summary.json"))
-    assert folders  # every run that started says what became of it
-    for s in folders:
-        assert json.loads(s.read_text())["status"] in ("interrupted", "complete")
+    assert "finished runs are kept" in err
+    by_status = {status(s): s.parent for s in out.glob("*/*/summary.json")}
+    assert set(by_status) == {"complete", "interrupted"}, by_status
+    done = by_status["complete"]
+    assert "-none-" in done.name  # the first strategy, run to its end
+    # the finished run is whole: its log reads back with every topic a run writes, and its metrics
+    assert json.loads((done / "summary.json").read_text())["metrics"]["samples"] > 0
+    assert topic_counts(done / "log.mcap")["/ee/true"] > 0
 
 
 def test_concurrent_runs_get_distinct_folders(tmp_path):

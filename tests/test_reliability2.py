@@ -293,7 +293,10 @@ def test_interrupted_search_trial_is_marked_failed(tmp_path):
     assert proc.returncode == 130, err
     study = optuna.load_study(study_name="srch", storage=f"sqlite:///{db}")
     states = [t.state for t in study.trials]
-    assert states and optuna.trial.TrialState.RUNNING not in states
+    # the trial the signal cut is FAIL: not left RUNNING, and not a COMPLETE one with a made-up value that
+    # would become the study's best
+    assert states and states[-1] == optuna.trial.TrialState.FAIL, states
+    assert optuna.trial.TrialState.RUNNING not in states
     _assert_group_gone(proc.pid)
 
 
