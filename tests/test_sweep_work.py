@@ -177,3 +177,57 @@ def test_igps_runs_numpy_on_one_blas_thread_unless_the_user_sets_one():
         )
         == 2
     )
+
+
+@pytest.mark.parametrize(
+    ("executor_jobs", "n_jobs", "workers", "here"),
+    [
+        (None, 1, 2, True),  # one job: no pool is worth starting
+        (None, 3, 1, True),  # one worker: the jobs run in this process
+        (None, 3, 2, False),
+        (1, 3, 2, True),  # --jobs 1 on the executor wins over the command's workers
+        (2, 3, 1, False),
+        (None, 0, 2, True),  # nothing to run
+    ],
+)
+def test_the_local_executor_says_where_jobs_run(executor_jobs, n_jobs, workers, here):
+    from igps_cli.experiments.executors import DaskExecutor, LocalExecutor
+
+    assert LocalExecutor(jobs=executor_jobs).in_process(n_jobs, workers) is here
+    assert DaskExecutor(jobs=executor_jobs).in_process(n_jobs, workers) is False
+
+
+_PLOT_PROBE = """
+import sys, threading
+from igps_cli.experiments.executors import DaskExecutor, LocalExecutor
+from igps_cli.experiments.plot_imports import import_plotting_meanwhile
+executors = {"local": LocalExecutor(), "dask": DaskExecutor(), "plain": lambda jobs, workers: iter(())}
+executor = executors[sys.argv[1]]
+import_plotting_meanwhile(executor, int(sys.argv[2]), int(sys.argv[3]))
+for t in threading.enumerate():
+    if t.name == "igps-import-matplotlib":
+        t.join()
+print("matplotlib.figure" in sys.modules, "matplotlib.backends.backend_agg" in sys.modules)
+"""
+
+
+@pytest.mark.parametrize(
+    ("executor", "n_jobs", "workers", "imported"),
+    [
+        ("local", 4, 2, True),  # a pool runs the jobs: the parent imports the plot's modules meanwhile
+        ("dask", 4, 2, True),
+        ("local", 1, 2, False),  # the one run is in this process: no thread beside its toppra import
+        ("local", 4, 1, False),
+        ("local", 0, 2, False),  # nothing runs (a resumed sweep): the plot imports them itself
+        ("plain", 4, 2, False),  # an executor that cannot say where it runs: assumed here
+    ],
+)
+def test_the_plot_modules_are_imported_beside_workers_only(executor, n_jobs, workers, imported):
+    r = subprocess.run(
+        [sys.executable, "-c", _PLOT_PROBE, executor, str(n_jobs), str(workers)],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=REPO,
+    )
+    assert r.stdout.split() == [str(imported)] * 2, r.stderr

@@ -26,6 +26,7 @@ import numpy as np
 from igps_cli import config as C
 from igps_cli.errors import ConfigError
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
+from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import ensure_folder, read_json, write_json
 from igps_cli.summary import Summary
@@ -320,6 +321,7 @@ def run_budget(
                 )
             )
     errors: list[str] = []
+    import_plotting_meanwhile(execute, len(todo), jobs or default_jobs())
     for r in execute(todo, jobs or default_jobs()):
         if r.summary is not None and r.summary.metrics is not None:
             write_json(folder / "runs" / f"{r.key}.json", r.summary.to_dict())

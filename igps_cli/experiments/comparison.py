@@ -11,6 +11,7 @@ import numpy as np
 
 from igps_cli import config as C
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
+from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import create_unique_folder, write_json
 from igps_cli.strategies import registry
@@ -134,9 +135,9 @@ def compare(
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
     folder = create_unique_folder(Path(out_dir or cfg.output.dir), f"compare-{cfg.name}")
     results: dict[str, JobResult] = {}
-    for r in execute(
-        compare_jobs(cfg, run_strategies, seeds, folder, calibrated_urdf), jobs or default_jobs()
-    ):
+    todo = compare_jobs(cfg, run_strategies, seeds, folder, calibrated_urdf)
+    import_plotting_meanwhile(execute, len(todo), jobs or default_jobs())
+    for r in execute(todo, jobs or default_jobs()):
         results[r.key] = r
         if on_result is not None:
             on_result(r)
@@ -309,6 +310,7 @@ def compare_sensors(
         for job in compare_jobs(variant, run_strategies, seeds, folder):
             all_jobs.append(Job(f"{sensor}/{job.key}", job.scenario, job.out_dir, f"{sensor}: {job.source}"))
     results: dict[str, JobResult] = {}
+    import_plotting_meanwhile(execute, len(all_jobs), jobs or default_jobs())
     for r in execute(all_jobs, jobs or default_jobs()):
         results[r.key] = r
         if on_result is not None:

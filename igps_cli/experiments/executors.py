@@ -246,10 +246,14 @@ class LocalExecutor:
     jobs: int | None = None
     retries: int = 2
 
+    def in_process(self, n_jobs: int, workers: int) -> bool:
+        """Whether ``n_jobs`` jobs given ``workers`` run in this process (one worker, or one job)."""
+        return n_jobs <= 1 or min(self.jobs or workers or default_jobs(), n_jobs) <= 1
+
     def __call__(self, jobs: list[Job], workers: int) -> Iterator[JobResult]:
         """Run ``jobs`` on ``self.jobs or workers`` processes, yielding results as they finish."""
         n = max(1, min(self.jobs or workers or default_jobs(), len(jobs) or 1))
-        if n <= 1 or len(jobs) <= 1:
+        if self.in_process(len(jobs), workers):
             for job in jobs:
                 check_stop()  # a stop noted between two runs (see signals.raise_interrupted)
                 yield run_job_guarded(job)
@@ -323,6 +327,10 @@ class DaskExecutor:
     jobs: int | None = None
     retries: int = 2
     connect_timeout_s: float = 20.0
+
+    def in_process(self, n_jobs: int, workers: int) -> bool:
+        """Never: every job runs on a Dask worker."""
+        return False
 
     def __call__(self, jobs: list[Job], workers: int) -> Iterator[JobResult]:
         """Submit every job, yield results as they complete (``as_completed``), close what was opened."""

@@ -14,15 +14,12 @@ stopped when the same command runs again.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
-import importlib
 import io
 import itertools
 import json
 import math
-import threading
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -34,6 +31,7 @@ from igps_cli.errors import ConfigError
 from igps_cli.estimation.models import FILTER_MODELS
 from igps_cli.estimation.properties import filter_properties
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
+from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import ensure_folder, read_json, write_json, write_text
 from igps_cli.strategies import registry
@@ -250,13 +248,15 @@ def run_points(
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
     properties: bool = False,
+    plot_after: bool = False,
 ) -> tuple[dict[str, JobResult], int]:
     """Closed-loop runs for every point and seed; results stored as files, finished ones not recomputed.
 
     With ``properties``, each point's filter properties are jobs of the same executor, after the runs:
     half a second of CPU a point, spread over the workers instead of waiting in one thread of this process
     (on two cores that was a third of a cold 3 x 3 grid's wall time). Their files are what
-    ``_cached_properties`` reads; a property job that fails leaves none, so the error shows there.
+    ``_cached_properties`` reads; a property job that fails leaves none, so the error shows there. With
+    ``plot_after``, the plot's modules are imported beside the workers (``import_plotting_meanwhile``).
 
     Returns:
         The runs' results by key, and how many runs were computed (property jobs not counted).
@@ -284,7 +284,10 @@ def run_points(
             property_jobs.append(
                 Job(props.stem, data, None, source=f"tune point {point}", task="filter_properties")
             )
-    for r in execute(runs + property_jobs, jobs or default_jobs()):
+    todo = runs + property_jobs
+    if plot_after:
+        import_plotting_meanwhile(execute, len(todo), jobs or default_jobs())
+    for r in execute(todo, jobs or default_jobs()):
         if r.key in property_files:
             if r.values is not None:
                 write_json(property_files[r.key], r.values, indent=None)
@@ -351,10 +354,16 @@ def tune_grid(
     points = grid.points()
     reference = {"model": cfg.kf.model, **{p: getattr(cfg.kf, p) for p in grid.values}}
     all_points = points + ([reference] if reference not in points else [])
-    if (jobs or default_jobs()) > 1:
-        _import_plotting_meanwhile()
     done, computed = run_points(
-        cfg, all_points, grid.seeds, folder, jobs=jobs, execute=execute, on_result=on_result, properties=True
+        cfg,
+        all_points,
+        grid.seeds,
+        folder,
+        jobs=jobs,
+        execute=execute,
+        on_result=on_result,
+        properties=True,
+        plot_after=True,
     )
     rows = [_summarize_point(cfg, p, grid.seeds, done, folder) for p in points]
     rows.sort(key=lambda r: (r.runs == 0 or math.isnan(r.path_rms_mm), r.path_rms_mm))
@@ -362,23 +371,6 @@ def tune_grid(
     result = TuneResult(tuple(rows), folder, computed, base, total=len(all_points) * len(grid.seeds))
     write_tune(result, grid)
     return result
-
-
-def _import_plotting_meanwhile() -> None:
-    """Import what ``plot_tune`` needs in a thread, while this process only waits for the workers.
-
-    matplotlib takes about 0.4 s to import; after the sweep it would be that much more of waiting, here it
-    runs beside the workers. A daemon: a stop signal never waits for it.
-    """
-    threading.Thread(target=_import_plotting, name="igps-import-matplotlib", daemon=True).start()
-
-
-def _import_plotting() -> None:
-    # Only a head start: if it fails (a run in this process importing toppra holds matplotlib's stand-in,
-    # see trajectory.import_toppra), plot_tune imports the modules itself and reports any real error.
-    with contextlib.suppress(Exception):
-        for name in ("matplotlib.figure", "matplotlib.backends.backend_agg"):
-            importlib.import_module(name)
 
 
 def write_tune(result: TuneResult, grid: Grid) -> None:
