@@ -425,9 +425,10 @@ def compare(
     with _command("finished runs are kept"):
         execute = _executor(executor, scheduler, jobs)
         cfg = _load(scenario, set_, seed)
+        from igps_cli import config as C
         from igps_cli.experiments import comparison as experiments
 
-        names = [s.strip() for s in strategies.split(",")] if strategies else None
+        names = C.option_list(strategies, "--strategies") if strategies is not None else None
         if calibrated is not None:
             experiments.calibrated_model(calibrated)  # refused before anything runs
         n_runs = experiments.count_runs(names, seeds, calibrated is not None)
@@ -468,7 +469,9 @@ def _compare_sensors(
         execute = _executor(executor, scheduler, jobs)
         cfg = _load(scenario, set_, seed)
         picked = experiments.parse_sensors(sensors)
-        names = [s.strip() for s in strategies.split(",")] if strategies else None
+        from igps_cli import config as C
+
+        names = C.option_list(strategies, "--strategies") if strategies is not None else None
         total = experiments.count_runs(names, seeds) * len(picked)
         with _running(_show(quiet, json_), "runs", total) as advance:
             result = experiments.compare_sensors(
@@ -801,9 +804,10 @@ def budget(
     with _command("finished runs are kept; the same command resumes"):
         execute = _executor(executor, scheduler, jobs)
         cfg = _load(scenario, set_, None, strategy)
+        from igps_cli import config as C
         from igps_cli.experiments import budget as B
 
-        picked = B.pick_sources([s.strip() for s in sources.split(",")] if sources else None)
+        picked = B.pick_sources(C.option_list(sources, "--sources") if sources is not None else None)
         n_runs = len(B.plan(cfg, picked)) * seeds
         with _running(_show(quiet, json_), "runs", n_runs) as advance:
             result = B.run_budget(

@@ -986,6 +986,23 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
     return data
 
 
+def option_list(text: str, option: str) -> list[str]:
+    """The names of a comma-separated option (``--strategies none,joint_traj``), each once, none empty.
+
+    An empty value or an empty item (``a,,b``) is a slip, not "all": leaving the option out means all, so
+    the two must not look alike. A name given twice would run (or be counted) twice.
+    """
+    items = [s.strip() for s in text.split(",")]
+    if not any(items):
+        raise ConfigError(f"{option}: empty; name at least one, or leave the option out for all")
+    if "" in items:
+        raise ConfigError(f"{option} {text}: an empty item (two commas, or one at an end)")
+    twice = sorted({s for s in items if items.count(s) > 1})
+    if twice:
+        raise ConfigError(f"{option}: {', '.join(twice)} listed twice")
+    return items
+
+
 def parse_value(text: str) -> Any:
     """Parse a ``--set`` value as YAML (``20`` -> int, ``[1, 2]`` -> list, ``none`` stays a string)."""
     try:

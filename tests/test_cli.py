@@ -171,3 +171,50 @@ def test_version_and_readable_help():
         assert "<bool>" not in text and "<list[str]>" not in text and "<int>" not in text, text
     assert "SCENARIO" in _invoke("run", "--help").output
     assert "--install-completion" in _invoke("--help").output
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("compare", "--strategies", ""), "--strategies: empty"),  # "" is not "all": leave it out for all
+        (("compare", "--strategies", "none,,joint_traj"), "--strategies none,,joint_traj: an empty item"),
+        (("compare", "--strategies", "none,none"), "--strategies: none listed twice"),
+        (("compare", "--sensors", "igps,"), "--sensors igps,: an empty item"),
+        (("budget", "--sources", ""), "--sources: empty"),
+        (("budget", "--sources", "tool_offset,tool_offset"), "--sources: tool_offset listed twice"),
+        (("tune-kf", "--strategy", "joint_traj", "--q", "1e-9,,1e-8"), "--q 1e-9,,1e-8: an empty item"),
+        (("tune-kf", "--strategy", "joint_traj", "--q", "1e-9,1e-9"), "--q: 1e-9 listed twice"),
+        (("tune-kf", "--strategy", "joint_traj", "--model", ""), "--model: empty"),
+    ],
+)
+def test_a_list_option_refuses_empty_items_and_repeats_before_any_run(short_yaml, tmp_path, args, message):
+    out = tmp_path / "out"
+    r = run_cli(args[0], str(short_yaml), *args[1:], "--out", str(out))
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not out.exists()  # refused before a folder or a run
+
+
+@pytest.mark.parametrize(
+    ("address", "message"),
+    [
+        ("garbage", "expected tcp://HOST:PORT"),
+        ("http://127.0.0.1:8786", "'http' is not an address scheme of Dask"),
+        ("tcp://127.0.0.1", "expected tcp://HOST:PORT"),
+        ("tcp://127.0.0.1:99999", "expected tcp://HOST:PORT"),
+        (" ", "--scheduler: empty address"),
+    ],
+)
+def test_a_malformed_scheduler_address_is_refused_at_once(short_yaml, tmp_path, address, message):
+    """Before distributed is imported or a connection tried (it took 40 s, then exit 3 with a ValueError)."""
+    out = tmp_path / "out"
+    args = ("compare", str(short_yaml), "--executor", "dask", "--scheduler", address, "--out", str(out))
+    r = run_cli(*args, timeout=20)
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not out.exists()
+
+
+def test_a_well_formed_scheduler_address_passes_the_check():
+    from igps_cli.experiments.executors import check_scheduler_address
+
+    for address in ("tcp://127.0.0.1:8786", "127.0.0.1:8786", "tls://sched.lab:8786", "tcp://[::1]:8786"):
+        check_scheduler_address(address)  # no exception: distributed's own connect takes it from here

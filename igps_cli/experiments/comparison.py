@@ -268,9 +268,7 @@ class SensorCompareResult:
 
 def parse_sensors(text: str) -> list[str]:
     """``igps,laser_tracker`` or ``all`` as preset names, each checked."""
-    names = (
-        list(C.SENSOR_PRESETS) if text.strip() == "all" else [s.strip() for s in text.split(",") if s.strip()]
-    )
+    names = list(C.SENSOR_PRESETS) if text.strip() == "all" else C.option_list(text, "--sensors")
     for s in names:
         if s not in C.SENSOR_PRESETS:
             raise C.ConfigError(

@@ -348,6 +348,10 @@ class DaskExecutor:
                     client = Client(self.scheduler, timeout=self.connect_timeout_s, set_as_default=False)
                 except (OSError, TimeoutError) as e:
                     raise ExecutorError(f"--scheduler {self.scheduler}: cannot connect ({e})") from None
+                except (ValueError, MemoryError) as e:  # something answered, not in Dask's protocol
+                    raise ExecutorError(
+                        f"--scheduler {self.scheduler}: not a Dask scheduler ({type(e).__name__}: {e})"
+                    ) from None
             else:
                 n = max(1, min(self.jobs or workers or default_jobs(), len(jobs)))
                 # The workers' sampling profiler (a thread walking every stack each 10 ms) costs a
@@ -433,6 +437,33 @@ def make_executor(
         if scheduler:
             raise C.ConfigError("--scheduler needs --executor dask")
         return LocalExecutor(jobs=jobs, retries=retries)
-    if scheduler is not None and not scheduler.strip():
-        raise C.ConfigError("--scheduler: empty address")
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
     return DaskExecutor(scheduler=scheduler, jobs=jobs, retries=retries)
+
+
+#: the address schemes of distributed's comms (``distributed.comm.registry.backends``), named here so that
+#: a mistyped address is refused at once, without importing distributed (half a second) or waiting for its
+#: connect timeout (a malformed address raised a ValueError only after 40 s)
+DASK_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx", "inproc")
+
+
+def check_scheduler_address(address: str) -> None:
+    """``[scheme://]HOST:PORT`` as distributed reads it (no scheme: tcp); ConfigError naming the option."""
+    if not address.strip():
+        raise C.ConfigError("--scheduler: empty address")
+    scheme, sep, location = address.partition("://")
+    if not sep:
+        scheme, location = "tcp", address
+    if scheme not in DASK_SCHEMES:
+        raise C.ConfigError(
+            f"--scheduler {address}: '{scheme}' is not an address scheme of Dask "
+            f"({', '.join(DASK_SCHEMES)}); a scheduler listens at tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+        )
+    if scheme == "inproc":
+        return
+    host, colon, port = location.rpartition(":")
+    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise C.ConfigError(
+            f"--scheduler {address}: expected {scheme}://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+        )

@@ -65,7 +65,7 @@ def parse_sweep(text: str | list[float], what: str) -> list[float]:
         values = list(np.geomspace(lo, hi, n)) if n > 1 else [lo]
     else:
         try:
-            values = [float(v) for v in text.split(",") if v.strip()]
+            values = [float(v) for v in C.option_list(text, what)]
         except ValueError:
             raise ConfigError(f"{what}: expected numbers, got '{text}'") from None
     if not values:
@@ -116,7 +116,10 @@ def make_grid(
             values[name] = parse_sweep(
                 src, f"--{name.replace('_', '-')}" if given is not None else f"tune.{name}"
             )
-    model_list = [m.strip() for m in models.split(",")] if models else list(tune.model or [cfg.kf.model])
+    if models is not None:
+        model_list = C.option_list(models, "--model")
+    else:
+        model_list = list(tune.model or [cfg.kf.model])
     for m in model_list:
         if m not in FILTER_MODELS:
             raise ConfigError(
