@@ -748,8 +748,6 @@ def calibrate(
     with _command("nothing was written"):
         cfg = _load(scenario, set_, seed)
         q_given = K.read_joints(joints) if joints is not None else None
-        if q_given is None:
-            K.check_pose_count(poses, K.identifiable_count(compliance))
         opts = K.CalibrationOptions(
             poses=len(q_given) if q_given is not None else poses,
             holdout=holdout,
@@ -760,6 +758,7 @@ def calibrate(
             compliance=compliance,
             drive_rad_s=drive_rad_s,
         )
+        K.check_options(opts, joints)  # every bound, before the simulation is built: bad input is told fast
         show = not quiet and not json_
         with _running(False, "calibrate"):
             result = K.calibrate(
@@ -767,6 +766,7 @@ def calibrate(
                 opts,
                 joints=q_given,
                 progress=(lambda m: err_console.print(m, highlight=False)) if show else None,
+                joints_source=joints,
             )
         folder = create_unique_folder(Path(out or cfg.output.dir), f"{cfg.name}-calibrate")
         K.write_outputs(result, folder)

@@ -1086,9 +1086,13 @@ class _UniqueKeyLoader(_SafeBase):
         return super().construct_mapping(node, deep)
 
 
-def read_yaml(path: Path) -> dict[str, Any]:
-    """Read a scenario file with the safe loader; every failure is a ConfigError naming the file."""
-    text = read_text_file(path, "YAML file")
+def read_yaml_document(path: Path, what: str = "YAML file") -> Any:
+    """Any YAML document with the safe loader; every failure is one ConfigError line naming the file.
+
+    Shared by scenario files and the other YAML inputs (``igps calibrate --joints``), so a malformed file
+    reads the same everywhere: ``<file>: malformed YAML (line L, column C): <problem>``.
+    """
+    text = read_text_file(path, what)
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a safe loader subclass
     except yaml.YAMLError as e:
@@ -1097,9 +1101,15 @@ def read_yaml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: malformed YAML{where}: {getattr(e, 'problem', e)}") from None
     except RecursionError:
         raise ConfigError(f"{path}: the document is nested too deeply") from None
+    _check_size(data, str(path))
+    return data
+
+
+def read_yaml(path: Path) -> dict[str, Any]:
+    """Read a scenario file with the safe loader; every failure is a ConfigError naming the file."""
+    data = read_yaml_document(path)
     if data is None:
         data = {}
-    _check_size(data, str(path))
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of sections, got {type(data).__name__}")
     return data

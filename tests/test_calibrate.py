@@ -6,18 +6,25 @@ Covered here:
   * end to end on the simulated robot, noise-free and rigid: the calibrated model matches the true geometry;
   * calibrated.urdf loads in PyBullet and load_chain reads back the same FK and compliance;
   * the analytic IK, seeded on the DH model, is exact on a calibrated chain;
-  * bad input exits 2 with a message naming the problem (CLI subprocesses);
+  * bad input exits 2 with a message naming the problem (CLI subprocesses): non-finite and out-of-bound
+    options are refused before anything runs, a --joints file's problems name that file in one line;
+  * a calibration with no held-out poses plots without a matplotlib warning;
   * the same seed gives the same parameters, in this process and in a CLI subprocess.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import subprocess
+import time
+import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
-from conftest import IGPS, ROOT, SHORT, URDF, write_yaml
+import pytest
+from conftest import IGPS, ROOT, SHORT, URDF, run_cli, write_yaml
 
 from igps_cli import config as C
 from igps_cli.calibration.identify import Data, Weights, identify, model_jacobian, select_columns
@@ -29,7 +36,8 @@ from igps_cli.calibration.model import (
     predict,
     write_calibrated_urdf,
 )
-from igps_cli.experiments.calibrate import CalibrationOptions, calibrate
+from igps_cli.errors import ConfigError
+from igps_cli.experiments.calibrate import CalibrationOptions, calibrate, check_options, plot
 from igps_cli.kinematics import IkSolver, fk, load_chain
 
 CHAIN = load_chain(URDF)
@@ -246,3 +254,100 @@ def test_driven_poses_calibrate_like_placed_ones(tmp_path):
     assert not np.array_equal(driven_rigid.fit.theta, placed.fit.theta)  # the moves changed what was read
     a, b = placed.holdout_after.position_rms_mm, driven_rigid.holdout_after.position_rms_mm
     assert b < 2.0 * a + 0.02, (a, b)
+
+
+JOINT_TRAJ = ROOT / "configs" / "joint_traj.yaml"
+
+
+def _calibrate_cli(*args: str, out: Path) -> subprocess.CompletedProcess:
+    """igps calibrate configs/joint_traj.yaml ARGS --out OUT, as a user runs it (exit code, stderr)."""
+    return run_cli("calibrate", str(JOINT_TRAJ), *args, "--out", str(out), cwd=ROOT, timeout=60)
+
+
+def test_non_finite_options_are_refused_naming_the_option(tmp_path):
+    """inf once reached runner.hold's int() (exit 3, OverflowError); NaN compared false with every bound."""
+    for option in ("--settle-s", "--average-window-s"):
+        for value in ("inf", "nan"):
+            r = _calibrate_cli(option, value, out=tmp_path)
+            assert r.returncode == 2 and option in r.stderr, (option, value, r.stderr)
+            assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
+    # The library's own check (a caller without the CLI's option parsing): every float option, both values.
+    for name, option in (
+        ("settle_s", "--settle-s"),
+        ("average_window_s", "--average-window-s"),
+        ("spread_rad", "--spread-rad"),
+        ("drive_rad_s", "--drive-rad-s"),
+    ):
+        for value in (math.inf, math.nan, -math.inf):
+            with pytest.raises(ConfigError, match=f"^{option} .*not a finite number"):
+                check_options(CalibrationOptions(**{name: value}))
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--settle-s", "1e6"), "--settle-s 1e+06: more than 60 s"),
+        (("--poses", "100000", "--holdout", "0", "--check-poses", "1"), "--poses 100000: more than 1000"),
+        (("--holdout", "100000"), "--holdout 100000: more than 1000 poses"),
+        (("--check-poses", "100000"), "--check-poses 100000: more than 1000 poses"),
+        (("--average-window-s", "1e6"), "--average-window-s 1e+06: more than 60 s"),
+        (("--poses", "1000", "--holdout", "1000"), "4000 s of simulated time, more than 3600 s"),
+    ],
+)
+def test_an_over_bound_option_is_refused_before_anything_runs(tmp_path, args, message):
+    """Each of these once simulated for up to an hour of simulated time; now refused in start-up time."""
+    out = tmp_path / "out"
+    start = time.monotonic()
+    r = _calibrate_cli(*args, out=out)
+    elapsed = time.monotonic() - start
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert not out.exists()  # nothing was made
+    assert elapsed < 20.0, elapsed  # no pool, no simulation: a second or two of start-up and loading
+
+
+def test_too_few_joints_name_the_joints_file_not_poses(tmp_path):
+    two = tmp_path / "j_two.yaml"
+    two.write_text("- [0, -1.57, 1.57, -1.57, -1.57, 0]\n- [0.3, -1.2, 1.4, -1.57, -1.57, 0]\n")
+    r = _calibrate_cli("--joints", str(two), out=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert f"--joints {two}: 2 poses, too few for the" in r.stderr, r.stderr
+    assert "--poses" not in r.stderr, r.stderr  # the user never gave --poses
+    # The library names the file too, whatever --poses (the default's 30) the options carry.
+    cfg = C.load_config(write_yaml(tmp_path / "s.yaml", SHORT))
+    Q = np.array([[0, -1.57, 1.57, -1.57, -1.57, 0]] * 2, dtype=float)
+    with pytest.raises(ConfigError, match=r"^--joints j_two\.yaml: 2 poses, too few"):
+        calibrate(cfg, CalibrationOptions(), joints=Q, joints_source="j_two.yaml")
+
+
+def test_a_malformed_joints_file_is_one_line_naming_the_file(tmp_path):
+    bad = tmp_path / "j_bad.yaml"
+    bad.write_text("- [0, -1.57, 1.57\n  -  [x\n")
+    r = _calibrate_cli("--joints", str(bad), out=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {bad}: malformed YAML (line 2, column "), r.stderr
+
+
+def test_a_plot_with_no_positive_values_gives_no_warning(tmp_path):
+    """--holdout 0 plots zero residuals: a log axis of them made matplotlib warn on stderr."""
+    zeros = np.zeros(1)
+    result = SimpleNamespace(
+        scenario="s",
+        seed=1,
+        residuals_per_pose_before=np.array([7.0, 8.0]),
+        residuals_per_pose_after=np.array([0.1, 0.2]),
+        holdout_per_pose_before=zeros,
+        holdout_per_pose_after=zeros,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plot(result, tmp_path / "calibration.png")
+    assert (tmp_path / "calibration.png").stat().st_size > 0
+
+
+def test_the_pool_holds_every_pose_drawn_from_it():
+    """Up to --check-poses 1000 are drawn beside the others; the defaults' pool (20 a measured pose) stays."""
+    assert CalibrationOptions(poses=30, holdout=20, check_poses=50).pool_size() == 1000
+    assert CalibrationOptions(poses=30, holdout=20, check_poses=1000).pool_size() >= 30 + 20 + 1000

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -74,8 +74,84 @@ class CalibrationOptions:
     pool: int = 0  # candidate poses; 0: 20 per pose asked for, at least 400
 
     def pool_size(self) -> int:
-        """Candidate poses to choose from."""
-        return self.pool or max(400, 20 * (self.poses + self.holdout))
+        """Candidate poses to choose from.
+
+        At least every pose drawn from it (calibration, held-out and check poses alike): many check poses
+        would otherwise be refused as if the joint range were too narrow, while the defaults' pool (20 per
+        measured pose) is unchanged.
+        """
+        drawn = self.poses + self.holdout + self.check_poses
+        return self.pool or max(400, 20 * (self.poses + self.holdout), drawn)
+
+
+# ------------------------------------------------------------------------------------------ bounds
+# Every option is refused up front (before the pool or the simulation is built) outside these bounds.
+
+#: --poses: 36 parameters at most; 1000 poses are 6000 equations, over 160 per parameter, where more poses
+#: only average the noise down (a longer --average-window-s does that cheaper), and each pose brings 20
+#: candidates to collision-check and rank (pool_size)
+MAX_POSES = 1000
+#: --holdout: the held-out RMS of 1000 poses is already known to about 2 % (1 / sqrt(2 N))
+MAX_HOLDOUT = 1000
+#: --check-poses: the same 2 % for the geometry RMS; they are drawn from the collision-checked pool
+MAX_CHECK_POSES = 1000
+#: --settle-s: the scenario's controller settles a held arm in well under a second (the scenarios settle
+#: 0.3 s after a move); 60 s is far beyond any real settle, and every second of it is simulated tick by tick
+MAX_SETTLE_S = 60.0
+#: --average-window-s: at least one control tick (8 ms at the default 125 Hz); at most 60 s, 2400 readings
+#: of the 40 Hz iGPS (noise / 50), beyond which a real cell's thermal drift outweighs the averaging
+MIN_AVERAGE_WINDOW_S = 0.01
+MAX_AVERAGE_WINDOW_S = 60.0
+#: --spread-rad: widened by a full turn, the range covers every angle a +-2 pi joint can take from anywhere
+MAX_SPREAD_RAD = 2.0 * math.pi
+#: --drive-rad-s: the UR5's joint speed limit (3.15 rad/s, thesis Table 4.1) at most; below 0.05 rad/s
+#: (3 deg/s) a 1 rad move takes over 30 s, slower than any calibration run creeps (0 places at rest)
+MIN_DRIVE_RAD_S = 0.05
+MAX_DRIVE_RAD_S = 3.15
+#: The holds in all (poses x (settle + window)) must fit sim.max_duration_s's own bound: past it the
+#: simulation stops with an error after an hour of simulated time, so it is refused before it starts
+MAX_HELD_S = 3600.0
+
+
+def _check_range(option: str, value: float, lo: float, hi: float, unit: str) -> None:
+    """ConfigError naming ``option`` unless ``value`` is a finite number in [lo, hi]."""
+    if not math.isfinite(value):
+        raise ConfigError(f"{option} {value}: not a finite number (expected {lo:g} to {hi:g} {unit})")
+    if value < lo:
+        raise ConfigError(f"{option} {value:g}: less than {lo:g} {unit}")
+    if value > hi:
+        raise ConfigError(f"{option} {value:g}: more than {hi:g} {unit}")
+
+
+def check_options(opts: CalibrationOptions, joints_source: Path | str | None = None) -> None:
+    """Refuse options out of their bounds (above) before anything is built or simulated.
+
+    ``joints_source``: the ``--joints`` file the calibration poses come from (``opts.poses`` is then its
+    length), so messages name that file instead of a ``--poses`` the user never gave.
+    """
+    if joints_source is None:
+        _check_range("--poses", opts.poses, 0, MAX_POSES, "poses")
+    elif opts.poses > MAX_POSES:
+        raise ConfigError(f"--joints {joints_source}: {opts.poses} poses, more than {MAX_POSES}")
+    check_pose_count(opts.poses, identifiable_count(opts.compliance), joints_source)
+    _check_range("--holdout", opts.holdout, 0, MAX_HOLDOUT, "poses")
+    _check_range("--check-poses", opts.check_poses, 1, MAX_CHECK_POSES, "poses")
+    _check_range("--settle-s", opts.settle_s, 0.0, MAX_SETTLE_S, "s")
+    _check_range("--average-window-s", opts.average_window_s, MIN_AVERAGE_WINDOW_S, MAX_AVERAGE_WINDOW_S, "s")
+    _check_range("--spread-rad", opts.spread_rad, 0.0, MAX_SPREAD_RAD, "rad")
+    _check_range("--drive-rad-s", opts.drive_rad_s, 0.0, MAX_DRIVE_RAD_S, "rad/s")
+    if 0.0 < opts.drive_rad_s < MIN_DRIVE_RAD_S:
+        raise ConfigError(
+            f"--drive-rad-s {opts.drive_rad_s:g}: less than {MIN_DRIVE_RAD_S:g} rad/s (0 places each pose)"
+        )
+    held = (opts.poses + opts.holdout) * (opts.settle_s + opts.average_window_s)
+    if held > MAX_HELD_S:
+        poses = f"--joints {joints_source}" if joints_source is not None else f"--poses {opts.poses}"
+        raise ConfigError(
+            f"{poses} --holdout {opts.holdout}, each held --settle-s {opts.settle_s:g} + "
+            f"--average-window-s {opts.average_window_s:g}: {held:g} s of simulated time, more than "
+            f"{MAX_HELD_S:g} s (sim.max_duration_s's bound): fewer poses or shorter holds"
+        )
 
 
 @dataclass(frozen=True)
@@ -314,7 +390,10 @@ def identifiable_count(compliance: bool) -> int:
 
 def read_joints(path: Path) -> np.ndarray:
     """A pose set from a YAML file: a list of 6 joint angles (rad) per pose."""
-    data = _read_yaml_list(path)
+    # The scenario files' reader: one line for a malformed file, the same size and alias-bomb limits.
+    data = C.read_yaml_document(path, "pose list")
+    if not isinstance(data, list):
+        raise ConfigError(f"{path}: expected a list of poses, each a list of 6 joint angles (rad)")
     try:
         Q = np.array(data, dtype=float)
     except (TypeError, ValueError):
@@ -324,23 +403,17 @@ def read_joints(path: Path) -> np.ndarray:
     return Q
 
 
-def _read_yaml_list(path: Path) -> list:
-    import yaml
+def check_pose_count(n_poses: int, n_params: int, joints_source: Path | str | None = None) -> None:
+    """Refuse a pose count that cannot determine the identifiable parameters (6 equations per pose).
 
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
-        raise ConfigError(f"{path}: cannot read a pose list ({e})") from None
-    if not isinstance(data, list):
-        raise ConfigError(f"{path}: expected a list of poses, each a list of 6 joint angles (rad)")
-    return data
-
-
-def check_pose_count(n_poses: int, n_params: int) -> None:
-    """Refuse a pose count that cannot determine the identifiable parameters (6 equations per pose)."""
+    ``joints_source``: the ``--joints`` file the poses come from, named instead of ``--poses``.
+    """
     need = math.ceil(n_params / 6) + 1
+    if n_poses < need and joints_source is not None:
+        raise ConfigError(
+            f"--joints {joints_source}: {n_poses} poses, too few for the {n_params} identifiable "
+            f"parameters (6 equations per pose: at least {need})"
+        )
     if n_poses < need:
         raise ConfigError(
             f"--poses {n_poses}: too few poses for the {n_params} identifiable parameters "
@@ -353,19 +426,26 @@ def calibrate(
     opts: CalibrationOptions,
     joints: np.ndarray | None = None,
     progress: Callable[[str], None] | None = None,
+    joints_source: Path | str | None = None,
 ) -> CalibrationResult:
     """Calibrate the controller's model of the scenario's true robot; see the module docstring.
 
-    ``joints`` (N, 6) replaces the generated calibration poses (they must be within the limits and free).
+    ``joints`` (N, 6) replaces the generated calibration poses (they must be within the limits and free);
+    ``joints_source`` (the file they came from) is what messages about them name.
     """
     from igps_cli.io.recorder import NullRecorder
     from igps_cli.runner import Simulation
     from igps_cli.world import NominalDynamics, nominal_with_payload_urdf
 
     say = progress or (lambda _m: None)
+    # what messages about given poses name: their file, as the CLI's --joints gave it
+    source = None if joints is None else (joints_source or "(poses given)")
+    if joints is not None and len(joints) != opts.poses:
+        opts = replace(opts, poses=len(joints))  # the bounds and the pool count the poses measured
+    check_options(opts, source)
     model_urdf = C.controller_urdf(cfg)
     chain = load_chain(model_urdf)
-    n_total = (len(joints) if joints is not None else opts.poses) + opts.holdout
+    n_total = opts.poses + opts.holdout
     per_pose = opts.settle_s + opts.average_window_s
     if opts.drive_rad_s > 0.0:
         # a bound, not a plan: no joint moves more than 2 pi, at (pi / 2) span / peak speed
@@ -394,7 +474,7 @@ def calibrate(
         box = scenario_joint_range(cfg, sim.ik)
         box = box + np.array([-opts.spread_rad, opts.spread_rad])
         if joints is not None:
-            _check_joints(joints, chain, sim.scene)
+            _check_joints(joints, chain, sim.scene, f"--joints {source}")
         pool = candidate_poses(rng, box, chain, sim.scene.is_valid, opts.pool_size())
         need = (0 if joints is not None else opts.poses) + opts.holdout + opts.check_poses
         if len(pool) < need:
@@ -407,7 +487,7 @@ def calibrate(
         J_pool = model_jacobian(chain, theta0, pool, tau_pool, w, columns)
         kept_local, _ = select_columns(J_pool, [int(np.nonzero(columns == c)[0][0]) for c in order])
         kept = [int(columns[k]) for k in kept_local]
-        check_pose_count(len(joints) if joints is not None else opts.poses, len(kept))
+        check_pose_count(opts.poses, len(kept), source)
         blocks = J_pool[:, kept_local].reshape(len(pool), 6, len(kept_local))
         if joints is None:
             chosen = greedy_d_optimal(blocks, opts.poses)
@@ -506,15 +586,15 @@ def _weights(cfg: C.ScenarioConfig, opts: CalibrationOptions) -> Weights:
     return Weights(max(sp, 1e-6), max(so, 1e-6))
 
 
-def _check_joints(Q: np.ndarray, chain: Chain, scene) -> None:
+def _check_joints(Q: np.ndarray, chain: Chain, scene, option: str = "--joints") -> None:
     """A given calibration pose set: every pose within the limits and collision-free, or a ConfigError."""
     Q = np.asarray(Q, dtype=float)
     if Q.ndim != 2 or Q.shape[1] != 6 or not np.isfinite(Q).all():
-        raise ConfigError(f"--joints: expected rows of 6 finite joint angles (rad), got shape {Q.shape}")
+        raise ConfigError(f"{option}: expected rows of 6 finite joint angles (rad), got shape {Q.shape}")
     for i, q in enumerate(Q):
         if not scene.is_valid(q):
             what = "; ".join(scene.collisions(q) + scene.limit_violations(q)) or "not valid"
-            raise ConfigError(f"--joints: pose {i} {np.round(q, 3).tolist()} cannot be reached: {what}")
+            raise ConfigError(f"{option}: pose {i} {np.round(q, 3).tolist()} cannot be reached: {what}")
 
 
 def _geometry_check(chain: Chain, theta: np.ndarray, errors, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -562,7 +642,10 @@ def plot(result: CalibrationResult, path: Path) -> None:
         x = np.arange(len(b))
         ax.bar(x - 0.2, b, 0.4, label="nominal model")
         ax.bar(x + 0.2, a, 0.4, label="calibrated model")
-        ax.set_yscale("log")
+        if (b > 0).any() or (a > 0).any():
+            # log only with something positive to show: no held-out poses (--holdout 0) plot zeros, and
+            # matplotlib warns that such data cannot be log-scaled
+            ax.set_yscale("log")
         ax.set_xlabel("pose")
         ax.set_ylabel("position residual (mm)")
         ax.set_title(name)
