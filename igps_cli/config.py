@@ -1234,6 +1234,19 @@ def is_kf_test_data(data: Mapping[str, Any]) -> bool:
     return data.get("kind") == KF_TEST_KIND or isinstance(data.get("sensors"), list)
 
 
+def is_scenario_data(data: Mapping[str, Any]) -> bool:
+    """Whether a document read as a kf-test file is a run scenario: no kf-test marks, some scenario key.
+
+    The mirror of :func:`is_kf_test_data`, so ``igps kf-test`` on a scenario says which command runs it. The
+    keys are the scenario's own (``extends`` and the fields a kf-test file does not share with it).
+    """
+    if is_kf_test_data(data):
+        return False
+    shared = {"name", "seed", "sensors", "output"}  # fields both kinds of file have
+    scenario_only = (set(ScenarioConfig.model_fields) - shared) | {"extends"}
+    return any(key in data for key in scenario_only)
+
+
 def load_config(path: Path | str, overrides: Mapping[str, Any] | None = None) -> ScenarioConfig:
     """Load, override and validate a scenario file; paths inside resolve against the file's folder."""
     path = Path(path)

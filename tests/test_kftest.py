@@ -7,6 +7,9 @@ Covers:
     stamps vs log times, counts per sensor rate, values equal to the returned arrays, metadata);
   * determinism across fresh processes;
   * bad input: every case a ConfigError naming the file and the field.
+  * sizes: a delay of the whole test, a history longer than it and memory-sized steps, readings and
+    history are refused at validation (exit 2, one line, no run folder); a run scenario gets one line;
+    summary.json says "running" until the run ends.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIGS, ROOT, write_yaml
+from conftest import CONFIGS, ROOT, run_cli, write_yaml
 
 from igps_cli.errors import ConfigError
 from igps_cli.experiments.kftest import KfTestConfig, load_kf_test, run_kf_test, validate_kf_test
@@ -247,6 +250,23 @@ BAD = [
     (_with(duration_s=0.005), r"duration_s: 0.005 s is not a whole number of steps"),
     (_with(output_rate_hz=0), r"output_rate_hz"),
     (_with(name="../escape"), r"name: name may hold"),
+    # sizes: a delay of the whole test delivers nothing; memory is bounded before anything is allocated
+    (
+        _with(sensors=[_sensor(delay_steps=100)]),
+        r"sensors\[0\]\.delay_steps: 100 is not shorter than the test \(100 steps\): no reading would arrive",
+    ),
+    (
+        _with(sensors=[_sensor(), _sensor(delay_s=1.5)]),
+        r"sensors\[1\]\.delay_s: 1.5 s \(150 steps\) is not shorter",
+    ),
+    (_with(history_s=1.5), r"history_s: 1.5 s is longer than the test \(100 steps = 1 s\)"),
+    (_with(history_s=1e307), r"history_s: 1e\+307 s is longer than the test"),
+    (_with(duration_s=2001, dim=100), r"duration_s: 200100 steps of a 100-dimensional state .* 20000000"),
+    (_with(duration_s=20000, sensors=[_sensor(), _sensor(), _sensor()]), r"sensors: 6000000 readings in all"),
+    (
+        _with(duration_s=30, dim=100, sensors=[_sensor(), _sensor(delay_steps=2500)]),
+        r"sensors\[1\]\.delay_steps: a history of 2501 steps of a 100-dimensional filter",
+    ),
 ]
 
 
@@ -282,3 +302,58 @@ def test_estimator_errors_become_config_errors():
     degenerate = validate_kf_test(_with(q=0.0, p0=0.0, sensors=[_sensor(r=0.0)]), "degenerate")
     with pytest.raises(ConfigError, match="singular"):
         run_kf_test(degenerate, write=False)
+
+
+def test_delay_just_shorter_than_the_test_still_runs():
+    # the boundary of the delay bound: the reading taken at step 0 arrives at the last step
+    cfg = validate_kf_test(_with(sensors=[_sensor(delay_steps=99)]), "last")
+    assert cfg.steps == 100 and cfg.history_steps() == 100
+    (sensor,) = run_kf_test(cfg, write=False).sensors
+    assert sensor.counts["arrived"] == 1 and sensor.counts["in_flight_at_end"] == 99
+
+
+@pytest.mark.parametrize("delay", ["1000000000", "100000000000000", "3000"])
+def test_cli_refuses_a_delay_of_the_whole_test_at_once(tmp_path: Path, delay: str):
+    # delay_steps 1e9 used to allocate ~24 GB (OOM-killed) and 1e14 to end in a MemoryError: now refused at
+    # validation, before the run folder or the estimator exist
+    sensors = f"sensors=[{{rate_hz: 100, r: 0.01, delay_steps: {delay}}}]"
+    args = [str(CONFIGS / "kf_single.yaml"), "--set", sensors]
+    for command in (["kf-test", *args, "--out", str(tmp_path)], ["validate", *args]):
+        r = run_cli(*command, timeout=60)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, (r.returncode, r.stderr)
+        assert r.stderr.strip().splitlines() == [
+            f"error: {CONFIGS / 'kf_single.yaml'}: sensors[0].delay_steps: {delay} is not shorter than the "
+            "test (3000 steps): no reading would arrive"
+        ]
+    assert not list(tmp_path.iterdir())  # no run folder
+
+
+def test_a_run_scenario_given_to_kf_test_gets_one_line(tmp_path: Path):
+    path = CONFIGS / "joint_traj.yaml"
+    with pytest.raises(ConfigError, match=r"joint_traj\.yaml: a run scenario, not a kf-test file"):
+        load_kf_test(path)
+    r = run_cli("kf-test", str(path), "--out", str(tmp_path), timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, (r.returncode, r.stderr)
+    assert r.stderr.strip().splitlines() == [
+        f"error: {path}: a run scenario, not a kf-test file: run it with igps run (or igps compare)"
+    ]
+    # a kf-test file with a stray scenario key is still a kf-test file, and its key is named as unknown
+    stray = write_yaml(tmp_path / "stray.yaml", {**GOOD, "strategy": "joint_traj"})
+    with pytest.raises(ConfigError, match=r"stray\.yaml: strategy: unknown key"):
+        load_kf_test(stray)
+
+
+def test_summary_says_running_until_the_run_ends(tmp_path: Path, monkeypatch):
+    from igps_cli.experiments import kftest
+
+    seen = []
+
+    def interrupted(cfg, model, run_dir, runner):
+        seen.append(json.loads((run_dir / "summary.json").read_text())["status"])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(kftest, "_simulate", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_kf_test(validate_kf_test(GOOD, "good"), out_dir=tmp_path)
+    (summary,) = tmp_path.glob("*/summary.json")
+    assert seen == ["running"] and json.loads(summary.read_text())["status"] == "interrupted"

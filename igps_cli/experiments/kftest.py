@@ -44,6 +44,7 @@ from igps_cli.config import (
     Positive,
     apply_overrides,
     check_safe_name,
+    is_scenario_data,
     read_yaml,
     validation_message,
 )
@@ -75,6 +76,15 @@ __all__ = [
 
 MAX_STEPS = 2_000_000  # every step is kept in memory (truth, live and final estimates, std)
 MAX_DIM = 100
+#: Budget, in 8-byte numbers, of each thing a kf-test sizes from its config and holds in memory at once: the
+#: (steps, dim) arrays (truth, estimates, std and temporaries: about ten, measured), the readings' (count,
+#: dim) arrays and the estimator's history ring. 20 M numbers is 160 MB an array, so the worst valid test
+#: needs about 3 GB; without a bound a delay or a history of 10^9 steps asked for tens of GB before the
+#: first step (and was OOM-killed).
+MAX_VALUES = 20_000_000
+#: Readings over all sensors: each also costs about 250 bytes of Python bookkeeping (its arrival and taken
+#: entries), so 4 M is about 1 GB -- the thesis's three sensors (f_o, f_o/2, f_o/4) for MAX_STEPS steps fit.
+MAX_READINGS = 4_000_000
 _NS_PER_S = 1_000_000_000
 _RATIO_TOL = 1e-9  # relative tolerance for "f_o / rate is a whole number", "delay_s * f_o is whole"
 
@@ -295,8 +305,14 @@ def _first_problem(cfg: KfTestConfig) -> str | None:
     n_steps = cfg.duration_s * f_o
     if not _whole(n_steps) or round(n_steps) < 1:
         return f"duration_s: {cfg.duration_s:g} s is not a whole number of steps at output_rate_hz = {f_o}"
-    if round(n_steps) > MAX_STEPS:
-        return f"duration_s: {round(n_steps)} steps is more than {MAX_STEPS} (shorten the run or lower f_o)"
+    steps = round(n_steps)
+    if steps > MAX_STEPS:
+        return f"duration_s: {steps} steps is more than {MAX_STEPS} (shorten the run or lower f_o)"
+    if steps * cfg.dim > MAX_VALUES:
+        return (
+            f"duration_s: {steps} steps of a {cfg.dim}-dimensional state are {steps * cfg.dim} numbers per "
+            f"signal, more than {MAX_VALUES} (shorten the run, lower f_o or dim)"
+        )
     fields: list[tuple[str, Covariance | None]] = [("q", cfg.q), ("p0", cfg.p0)]
     if isinstance(cfg.true_signal, RandomWalkSignal):
         fields.append(("true_signal.q", cfg.true_signal.q))
@@ -325,6 +341,50 @@ def _first_problem(cfg: KfTestConfig) -> str | None:
                 )
         if s.delay_s is not None and not _whole(s.delay_s * f_o):
             return f"{where}.delay_s: {s.delay_s:g} s is not a whole number of steps at {f_o} Hz"
+        # A reading delayed by the whole test arrives after its end: the sensor would deliver nothing, and
+        # the history sized from the delay would be allocated for nothing (10^9 steps: tens of GB).
+        delay = cfg.delay(i)
+        if delay >= steps:
+            given = f"{s.delay_steps}" if s.delay_steps is not None else f"{s.delay_s:g} s ({delay} steps)"
+            field = "delay_steps" if s.delay_steps is not None else "delay_s"
+            return (
+                f"{where}.{field}: {given} is not shorter than the test ({steps} steps): "
+                "no reading would arrive"
+            )
+    return _memory_problem(cfg, steps)
+
+
+def _memory_problem(cfg: KfTestConfig, steps: int) -> str | None:
+    """The readings and the estimator's history against MAX_READINGS / MAX_VALUES (fields checked before)."""
+    f_o, dim, n_sensors = cfg.output_rate_hz, cfg.dim, len(cfg.sensors)
+    readings = sum(-(-steps // cfg.divisor(i)) for i in range(n_sensors))  # k = 0, d, 2d, ... < steps
+    limit = min(MAX_READINGS, MAX_VALUES // dim)
+    if readings > limit:
+        return (
+            f"sensors: {readings} readings in all (dim = {dim}), more than the {limit} a kf-test keeps in "
+            "memory (lower a rate or shorten the run)"
+        )
+    # No reading is older than steps - 1 when it arrives, so a longer history keeps nothing more; the
+    # float comparison comes first so that a huge history_s is refused before it is turned into an int.
+    if cfg.history_s is not None and cfg.history_s * f_o > steps * (1 + _RATIO_TOL):
+        return (
+            f"history_s: {cfg.history_s:g} s is longer than the test ({steps} steps = {steps / f_o:g} s): "
+            "no reading can be older than the test"
+        )
+    history = cfg.history_steps()
+    # the ring keeps (x, P) and a reading slot per sensor for the current step and `history` past ones
+    ring = (history + 1) * (dim * (dim + 1) + n_sensors)
+    if ring > MAX_VALUES:
+        if cfg.history_s is not None:
+            field = "history_s"
+        else:
+            longest = max(range(n_sensors), key=cfg.delay)
+            s = cfg.sensors[longest]
+            field = f"sensors[{longest}].{'delay_steps' if s.delay_steps is not None else 'delay_s'}"
+        return (
+            f"{field}: a history of {history} steps of a {dim}-dimensional filter with {n_sensors} sensor(s) "
+            f"is {ring} numbers, more than {MAX_VALUES} (shorten the delay or lower dim)"
+        )
     return None
 
 
@@ -360,7 +420,12 @@ def load_kf_test(path: Path | str, overrides: Mapping[str, Any] | None = None) -
         ConfigError: unreadable or malformed file, or any invalid field (the message names file and field).
     """
     path = Path(path)
-    data = apply_overrides(read_yaml(path), overrides or {})
+    data = read_yaml(path)
+    if is_scenario_data(data):  # else pydantic lists every scenario key as unknown, one line each
+        raise ConfigError(
+            f"{path}: a run scenario, not a kf-test file: run it with igps run (or igps compare)"
+        )
+    data = apply_overrides(data, overrides or {})
     return validate_kf_test(data, str(path))
 
 
@@ -532,6 +597,9 @@ def run_kf_test(cfg: KfTestConfig, *, out_dir: Path | None = None, write: bool =
     )
     if run_dir is not None:
         write_text(run_dir / "scenario.yaml", to_yaml(cfg))
+        # As a scenario run's: replaced when the run ends, however it ends; one that still says "running"
+        # belongs to a process killed outright (SIGKILL, the OOM killer), which no handler outlives.
+        write_json(run_dir / "summary.json", _summary(cfg, None, "running", None, 0.0, runner))
     status, error, result = "complete", None, None
     try:
         result = _simulate(cfg, model, run_dir, runner)
