@@ -552,10 +552,12 @@ def batch(
 
         for option, path in (("--junit", junit), ("--markdown", markdown)):
             if path is not None:
-                check_output_file(path, option)  # before any run, not after all of them
+                check_output_file(path, option)  # a folder, an unwritable path: told before the planning
         execute = _executor(executor, scheduler, jobs)
         grid = B.load_matrix(matrix) if matrix is not None else None
         plan = B.plan_batch(paths, matrix=grid, overrides=_overrides(set_))
+        # before any run, not after all of them: no report may overwrite an input or a record of the batch
+        B.check_reports(plan, out_dir=out, matrix_file=matrix, junit=junit, markdown=markdown)
         with _running(_show(quiet, json_), "runs", len(plan)) as advance:
             result = B.run_batch(
                 plan, out_dir=out, jobs=jobs, execute=execute, resume=resume, on_result=advance

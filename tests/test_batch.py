@@ -675,3 +675,89 @@ def test_cli_interrupted_batch_keeps_finished_runs_and_resume_completes_it(tmp_p
     assert r.returncode == 0, r.stderr
     counts = json.loads(r.stdout)["counts"]
     assert (counts["reused"], counts["computed"], counts["passed"]) == (done, 6 - done, 6)
+
+
+def _refused(r: subprocess.CompletedProcess, option: str) -> None:
+    """Bad input: exit 2, one message naming the option, no traceback."""
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert option in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+@needs_cli
+def test_cli_refuses_a_report_over_a_file_the_batch_reads(tmp_path):
+    f = write_yaml(tmp_path / "s.yaml", scenario("s"))
+    m = write_yaml(tmp_path / "m.yaml", {"seed": [1]})
+    bf = write_yaml(tmp_path / "b.yaml", {"scenarios": ["s.yaml"]})
+    (tmp_path / "hard.yaml").hardlink_to(f)  # another name of the scenario file
+    (tmp_path / "link.yaml").symlink_to(f)
+    before = {p: p.read_bytes() for p in (f, m, bf)}
+    out = tmp_path / "out"
+    for args, option in [
+        (["s.yaml", "--junit", "s.yaml"], "--junit"),
+        (["s.yaml", "--markdown", "./hard.yaml"], "--markdown"),
+        (["s.yaml", "--junit", "link.yaml"], "--junit"),
+        (["s.yaml", "--matrix", "m.yaml", "--junit", "m.yaml"], "--junit"),
+        (["b.yaml", "--markdown", "b.yaml"], "--markdown"),
+    ]:
+        r = run_cli("batch", *args, "--out", str(out), "--quiet", cwd=tmp_path)
+        _refused(r, option)
+        assert "the batch reads" in r.stderr
+        assert {p: p.read_bytes() for p in before} == before
+        assert not out.exists()  # refused before any run
+
+
+@needs_cli
+def test_cli_refuses_a_report_over_the_batch_records(tmp_path):
+    f = write_yaml(tmp_path / "s.yaml", scenario("s"))
+    out = tmp_path / "out"
+    r = run_cli("batch", str(f), "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    (result,) = (out / "results").glob("*.json")
+    records = {p: p.read_bytes() for p in (out / "batch.json", result)}
+    runs = sorted(p.name for p in out.iterdir())
+    for option, target in [
+        ("--junit", out / "batch.json"),
+        ("--markdown", result),
+        ("--junit", out / "results" / "new.xml"),
+        ("--markdown", out),
+    ]:
+        r = run_cli("batch", str(f), "--out", str(out), option, str(target), "--quiet")
+        _refused(r, option)
+        assert {p: p.read_bytes() for p in records} == records
+        assert sorted(p.name for p in out.iterdir()) == runs  # no new run folder
+    # beside the records is fine
+    r = run_cli("batch", str(f), "--out", str(out), "--junit", str(out / "junit.xml"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    validate_junit((out / "junit.xml").read_text())
+
+
+@needs_cli
+def test_cli_refuses_one_path_for_both_reports(tmp_path):
+    f = write_yaml(tmp_path / "s.yaml", scenario("s"))
+    out = tmp_path / "out"
+    for junit, md in [("r.txt", "r.txt"), ("r.txt", "./sub/../r.txt")]:
+        r = run_cli("batch", str(f), "--out", str(out), "--junit", junit, "--markdown", md, cwd=tmp_path)
+        _refused(r, "--markdown")
+        assert "--junit" in r.stderr
+        assert not out.exists() and not (tmp_path / "r.txt").exists()
+
+
+@needs_cli
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux /proc")
+def test_cli_refuses_an_uncreatable_report_folder_before_any_run(tmp_path):
+    f = write_yaml(tmp_path / "s.yaml", scenario("s"))
+    out = tmp_path / "out"
+    for option, target in [("--junit", "/proc/igps-no-such/j.xml"), ("--markdown", "/proc/self/m.md")]:
+        r = run_cli("batch", str(f), "--out", str(out), option, target, "--quiet")
+        _refused(r, option)
+        assert target in r.stderr
+        assert not out.exists()  # no run folder, no batch folder
+
+
+def test_a_report_that_fails_late_names_its_option_and_the_other_is_written(tmp_path):
+    result = B.BatchResult(tmp_path / "out", (), 0, 0, 0.0, "2026-01-01T00:00:00Z")
+    blocker = tmp_path / "file"
+    blocker.write_text("x")  # the JUnit report's folder became a file after the check (a late failure)
+    with pytest.raises(B.OutputError, match=r"--junit .*j\.xml.*results are kept"):
+        B.write_reports(result, junit=blocker / "j.xml", markdown=tmp_path / "m.md")
+    assert "igps batch" in (tmp_path / "m.md").read_text()

@@ -49,7 +49,7 @@ from igps_cli.experiments.executors import (
     make_executor,
 )
 from igps_cli.experiments.pool_server import default_jobs
-from igps_cli.io.run_folder import ensure_folder, read_json, write_json, write_text
+from igps_cli.io.run_folder import ensure_folder, prepare_output_file, read_json, write_json, write_text
 from igps_cli.summary import Expectation, Summary
 
 #: Bump when the meaning of a stored result changes, so old results are not reused by ``--resume``.
@@ -165,6 +165,9 @@ class PlannedRun:
     seed: int
     overrides: dict[str, Any]  # the matrix point
     scenario: dict[str, Any]  # the data handed to the worker (validated here, again there)
+    #: every file the run is made from, resolved: the batch files that listed it, the scenario file and its
+    #: ``extends`` bases, the URDFs and poses file it names; a report must not overwrite any of them
+    inputs: tuple[Path, ...] = ()
 
 
 def _display(path: Path) -> str:
@@ -216,15 +219,18 @@ def _folder_files(folder: Path) -> list[Path]:
 
 def expand_paths(
     paths: Iterable[str | Path], problems: list[str], base: Path | None = None, _depth: int = 0
-) -> list[tuple[Path, Matrix | None]]:
-    """Scenario files named by ``paths``, each with the matrix of the batch file that listed it (or None).
+) -> list[tuple[Path, Matrix | None, tuple[Path, ...]]]:
+    """Scenario files named by ``paths``, each with its batch file's matrix and the batch files above it.
+
+    The matrix is None and the batch files are empty for a file named directly; the batch files are listed
+    outermost first (a report must not overwrite them).
 
     Files are taken as given; folders are searched recursively for ``*.yaml``/``*.yml`` (hidden entries
     skipped, sorted); globs (``configs/**/*.yaml``) are expanded here too, for shells and CI files that do
     not. A YAML file with a ``scenarios:`` key is a batch file: its ``scenarios`` (paths relative to it)
     are expanded the same way, with its ``matrix:``. Problems are appended to ``problems``, not raised.
     """
-    out: list[tuple[Path, Matrix | None]] = []
+    out: list[tuple[Path, Matrix | None, tuple[Path, ...]]] = []
     named: set[Path] = set()  # files named one by one (not found in a folder or by a pattern)
     for item in paths:
         text = str(item)
@@ -250,7 +256,7 @@ def expand_paths(
                 data = C.read_yaml(f)
             except ConfigError as e:
                 problems.append(str(e))
-                out.append((f, None))  # keeps its place; it is invalid and reported once
+                out.append((f, None, ()))  # keeps its place; it is invalid and reported once
                 continue
             if C.is_kf_test_data(data):
                 # The thesis's filter tests share configs/ with the scenarios: a folder's are skipped.
@@ -258,7 +264,7 @@ def expand_paths(
                     problems.append(f"{f}: a kf-test file (kind: kf_test): run it with `igps kf-test {f}`")
                 continue
             if not _is_batch_file(data):
-                out.append((f, None))
+                out.append((f, None, ()))
                 continue
             unknown = [k for k in data if k not in BATCH_KEYS]
             if unknown:
@@ -278,9 +284,18 @@ def expand_paths(
             except ConfigError as e:
                 problems.append(str(e))
                 continue
-            for sub, m in expand_paths(listed, problems, f.resolve().parent, _depth + 1):
-                out.append((sub, sub_matrix.merged(m) if m is not None else sub_matrix))
+            for sub, m, via in expand_paths(listed, problems, f.resolve().parent, _depth + 1):
+                out.append((sub, sub_matrix.merged(m) if m is not None else sub_matrix, (f, *via)))
     return out
+
+
+def _run_inputs(
+    via: Sequence[Path], layers: Sequence[tuple[str, Any]], cfg: C.ScenarioConfig
+) -> tuple[Path, ...]:
+    """The files one run is read from (``PlannedRun.inputs``), resolved so that reports compare by path."""
+    named = [cfg.robot.urdf, cfg.robot.controller_urdf, cfg.trajectory.poses_file]
+    files = [*via, *(Path(name) for name, _ in layers), *(p for p in named if p is not None)]
+    return tuple(dict.fromkeys(Path(p).resolve() for p in files))
 
 
 def plan_batch(
@@ -310,7 +325,7 @@ def plan_batch(
     runs: list[PlannedRun] = []
     seen: set[str] = set()
     n_expanded = 0
-    for f, file_matrix in files:
+    for f, file_matrix, via in files:
         source = _display(f)
         try:
             layers = C.read_scenario_layers(f)
@@ -353,6 +368,7 @@ def plan_batch(
                     seed=cfg.seed,
                     overrides=dict(point),
                     scenario=merged,
+                    inputs=_run_inputs(via, layers, cfg),
                 )
             )
             if len(runs) > MAX_RUNS:
@@ -913,12 +929,93 @@ def write_report(path: Path, text: str) -> None:
     write_text(path, text)
 
 
+#: what the batch itself writes at the top of its folder; every subfolder (``results/``, the run folders)
+#: is its own too
+BATCH_RECORDS = ("batch.json", ".batch.lock", "results")
+
+
+def _file_id(path: Path) -> tuple[int, int] | None:
+    """Device and inode of an existing file (a hard link or another spelling is the same file), else None."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino)
+
+
+def _reports(junit: Path | None, markdown: Path | None) -> list[tuple[str, Path]]:
+    """The reports asked for, each with the option that named it (messages name the option)."""
+    given = (("--junit", junit), ("--markdown", markdown))
+    return [(option, Path(p)) for option, p in given if p is not None]
+
+
+def check_reports(
+    plan: Sequence[PlannedRun],
+    *,
+    out_dir: Path,
+    matrix_file: Path | None = None,
+    junit: Path | None = None,
+    markdown: Path | None = None,
+) -> None:
+    """Refuse, before any run, a report that would overwrite something or could not be written at the end.
+
+    A report is written after every run, atomically replacing whatever is at its path: a scenario, the
+    batch's own ``batch.json``, or the other report would be lost without a word. So each report must not
+    be one of the batch's inputs (``PlannedRun.inputs``, the ``--matrix`` file), nor the batch folder, one
+    of its ancestors or one of its records (``BATCH_RECORDS``, anything in a subfolder: ``results/`` and the
+    run folders); ``OUT/report.xml`` is fine. The two reports need two paths. Last, each report's folder is
+    made and written to (``prepare_output_file``), so ``/proc/x/j.xml`` is refused now, not after the runs.
+
+    Raises:
+        OutputError: naming the option (``--junit``, ``--markdown``) and the path.
+    """
+    out = Path(out_dir).resolve()
+    inputs = {p for run in plan for p in run.inputs}
+    if matrix_file is not None:
+        inputs.add(Path(matrix_file).resolve())
+    input_ids = {i for i in map(_file_id, inputs) if i is not None}
+    taken: list[tuple[str, Path, tuple[int, int] | None]] = []
+    for option, path in _reports(junit, markdown):
+        where = f"{option} {path}"
+        if str(path) in ("", "."):
+            raise OutputError(f"{option}: empty path")
+        target = path.resolve()
+        fid = _file_id(target)
+        if target in inputs or (fid is not None and fid in input_ids):
+            raise OutputError(f"{where}: is a file the batch reads; the report would overwrite it")
+        if target == out or out.is_relative_to(target):
+            raise OutputError(f"{where}: is the batch folder --out {out_dir} or a folder above it")
+        if target.is_relative_to(out):
+            inside = target.relative_to(out).parts
+            if len(inside) > 1 or inside[0] in BATCH_RECORDS:
+                raise OutputError(
+                    f"{where}: is one of the batch's own records in --out {out_dir} (batch.json, results/, "
+                    f"the run folders); put the report beside them, e.g. {Path(out_dir) / 'report.xml'}"
+                )
+        for other, other_target, other_id in taken:
+            if target == other_target or (fid is not None and fid == other_id):
+                raise OutputError(f"{where}: the same file as {other}; give each report its own file")
+        prepare_output_file(path, option)
+        taken.append((option, target, fid))
+
+
 def write_reports(result: BatchResult, *, junit: Path | None = None, markdown: Path | None = None) -> None:
-    """The CI reports a batch was asked for: JUnit XML and a Markdown summary (each only when given)."""
-    if junit is not None:
-        write_report(junit, junit_xml(result))
-    if markdown is not None:
-        write_report(markdown, markdown_summary(result))
+    """The CI reports a batch was asked for: JUnit XML and a Markdown summary (each only when given).
+
+    Checked before the runs (``check_reports``), a write can still fail (a disk that filled meanwhile): each
+    report is tried, and one ``OutputError`` names the option of every one that failed and says the
+    batch's records are kept.
+    """
+    failed = []
+    for option, path in _reports(junit, markdown):
+        text = junit_xml(result) if option == "--junit" else markdown_summary(result)
+        try:
+            write_report(path, text)
+        except OutputError as e:
+            failed.append(f"{option} {path}: {e}")
+    if failed:
+        kept = f"the batch's results are kept in {result.out_dir} (batch.json, results/)"
+        raise OutputError("; ".join([*failed, kept]))
 
 
 # -------------------------------------------------------------------------------------------- bench

@@ -117,6 +117,31 @@ def check_output_file(path: Path, what: str) -> None:
         raise OutputError(f"{what} {path}: folder {parent} is not writable")
 
 
+def prepare_output_file(path: Path, what: str) -> None:
+    """``check_output_file``, then make the file's folder and write a probe file in it, before any work.
+
+    ``os.access`` answers yes to root for folders that refuse every file (``/proc``, ``/sys``), so only a
+    real write tells; the probe is removed at once. The folder, once made, is kept (it will hold the file).
+
+    Raises:
+        OutputError: naming ``what`` (the option, e.g. ``--junit``), the path and the folder that failed.
+    """
+    check_output_file(path, what)
+    path = Path(path)
+    folder = path.absolute().parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        failed = e.filename if e.filename else folder
+        raise OutputError(f"{what} {path}: cannot create its folder {failed} ({e.strerror})") from None
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise OutputError(f"{what} {path}: cannot write in its folder {folder} ({e.strerror})") from None
+
+
 # ------------------------------------------------------------------------------------- strict JSON
 def _nonfinite_text(x: float) -> str:
     return "NaN" if math.isnan(x) else ("Infinity" if x > 0 else "-Infinity")
