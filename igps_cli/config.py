@@ -704,6 +704,17 @@ class TuneConfig(_Model):
     model: Annotated[list[str], Field(min_length=1)] | None = None
     seeds: Annotated[int, Field(ge=1, le=100)] = 1
 
+    @field_validator("q", "q_bias", "q_bias_rate", "r_encoder", "r_igps")
+    @classmethod
+    def _readable_sweep(cls, v: Any) -> Any:
+        """A ``"lo:hi:n"`` or ``"a,b"`` string read as tune-kf will, so validate finds its mistakes too."""
+        if isinstance(v, str):
+            try:
+                parse_sweep(v, "")
+            except ConfigError as e:
+                raise ValueError(str(e)) from None
+        return v
+
     @field_validator("model")
     @classmethod
     def _known_models(cls, v: list[str] | None) -> list[str] | None:
@@ -1001,6 +1012,54 @@ def option_list(text: str, option: str) -> list[str]:
     if twice:
         raise ConfigError(f"{option}: {', '.join(twice)} listed twice")
     return items
+
+
+#: values in one sweep, as the scenario's ``tune:`` lists allow (Sweep); a grid point is a whole closed-loop
+#: run (seconds each), so a thousand is already hours
+MAX_SWEEP = 1000
+
+
+def parse_sweep(text: str | list[float], what: str) -> list[float]:
+    """A sweep: a list, ``a,b,c``, or ``lo:hi:n`` (n values log-spaced from lo to hi, inclusive).
+
+    Here, not in ``tune-kf``'s module, so that ``igps validate`` checks a ``tune:`` section's strings as
+    ``tune-kf`` reads them. ``what`` prefixes each message (an option or a field); empty, none.
+    """
+
+    def problem(message: str) -> ConfigError:
+        return ConfigError(f"{what}: {message}" if what else message)
+
+    if isinstance(text, list):
+        values = [float(v) for v in text]
+    elif ":" in text:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise problem(f"expected lo:hi:n (three fields), got '{text}'")
+        try:
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+        except ValueError:
+            raise problem(f"expected lo:hi:n, e.g. 1e-9:1e-3:13, got '{text}'") from None
+        if n < 1:
+            raise problem(f"expected lo:hi:n with n >= 1, got '{text}'")
+        if n > MAX_SWEEP:
+            # checked before the values are made: 1e9 of them would take minutes and gigabytes
+            raise problem(f"{n} values, more than {MAX_SWEEP} in one sweep, in '{text}'")
+        if lo <= 0 or hi <= 0:
+            raise problem(f"a covariance range must be positive, got '{text}'")
+        import numpy as np  # only for a range: validating a scenario needs no numpy otherwise
+
+        values = list(np.geomspace(lo, hi, n)) if n > 1 else [lo]
+    else:
+        try:
+            values = [float(v) for v in option_list(text, what)]
+        except ValueError:
+            raise problem(f"expected numbers, got '{text}'") from None
+    if not values:
+        raise problem("the range is empty")
+    bad = [v for v in values if not (math.isfinite(v) and v > 0)]
+    if bad:
+        raise problem(f"covariances must be positive and finite, got {bad[0]:g}")
+    return [float(f"{v:.6g}") for v in values]
 
 
 def parse_value(text: str) -> Any:

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import SHORT, write_yaml
+from conftest import SHORT, run_cli, write_yaml
 from typer.testing import CliRunner
 
 from igps_cli.cli import app
@@ -38,9 +38,28 @@ def test_parse_sweep_forms():
         ("1e-9:-1:3", "positive"),
         ("a:b:c", "expected lo:hi:n"),
         ("nan", "positive and finite"),
+        ("1e-9:1e-3:3:4", "three fields"),
+        ("1e-9,,1e-8", "empty item"),
     ):
         with pytest.raises(ConfigError, match=msg):
             parse_sweep(bad, "--q")
+
+
+@pytest.mark.parametrize(
+    ("sweep", "message"),
+    [
+        ("1e-9:abc:3", "expected lo:hi:n"),
+        ("1e-9:1e-3:0", "expected lo:hi:n with n >= 1"),
+        ("1e-6,x", "expected numbers"),
+    ],
+)
+def test_validate_reads_a_tune_section_as_tune_kf_does(tmp_path, sweep, message):
+    """A mistake in the file's tune: strings is found by igps validate, naming the file and the field."""
+    path = write_yaml(tmp_path / "t.yaml", {**TUNE, "tune": {"q": sweep}})
+    r = run_cli("validate", str(path))
+    assert r.returncode == 2 and f"{path}: tune.q: {message}" in r.stderr, r.stderr
+    ok = write_yaml(tmp_path / "ok.yaml", {**TUNE, "tune": {"q": "1e-9:1e-3:5", "q_bias": "1e-9,1e-8"}})
+    assert run_cli("validate", str(ok)).returncode == 0
 
 
 def test_lower_q_lowers_output_deviation_and_slows_the_response(tmp_path):

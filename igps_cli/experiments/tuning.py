@@ -38,42 +38,11 @@ from igps_cli.strategies import registry
 from igps_cli.summary import Summary
 
 PARAMS = ("q", "q_bias", "q_bias_rate", "r_encoder", "r_igps")
-#: values in one sweep, as the scenario's ``tune:`` lists allow (config.Sweep); a grid point is a whole
-#: closed-loop run (seconds each), so a thousand is already hours
-MAX_SWEEP = 1000
+#: values in one sweep (config.MAX_SWEEP; ``parse_sweep`` lives in config, which checks a ``tune:`` section)
+MAX_SWEEP = C.MAX_SWEEP
+parse_sweep = C.parse_sweep
 #: runs in a whole grid (points x seeds), as ``igps batch`` allows (batch.MAX_RUNS)
 MAX_GRID_RUNS = 10_000
-
-
-def parse_sweep(text: str | list[float], what: str) -> list[float]:
-    """A sweep: a list, ``a,b,c``, or ``lo:hi:n`` (n values log-spaced from lo to hi, inclusive)."""
-    if isinstance(text, list):
-        values = [float(v) for v in text]
-    elif ":" in text:
-        parts = text.split(":")
-        try:
-            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
-        except (ValueError, IndexError):
-            raise ConfigError(f"{what}: expected lo:hi:n, e.g. 1e-9:1e-3:13, got '{text}'") from None
-        if len(parts) != 3 or n < 1:
-            raise ConfigError(f"{what}: expected lo:hi:n with n >= 1, got '{text}'")
-        if n > MAX_SWEEP:
-            # checked before the values are made: 1e9 of them would take minutes and gigabytes
-            raise ConfigError(f"{what}: {n} values, more than {MAX_SWEEP} in one sweep, in '{text}'")
-        if lo <= 0 or hi <= 0:
-            raise ConfigError(f"{what}: a covariance range must be positive, got '{text}'")
-        values = list(np.geomspace(lo, hi, n)) if n > 1 else [lo]
-    else:
-        try:
-            values = [float(v) for v in C.option_list(text, what)]
-        except ValueError:
-            raise ConfigError(f"{what}: expected numbers, got '{text}'") from None
-    if not values:
-        raise ConfigError(f"{what}: the range is empty")
-    bad = [v for v in values if not (math.isfinite(v) and v > 0)]
-    if bad:
-        raise ConfigError(f"{what}: covariances must be positive and finite, got {bad[0]:g}")
-    return [float(f"{v:.6g}") for v in values]
 
 
 @dataclass(frozen=True)
