@@ -176,6 +176,26 @@ def test_a_nearly_full_disk_is_refused_before_simulating(tmp_path, tiny_fs):
     assert list((tiny_fs / "runs").iterdir()) == []  # no half-made run folder left behind
 
 
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["compare", "--strategies", "none,joint_traj"],
+        ["compare", "--sensors", "igps,kinect", "--strategies", "none"],
+        ["batch"],
+        ["tune-kf", "--strategy", "joint_traj", "--q", "1e-9,1e-8"],
+        ["budget", "--strategy", "joint_traj"],
+    ],
+    ids=lambda c: " ".join(c[:3]),
+)
+def test_a_sweep_on_a_nearly_full_disk_is_one_refusal_not_a_failed_run_each(tmp_path, tiny_fs, command):
+    """As igps run: exit 2 and one message before any run, not exit 1 with every run failed."""
+    path = write_yaml(tmp_path / "s.yaml", SHORT)
+    args = [command[0], str(path), *command[1:], "--out", str(tiny_fs / "out"), "--quiet", "--jobs", "1"]
+    r = subprocess.run([*IGPS, *args], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.count("MB free") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert not list((tiny_fs / "out").rglob("log.mcap"))  # nothing simulated
+
+
 def test_a_disk_that_fills_during_the_run_is_reported(tmp_path, tiny_fs, monkeypatch):
     import igps_cli.runner as runner
     from igps_cli.errors import OutputError

@@ -49,7 +49,14 @@ from igps_cli.experiments.executors import (
     make_executor,
 )
 from igps_cli.experiments.pool_server import default_jobs
-from igps_cli.io.run_folder import ensure_folder, prepare_output_file, read_json, write_json, write_text
+from igps_cli.io.run_folder import (
+    check_free_space,
+    ensure_folder,
+    prepare_output_file,
+    read_json,
+    write_json,
+    write_text,
+)
 from igps_cli.summary import Expectation, Summary
 
 #: Bump when the meaning of a stored result changes, so old results are not reused by ``--resume``.
@@ -638,6 +645,7 @@ def run_batch(
     out_dir = Path(out_dir)
     results_dir = out_dir / "results"
     ensure_folder(results_dir)
+    check_free_space(results_dir)
     execute = execute or make_executor("local")
     by_id = {p.id: p for p in plan}
     records: dict[str, RunRecord] = {}

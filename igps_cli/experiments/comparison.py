@@ -13,7 +13,7 @@ from igps_cli import config as C
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
-from igps_cli.io.run_folder import create_unique_folder, write_json
+from igps_cli.io.run_folder import MIN_FREE_BYTES, create_unique_folder, write_json
 from igps_cli.strategies import registry
 
 # --------------------------------------------------------------------------------------- compare
@@ -133,7 +133,9 @@ def compare(
     calibrated_urdf = calibrated_model(calibrated) if calibrated is not None else None
     strategies, run_strategies = _strategies(strategies)
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
-    folder = create_unique_folder(Path(out_dir or cfg.output.dir), f"compare-{cfg.name}")
+    folder = create_unique_folder(
+        Path(out_dir or cfg.output.dir), f"compare-{cfg.name}", min_free_bytes=MIN_FREE_BYTES
+    )
     results: dict[str, JobResult] = {}
     todo = compare_jobs(cfg, run_strategies, seeds, folder, calibrated_urdf)
     import_plotting_meanwhile(execute, len(todo), jobs or default_jobs())
@@ -299,7 +301,9 @@ def compare_sensors(
     """
     strategies, run_strategies = _strategies(strategies)
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
-    folder = create_unique_folder(Path(out_dir or cfg.output.dir), f"sensors-{cfg.name}")
+    folder = create_unique_folder(
+        Path(out_dir or cfg.output.dir), f"sensors-{cfg.name}", min_free_bytes=MIN_FREE_BYTES
+    )
     all_jobs = []
     for sensor in sensors:
         # named after the sensor too, so each run folder says which sensor it ran with

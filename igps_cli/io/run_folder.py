@@ -47,6 +47,24 @@ def ensure_folder(path: Path) -> Path:
     return path
 
 
+#: refuse to start a run, or a sweep's runs, with less free space than this in the output folder
+MIN_FREE_BYTES = 20_000_000
+
+
+def check_free_space(folder: Path, min_free_bytes: int = MIN_FREE_BYTES) -> None:
+    """OutputError if ``folder``'s disk has less than ``min_free_bytes`` free: said before a run, not during.
+
+    A sweep checks once before its first run (then each run checks its own folder), so a nearly full disk
+    is one message and exit 2, not a failed run per strategy or seed.
+    """
+    free = shutil.disk_usage(folder).free
+    if free < min_free_bytes:
+        raise OutputError(
+            f"output folder {folder}: only {free / 1e6:.1f} MB free; a run's log needs about 0.1 MB per "
+            f"simulated second (at least {min_free_bytes / 1e6:.0f} MB are required)"
+        )
+
+
 def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) -> Path:
     """A fresh folder ``parent/<stem>-<UTC stamp>-<4 hex>``, made by exclusive ``mkdir``.
 
@@ -81,13 +99,11 @@ def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) ->
         except OSError as e:
             shutil.rmtree(d, ignore_errors=True)
             raise OutputError(f"run folder {d}: cannot write ({e.strerror})") from None
-        free = shutil.disk_usage(d).free
-        if free < min_free_bytes:
+        try:
+            check_free_space(parent, min_free_bytes)
+        except OutputError:
             shutil.rmtree(d, ignore_errors=True)
-            raise OutputError(
-                f"output folder {parent}: only {free / 1e6:.1f} MB free; a run's log needs about 0.1 MB per "
-                f"simulated second (at least {min_free_bytes / 1e6:.0f} MB are required)"
-            )
+            raise
         return d
     raise OutputError(f"output folder {parent}: could not make a unique run folder")
 
