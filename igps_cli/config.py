@@ -1248,10 +1248,19 @@ def _holds(data: Any, loc: tuple[Any, ...]) -> bool:
     return True
 
 
+#: how a wrong value given by ``--set``, ``--seed`` or ``--strategy`` is named: the scenario it was set on,
+#: and that the value is the command line's, not the file's
+COMMAND_LINE = "{path} (the value set on the command line)"
+
+
 def _blamer(
     source: str, layers: list[tuple[str, dict[str, Any]]] | None
 ) -> Callable[[tuple[Any, ...]], str] | None:
-    """Who holds a field: the first layer (the child first) that has it, else ``source`` (--set, defaults)."""
+    """Who holds a field: the first layer (the child first) that has it, else ``source`` (defaults).
+
+    A layer is named by its file, or as :data:`COMMAND_LINE` says for the values of ``--set``, ``--seed``
+    and ``--strategy``: a wrong value given there is not the file's mistake.
+    """
     if not layers or len(layers) < 2:
         return None
 
@@ -1261,7 +1270,7 @@ def _blamer(
         # The deepest layer that set the field wins the merge: the first from the child that holds it.
         for name, data in layers:
             if _holds(data, loc):
-                return source if name == layers[0][0] else name
+                return name
         return source
 
     return blame
@@ -1314,7 +1323,7 @@ def load_config(path: Path | str, overrides: Mapping[str, Any] | None = None) ->
         raise KfTestFile(f"{path}: a kf-test file (kind: kf_test): run it with `igps kf-test {path}`")
     data = apply_overrides(merge_layers(layers), overrides or {})
     if overrides:  # a --set value is the command line's, not a file's
-        layers = [(str(path), apply_overrides({}, overrides)), *layers]
+        layers = [(COMMAND_LINE.format(path=path), apply_overrides({}, overrides)), *layers]
     cfg = validate_dict(data, str(path), layers)
     check_files(cfg, str(path))
     return cfg

@@ -761,3 +761,12 @@ def test_a_report_that_fails_late_names_its_option_and_the_other_is_written(tmp_
     with pytest.raises(B.OutputError, match=r"--junit .*j\.xml.*results are kept"):
         B.write_reports(result, junit=blocker / "j.xml", markdown=tmp_path / "m.md")
     assert "igps batch" in (tmp_path / "m.md").read_text()
+
+
+def test_a_bad_value_from_a_one_point_matrix_is_named_with_its_point(tmp_path):
+    """The file is fine; the matrix's value is not: the message says which variant, even for one point."""
+    f = write_yaml(tmp_path / "s.yaml", scenario("s"))
+    m = write_yaml(tmp_path / "m.yaml", {"strategy": ["foo"]})
+    r = run_cli("batch", str(f), "--matrix", str(m), "--out", str(tmp_path / "out"))
+    assert r.returncode == 2, r.stderr
+    assert "s.yaml [strategy=foo]: strategy: unknown strategy 'foo'" in r.stderr, r.stderr

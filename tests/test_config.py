@@ -310,8 +310,16 @@ def test_apply_overrides_refuses_bad_paths(dotted, pattern):
 
 
 def test_load_config_overrides_are_validated(short_yaml):
-    with pytest.raises(ConfigError, match=_errors(short_yaml, "controller.bogus") + "unknown key"):
+    # a wrong --set value is named as the command line's, on the file it was set on (the file is fine)
+    given = re.escape(f"{short_yaml} (the value set on the command line): ")
+    with pytest.raises(ConfigError, match=given + r"controller\.bogus: unknown key"):
         load_config(short_yaml, {"controller.bogus": 1})
+    with pytest.raises(ConfigError, match=given + r"seed: -3 is out of range"):
+        load_config(short_yaml, {"seed": -3})
+    # the file's own mistake is still the file's, with or without --set values beside it
+    bad = write_yaml(short_yaml.parent / "bad.yaml", {**SHORT, "seed": -1})
+    with pytest.raises(ConfigError, match=_errors(bad, "seed") + "-1 is out of range"):
+        load_config(bad, {"sensors.igps.rate_hz": 40})
 
 
 def test_with_overrides_revalidates(short_yaml):

@@ -345,9 +345,10 @@ def plan_batch(
         points = m.points()
         for point in points:
             n_expanded += 1
+            # a matrix point is named even when it is the only one: its values are not the file's
             where = (
                 source
-                if len(points) == 1
+                if not point
                 else f"{source} [{', '.join(f'{k}={_fmt_value(v)}' for k, v in point.items())}]"
             )
             try:
