@@ -860,6 +860,15 @@ def report(
 
     with _command():
         r = make_report(run_dir, plot=not no_plot)
+    if r.integrity != "complete":
+        truncated = r.integrity == "truncated"
+        how = "ends before its summary and footer" if truncated else "has an unreadable summary"
+        err_console.print(
+            f"[yellow]warning:[/] {escape(str(r.log))}: {r.integrity} (it {how}); "
+            "the metrics are rebuilt from its readable part",
+            highlight=False,
+            soft_wrap=True,
+        )
     if json_:
         print(dumps({"metrics": r.metrics.to_dict(), "max_difference_mm": r.max_difference_mm}))
     else:

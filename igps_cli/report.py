@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from igps_cli.errors import ConfigError, OutputError
-from igps_cli.io.readers import read_poses, topic_counts
+from igps_cli.io.readers import NotMcapError, log_integrity, read_poses, topic_counts
 from igps_cli.io.run_folder import read_json
 from igps_cli.kinematics import matrix_from_quat
 from igps_cli.metrics import ErrorMetrics, error_metrics, polyline, target_error
@@ -32,28 +32,90 @@ class Report:
     summary_status: str | None
     max_difference_mm: float | None  # largest difference to summary.json's metrics, None without one
     plot: Path | None
+    integrity: str = "complete"  # of the log: "complete", "truncated" or "damaged" (see log_integrity)
+
+
+_KF_TEST_TOPIC = "/kf/"  # every topic of a kf-test log starts so (igps_cli.kf_test), none of a run's
 
 
 def _log_path(path: Path) -> Path:
+    """The log of a run folder, or the log itself.
+
+    A missing path, a folder without a log and a file that is not MCAP are each refused with what is wrong.
+    """
     if path.is_dir():
-        path = path / "log.mcap"
-    if not path.is_file():
+        log = path / "log.mcap"
+        if not log.is_file():
+            raise ConfigError(f"{path}: not a run folder (no log.mcap in it)")
+        return log
+    if not path.exists():
         raise ConfigError(f"{path}: no such log (give a run folder or a .mcap file)")
+    if not path.is_file():
+        raise ConfigError(f"{path}: not a run folder or a .mcap file")
+    if path.suffix != ".mcap":
+        try:
+            log_integrity(path)
+        except NotMcapError as e:
+            raise ConfigError(f"{path}: not a run folder (a file, and not an MCAP log: {e})") from None
+        except OSError as e:
+            raise ConfigError(f"{path}: cannot be read ({e.strerror or e})") from None
     return path
 
 
-def metrics_from_log(log: Path) -> tuple[ErrorMetrics, dict[str, np.ndarray]]:
+def _integrity(log: Path) -> str:
+    """``log_integrity`` of the log, its refusals as input errors naming the file."""
+    try:
+        return log_integrity(log)
+    except NotMcapError as e:
+        raise ConfigError(f"{log}: not an MCAP file ({e})") from None
+    except OSError as e:
+        raise ConfigError(f"{log}: cannot be read ({e.strerror or e})") from None
+
+
+def _kf_test_refusal(where: Path, *, summary: bool) -> ConfigError:
+    why = " (its summary.json is the kf-test's own)" if summary else " (its log holds only /kf/ topics)"
+    return ConfigError(f"{where}: a kf-test run; igps report rebuilds scenario runs{why}")
+
+
+def _refuse_a_kf_test_folder(log: Path) -> None:
+    """A kf-test run folder, known by its summary.json's ``kind`` (checked before its log is read)."""
+    try:
+        data = read_json(log.parent / "summary.json")
+    except Exception:  # no summary, or a malformed one: the log decides (and a bad summary is reported later)
+        return
+    if isinstance(data, dict) and data.get("kind") == "kf-test":
+        raise _kf_test_refusal(log.parent, summary=True)
+
+
+def metrics_from_log(log: Path, integrity: str = "complete") -> tuple[ErrorMetrics, dict[str, np.ndarray]]:
     """The run's error metrics from the log, plus the arrays they were computed from (for the plots).
 
     The scored ticks are those of ``/ee/motion``; the user's path is ``/ee/reference``; the true tool is
     ``/ee/true`` at the scored ticks and the desired one ``/ee/desired``. The sensor-measured error takes
     every ``/igps/pose`` reading delivered at a scored control tick (the first control tick at or after
     its arrival), mapped to the base frame through ``/igps/frame_calibrated``, the controller's belief.
+
+    ``integrity`` (``log_integrity``'s answer) only words the error for a log without motion: a complete
+    log that has none recorded none, a truncated or damaged one may have lost it.
     """
     counts = topic_counts(log)
     for topic in ("/ee/motion", "/ee/reference"):
-        if not counts.get(topic):
-            raise ConfigError(f"{log}: the log has no {topic} messages (no motion was recorded)")
+        if counts.get(topic):
+            continue
+        kf_test = any(t.startswith(_KF_TEST_TOPIC) for t in counts)
+        if kf_test and not any(t.startswith("/ee/") for t in counts):
+            raise _kf_test_refusal(log.parent if log.name == "log.mcap" else log, summary=False)
+        if integrity == "truncated":
+            raise ConfigError(
+                f"{log}: truncated (it ends before its summary and footer, as when a run is killed), "
+                f"and its readable part ({sum(counts.values())} messages) has no {topic} messages"
+            )
+        if integrity == "damaged":
+            raise ConfigError(
+                f"{log}: damaged (its summary or footer cannot be read), "
+                f"and its readable part ({sum(counts.values())} messages) has no {topic} messages"
+            )
+        raise ConfigError(f"{log}: the log has no {topic} messages (no motion was recorded)")
     true = read_poses(log, "/ee/true")
     desired = read_poses(log, "/ee/desired")
     motion = read_poses(log, "/ee/motion")
@@ -118,15 +180,19 @@ def report(path: Path, *, plot: bool = True) -> Report:
     """Recompute a run's metrics from its log; compare with summary.json; redraw the plot.
 
     Raises:
-        ConfigError: no log, a damaged log, or a summary.json that is not a run summary.
+        ConfigError: no log, a file that is not MCAP, a damaged or truncated log without the motion, a
+            kf-test run, or a summary.json that is not a run summary. (A truncated or damaged log whose
+            readable part holds the motion is rebuilt from it: ``Report.integrity`` says so.)
         OutputError: the plot cannot be written (a read-only run folder: ``plot=False`` skips it).
     """
     log = _log_path(Path(path))
+    _refuse_a_kf_test_folder(log)
+    integrity = _integrity(log)
     out = log.parent / "report.png" if plot else None
     if out is not None and not os.access(log.parent, os.W_OK):
         raise OutputError(f"{log.parent}: not writable, report.png cannot be written (use --no-plot)")
     try:
-        metrics, arrays = metrics_from_log(log)
+        metrics, arrays = metrics_from_log(log, integrity)
     except ConfigError:
         raise
     except Exception as e:
@@ -155,7 +221,7 @@ def report(path: Path, *, plot: bool = True) -> Report:
             plot_report(arrays, metrics, out, title=log.parent.name)
         except OSError as e:
             raise OutputError(f"{out}: cannot write ({e.strerror or e}; use --no-plot)") from None
-    return Report(log, metrics, status, diff, out)
+    return Report(log, metrics, status, diff, out, integrity)
 
 
 def plot_report(arrays: dict[str, np.ndarray], metrics: ErrorMetrics, path: Path, title: str) -> None:

@@ -359,6 +359,112 @@ def test_report_on_a_malformed_summary_is_a_clean_error(tmp_path, short_run, tex
     assert "summary.json: not a run summary" in r.stderr and "Traceback" not in r.stderr
 
 
+def _one_error_line(r: subprocess.CompletedProcess) -> str:
+    """The single ``error:`` line a bad input gets: exit 2, no traceback, nothing else on stderr."""
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("error: "), line
+    return line
+
+
+def _cut_before_summary(path: Path) -> None:
+    """Drop the summary section and footer (as a run killed after its last chunk was written would)."""
+    data = path.read_bytes()
+    assert data[-8:] == b"\x89MCAP0\r\n"
+    summary_start = int.from_bytes(data[-28:-20], "little")  # the footer's summary_start field
+    assert 0 < summary_start < len(data) - 37
+    path.write_bytes(data[:summary_start])
+
+
+@pytest.mark.parametrize(
+    ("damage", "expected"),
+    [
+        (lambda p: p.write_bytes(b""), "log.mcap: not an MCAP file (the file is empty)"),
+        (lambda p: p.write_bytes(os.urandom(5000)), "log.mcap: not an MCAP file (it does not start with"),
+        (lambda p: p.write_bytes(b"name: short\n" * 100), "log.mcap: not an MCAP file"),
+        (lambda p: p.write_bytes(p.read_bytes()[:100]), "log.mcap: truncated"),
+        (lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 2]), "log.mcap: truncated"),
+    ],
+    ids=["empty", "random", "text", "100-bytes", "half"],
+)
+def test_report_names_what_is_wrong_with_the_log(tmp_path, short_run, damage, expected):
+    d = _copy(short_run, tmp_path / "run")
+    damage(d / "log.mcap")
+    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    assert f"{d}/{expected}" in line, line
+    if "truncated" in expected:  # what the readable part lacks, on the same line
+        assert "readable part" in line and "has no /ee/motion messages" in line, line
+    assert "no motion was recorded" not in line, line
+
+
+def test_report_rebuilds_a_log_cut_short_after_its_last_chunk(tmp_path, short_run):
+    d = _copy(short_run, tmp_path / "run")
+    _cut_before_summary(d / "log.mcap")
+    r = _run(["report", str(d), "--no-plot"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "largest difference 0.00e+00" in r.stdout  # every message was in the complete chunks
+    assert f"warning: {d}/log.mcap: truncated" in r.stderr and "rebuilt from its readable part" in r.stderr
+
+
+def test_report_on_something_that_is_not_a_run_folder(tmp_path, short_run):
+    d = _copy(short_run, tmp_path / "run")
+    (d / "log.mcap").unlink()
+    line = _one_error_line(_run(["report", str(d)], tmp_path))
+    assert line == f"error: {d}: not a run folder (no log.mcap in it)"
+    for f in (Path(__file__).parent.parent / "configs" / "joint_traj.yaml", d / "summary.json"):
+        line = _one_error_line(_run(["report", str(f)], tmp_path))
+        assert line.startswith(f"error: {f}: not a run folder (a file, and not an MCAP log"), line
+    line = _one_error_line(_run(["report", str(tmp_path / "nothing")], tmp_path))
+    assert "nothing: no such log" in line
+
+
+def test_report_on_a_kf_test_run_says_it_is_one(tmp_path):
+    config = Path(__file__).parent.parent / "configs" / "kf_single.yaml"
+    r = _run(["kf-test", str(config), "--out", str(tmp_path / "kf")], tmp_path)
+    assert r.returncode == 0, r.stderr
+    (d,) = (tmp_path / "kf").iterdir()
+    for target in (d, d / "log.mcap"):
+        line = _one_error_line(_run(["report", str(target)], tmp_path))
+        assert line == (
+            f"error: {d}: a kf-test run; igps report rebuilds scenario runs "
+            "(its summary.json is the kf-test's own)"
+        ), line
+    bare = tmp_path / "bare"  # its log alone: the log's topics tell
+    bare.mkdir()
+    (bare / "log.mcap").write_bytes((d / "log.mcap").read_bytes())
+    line = _one_error_line(_run(["report", str(bare)], tmp_path))
+    assert line.startswith(f"error: {bare}: a kf-test run; igps report rebuilds scenario runs"), line
+
+
+def test_report_on_a_complete_log_without_motion_says_none_was_recorded(tmp_path, short_run):
+    import io
+
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    d = _copy(short_run, tmp_path / "run")
+    src = (short_run / "log.mcap").read_bytes()
+    with open(d / "log.mcap", "wb") as out:  # the same log, complete and valid, without /ee/motion
+        w = Writer(out)
+        w.start(profile="ros2", library="test")
+        schemas, channels = {}, {}
+        for schema, channel, message in make_reader(io.BytesIO(src)).iter_messages():
+            if channel.topic == "/ee/motion":
+                continue
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = w.register_channel(
+                    channel.topic, channel.message_encoding, schemas[schema.id], channel.metadata
+                )
+            w.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        w.finish()
+    assert topic_counts(d / "log.mcap").get("/ee/motion") is None
+    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    assert line == f"error: {d}/log.mcap: the log has no /ee/motion messages (no motion was recorded)"
+
+
 def _read_only(d: Path) -> Path:
     """``d`` made read-only: a read-only bind mount as root (who ignores permission bits), else chmod."""
     if os.geteuid() != 0:

@@ -34,6 +34,8 @@ __all__ = [
     "read_vector3",
     "topic_counts",
     "log_contents",
+    "log_integrity",
+    "NotMcapError",
 ]
 
 
@@ -110,6 +112,36 @@ class Vector3Series:
 
 
 _Decoded = tuple[Message, Any]
+
+
+class NotMcapError(ValueError):
+    """The file is not an MCAP file at all: empty, or it does not start with the MCAP magic."""
+
+
+def log_integrity(path: str | os.PathLike[str]) -> str:
+    """How whole an MCAP file is: ``"complete"``, ``"truncated"`` or ``"damaged"``.
+
+    Truncated: no trailing magic, the file was cut short (a crash, SIGKILL, a full disk). Damaged: it ends
+    like an MCAP file but its footer or summary cannot be read. The readers read both from their complete
+    chunks, so this only tells the caller what it has.
+
+    Raises:
+        NotMcapError: the file is empty or does not start with the MCAP magic.
+    """
+    with open(path, "rb") as f:
+        head = f.read(len(_MAGIC))
+        if not head:
+            raise NotMcapError("the file is empty")
+        if head != _MAGIC[: len(head)]:
+            raise NotMcapError("it does not start with the MCAP magic")
+        if _seeking_summary(f) is not None:
+            return "complete"
+        f.seek(0, os.SEEK_END)
+        size = f.tell()
+        if size < 2 * len(_MAGIC):
+            return "truncated"
+        f.seek(-len(_MAGIC), os.SEEK_END)
+        return "damaged" if f.read(len(_MAGIC)) == _MAGIC else "truncated"
 
 
 def _seeking_summary(f: IO[bytes]) -> SeekingReader | None:
