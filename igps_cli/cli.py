@@ -273,6 +273,9 @@ def _executor(kind: str, scheduler: str | None, jobs: int | None):
     from igps_cli.experiments.pool_server import runs_pool, start_worker_server
 
     execute = make_executor(kind, scheduler=scheduler, jobs=jobs)
+    check = getattr(execute, "check", None)
+    if check is not None:  # a --scheduler that is no scheduler: said before any folder is made
+        check()
     if runs_pool(kind, jobs):
         start_worker_server()
     return execute

@@ -377,6 +377,24 @@ def test_executor_factory_arguments():
         list(DaskExecutor(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)([Job("one", SHORT, None)], 1))
 
 
+def test_a_server_that_is_no_dask_scheduler_is_named_and_not_waited_on_for_ever(tmp_path):
+    """An HTTP server on the port: distributed's Client waited on it for ever; now one message, exit 2."""
+    import http.server
+    import threading
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        address = f"tcp://127.0.0.1:{server.server_address[1]}"
+        with pytest.raises(ExecutorError, match="not a Dask scheduler"):
+            DaskExecutor(scheduler=address, connect_timeout_s=2.0).check()
+        with pytest.raises(ExecutorError, match="not a Dask scheduler"):
+            list(DaskExecutor(scheduler=address, connect_timeout_s=2.0)([Job("one", SHORT, None)], 1))
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
 def test_local_executor_does_not_import_dask():
     code = (
         "import sys; from igps_cli.experiments import batch, executors; "

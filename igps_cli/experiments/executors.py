@@ -332,6 +332,11 @@ class DaskExecutor:
         """Never: every job runs on a Dask worker."""
         return False
 
+    def check(self) -> None:
+        """Before a command makes its folders: a ``scheduler`` must answer as a Dask scheduler."""
+        if self.scheduler:
+            _check_is_scheduler(self.scheduler, self.connect_timeout_s)
+
     def __call__(self, jobs: list[Job], workers: int) -> Iterator[JobResult]:
         """Submit every job, yield results as they complete (``as_completed``), close what was opened."""
         try:
@@ -344,6 +349,7 @@ class DaskExecutor:
         cluster = None
         try:
             if self.scheduler:
+                _check_is_scheduler(self.scheduler, self.connect_timeout_s)
                 try:
                     client = Client(self.scheduler, timeout=self.connect_timeout_s, set_as_default=False)
                 except (OSError, TimeoutError) as e:
@@ -440,6 +446,44 @@ def make_executor(
     if scheduler is not None:
         check_scheduler_address(scheduler)
     return DaskExecutor(scheduler=scheduler, jobs=jobs, retries=retries)
+
+
+def _check_is_scheduler(address: str, timeout_s: float) -> None:
+    """Ask ``address`` who it is (the scheduler's ``identity``), within ``timeout_s``; ExecutorError if not.
+
+    ``Client`` itself waits for ever on a server that accepts the connection but does not speak Dask's
+    protocol (an HTTP server on the port, say: a probe hung until it was killed). One short exchange first
+    turns that into a message; a real scheduler answers in milliseconds.
+    """
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def identity() -> object:
+        # connect's own timeout says "cannot connect" where nothing listens; the extra second is for a
+        # server that accepts but never completes Dask's handshake
+        comm = await asyncio.wait_for(connect(address, timeout=timeout_s), timeout_s + 1.0)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await asyncio.wait_for(comm.read(), timeout_s)
+        finally:
+            comm.abort()
+
+    try:
+        answer = asyncio.run(identity())
+    except TimeoutError:
+        raise ExecutorError(
+            f"--scheduler {address}: no answer in Dask's protocol within {timeout_s:g} s "
+            "(not a Dask scheduler?)"
+        ) from None
+    except OSError as e:
+        raise ExecutorError(f"--scheduler {address}: cannot connect ({e})") from None
+    except Exception as e:  # something answered, not in Dask's protocol
+        raise ExecutorError(
+            f"--scheduler {address}: not a Dask scheduler ({type(e).__name__}: {e})"
+        ) from None
+    if not (isinstance(answer, dict) and answer.get("type") == "Scheduler"):
+        raise ExecutorError(f"--scheduler {address}: not a Dask scheduler (it says it is {answer!r:.80})")
 
 
 #: the address schemes of distributed's comms (``distributed.comm.registry.backends``), named here so that
