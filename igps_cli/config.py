@@ -1333,6 +1333,7 @@ def check_files(cfg: ScenarioConfig, source: str) -> None:
     """Files the scenario names must exist (and a poses file must be one) before anything runs."""
     if not cfg.robot.urdf.is_file():
         raise ConfigError(f"{source}: robot.urdf: no such file: {cfg.robot.urdf}")
+    _check_urdf_document(cfg.robot.urdf, f"{source}: robot.urdf")
     if cfg.robot.controller_urdf is not None:
         check_controller_urdf(cfg.robot.controller_urdf, f"{source}: robot.controller_urdf")
     pf = cfg.trajectory.poses_file
@@ -1382,6 +1383,21 @@ def read_poses_file(path: Path) -> list[list[float]]:
     if not out:
         raise ConfigError(f"{path}: no poses in the file")
     return out
+
+
+def _check_urdf_document(path: Path, where: str) -> None:
+    """A URDF is XML with a ``<robot>`` root: anything else is named with its field before anything runs.
+
+    Only the document (a millisecond for a UR's 7 kB): the simulation's own loaders check the rest.
+    """
+    from xml.etree import ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as e:
+        raise ConfigError(f"{where}: {path}: not a URDF ({e})") from None
+    if root.tag != "robot":
+        raise ConfigError(f"{where}: {path}: not a URDF (its root element is <{root.tag}>, not <robot>)")
 
 
 def check_controller_urdf(path: Path, where: str) -> None:

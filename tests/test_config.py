@@ -412,3 +412,14 @@ def test_defaults_are_the_thesis_set_up(tmp_path):
     assert (cfg.kf.r_encoder, cfg.kf.r_igps, cfg.kf.q) == (1e-9, 1e-6, 1e-6)
     assert cfg.sim.physics_hz == 1000.0 and cfg.strategy == "none"
     assert cfg.output.dir == Path("runs")
+
+
+def test_a_robot_urdf_that_is_not_a_urdf_is_named_with_its_field(tmp_path):
+    not_xml = write_yaml(tmp_path / "scenario.yaml", SHORT)  # a YAML file given as the robot
+    other_root = tmp_path / "world.urdf"
+    other_root.write_text('<?xml version="1.0"?><sdf version="1.6"/>')
+    for urdf, why in ((not_xml, "line 1"), (other_root, "its root element is <sdf>")):
+        path = write_yaml(tmp_path / "s.yaml", {**SHORT, "robot": {**SHORT["robot"], "urdf": str(urdf)}})
+        with pytest.raises(ConfigError) as e:
+            load_config(path)
+        assert f"{path}: robot.urdf: {urdf}: not a URDF" in str(e.value) and why in str(e.value), str(e.value)
