@@ -788,3 +788,15 @@ def test_a_bad_value_from_a_one_point_matrix_is_named_with_its_point(tmp_path):
     r = run_cli("batch", str(f), "--matrix", str(m), "--out", str(tmp_path / "out"))
     assert r.returncode == 2, r.stderr
     assert "s.yaml [strategy=foo]: strategy: unknown strategy 'foo'" in r.stderr, r.stderr
+
+
+def test_a_batch_file_names_itself_for_what_it_lists_wrong(tmp_path):
+    no_list = write_yaml(tmp_path / "b1.yaml", {"matrix": {"seed": [1, 2]}})
+    r = run_cli("batch", str(no_list), "--out", str(tmp_path / "o1"))
+    assert r.returncode == 2 and f"{no_list}: a batch file (it has matrix:) with no scenarios" in r.stderr
+    missing = write_yaml(tmp_path / "b2.yaml", {"scenarios": ["gone.yaml", "none*.yaml"]})
+    r = run_cli("batch", str(missing), "--out", str(tmp_path / "o2"))
+    assert r.returncode == 2, r.stderr
+    assert f"{missing}: scenarios: gone.yaml: no such file or folder" in r.stderr, r.stderr
+    assert f"{missing}: scenarios: none*.yaml: no scenario file matches this pattern" in r.stderr
+    assert not (tmp_path / "o1").exists() and not (tmp_path / "o2").exists()

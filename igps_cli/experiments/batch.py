@@ -225,7 +225,11 @@ def _folder_files(folder: Path) -> list[Path]:
 
 
 def expand_paths(
-    paths: Iterable[str | Path], problems: list[str], base: Path | None = None, _depth: int = 0
+    paths: Iterable[str | Path],
+    problems: list[str],
+    base: Path | None = None,
+    _depth: int = 0,
+    listed_in: Path | None = None,
 ) -> list[tuple[Path, Matrix | None, tuple[Path, ...]]]:
     """Scenario files named by ``paths``, each with its batch file's matrix and the batch files above it.
 
@@ -235,28 +239,30 @@ def expand_paths(
     Files are taken as given; folders are searched recursively for ``*.yaml``/``*.yml`` (hidden entries
     skipped, sorted); globs (``configs/**/*.yaml``) are expanded here too, for shells and CI files that do
     not. A YAML file with a ``scenarios:`` key is a batch file: its ``scenarios`` (paths relative to it)
-    are expanded the same way, with its ``matrix:``. Problems are appended to ``problems``, not raised.
+    are expanded the same way, with its ``matrix:``. Problems are appended to ``problems``, not raised; a
+    path a batch file lists (``listed_in``) is named with that file.
     """
     out: list[tuple[Path, Matrix | None, tuple[Path, ...]]] = []
     named: set[Path] = set()  # files named one by one (not found in a folder or by a pattern)
     for item in paths:
         text = str(item)
+        given = f"{listed_in}: scenarios: {text}" if listed_in is not None else text
         p = Path(text) if base is None or Path(text).is_absolute() else base / text
         if _has_glob(text):
             matches = sorted(Path(m) for m in glob.glob(str(p), recursive=True))
             files = [m for m in matches if m.is_file() and m.suffix in SCENARIO_SUFFIXES]
             if not files:
-                problems.append(f"{text}: no scenario file matches this pattern")
+                problems.append(f"{given}: no scenario file matches this pattern")
             candidates = files
         elif p.is_dir():
             candidates = _folder_files(p)
             if not candidates:
-                problems.append(f"{text}: no *.yaml scenario files in this folder")
+                problems.append(f"{given}: no *.yaml scenario files in this folder")
         elif p.is_file():
             candidates = [p]
             named.add(p)
         else:
-            problems.append(f"{text}: no such file or folder")
+            problems.append(f"{given}: no such file or folder")
             continue
         for f in candidates:
             try:
@@ -271,6 +277,9 @@ def expand_paths(
                     problems.append(f"{f}: a kf-test file (kind: kf_test): run it with `igps kf-test {f}`")
                 continue
             if not _is_batch_file(data):
+                if "matrix" in data:  # no scenario has a matrix: a batch file whose list is missing
+                    problems.append(f"{f}: a batch file (it has matrix:) with no scenarios: list what to run")
+                    continue
                 out.append((f, None, ()))
                 continue
             unknown = [k for k in data if k not in BATCH_KEYS]
@@ -291,7 +300,7 @@ def expand_paths(
             except ConfigError as e:
                 problems.append(str(e))
                 continue
-            for sub, m, via in expand_paths(listed, problems, f.resolve().parent, _depth + 1):
+            for sub, m, via in expand_paths(listed, problems, f.resolve().parent, _depth + 1, listed_in=f):
                 out.append((sub, sub_matrix.merged(m) if m is not None else sub_matrix, (f, *via)))
     return out
 
