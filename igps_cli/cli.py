@@ -763,7 +763,6 @@ def calibrate(
             compliance=compliance,
             drive_rad_s=drive_rad_s,
         )
-        K.check_options(opts, joints)  # every bound, before the simulation is built: bad input is told fast
         show = not quiet and not json_
         with _running(False, "calibrate"):
             result = K.calibrate(
@@ -859,15 +858,14 @@ def report(
     ] = False,
 ) -> None:
     """Recompute a run's metrics and plots from its log alone, and check them against summary.json."""
+    from igps_cli.report import BROKEN_LOG
     from igps_cli.report import report as make_report
 
     with _command():
         r = make_report(run_dir, plot=not no_plot)
     if r.integrity != "complete":
-        truncated = r.integrity == "truncated"
-        how = "ends before its summary and footer" if truncated else "has an unreadable summary"
         err_console.print(
-            f"[yellow]warning:[/] {escape(str(r.log))}: {r.integrity} (it {how}); "
+            f"[yellow]warning:[/] {escape(str(r.log))}: {r.integrity} ({BROKEN_LOG[r.integrity]}); "
             "the metrics are rebuilt from its readable part",
             highlight=False,
             soft_wrap=True,

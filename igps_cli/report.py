@@ -53,21 +53,27 @@ def _log_path(path: Path) -> Path:
     if not path.is_file():
         raise ConfigError(f"{path}: not a run folder or a .mcap file")
     if path.suffix != ".mcap":
-        try:
-            log_integrity(path)
-        except NotMcapError as e:
-            raise ConfigError(f"{path}: not a run folder (a file, and not an MCAP log: {e})") from None
-        except OSError as e:
-            raise ConfigError(f"{path}: cannot be read ({e.strerror or e})") from None
+        _integrity(path, named=True)
     return path
 
 
-def _integrity(log: Path) -> str:
-    """``log_integrity`` of the log, its refusals as input errors naming the file."""
+#: why a log is not ``complete`` (``log_integrity``), as the messages of ``report`` say it
+BROKEN_LOG = {
+    "truncated": "it ends before its summary and footer, as when a run is killed",
+    "damaged": "its summary or footer cannot be read",
+}
+
+
+def _integrity(log: Path, *, named: bool = False) -> str:
+    """``log_integrity`` of the log, its refusals as input errors naming the file.
+
+    ``named``: a file given by name, not called ``.mcap``: if it is no MCAP log, it is no run folder either.
+    """
     try:
         return log_integrity(log)
     except NotMcapError as e:
-        raise ConfigError(f"{log}: not an MCAP file ({e})") from None
+        what = f"not a run folder (a file, and not an MCAP log: {e})" if named else f"not an MCAP file ({e})"
+        raise ConfigError(f"{log}: {what}") from None
     except OSError as e:
         raise ConfigError(f"{log}: cannot be read ({e.strerror or e})") from None
 
@@ -105,14 +111,9 @@ def metrics_from_log(log: Path, integrity: str = "complete") -> tuple[ErrorMetri
         kf_test = any(t.startswith(_KF_TEST_TOPIC) for t in counts)
         if kf_test and not any(t.startswith("/ee/") for t in counts):
             raise _kf_test_refusal(log.parent if log.name == "log.mcap" else log, summary=False)
-        if integrity == "truncated":
+        if integrity in BROKEN_LOG:
             raise ConfigError(
-                f"{log}: truncated (it ends before its summary and footer, as when a run is killed), "
-                f"and its readable part ({sum(counts.values())} messages) has no {topic} messages"
-            )
-        if integrity == "damaged":
-            raise ConfigError(
-                f"{log}: damaged (its summary or footer cannot be read), "
+                f"{log}: {integrity} ({BROKEN_LOG[integrity]}), "
                 f"and its readable part ({sum(counts.values())} messages) has no {topic} messages"
             )
         raise ConfigError(f"{log}: the log has no {topic} messages (no motion was recorded)")

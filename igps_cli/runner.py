@@ -24,8 +24,7 @@ from igps_cli import config as C
 from igps_cli.control import IntegralAction, JointControlLaw
 from igps_cli.errors import IgpsError, OutputError, PlanningError, SimulationError
 from igps_cli.estimation.stage import EstimationStage
-from igps_cli.io import run_folder
-from igps_cli.io.run_folder import create_unique_folder, write_json, write_text
+from igps_cli.io.run_folder import MIN_FREE_BYTES, create_unique_folder, write_json, write_text
 from igps_cli.kinematics import (
     JOINT_NAMES,
     IkSolver,
@@ -97,9 +96,6 @@ def _package_versions() -> dict[str, str]:
 #: step and the process's CPU time by then, so ``make bench`` can time a command from its launch to its
 #: first step (imports and set-up included)
 FIRST_STEP_ENV = "IGPS_FIRST_STEP_FILE"
-
-#: refuse to start a run with less free space than this in the output folder (here, so a test can lower it)
-MIN_FREE_BYTES = run_folder.MIN_FREE_BYTES
 
 
 def make_run_dir(parent: Path, name: str, strategy: str) -> Path:

@@ -433,16 +433,17 @@ def calibrate(
     ``joints`` (N, 6) replaces the generated calibration poses (they must be within the limits and free);
     ``joints_source`` (the file they came from) is what messages about them name.
     """
+    # what messages about given poses name: their file, as the CLI's --joints gave it
+    source = None if joints is None else (joints_source or "(poses given)")
+    if joints is not None and len(joints) != opts.poses:
+        opts = replace(opts, poses=len(joints))  # the bounds and the pool count the poses measured
+    check_options(opts, source)  # every bound first, before the simulation's imports: bad input is told fast
+
     from igps_cli.io.recorder import NullRecorder
     from igps_cli.runner import Simulation
     from igps_cli.world import NominalDynamics, nominal_with_payload_urdf
 
     say = progress or (lambda _m: None)
-    # what messages about given poses name: their file, as the CLI's --joints gave it
-    source = None if joints is None else (joints_source or "(poses given)")
-    if joints is not None and len(joints) != opts.poses:
-        opts = replace(opts, poses=len(joints))  # the bounds and the pool count the poses measured
-    check_options(opts, source)
     model_urdf = C.controller_urdf(cfg)
     chain = load_chain(model_urdf)
     n_total = opts.poses + opts.holdout

@@ -349,15 +349,11 @@ class DaskExecutor:
         cluster = None
         try:
             if self.scheduler:
-                _check_is_scheduler(self.scheduler, self.connect_timeout_s)
+                self.check()  # what answers there is a scheduler: Client would wait for ever on anything else
                 try:
                     client = Client(self.scheduler, timeout=self.connect_timeout_s, set_as_default=False)
                 except (OSError, TimeoutError) as e:
                     raise ExecutorError(f"--scheduler {self.scheduler}: cannot connect ({e})") from None
-                except (ValueError, MemoryError) as e:  # something answered, not in Dask's protocol
-                    raise ExecutorError(
-                        f"--scheduler {self.scheduler}: not a Dask scheduler ({type(e).__name__}: {e})"
-                    ) from None
             else:
                 n = max(1, min(self.jobs or workers or default_jobs(), len(jobs)))
                 # The workers' sampling profiler (a thread walking every stack each 10 ms) costs a
