@@ -1004,13 +1004,16 @@ def option_list(text: str, option: str) -> list[str]:
     the two must not look alike. A name given twice would run (or be counted) twice.
     """
     items = [s.strip() for s in text.split(",")]
+    # ``option`` heads each message; empty, the caller names the field (a scenario's ``tune:`` sweep)
+    head = f"{option}: " if option else ""
     if not any(items):
-        raise ConfigError(f"{option}: empty; name at least one, or leave the option out for all")
+        raise ConfigError(f"{head}empty; name at least one, or leave the option out for all")
     if "" in items:
-        raise ConfigError(f"{option} {text}: an empty item (two commas, or one at an end)")
+        given = f"{option} {text}" if option else text
+        raise ConfigError(f"{given}: an empty item (two commas, or one at an end)")
     twice = sorted({s for s in items if items.count(s) > 1})
     if twice:
-        raise ConfigError(f"{option}: {', '.join(twice)} listed twice")
+        raise ConfigError(f"{head}{', '.join(twice)} listed twice")
     return items
 
 

@@ -51,6 +51,8 @@ def test_parse_sweep_forms():
         ("1e-9:abc:3", "expected lo:hi:n"),
         ("1e-9:1e-3:0", "expected lo:hi:n with n >= 1"),
         ("1e-6,x", "expected numbers"),
+        ("1e-9,,1e-8", "1e-9,,1e-8: an empty item"),  # the field heads the message, once
+        ("1e-9,1e-9", "1e-9 listed twice"),
     ],
 )
 def test_validate_reads_a_tune_section_as_tune_kf_does(tmp_path, sweep, message):
