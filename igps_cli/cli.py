@@ -411,7 +411,8 @@ def compare(
         Path | None,
         typer.Option(
             "--calibrated",
-            help="An igps calibrate folder (or URDF): add calibrated none, + joint_traj, + joint_loop rows.",
+            help="An igps calibrate folder (or URDF): add calibrated none, + joint_traj, + joint_loop rows "
+            "(those of them --strategies names).",
         ),
     ] = None,
     quiet: QuietOpt = False,

@@ -231,6 +231,36 @@ def test_compare_adds_the_calibrated_rows_on_that_model(tmp_path):
     assert r.returncode == 2 and "--calibrated: no such file" in r.stderr, r.stderr
 
 
+def test_compare_narrowed_by_strategies_narrows_the_calibrated_rows(tmp_path):
+    """--strategies none --calibrated: calibration alone beside the baseline, no unasked closed loops."""
+    from igps_cli.experiments.comparison import calibrated_strategies, compare, count_runs
+
+    assert calibrated_strategies(None) == ("none", "joint_traj", "joint_loop")
+    assert calibrated_strategies(["pre_plan", "joint_loop"]) == ("joint_loop",)
+    assert count_runs(["none"], 2, calibrated=True) == 4
+    assert count_runs(None, 1, calibrated=True) == 4 + 3
+    urdf = tmp_path / "calibrated.urdf"
+    urdf.write_text(URDF.read_text())
+    cfg = C.load_config(write_yaml(tmp_path / "s.yaml", SHORT))
+    res = compare(cfg, strategies=["none"], out_dir=tmp_path / "out", jobs=1, calibrated=urdf)
+    assert [r.strategy for r in res.rows] == ["none", "calibrated+none"]
+    assert sorted(r.key for r in res.results) == ["calibrated+none/s3", "none/s3"]
+    # Narrowed to strategies that have no calibrated row: refused before any folder is made.
+    r = _cli(
+        "compare",
+        str(tmp_path / "s.yaml"),
+        "--strategies",
+        "pre_plan",
+        "--calibrated",
+        str(urdf),
+        "--out",
+        str(tmp_path / "refused"),
+        cwd=ROOT,
+    )
+    assert r.returncode == 2 and "--strategies names none of them" in r.stderr, r.stderr
+    assert not (tmp_path / "refused").exists()
+
+
 def test_backlash_is_said_not_silently_ignored(tmp_path):
     """Poses are placed, not approached: with backlash the result says the dead band was not seen."""
     scenario = write_yaml(tmp_path / "s.yaml", SHORT)

@@ -60,12 +60,24 @@ CALIBRATED_STRATEGIES = ("none", "joint_traj", "joint_loop")
 CALIBRATED_PREFIX = "calibrated+"
 
 
+def calibrated_strategies(asked: Iterable[str] | None) -> tuple[str, ...]:
+    """The strategies of the calibrated rows: all three, or those of them ``--strategies`` names.
+
+    A user who narrows the comparison to ``none`` wants calibration alone, not two more closed loops.
+    """
+    if asked is None:
+        return CALIBRATED_STRATEGIES
+    named = set(asked)
+    return tuple(s for s in CALIBRATED_STRATEGIES if s in named)
+
+
 def compare_jobs(
     cfg: C.ScenarioConfig,
     strategies: Iterable[str],
     seeds: Iterable[int],
     out_dir: Path,
     calibrated_urdf: Path | None = None,
+    calibrated_rows: Iterable[str] = CALIBRATED_STRATEGIES,
 ) -> list[Job]:
     """One job per strategy and seed, all on the same scenario (and per calibrated row, on its model)."""
     jobs = []
@@ -73,7 +85,7 @@ def compare_jobs(
     variants = [(s, s, {}) for s in strategies]
     if calibrated_urdf is not None:
         model = {"robot.controller_urdf": str(calibrated_urdf)}
-        variants += [(CALIBRATED_PREFIX + s, s, model) for s in CALIBRATED_STRATEGIES]
+        variants += [(CALIBRATED_PREFIX + s, s, model) for s in calibrated_rows]
     for seed in seeds:
         for label, strategy, extra in variants:
             data = C.apply_overrides(base, {"strategy": strategy, "seed": seed, **extra})
@@ -86,7 +98,7 @@ def compare_jobs(
 def count_runs(strategies: list[str] | None, n_seeds: int, calibrated: bool = False) -> int:
     """How many runs ``compare`` makes: the strategies (all by default) plus the baseline, per seed."""
     names = strategies or list(registry())
-    extra = len(CALIBRATED_STRATEGIES) if calibrated else 0
+    extra = len(calibrated_strategies(strategies)) if calibrated else 0
     return (len(names) + (0 if not strategies or "none" in strategies else 1) + extra) * n_seeds
 
 
@@ -127,23 +139,31 @@ def compare(
     """Run every strategy (or the ones named) on the same scenario and seeds; write compare.json and plots.
 
     ``calibrated`` (an ``igps calibrate`` folder or its calibrated.urdf) adds the rows ``calibrated+none``,
-    ``calibrated+joint_traj`` and ``calibrated+joint_loop``: the same scenario with that model as
-    ``robot.controller_urdf``, against the same uncalibrated baseline.
+    ``calibrated+joint_traj`` and ``calibrated+joint_loop`` (those of them ``strategies`` names, when it is
+    given): the same scenario with that model as ``robot.controller_urdf``, against the same uncalibrated
+    baseline.
     """
     calibrated_urdf = calibrated_model(calibrated) if calibrated is not None else None
+    asked = strategies
     strategies, run_strategies = _strategies(strategies)
+    calibrated_rows = calibrated_strategies(asked) if calibrated_urdf is not None else ()
+    if calibrated_urdf is not None and not calibrated_rows:
+        raise C.ConfigError(
+            f"--calibrated: its rows are calibrated {', '.join(CALIBRATED_STRATEGIES)}, "
+            f"and --strategies names none of them"
+        )
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
     folder = create_unique_folder(
         Path(out_dir or cfg.output.dir), f"compare-{cfg.name}", min_free_bytes=MIN_FREE_BYTES
     )
     results: dict[str, JobResult] = {}
-    todo = compare_jobs(cfg, run_strategies, seeds, folder, calibrated_urdf)
+    todo = compare_jobs(cfg, run_strategies, seeds, folder, calibrated_urdf, calibrated_rows)
     import_plotting_meanwhile(execute, len(todo), jobs or default_jobs())
     for r in execute(todo, jobs or default_jobs()):
         results[r.key] = r
         if on_result is not None:
             on_result(r)
-    labels = [*strategies, *(CALIBRATED_PREFIX + s for s in CALIBRATED_STRATEGIES if calibrated_urdf)]
+    labels = [*strategies, *(CALIBRATED_PREFIX + s for s in calibrated_rows)]
     rows = tuple(_stats(s, seeds, results) for s in labels)
     out = CompareResult(cfg.name, seeds, rows, tuple(results[k] for k in sorted(results)), folder)
     write_json(folder / "compare.json", compare_to_dict(out))
