@@ -42,8 +42,9 @@ joint_loop:
   proportional_gain: 0.0
   # Its own filter tuning, chosen by
   #   igps tune-kf configs/joint_traj.yaml --strategy joint_loop --q-bias 1e-9:1e-7:5 --model bias,bias_rate --seeds 3
-  # (seeds 1-3, path RMS: q_bias 1e-9 0.956 mm, 1e-8 0.722, 3.2e-8 0.696, 1e-7 0.762; bias_rate within
-  # 0.005 mm of bias, so the simpler model). joint_traj keeps the thesis's Q above: at its own best in the
+  # (seeds 1-3, path RMS of bias: q_bias 1e-9 0.956 mm, 3.2e-9 0.812, 1e-8 0.722, 3.2e-8 0.696, 1e-7 0.762;
+  # bias_rate is ahead at low q_bias, 0.808 at 1e-9, but at its best, 0.691 at 3.2e-8, within 0.005 mm of
+  # bias's best, so the simpler model). joint_traj keeps the thesis's Q above: at its own best in the
   # same sweep (q_bias 3.2e-8) it reaches 1.094 mm (README "The joint-loop controller").
   kf: {q_bias: 3.0e-8}
 pre_plan:
