@@ -17,7 +17,7 @@ import numpy as np
 
 from igps_cli.errors import ConfigError, OutputError
 from igps_cli.io.readers import NotMcapError, log_integrity, read_poses, topic_counts
-from igps_cli.io.run_folder import read_json
+from igps_cli.io.run_folder import LOG_NAME, read_json
 from igps_cli.kinematics import matrix_from_quat
 from igps_cli.metrics import ErrorMetrics, error_metrics, polyline, target_error
 from igps_cli.summary import Summary
@@ -44,7 +44,7 @@ def _log_path(path: Path) -> Path:
     A missing path, a folder without a log and a file that is not MCAP are each refused with what is wrong.
     """
     if path.is_dir():
-        log = path / "log.mcap"
+        log = path / LOG_NAME
         if not log.is_file():
             raise ConfigError(f"{path}: not a run folder (no log.mcap in it)")
         return log
@@ -110,7 +110,7 @@ def metrics_from_log(log: Path, integrity: str = "complete") -> tuple[ErrorMetri
             continue
         kf_test = any(t.startswith(_KF_TEST_TOPIC) for t in counts)
         if kf_test and not any(t.startswith("/ee/") for t in counts):
-            raise _kf_test_refusal(log.parent if log.name == "log.mcap" else log, summary=False)
+            raise _kf_test_refusal(log.parent if log.name == LOG_NAME else log, summary=False)
         if integrity in BROKEN_LOG:
             raise ConfigError(
                 f"{log}: {integrity} ({BROKEN_LOG[integrity]}), "

@@ -24,7 +24,7 @@ from igps_cli import config as C
 from igps_cli.control import IntegralAction, JointControlLaw
 from igps_cli.errors import IgpsError, OutputError, PlanningError, SimulationError
 from igps_cli.estimation.stage import EstimationStage
-from igps_cli.io.run_folder import MIN_FREE_BYTES, create_unique_folder, write_json, write_text
+from igps_cli.io.run_folder import LOG_NAME, MIN_FREE_BYTES, create_unique_folder, write_json, write_text
 from igps_cli.kinematics import (
     JOINT_NAMES,
     IkSolver,
@@ -836,7 +836,7 @@ def run_scenario(
                 "scenario": {"yaml": scenario_yaml},
                 "igps": {"seed": str(cfg.seed), **package_versions()},
             }
-            recorder = Recorder(run_dir / "log.mcap", metadata=meta)
+            recorder = Recorder(run_dir / LOG_NAME, metadata=meta)
     sim = None
     status, error, metrics = "complete", None, None
     try:

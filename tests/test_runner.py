@@ -72,6 +72,20 @@ def test_log_topics_follow_the_contract(joint_traj_run):
     assert meta["igps"]["seed"] == "3"
 
 
+def test_the_readers_take_the_run_folder_as_they_take_its_log(joint_traj_run, tmp_path):
+    """A user holds the run folder's name; every reader finds log.mcap in it, and says so when it is not."""
+    d = joint_traj_run.run_dir
+    log = d / "log.mcap"
+    assert topic_counts(d) == topic_counts(log)
+    assert read_metadata(d) == read_metadata(log)
+    poses, again = read_poses(d, "/ee/true"), read_poses(log, "/ee/true")
+    assert len(poses.stamp_ns) > 0 and np.array_equal(poses.stamp_ns, again.stamp_ns)
+    assert np.array_equal(poses.position, again.position)
+    with pytest.raises(FileNotFoundError, match="a folder with no log.mcap") as e:
+        topic_counts(tmp_path)
+    assert e.value.filename == tmp_path
+
+
 def test_log_values_read_back_field_by_field(joint_traj_run):
     log = joint_traj_run.run_dir / "log.mcap"
     desired = read_joint_states(log, "/joint_states/desired")

@@ -13,7 +13,7 @@ from igps_cli import config as C
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
-from igps_cli.io.run_folder import MIN_FREE_BYTES, create_unique_folder, write_json
+from igps_cli.io.run_folder import LOG_NAME, MIN_FREE_BYTES, create_unique_folder, write_json
 from igps_cli.strategies import registry
 
 # --------------------------------------------------------------------------------------- compare
@@ -253,7 +253,7 @@ def plot_compare(res: CompareResult, path: Path) -> None:
         strategy, s = r.key.split("/")
         if s != f"s{seed}" or not r.run_dir:
             continue
-        _, a = metrics_from_log(Path(r.run_dir) / "log.mcap")
+        _, a = metrics_from_log(Path(r.run_dir) / LOG_NAME)
         t, p_true = a["t"], a["p_true"]
         _, vec = nearest_on_polyline(p_true, a["path"])
         ax_err.plot(t, np.linalg.norm(vec, axis=1) * 1e3, label=strategy, lw=1)

@@ -57,7 +57,7 @@ from igps_cli.estimation.filter import (
     check_psd,
     history_steps_for,
 )
-from igps_cli.io.run_folder import create_unique_folder, write_json, write_text
+from igps_cli.io.run_folder import LOG_NAME, create_unique_folder, write_json, write_text
 from igps_cli.metrics import rms
 from igps_cli.signals import Interrupted, check_stop
 
@@ -655,7 +655,7 @@ def _simulate(cfg: KfTestConfig, model: KFModel, run_dir: Path | None, runner: A
     topics = tuple(f"/kf/sensor_{i}" for i in range(n_sensors))
     ns = [k * _NS_PER_S // f_o for k in range(n)]  # exact integer nanoseconds of every step
     recorder = (
-        Recorder(run_dir / "log.mcap", metadata=_metadata(cfg, runner))
+        Recorder(run_dir / LOG_NAME, metadata=_metadata(cfg, runner))
         if run_dir is not None and cfg.output.log
         else NullRecorder()
     )

@@ -1,13 +1,14 @@
 """Readers for the logs ``igps_cli.io.recorder`` writes: one topic as arrays, counts, metadata.
 
-They deliberately decode with mcap-ros2's own ``DecoderFactory`` rather than with the inverse of the
-encoder, so that tests reading logs back double as an independent check of the encoder. They also read
-files cut short by a crash (no summary, no footer) by falling back to a streaming read that keeps every
-complete chunk.
+Each takes a log.mcap or the run folder holding it. They deliberately decode with mcap-ros2's own
+``DecoderFactory`` rather than with the inverse of the encoder, so that tests reading logs back double as
+an independent check of the encoder. They also read files cut short by a crash (no summary, no footer) by
+falling back to a streaming read that keeps every complete chunk.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import struct
 from collections.abc import Callable, Iterator
@@ -22,6 +23,7 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
 from igps_cli.io.recorder import _JOINT_STATE, _NS_PER_S, _POSE_STAMPED, _VECTOR3_STAMPED
+from igps_cli.io.run_folder import LOG_NAME
 
 __all__ = [
     "JointStateSeries",
@@ -118,6 +120,24 @@ class NotMcapError(ValueError):
     """The file is not an MCAP file at all: empty, or it does not start with the MCAP magic."""
 
 
+def _log_file(path: str | os.PathLike[str]) -> str | os.PathLike[str]:
+    """The log itself: ``path``, or the log.mcap of the run folder ``path`` names.
+
+    Every reader takes either, as ``igps report`` does: a user holds the run folder's name.
+
+    Raises:
+        FileNotFoundError: ``path`` is a folder without a log.mcap.
+    """
+    if not os.path.isdir(path):
+        return path
+    log = os.path.join(path, LOG_NAME)
+    if not os.path.isfile(log):
+        raise FileNotFoundError(
+            errno.ENOENT, f"a folder with no {LOG_NAME} (a run folder holds its log there)", path
+        )
+    return log
+
+
 def log_integrity(path: str | os.PathLike[str]) -> str:
     """How whole an MCAP file is: ``"complete"``, ``"truncated"`` or ``"damaged"``.
 
@@ -128,7 +148,7 @@ def log_integrity(path: str | os.PathLike[str]) -> str:
     Raises:
         NotMcapError: the file is empty or does not start with the MCAP magic.
     """
-    with open(path, "rb") as f:
+    with open(_log_file(path), "rb") as f:
         head = f.read(len(_MAGIC))
         if not head:
             raise NotMcapError("the file is empty")
@@ -181,7 +201,7 @@ def _stream_records(f: IO[bytes]) -> Iterator[Any]:
 
 def _messages(path: str | os.PathLike[str], topic: str, schema_name: str) -> list[_Decoded]:
     """Decode every message of ``topic`` in file order, checking that it carries ``schema_name``."""
-    with open(path, "rb") as f:
+    with open(_log_file(path), "rb") as f:
         reader = _seeking_summary(f)
         if reader is not None:
             items = [
@@ -314,7 +334,7 @@ def read_vector3(path: str | os.PathLike[str], topic: str) -> Vector3Series:
 def topic_counts(path: str | os.PathLike[str]) -> dict[str, int]:
     """Number of messages per topic, from the summary statistics or, if absent, by streaming."""
     counts: dict[str, int] = {}
-    with open(path, "rb") as f:
+    with open(_log_file(path), "rb") as f:
         reader = _seeking_summary(f)
         summary = reader.get_summary() if reader is not None else None
         if summary is not None and summary.statistics is not None:
@@ -351,7 +371,7 @@ class LogContents:
 
 def log_contents(path: str | os.PathLike[str]) -> LogContents:
     """Topics, types, counts and time span from the summary of a complete file, else by streaming it."""
-    with open(path, "rb") as f:
+    with open(_log_file(path), "rb") as f:
         reader = _seeking_summary(f)
         summary = reader.get_summary() if reader is not None else None
         if summary is not None and summary.statistics is not None:
@@ -393,7 +413,7 @@ def log_contents(path: str | os.PathLike[str]) -> LogContents:
 def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
     """All Metadata records, name -> {key: value} (a later record of the same name wins)."""
     out: dict[str, dict[str, str]] = {}
-    with open(path, "rb") as f:
+    with open(_log_file(path), "rb") as f:
         reader = _seeking_summary(f)
         records = reader.iter_metadata() if reader is not None else _stream_records(f)
         for record in records:

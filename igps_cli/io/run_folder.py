@@ -32,6 +32,9 @@ from typing import Any
 
 from igps_cli.errors import OutputError
 
+#: a run's log, in its run folder (the readers and ``igps report`` find it there when given the folder)
+LOG_NAME = "log.mcap"
+
 #: the key a top-level JSON object gets when non-finite numbers in it were written as null
 NONFINITE_KEY = "nonfinite"
 
