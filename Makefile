@@ -12,10 +12,13 @@ setup: $(BIN)/igps
 	$(BIN)/python -m compileall -q igps_cli
 
 # torch first and pinned: an unpinned torch (pulled by pytorch-kinematics) would fetch a multi-GB CUDA build.
+# Where pip's own configuration offers no CPU wheel of it (this machine's wheel folder does), name PyTorch's
+# CPU index: make setup TORCH_INDEX=https://download.pytorch.org/whl/cpu
+TORCH_INDEX ?=
 $(BIN)/igps: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(BIN)/igps
 
