@@ -5,12 +5,15 @@ Speed goals live here, not in timed tests: each figure is printed with its targe
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -362,21 +365,29 @@ def bench_startup(repeats: int = 3) -> dict[str, float]:
     }
 
 
-def _jobs_speedup(name: str, *args: str, repeats: int) -> dict[str, float]:
+def _jobs_speedup(
+    name: str, *args: str, repeats: int, runs_in: Callable[[Path], list[float]] | None = None
+) -> dict[str, float]:
     """Whole ``igps`` commands, launch to exit, with ``--jobs 1`` against ``--jobs 2``.
 
     Alternated so that both see the same machine, each in a fresh output folder; the minimum of each.
+    ``runs_in`` reads the wall times of the command's runs from its output folder: given, the result also
+    holds their sum for the fastest command of each (``jobs1_runs_s``) and how many there were (``runs``).
     """
-    walls: dict[int, list[float]] = {1: [], 2: []}
+    walls: dict[int, list[tuple[float, list[float]]]] = {1: [], 2: []}
     for _ in range(repeats):
         for jobs in (1, 2):
             with tempfile.TemporaryDirectory() as tmp:
                 wall, code = _igps(*args, "--jobs", str(jobs), "--quiet", "--out", tmp)
+                runs = runs_in(Path(tmp)) if runs_in is not None and code == 0 else []
             if code != 0:
                 raise RuntimeError(f"{name}: igps {args[0]} --jobs {jobs} exited with {code}")
-            walls[jobs].append(wall)
-    one, two = min(walls[1]), min(walls[2])
-    return {"jobs1_wall_s": one, "jobs2_wall_s": two, "speedup": one / two}
+            walls[jobs].append((wall, runs))
+    (one, runs_1), (two, runs_2) = min(walls[1]), min(walls[2])
+    out = {"jobs1_wall_s": one, "jobs2_wall_s": two, "speedup": one / two}
+    if runs_in is not None:
+        out |= {"runs": float(len(runs_1)), "jobs1_runs_s": sum(runs_1), "jobs2_runs_s": sum(runs_2)}
+    return out
 
 
 def bench_tune_cold(repeats: int = 2) -> dict[str, float]:
@@ -387,12 +398,17 @@ def bench_tune_cold(repeats: int = 2) -> dict[str, float]:
     )
 
 
+def _batch_run_walls(folder: Path) -> list[float]:
+    """The wall time of every run of an ``igps batch`` output folder, from its ``results/*.json``."""
+    return [json.loads(p.read_text())["wall_s"] for p in sorted((folder / "results").glob("*.json"))]
+
+
 def bench_batch_commands(repeats: int = 2) -> dict[str, float]:
     """``igps batch`` as a user waits for it, launch to exit: ``--jobs 1`` against ``--jobs 2``.
 
     The eight runs of ``bench_batch`` (configs/ci over seeds 1 and 2, slowed to about 2 s a run, no
     expectations). Whole commands count what each pays for its imports: the serial one in its first run,
-    the pool in its fork server.
+    the pool in its fork server. The runs' own wall times are kept too, for ``batch_size_model``.
     """
     from igps_cli.experiments.batch import BENCH_SPEED_M_S
 
@@ -401,7 +417,40 @@ def bench_batch_commands(repeats: int = 2) -> dict[str, float]:
         matrix.write_text("seed: [1, 2]\n")
         sets = ("--set", f"trajectory.max_tool_speed_m_s={BENCH_SPEED_M_S}", "--set", "expect=null")
         args = ("batch", str(CONFIGS / "ci"), "--matrix", str(matrix), *sets)
-        return _jobs_speedup("bench_batch_commands", *args, repeats=repeats)
+        return _jobs_speedup("bench_batch_commands", *args, repeats=repeats, runs_in=_batch_run_walls)
+
+
+def batch_size_model(measured: dict[str, float], target: float = 1.9) -> dict[str, float]:
+    """What each ``igps batch`` command pays once and per run, and what bounds ``--jobs 2``'s speed-up.
+
+    From one command of each (``bench_batch_commands``): a run costs its command ``per_run_j`` = the runs'
+    summed wall time / (jobs x runs), a worker's share of a run; the rest of the command's wall time,
+    ``once_j``, is what no second core shares: the imports before the first run (the serial command's in
+    it), a worker idle while the other finishes the last run, the table and the exit. Two bounds follow:
+
+    - ``slowdown``: how much longer a run takes beside another than alone (``2 per_run_2 / per_run_1 - 1``);
+      however many runs, the speed-up stays below ``bound`` = 2 / (1 + slowdown);
+    - ``runs_for_target``: were two runs at once each as fast as one alone, the smallest number of runs of
+      this length whose speed-up ``(once_1 + n per_run_1) / (once_2 + n per_run_1 / 2)`` reaches
+      ``target``: what the costs paid once alone ask.
+
+    The serial command imports toppra inside its first run (about half a second), the pool's fork server
+    before any: that import counts in the serial runs' share and in the pool's ``once``, so ``slowdown``
+    is understated and ``runs_for_target`` overstated by about that much.
+    """
+    n = measured["runs"]
+    fit: dict[str, float] = {}
+    for jobs in (1, 2):
+        per_run = measured[f"jobs{jobs}_runs_s"] / (jobs * n)
+        fit[f"jobs{jobs}_per_run_s"] = per_run
+        fit[f"jobs{jobs}_once_s"] = measured[f"jobs{jobs}_wall_s"] - n * per_run
+    fit["slowdown"] = 2 * fit["jobs2_per_run_s"] / fit["jobs1_per_run_s"] - 1
+    fit["bound"] = 2 / (1 + fit["slowdown"])
+    # target (once_2 + n r / 2) <= once_1 + n r  <=>  n r (1 - target / 2) >= target once_2 - once_1
+    need = target * fit["jobs2_once_s"] - fit["jobs1_once_s"]
+    per_run = fit["jobs1_per_run_s"] * (1 - target / 2)
+    fit["runs_for_target"] = float(max(1, math.ceil(need / per_run))) if target < 2 else math.inf
+    return fit
 
 
 def bench_cartesian_ik() -> dict[str, float]:
@@ -672,6 +721,28 @@ def main() -> None:
         )
     )
     rows.append(("igps batch speed-up --jobs 2 vs --jobs 1", f"{bc['speedup']:.2f}x", ">= 1.9x"))
+    fit = batch_size_model(bc)
+    rows.append(
+        (
+            "  paid once, --jobs 1 / --jobs 2 (all but the runs' shares)",
+            f"{fit['jobs1_once_s']:.2f} / {fit['jobs2_once_s']:.2f} s",
+            f"a run {fit['jobs1_per_run_s']:.2f} s alone",
+        )
+    )
+    rows.append(
+        (
+            "  a run beside another against alone; the speed-up's bound",
+            f"{100 * fit['slowdown']:+.1f} %",
+            f"{fit['bound']:.2f}x",
+        )
+    )
+    rows.append(
+        (
+            "  runs of this length 1.9x needs, by what is paid once",
+            f"{fit['runs_for_target']:.0f}",
+            "",
+        )
+    )
     rows.append(
         (
             "Dask per-run overhead vs pool (running LocalCluster)",
