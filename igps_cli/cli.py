@@ -749,11 +749,14 @@ def calibrate(
 ) -> None:
     """Calibrate the arm offline with the scenario's own sensor: calibrated.urdf for robot.controller_urdf."""
     from igps_cli.experiments import calibrate as K
-    from igps_cli.io.run_folder import create_unique_folder
+    from igps_cli.io.run_folder import check_output_folder, create_unique_folder
 
     with _command("nothing was written"):
         cfg = _load(scenario, set_, seed)
         q_given = K.read_joints(joints) if joints is not None else None
+        parent = Path(out or cfg.output.dir)
+        # said now, not after the measuring and the identification (minutes with the default options)
+        check_output_folder(parent, "--out" if out is not None else "output.dir")
         opts = K.CalibrationOptions(
             poses=len(q_given) if q_given is not None else poses,
             holdout=holdout,
@@ -773,12 +776,14 @@ def calibrate(
                 progress=(lambda m: err_console.print(m, highlight=False)) if show else None,
                 joints_source=joints,
             )
-        folder = create_unique_folder(Path(out or cfg.output.dir), f"{cfg.name}-calibrate")
+        folder = create_unique_folder(parent, f"{cfg.name}-calibrate")
         K.write_outputs(result, folder)
     if json_:
-        print(K.result_json(result))
+        print(K.result_json(result, folder))
         return
     console.print(render.calibration_table(result))
+    for line in () if quiet else result.warnings:
+        err_console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
     console.print(
         f"calibration folder: {folder}  (calibrated.urdf, calibration.json, calibration.png); "
         f"use it with --set robot.controller_urdf={folder / 'calibrated.urdf'}",

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import time
 import warnings
@@ -24,6 +25,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import yaml
 from conftest import IGPS, ROOT, SHORT, URDF, run_cli, write_yaml
 
 from igps_cli import config as C
@@ -150,7 +152,7 @@ def test_bad_input_exits_2_naming_the_problem(tmp_path):
     far = tmp_path / "far.yaml"
     far.write_text("- [0, -1.57, 1.57, -1.57, -1.57, 0]\n" * 7 + "- [0, 0, 0, 0, 0, 4.0]\n")
     r = _cli("calibrate", str(scenario), "--joints", str(far), cwd=ROOT)
-    assert r.returncode == 2 and "pose 7" in r.stderr and "cannot be reached" in r.stderr, r.stderr
+    assert r.returncode == 2 and "pose 8" in r.stderr and "cannot be reached" in r.stderr, r.stderr
     junk = tmp_path / "junk.urdf"
     junk.write_text("not xml")
     renamed = tmp_path / "renamed.urdf"
@@ -192,6 +194,8 @@ def test_same_seed_same_parameters_in_any_process(tmp_path):
         assert values[PARAMETER_NAMES[i]] == a.fit.theta[i]
     folder = next(tmp_path.glob("short-calibrate-*"))
     assert {p.name for p in folder.iterdir()} >= {"calibrated.urdf", "calibration.json", "calibration.png"}
+    # --json says where it wrote: a script finds the model it is to use
+    assert out["folder"] == str(folder) and out["calibrated_urdf"] == str(folder / "calibrated.urdf")
 
 
 def test_without_compliance_no_compliance_is_written():
@@ -261,6 +265,71 @@ def test_compare_narrowed_by_strategies_narrows_the_calibrated_rows(tmp_path):
     assert not (tmp_path / "refused").exists()
 
 
+GOOD_POSE = "[0, -1.57, 1.57, -1.57, -1.57, 0]"
+
+
+@pytest.mark.parametrize(
+    ("row", "message"),
+    [
+        ("[0, -1.57, 1.57, -1.57, -1.57]", "pose 3: expected a list of 6 joint angles"),
+        ("[0, -1.57, 1.57, -1.57, -1.57, 0, 0]", "pose 3: expected a list of 6 joint angles"),
+        ("[0, -1.57, true, -1.57, -1.57, 0]", "pose 3: True is not a finite joint angle"),
+        ("[0, -1.57, .nan, -1.57, -1.57, 0]", "pose 3: nan is not a finite joint angle"),
+        ("[0, -1.57, 1.57, -1.57, -1.57, x]", "pose 3: 'x' is not a finite joint angle"),
+    ],
+)
+def test_a_bad_joints_row_is_named_counting_from_one(tmp_path, row, message):
+    from igps_cli.experiments.calibrate import read_joints
+
+    path = tmp_path / "j.yaml"
+    path.write_text(f"- {GOOD_POSE}\n- {GOOD_POSE}\n- {row}\n")
+    with pytest.raises(ConfigError, match=re.escape(f"{path}: {message}")):
+        read_joints(path)
+
+
+@pytest.mark.parametrize(
+    ("pose", "message"),
+    [
+        ("[0, 0.3, 0, 0, 0, 0]", "pose 8 [0.0, 0.3, 0.0, 0.0, 0.0, 0.0]: the tool is"),  # under the table
+        ("[0, -1.57, 1.57, -1.57, 0.05, 0]", "at the elbow (q3 = 0) or wrist (q5 = 0) singularity"),
+    ],
+)
+def test_given_poses_keep_the_generated_poses_rules(tmp_path, pose, message):
+    """Below the table or at a singularity: refused by name, as the generated pose pool never draws them."""
+    cfg = C.load_config(write_yaml(tmp_path / "s.yaml", SHORT))
+    Q = np.array([[0.1 * i, -1.57, 1.57, -1.57, -1.57, 0] for i in range(7)] + [yaml.safe_load(pose)])
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        calibrate(
+            cfg, CalibrationOptions(poses=8, holdout=1, check_poses=1), joints=Q, joints_source="j.yaml"
+        )
+
+
+def test_a_pose_set_that_cannot_tell_the_parameters_apart_is_refused_before_measuring(tmp_path):
+    """Eight copies of one pose: the identification was a 2-minute stalled fit, exit 0, a model 2.8 m off."""
+    cfg = C.load_config(write_yaml(tmp_path / "s.yaml", SHORT))
+    Q = np.array([[0.0, -1.57, 1.57, -1.57, -1.57, 0.0]] * 8)
+    start = time.monotonic()
+    with pytest.raises(
+        ConfigError, match=r"^--joints same\.yaml: these 8 poses cannot tell the \d+ parameters apart"
+    ):
+        calibrate(
+            cfg, CalibrationOptions(poses=8, holdout=1, check_poses=1), joints=Q, joints_source="same.yaml"
+        )
+    assert time.monotonic() - start < 30.0  # before the simulation measures anything
+
+
+def test_an_output_folder_that_cannot_be_written_is_refused_before_the_work(tmp_path):
+    """It was found after the measuring and the identification, and their result lost."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    start = time.monotonic()
+    r = _calibrate_cli(out=a_file)
+    assert r.returncode == 2 and f"--out {a_file}: is a file, not a folder" in r.stderr, r.stderr
+    r = _calibrate_cli(out=a_file / "under")
+    assert r.returncode == 2 and f"{a_file} is a file, not a folder" in r.stderr, r.stderr
+    assert time.monotonic() - start < 20.0  # no simulation ran
+
+
 def test_backlash_is_said_not_silently_ignored(tmp_path):
     """Poses are placed, not approached: with backlash the result says the dead band was not seen."""
     scenario = write_yaml(tmp_path / "s.yaml", SHORT)
@@ -269,6 +338,18 @@ def test_backlash_is_said_not_silently_ignored(tmp_path):
     assert not any("backlash" in w for w in plain.warnings)
     loose = C.load_config(scenario, {"robot.errors.backlash_rad": [0.0, 1e-4, 1e-4, 0.0, 0.0, 0.0]})
     assert any("backlash" in w for w in calibrate(loose, opts).warnings)
+
+
+def test_the_command_prints_the_warnings(tmp_path):
+    """They were only in calibration.json: the backlash warning never reached the terminal."""
+    data = {**SHORT, "robot": {"errors": {"backlash_rad": [0.0, 1e-4, 1e-4, 0.0, 0.0, 0.0]}}}
+    scenario = write_yaml(tmp_path / "s.yaml", data)
+    r = _cli(
+        "calibrate", str(scenario), "--poses", "7", "--holdout", "1", "--settle-s", "0.1",
+        "--average-window-s", "0.1", "--check-poses", "5", "--out", str(tmp_path), cwd=ROOT,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "warning: robot.errors.backlash_rad is set" in r.stderr, r.stderr
 
 
 def test_driven_poses_calibrate_like_placed_ones(tmp_path):

@@ -161,6 +161,7 @@ class Fit:
     reduced_chi2: float
     iterations: int
     message: str
+    converged: bool = True  # False: the optimiser stopped on its evaluation budget or bad input
 
 
 def identify(chain: Chain, data: Data, w: Weights, kept: list[int]) -> Fit:
@@ -189,7 +190,7 @@ def identify(chain: Chain, data: Data, w: Weights, kept: list[int]) -> Fit:
     cov = np.linalg.pinv(J.T @ J) * chi2
     std[kept_a] = np.sqrt(np.maximum(np.diag(cov), 0.0))
     dropped = tuple(i for i in range(N_PARAMS) if i not in set(kept))
-    return Fit(full(res.x), std, tuple(kept), dropped, chi2, int(res.nfev), str(res.message))
+    return Fit(full(res.x), std, tuple(kept), dropped, chi2, int(res.nfev), str(res.message), res.status > 0)
 
 
 def parameter_names(indices: tuple[int, ...] | list[int]) -> list[str]:

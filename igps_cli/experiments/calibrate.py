@@ -56,6 +56,11 @@ SINGULARITY_MARGIN = 0.2
 #: The tool stays above the table the arm stands on (z of tool0 in base_link, m): the thesis's UR5 is
 #: table-mounted, and the probes need line of sight from the transmitters above.
 MIN_TOOL_Z_M = 0.05
+#: The largest condition number of a pose set's identification Jacobian (unit columns) that still determines
+#: its parameters: Gauss-Newton solves the normal equations, whose condition is this squared, and at
+#: 1 / sqrt(machine epsilon) ~ 6.7e7 they keep no significant digit. A spread set has 10-100; repeated or
+#: near-identical poses reach 1e15 and more, and their "fit" is noise (and minutes of a stalled optimiser).
+MAX_CONDITION_NUMBER = 1.0 / math.sqrt(float(np.finfo(float).eps))
 
 
 @dataclass(frozen=True)
@@ -389,18 +394,19 @@ def identifiable_count(compliance: bool) -> int:
 
 
 def read_joints(path: Path) -> np.ndarray:
-    """A pose set from a YAML file: a list of 6 joint angles (rad) per pose."""
+    """A pose set from a YAML file: a list of 6 joint angles (rad) per pose; a bad row is named (from 1)."""
     # The scenario files' reader: one line for a malformed file, the same size and alias-bomb limits.
     data = C.read_yaml_document(path, "pose list")
     if not isinstance(data, list):
         raise ConfigError(f"{path}: expected a list of poses, each a list of 6 joint angles (rad)")
-    try:
-        Q = np.array(data, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{path}: expected a list of poses, each a list of 6 joint angles (rad)") from None
-    if Q.ndim != 2 or Q.shape[1] != 6 or not np.isfinite(Q).all():
-        raise ConfigError(f"{path}: expected a list of poses, each a list of 6 finite joint angles (rad)")
-    return Q
+    for i, row in enumerate(data, start=1):
+        if not isinstance(row, list) or len(row) != 6:
+            raise ConfigError(f"{path}: pose {i}: expected a list of 6 joint angles (rad), got {row!r}")
+        for x in row:
+            # as in a scenario, true/false is no number (YAML would make it 1.0/0.0 rad)
+            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+                raise ConfigError(f"{path}: pose {i}: {x!r} is not a finite joint angle (rad)")
+    return np.array(data, dtype=float).reshape(-1, 6)
 
 
 def check_pose_count(n_poses: int, n_params: int, joints_source: Path | str | None = None) -> None:
@@ -502,6 +508,12 @@ def calibrate(
         Q_check = pool[picks[opts.holdout : opts.holdout + opts.check_poses]]
         J_cal = model_jacobian(chain, theta0, Q_cal, tau_of(Q_cal), w, np.array(kept))
         obs = observability(J_cal)
+        if not obs.condition_number <= MAX_CONDITION_NUMBER:
+            raise ConfigError(
+                f"{'--joints ' + str(source) if source else cfg.name}: these {len(Q_cal)} poses cannot "
+                f"tell the {len(kept)} parameters apart (condition number {obs.condition_number:.3g}, "
+                f"at most {MAX_CONDITION_NUMBER:.2g}): repeated or too similar poses; spread them out"
+            )
         say(
             f"{len(Q_cal)} poses, {len(kept)} identifiable parameters, "
             f"condition number {obs.condition_number:.1f}"
@@ -539,6 +551,8 @@ def calibrate(
     warnings = (
         [f"{lost} pose(s) had no sensor reading in their window (dropouts) and were skipped"] if lost else []
     )
+    if not fit.converged:
+        warnings.append(f"the least-squares fit did not converge ({fit.message}): do not use this model")
     if opts.drive_rad_s == 0.0 and any(b > 0.0 for b in cfg.robot.errors.backlash_rad):
         # Each pose is reached by placing the arm at rest, not by a move: with backlash the measured pose
         # sits where the controller's hold leaves it in the dead band, not where an approach from a given
@@ -592,10 +606,23 @@ def _check_joints(Q: np.ndarray, chain: Chain, scene, option: str = "--joints") 
     Q = np.asarray(Q, dtype=float)
     if Q.ndim != 2 or Q.shape[1] != 6 or not np.isfinite(Q).all():
         raise ConfigError(f"{option}: expected rows of 6 finite joint angles (rad), got shape {Q.shape}")
+    tool_z_m = fk_batch(chain, Q)[:, 2, 3]
     for i, q in enumerate(Q):
+        pose = f"{option}: pose {i + 1} {np.round(q, 3).tolist()}"
         if not scene.is_valid(q):
             what = "; ".join(scene.collisions(q) + scene.limit_violations(q)) or "not valid"
-            raise ConfigError(f"{option}: pose {i} {np.round(q, 3).tolist()} cannot be reached: {what}")
+            raise ConfigError(f"{pose} cannot be reached: {what}")
+        # the generated poses' rules (candidate_poses), for the same reasons
+        if tool_z_m[i] < MIN_TOOL_Z_M:
+            raise ConfigError(
+                f"{pose}: the tool is {1e3 * tool_z_m[i]:.0f} mm above the base, below the table "
+                f"(at least {1e3 * MIN_TOOL_Z_M:.0f} mm)"
+            )
+        if min(abs(math.sin(q[2])), abs(math.sin(q[4]))) < SINGULARITY_MARGIN:
+            raise ConfigError(
+                f"{pose}: at the elbow (q3 = 0) or wrist (q5 = 0) singularity "
+                f"(|sin q| must be at least {SINGULARITY_MARGIN})"
+            )
 
 
 def _geometry_check(chain: Chain, theta: np.ndarray, errors, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -656,6 +683,9 @@ def plot(result: CalibrationResult, path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
-def result_json(result: CalibrationResult) -> str:
-    """calibration.json as text (``--json``)."""
-    return json.dumps(result.to_dict(), allow_nan=False)
+def result_json(result: CalibrationResult, folder: Path | None = None) -> str:
+    """calibration.json as text (``--json``), with its folder: where a script finds calibrated.urdf."""
+    data = result.to_dict()
+    if folder is not None:
+        data = {"folder": str(folder), "calibrated_urdf": str(folder / "calibrated.urdf"), **data}
+    return json.dumps(data, allow_nan=False)

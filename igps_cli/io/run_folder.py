@@ -136,6 +136,27 @@ def check_output_file(path: Path, what: str) -> None:
         raise OutputError(f"{what} {path}: folder {parent} is not writable")
 
 
+def check_output_folder(folder: Path, what: str) -> None:
+    """Refuse, before any work, an output folder that could not be made or written when the work is done.
+
+    For a command whose results come after minutes of simulation (``calibrate``): it must be a folder or
+    not exist yet, and its nearest existing ancestor a writable folder. Nothing is created here.
+
+    Raises:
+        OutputError: naming ``what`` (the option, e.g. ``--out``) and the path.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{what} {folder}: is a file, not a folder")
+    existing = folder.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputError(f"{what} {folder}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK):
+        raise OutputError(f"{what} {folder}: folder {existing} is not writable")
+
+
 def prepare_output_file(path: Path, what: str) -> None:
     """``check_output_file``, then make the file's folder and write a probe file in it, before any work.
 
