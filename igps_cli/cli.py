@@ -877,20 +877,36 @@ def report(
             soft_wrap=True,
         )
     if json_:
-        print(dumps({"metrics": r.metrics.to_dict(), "max_difference_mm": r.max_difference_mm}))
+        print(
+            dumps(
+                {
+                    "metrics": r.metrics.to_dict(),
+                    "max_difference_mm": r.max_difference_mm,
+                    "disagreeing": [d.to_dict() for d in r.disagreeing],
+                }
+            )
+        )
     else:
         console.print(render.report_table(r))
         if r.max_difference_mm is None:
             console.print("no summary.json metrics to compare with", highlight=False)
         else:
             console.print(
-                f"summary.json ({r.summary_status}): largest difference {r.max_difference_mm:.2e}",
+                f"summary.json ({r.summary_status}): largest difference {r.max_difference_mm:.2e} mm",
                 highlight=False,
             )
         if r.plot:
             console.print(f"plot: {r.plot}", highlight=False)
-    if r.max_difference_mm is not None and r.max_difference_mm > 1e-9:
-        err_console.print("[bold red]the log and summary.json disagree[/]")
+    if r.disagreeing:
+        err_console.print("[bold red]the log and summary.json disagree:[/]")
+        for d in r.disagreeing:
+            theirs, mine = render.json_value(d.summary), render.json_value(d.log)
+            err_console.print(
+                f"  {d.metric}: summary.json {theirs}, the log {mine}",
+                highlight=False,
+                markup=False,
+                soft_wrap=True,
+            )
         raise typer.Exit(1)
 
 

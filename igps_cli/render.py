@@ -6,6 +6,7 @@ terminal, and a change of look touches one file.
 
 from __future__ import annotations
 
+import json
 import math
 from typing import TYPE_CHECKING
 
@@ -253,6 +254,14 @@ def kf_test_table(result: KfTestResult) -> Table:
     for name, rate_hz, delay_s, rms in result.rows():
         table.add_row(name, f"{rate_hz:g}", f"{delay_s:g}", f"{rms:.4f}")
     return table
+
+
+def json_value(v: object) -> str:
+    """A value as summary.json spells it (null, "abc", 1.5, [1, 2]), NaN as NaN: a disagreement's sides.
+
+    ``repr`` of floats, not a rounded format: two sides 1e-9 apart must not print the same.
+    """
+    return json.dumps(v, allow_nan=True)
 
 
 def report_table(r: Report) -> Table:

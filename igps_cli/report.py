@@ -8,10 +8,12 @@ uses, so the recomputed metrics equal the summary's to rounding.
 
 from __future__ import annotations
 
+import json
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +22,26 @@ from igps_cli.io.readers import NotMcapError, log_integrity, read_poses, topic_c
 from igps_cli.io.run_folder import LOG_NAME, read_json
 from igps_cli.kinematics import matrix_from_quat
 from igps_cli.metrics import ErrorMetrics, error_metrics, polyline, target_error
-from igps_cli.summary import Summary
+from igps_cli.summary import RUN_STATUSES, Summary
+
+#: how far a summary.json number may be from the log's and still agree (rounding, not a different run)
+TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class Disagreement:
+    """One metric (``path_rms_mm``, ``target_position_mm[0]``) whose summary.json value is not the log's.
+
+    The values are as read: the summary's may be anything a hand-edited file holds (null, a string).
+    """
+
+    metric: str
+    summary: Any
+    log: Any
+
+    def to_dict(self) -> dict[str, Any]:
+        """One entry of ``igps report --json``'s ``disagreeing``."""
+        return {"metric": self.metric, "summary": self.summary, "log": self.log}
 
 
 @dataclass(frozen=True)
@@ -30,9 +51,12 @@ class Report:
     log: Path
     metrics: ErrorMetrics
     summary_status: str | None
-    max_difference_mm: float | None  # largest difference to summary.json's metrics, None without one
+    #: largest difference of a millimetre metric to summary.json's (inf: one of them is not a number
+    #: there), None without summary.json metrics; counts and degrees are only in ``disagreeing``
+    max_difference_mm: float | None
     plot: Path | None
     integrity: str = "complete"  # of the log: "complete", "truncated" or "damaged" (see log_integrity)
+    disagreeing: tuple[Disagreement, ...] = ()  # every metric whose summary.json value is not the log's
 
 
 _KF_TEST_TOPIC = "/kf/"  # every topic of a kf-test log starts so (igps_cli.kf_test), none of a run's
@@ -158,23 +182,83 @@ def _sensor_points(log: Path, counts: dict, control_ns: np.ndarray, scored_ns: n
     return (readings.position[keep] @ T[:3, :3].T) + T[:3, 3]
 
 
-def _flat(d: dict, prefix: str = "") -> dict[str, float]:
-    out: dict[str, float] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flat(v, key + "."))
-        elif isinstance(v, list):
-            out.update({f"{key}[{i}]": float(x) for i, x in enumerate(v) if isinstance(x, int | float)})
-        elif isinstance(v, int | float) and v is not None:
-            out[key] = float(v)
-    return out
-
-
 def _why(e: Exception) -> str:
+    """What is wrong, in the user's words: never the exception's class name."""
     if isinstance(e, KeyError):
         return f"no {e.args[0]!r} field" if e.args else "a field is missing"
-    return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+    if isinstance(e, json.JSONDecodeError):
+        return f"not JSON: {e.msg} at line {e.lineno} column {e.colno}"
+    return str(e) or "malformed content"
+
+
+def _number(v: Any) -> bool:
+    """A JSON number (``True`` is an int to Python, not a number in a summary)."""
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _agree(summary: Any, log: Any) -> bool:
+    """Whether a summary.json value is the log's: numbers within ``TOLERANCE``; "not measured" alike.
+
+    The log's NaN (no samples, ``metrics.rms``) is matched by NaN or by null (strict JSON writes NaN as
+    null); its None (no targets) only by null. Anything else in the summary (a string, a NaN where the log
+    measured a number) disagrees: a check that skipped it would pass a summary that says nothing.
+    """
+    if log is None:
+        return summary is None
+    if math.isnan(log):
+        return summary is None or (_number(summary) and math.isnan(summary))
+    return _number(summary) and math.isfinite(summary) and abs(summary - log) <= TOLERANCE
+
+
+def compare(log: ErrorMetrics, summary: dict[str, Any]) -> tuple[list[Disagreement], float]:
+    """The metrics whose summary.json value is not the log's, and the largest millimetre difference.
+
+    Every field is compared, ``samples`` too: the log gives it exactly (the scored ticks of
+    ``/ee/motion``). ``summary`` is summary.json's ``metrics`` as read, with every field present.
+    """
+    out: list[Disagreement] = []
+    largest = 0.0
+    for f in fields(ErrorMetrics):
+        mine, theirs = getattr(log, f.name), summary[f.name]
+        if isinstance(mine, list):
+            if not isinstance(theirs, list) or len(theirs) != len(mine):
+                out.append(Disagreement(f.name, theirs, mine))
+                largest = math.inf if f.name.endswith("_mm") else largest
+                continue
+            pairs = [(f"{f.name}[{i}]", s, m) for i, (s, m) in enumerate(zip(theirs, mine, strict=True))]
+        else:
+            pairs = [(f.name, theirs, mine)]
+        for name, s, m in pairs:
+            if not _agree(s, m):
+                out.append(Disagreement(name, s, m))
+            if f.name.endswith("_mm") and m is not None and not math.isnan(m):
+                largest = max(largest, abs(s - m) if _number(s) and math.isfinite(s) else math.inf)
+    return out, largest
+
+
+def _summary_of_run(path: Path) -> tuple[Summary, dict[str, Any] | None]:
+    """summary.json as a ``Summary``, and its ``metrics`` as read (None: the run has none).
+
+    Raises:
+        ConfigError: not a run summary, naming the field: a status the runner never writes, a metrics
+            object without one of its fields, or anything ``Summary.from_dict`` cannot read.
+    """
+    try:
+        data = read_json(path)
+        if not isinstance(data, dict):
+            raise ValueError(f"a JSON {type(data).__name__}, not an object")
+        if data.get("status") not in RUN_STATUSES:
+            raise ValueError(f"status: not one of {', '.join(RUN_STATUSES)}")
+        metrics = data.get("metrics")
+        if metrics is not None:
+            if not isinstance(metrics, dict):
+                raise ValueError("metrics: not an object")
+            for f in fields(ErrorMetrics):
+                if f.name not in metrics:
+                    raise ValueError(f"metrics: no {f.name!r} field")
+        return Summary.from_dict(data), metrics
+    except Exception as e:  # input again: any malformed content is the same "not a run summary"
+        raise ConfigError(f"{path}: not a run summary ({_why(e)})") from None
 
 
 def report(path: Path, *, plot: bool = True) -> Report:
@@ -192,6 +276,9 @@ def report(path: Path, *, plot: bool = True) -> Report:
     out = log.parent / "report.png" if plot else None
     if out is not None and not os.access(log.parent, os.W_OK):
         raise OutputError(f"{log.parent}: not writable, report.png cannot be written (use --no-plot)")
+    summary_path = log.parent / "summary.json"
+    summary, summary_metrics = _summary_of_run(summary_path) if summary_path.is_file() else (None, None)
+    status = summary.status if summary is not None else None
     try:
         metrics, arrays = metrics_from_log(log, integrity)
     except ConfigError:
@@ -200,29 +287,15 @@ def report(path: Path, *, plot: bool = True) -> Report:
         # The log is input: a damaged file can make the MCAP reader fail in many ways (bad lengths,
         # bad compression, bad CDR); every one of them means the same to the user.
         raise ConfigError(f"{log}: damaged or not an igps log ({_why(e)})") from None
-    summary_path = log.parent / "summary.json"
-    status, diff = None, None
-    if summary_path.is_file():
-        try:
-            data = read_json(summary_path)
-            if not isinstance(data, dict):
-                raise TypeError(f"a JSON {type(data).__name__}, not an object")
-            summary = Summary.from_dict(data)
-            status = summary.status
-            if not isinstance(status, str):
-                raise TypeError(f"status is {status!r}")
-        except Exception as e:  # input again: any malformed content is the same "not a run summary"
-            raise ConfigError(f"{summary_path}: not a run summary ({_why(e)})") from None
-        if summary.metrics is not None:
-            a, b = _flat(metrics.to_dict()), _flat(summary.metrics.to_dict())
-            keys = [k for k in b if k != "samples"]
-            diff = max((abs(a[k] - b[k]) if k in a else math.inf) for k in keys) if keys else 0.0
+    disagreeing, diff = [], None
+    if summary_metrics is not None:
+        disagreeing, diff = compare(metrics, summary_metrics)
     if out is not None:
         try:
             plot_report(arrays, metrics, out, title=log.parent.name)
         except OSError as e:
             raise OutputError(f"{out}: cannot write ({e.strerror or e}; use --no-plot)") from None
-    return Report(log, metrics, status, diff, out, integrity)
+    return Report(log, metrics, status, diff, out, integrity, tuple(disagreeing))
 
 
 def plot_report(arrays: dict[str, np.ndarray], metrics: ErrorMetrics, path: Path, title: str) -> None:

@@ -19,6 +19,10 @@ from typing import Any
 from igps_cli.io.run_folder import read_json
 from igps_cli.metrics import ErrorMetrics
 
+#: every ``status`` a scenario run's summary.json can hold (``runner.run_scenario`` writes them): "running"
+#: while it runs (left so by a process killed outright), then how it ended
+RUN_STATUSES = ("running", "complete", "failed", "interrupted")
+
 
 @dataclass(frozen=True)
 class TrajectoryFacts:

@@ -494,6 +494,98 @@ def test_report_on_a_read_only_run_folder(tmp_path, short_run):
             subprocess.run(["umount", str(d)], check=False)
 
 
+def _edit_summary(d: Path, edit) -> None:
+    """Rewrite ``d``'s summary.json after ``edit(data)`` (plain JSON: NaN stays a literal)."""
+    data = json.loads((d / "summary.json").read_text())
+    edit(data)
+    (d / "summary.json").write_text(json.dumps(data))
+
+
+def test_report_names_the_metrics_that_disagree(tmp_path, short_run):
+    d = _copy(short_run, tmp_path / "run")
+    log = json.loads((short_run / "summary.json").read_text())["metrics"]
+
+    def edit(data):
+        data["metrics"]["path_rms_mm"] += 1e-3
+        data["metrics"]["sensor_samples"] += 1
+
+    _edit_summary(d, edit)
+    r = _run(["report", str(d), "--no-plot"], tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert lines[0] == "the log and summary.json disagree:"
+    rms, n = log["path_rms_mm"], log["sensor_samples"]
+    assert lines[1:] == [
+        f"  path_rms_mm: summary.json {rms + 1e-3!r}, the log {rms!r}",
+        f"  sensor_samples: summary.json {n + 1}, the log {n}",
+    ]
+    assert "largest difference 1.00e-03 mm" in r.stdout  # the path's, in mm; the count is not in it
+    j = _run(["report", str(d), "--no-plot", "--json"], tmp_path)
+    assert j.returncode == 1
+    out = json.loads(j.stdout)
+    assert out["max_difference_mm"] == pytest.approx(1e-3, abs=1e-12)
+    assert out["disagreeing"] == [
+        {"metric": "path_rms_mm", "summary": log["path_rms_mm"] + 1e-3, "log": log["path_rms_mm"]},
+        {"metric": "sensor_samples", "summary": log["sensor_samples"] + 1, "log": log["sensor_samples"]},
+    ]
+    ok = _run(["report", str(short_run), "--no-plot", "--json"], tmp_path)
+    assert ok.returncode == 0 and json.loads(ok.stdout)["disagreeing"] == []
+
+
+def test_report_compares_the_motion_samples(tmp_path, short_run):
+    """The log gives ``samples`` exactly (the scored ticks of /ee/motion), so it is compared too."""
+    d = _copy(short_run, tmp_path / "run")
+    _edit_summary(d, lambda data: data["metrics"].update(samples=data["metrics"]["samples"] - 1))
+    r = _run(["report", str(d), "--no-plot", "--json"], tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    ((entry),) = json.loads(r.stdout)["disagreeing"]
+    assert entry["metric"] == "samples" and entry["summary"] == entry["log"] - 1
+
+
+@pytest.mark.parametrize("value", ["NaN", "null", '"abc"', "true", "[1.0]"])
+def test_report_counts_a_summary_metric_that_is_not_a_number_as_a_disagreement(tmp_path, short_run, value):
+    d = _copy(short_run, tmp_path / "run")
+    data = json.loads((d / "summary.json").read_text())
+    data["metrics"]["path_rms_mm"] = "PLACEHOLDER"
+    (d / "summary.json").write_text(json.dumps(data).replace('"PLACEHOLDER"', value))
+    r = _run(["report", str(d), "--no-plot"], tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert f"  path_rms_mm: summary.json {value}, the log " in r.stderr, r.stderr
+
+
+def test_report_agrees_when_neither_side_measured_a_metric():
+    """The log's NaN (no samples) is the summary's NaN or null; its None (no targets) only null."""
+    from igps_cli.metrics import ErrorMetrics
+    from igps_cli.report import compare
+
+    nan = float("nan")
+    log = ErrorMetrics(1.0, 0.5, [0.1, 0.2, 0.3], 1.0, 0.5, sensor_path_max_mm=nan, sensor_path_rms_mm=nan)
+    summary = log.to_dict() | {"sensor_path_max_mm": None, "sensor_path_rms_mm": nan}
+    assert compare(log, summary) == ([], 0.0)
+    theirs = summary | {"sensor_path_max_mm": 0.0, "target_error_max_mm": nan, "path_rms_axis_mm": [0.1]}
+    found, largest = compare(log, theirs)
+    assert [x.metric for x in found] == ["path_rms_axis_mm", "target_error_max_mm", "sensor_path_max_mm"]
+    assert largest == float("inf")  # a millimetre list of another length: no difference to give
+
+
+def test_report_names_a_metric_missing_from_the_summary(tmp_path, short_run):
+    d = _copy(short_run, tmp_path / "run")
+    _edit_summary(d, lambda data: data["metrics"].pop("path_rms_mm"))
+    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    assert line == f"error: {d}/summary.json: not a run summary (metrics: no 'path_rms_mm' field)"
+
+
+@pytest.mark.parametrize("status", ["bogus", 3, None])
+def test_report_accepts_only_the_statuses_a_run_writes(tmp_path, short_run, status):
+    d = _copy(short_run, tmp_path / "run")
+    _edit_summary(d, lambda data: data.update(status=status))
+    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    assert line == (
+        f"error: {d}/summary.json: not a run summary (status: not one of running, complete, failed, "
+        "interrupted)"
+    )
+
+
 # --------------------------------------------------------------- Medium 11 and 12: output folders
 def test_two_compares_started_together_get_their_own_folders(tmp_path):
     path = write_yaml(tmp_path / "s.yaml", SHORT)
