@@ -117,7 +117,13 @@ def _refuse_a_kf_test_folder(log: Path) -> None:
         raise _kf_test_refusal(log.parent, summary=True)
 
 
-def metrics_from_log(log: Path, integrity: str = "complete") -> tuple[ErrorMetrics, dict[str, np.ndarray]]:
+#: the summary.json statuses of a run that stopped before its end, as ``metrics_from_log`` words them
+_STOPPED = {"failed": "failed", "interrupted": "was interrupted", "running": "had not ended (or was killed)"}
+
+
+def metrics_from_log(
+    log: Path, integrity: str = "complete", status: str | None = None
+) -> tuple[ErrorMetrics, dict[str, np.ndarray]]:
     """The run's error metrics from the log, plus the arrays they were computed from (for the plots).
 
     The scored ticks are those of ``/ee/motion``; the user's path is ``/ee/reference``; the true tool is
@@ -125,8 +131,10 @@ def metrics_from_log(log: Path, integrity: str = "complete") -> tuple[ErrorMetri
     every ``/igps/pose`` reading delivered at a scored control tick (the first control tick at or after
     its arrival), mapped to the base frame through ``/igps/frame_calibrated``, the controller's belief.
 
-    ``integrity`` (``log_integrity``'s answer) only words the error for a log without motion: a complete
-    log that has none recorded none, a truncated or damaged one may have lost it.
+    ``integrity`` (``log_integrity``'s answer) and ``status`` (summary.json's, None without one) only word
+    the error for a log without motion: a truncated or damaged one may have lost it; a complete one of a
+    run that stopped early (failed, interrupted, still "running") has none because the runner logs the
+    scored motion only once the motion is over (``runner.Simulation._score`` needs the whole path).
     """
     counts = topic_counts(log)
     for topic in ("/ee/motion", "/ee/reference"):
@@ -140,7 +148,16 @@ def metrics_from_log(log: Path, integrity: str = "complete") -> tuple[ErrorMetri
                 f"{log}: {integrity} ({BROKEN_LOG[integrity]}), "
                 f"and its readable part ({sum(counts.values())} messages) has no {topic} messages"
             )
-        raise ConfigError(f"{log}: the log has no {topic} messages (no motion was recorded)")
+        if status in _STOPPED:
+            raise ConfigError(
+                f"{log}: the run {_STOPPED[status]} before its motion ended (summary.json: status "
+                f"{status!r}); the scored motion (/ee/motion, /ee/reference) is logged only when the "
+                "motion ends, so there is nothing to score"
+            )
+        raise ConfigError(
+            f"{log}: the log has no {topic} messages (no scored motion was recorded; a run logs it "
+            "when its motion ends)"
+        )
     true = read_poses(log, "/ee/true")
     desired = read_poses(log, "/ee/desired")
     motion = read_poses(log, "/ee/motion")
@@ -280,7 +297,7 @@ def report(path: Path, *, plot: bool = True) -> Report:
     summary, summary_metrics = _summary_of_run(summary_path) if summary_path.is_file() else (None, None)
     status = summary.status if summary is not None else None
     try:
-        metrics, arrays = metrics_from_log(log, integrity)
+        metrics, arrays = metrics_from_log(log, integrity, status)
     except ConfigError:
         raise
     except Exception as e:

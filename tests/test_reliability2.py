@@ -462,7 +462,10 @@ def test_report_on_a_complete_log_without_motion_says_none_was_recorded(tmp_path
         w.finish()
     assert topic_counts(d / "log.mcap").get("/ee/motion") is None
     line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
-    assert line == f"error: {d}/log.mcap: the log has no /ee/motion messages (no motion was recorded)"
+    assert line == (
+        f"error: {d}/log.mcap: the log has no /ee/motion messages (no scored motion was recorded; a run "
+        "logs it when its motion ends)"
+    )
 
 
 def _read_only(d: Path) -> Path:
@@ -584,6 +587,28 @@ def test_report_accepts_only_the_statuses_a_run_writes(tmp_path, short_run, stat
         f"error: {d}/summary.json: not a run summary (status: not one of running, complete, failed, "
         "interrupted)"
     )
+
+
+def test_report_on_a_run_that_stopped_before_its_motion_ended(tmp_path):
+    """A failed run's complete log has no scored motion: the runner logs it when the motion ends."""
+    from igps_cli.errors import ConfigError
+    from igps_cli.report import metrics_from_log
+
+    path = write_yaml(tmp_path / "div.yaml", diverging_scenario())
+    r = _run(["run", str(path), "--out", str(tmp_path / "runs"), "--quiet"], tmp_path)
+    assert r.returncode == 2, r.stderr
+    (d,) = (tmp_path / "runs").iterdir()
+    assert json.loads((d / "summary.json").read_text())["status"] == "failed"
+    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    assert line == (
+        f"error: {d}/log.mcap: the run failed before its motion ended (summary.json: status 'failed'); "
+        "the scored motion (/ee/motion, /ee/reference) is logged only when the motion ends, so there is "
+        "nothing to score"
+    )
+    with pytest.raises(ConfigError, match=r"the run was interrupted before its motion ended"):
+        metrics_from_log(d / "log.mcap", status="interrupted")
+    with pytest.raises(ConfigError, match=r"the run had not ended \(or was killed\) before its motion"):
+        metrics_from_log(d / "log.mcap", status="running")
 
 
 # --------------------------------------------------------------- Medium 11 and 12: output folders
