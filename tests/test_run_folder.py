@@ -11,6 +11,7 @@ from pathlib import Path
 
 import matplotlib
 import pytest
+from conftest import IGPS
 
 from igps_cli.errors import OutputError
 from igps_cli.io.run_folder import create_unique_folder, dumps, loads, read_json, write_json
@@ -177,3 +178,30 @@ def test_plots_keep_the_callers_matplotlib_backend(tmp_path: Path) -> None:
         assert matplotlib.get_backend() == before
     finally:
         matplotlib.use("Agg")
+
+
+def test_a_run_folder_is_readable_as_the_umask_says(tmp_path: Path, short_yaml: Path) -> None:
+    """summary.json, scenario.yaml and metadata.yaml were 0600 (mkstemp's mode) beside a 0644 log.mcap:
+    unreadable to a CI artifact reader or a Dask worker of another user on a shared disk."""
+    out = tmp_path / "runs"
+    r = subprocess.run(
+        [
+            "sh",
+            "-c",
+            'umask 022; exec "$@"',
+            "sh",
+            *IGPS,
+            "run",
+            str(short_yaml),
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    (run_dir,) = out.iterdir()
+    modes = {p.name: p.stat().st_mode & 0o777 for p in run_dir.iterdir()}
+    assert modes == dict.fromkeys(["log.mcap", "summary.json", "scenario.yaml", "metadata.yaml"], 0o644)

@@ -247,6 +247,18 @@ def read_json(path: Path) -> Any:
 
 
 # ----------------------------------------------------------------------------------- atomic writes
+def _process_umask() -> int:
+    """The umask, read once at import (setting it is the only way to read it, so not later, in threads)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+#: the mode a plain ``open()`` would give a new file: mkstemp's files are 0600, so summary.json and the
+#: rest were unreadable to a CI artifact reader or a Dask worker of another user on a shared disk
+FILE_MODE = 0o666 & ~_process_umask()
+
+
 def write_text(path: Path, text: str) -> None:
     """Replace ``path`` with ``text`` atomically: a temporary file in the same folder, then ``os.replace``.
 
@@ -257,6 +269,7 @@ def write_text(path: Path, text: str) -> None:
     tmp: str | None = None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.fchmod(fd, FILE_MODE)
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
         os.replace(tmp, path)
