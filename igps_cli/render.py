@@ -337,6 +337,10 @@ def calibration_table(result) -> Table:
         (f"calibration ({len(result.q_calibration)})", result.before, result.after),
         (f"held out ({len(result.q_holdout)})", result.holdout_before, result.holdout_after),
     ):
+        if name.startswith("held out") and not len(result.q_holdout):
+            # zeros here would read as a perfect result; --holdout 0 measured nothing to check against
+            t.add_row("held out (0)", "-", "no poses held out", "", "")
+            continue
         for model, r in (("nominal", before), ("calibrated", after)):
             t.add_row(
                 name,

@@ -462,3 +462,26 @@ def test_the_pool_holds_every_pose_drawn_from_it():
     """Up to --check-poses 1000 are drawn beside the others; the defaults' pool (20 a measured pose) stays."""
     assert CalibrationOptions(poses=30, holdout=20, check_poses=50).pool_size() == 1000
     assert CalibrationOptions(poses=30, holdout=20, check_poses=1000).pool_size() >= 30 + 20 + 1000
+
+
+def test_no_held_out_poses_are_not_shown_as_a_perfect_result():
+    """--holdout 0 printed held-out rows of 0.0000 mm, which read as a perfect fit."""
+    from rich.console import Console
+
+    from igps_cli import render
+
+    res = SimpleNamespace(position_rms_mm=1.5, position_max_mm=2.5, orientation_rms_deg=0.01)
+    zero = SimpleNamespace(position_rms_mm=0.0, position_max_mm=0.0, orientation_rms_deg=0.0)
+    result = SimpleNamespace(
+        scenario="s", seed=1, q_calibration=np.zeros((7, 6)), before=res, after=res,
+        holdout_before=zero, holdout_after=zero, fit=SimpleNamespace(kept=(1, 2), dropped=(3,)),
+        observability=SimpleNamespace(condition_number=20.0, observability_index=0.1),
+        geometry_rms_mm=0.1, geometry_nominal_rms_mm=8.0,
+    )  # fmt: skip
+    console = Console(record=True, width=200)
+    for n_held, shown in ((0, "no poses held out"), (3, "held out (3)")):
+        result.q_holdout = np.zeros((n_held, 6))
+        console.print(render.calibration_table(result))
+        text = console.export_text()
+        assert shown in text
+        assert ("0.0000" in text) == (n_held == 3)
