@@ -292,6 +292,14 @@ def scenario_joint_range(cfg: C.ScenarioConfig, ik) -> np.ndarray:
     return np.stack([Q.min(axis=0), Q.max(axis=0)], axis=1)
 
 
+def _clear_of_singularities(Q: np.ndarray) -> np.ndarray:
+    """Per pose of ``Q`` (N, 6): elbow and wrist at least ``SINGULARITY_MARGIN`` from their singularities.
+
+    The one statement of the rule, for the generated pool and for poses a user gives.
+    """
+    return (np.abs(np.sin(Q[:, 2])) >= SINGULARITY_MARGIN) & (np.abs(np.sin(Q[:, 4])) >= SINGULARITY_MARGIN)
+
+
 def candidate_poses(
     rng: np.random.Generator, box: np.ndarray, chain: Chain, is_valid: Callable[[np.ndarray], bool], n: int
 ) -> np.ndarray:
@@ -301,8 +309,7 @@ def candidate_poses(
     out: list[np.ndarray] = []
     for _ in range(50):
         Q = rng.uniform(lo, hi, (4 * n, 6))
-        ok = (np.abs(np.sin(Q[:, 2])) >= SINGULARITY_MARGIN) & (np.abs(np.sin(Q[:, 4])) >= SINGULARITY_MARGIN)
-        ok &= fk_batch(chain, Q)[:, 2, 3] >= MIN_TOOL_Z_M
+        ok = _clear_of_singularities(Q) & (fk_batch(chain, Q)[:, 2, 3] >= MIN_TOOL_Z_M)
         for q in Q[ok]:
             if is_valid(q):
                 out.append(q)
@@ -607,6 +614,7 @@ def _check_joints(Q: np.ndarray, chain: Chain, scene, option: str = "--joints") 
     if Q.ndim != 2 or Q.shape[1] != 6 or not np.isfinite(Q).all():
         raise ConfigError(f"{option}: expected rows of 6 finite joint angles (rad), got shape {Q.shape}")
     tool_z_m = fk_batch(chain, Q)[:, 2, 3]
+    clear = _clear_of_singularities(Q)
     for i, q in enumerate(Q):
         pose = f"{option}: pose {i + 1} {np.round(q, 3).tolist()}"
         if not scene.is_valid(q):
@@ -618,7 +626,7 @@ def _check_joints(Q: np.ndarray, chain: Chain, scene, option: str = "--joints") 
                 f"{pose}: the tool is {1e3 * tool_z_m[i]:.0f} mm above the base, below the table "
                 f"(at least {1e3 * MIN_TOOL_Z_M:.0f} mm)"
             )
-        if min(abs(math.sin(q[2])), abs(math.sin(q[4]))) < SINGULARITY_MARGIN:
+        if not clear[i]:
             raise ConfigError(
                 f"{pose}: at the elbow (q3 = 0) or wrist (q5 = 0) singularity "
                 f"(|sin q| must be at least {SINGULARITY_MARGIN})"

@@ -111,6 +111,21 @@ def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) ->
     raise OutputError(f"output folder {parent}: could not make a unique run folder")
 
 
+def _check_nearest_folder(start: Path, head: str) -> None:
+    """The nearest existing one of ``start`` and its ancestors must be a writable folder.
+
+    What is missing below it is made when the output is written. ``head`` starts each message
+    (``--junit report.xml``).
+    """
+    existing = start.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputError(f"{head}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK):
+        raise OutputError(f"{head}: folder {existing} is not writable")
+
+
 def check_output_file(path: Path, what: str) -> None:
     """Refuse, before any work, an output file that could not be written when the work is done.
 
@@ -127,13 +142,7 @@ def check_output_file(path: Path, what: str) -> None:
         raise OutputError(f"{what} {path}: is a folder; give a file name, e.g. {path / 'report.xml'}")
     if path.exists() and not os.access(path, os.W_OK):
         raise OutputError(f"{what} {path}: not writable")
-    parent = path.absolute().parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise OutputError(f"{what} {path}: {parent} is a file, not a folder")
-    if not os.access(parent, os.W_OK):
-        raise OutputError(f"{what} {path}: folder {parent} is not writable")
+    _check_nearest_folder(path.absolute().parent, f"{what} {path}")
 
 
 def check_output_folder(folder: Path, what: str) -> None:
@@ -148,13 +157,7 @@ def check_output_folder(folder: Path, what: str) -> None:
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise OutputError(f"{what} {folder}: is a file, not a folder")
-    existing = folder.absolute()
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir():
-        raise OutputError(f"{what} {folder}: {existing} is a file, not a folder")
-    if not os.access(existing, os.W_OK):
-        raise OutputError(f"{what} {folder}: folder {existing} is not writable")
+    _check_nearest_folder(folder, f"{what} {folder}")
 
 
 def prepare_output_file(path: Path, what: str) -> None:
