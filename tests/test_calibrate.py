@@ -8,6 +8,7 @@ Covered here:
   * the analytic IK, seeded on the DH model, is exact on a calibrated chain;
   * bad input exits 2 with a message naming the problem (CLI subprocesses): non-finite and out-of-bound
     options are refused before anything runs, a --joints file's problems name that file in one line;
+  * too few poses is refused with the count of parameters the fit then identifies (34 on the UR5, not 36);
   * a calibration with no held-out poses plots without a matplotlib warning;
   * the same seed gives the same parameters, in this process and in a CLI subprocess.
 """
@@ -20,6 +21,7 @@ import re
 import subprocess
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -39,7 +41,13 @@ from igps_cli.calibration.model import (
     write_calibrated_urdf,
 )
 from igps_cli.errors import ConfigError
-from igps_cli.experiments.calibrate import CalibrationOptions, calibrate, check_options, plot
+from igps_cli.experiments.calibrate import (
+    CalibrationOptions,
+    calibrate,
+    check_options,
+    identifiable_count,
+    plot,
+)
 from igps_cli.kinematics import IkSolver, fk, load_chain
 
 CHAIN = load_chain(URDF)
@@ -485,3 +493,43 @@ def test_no_held_out_poses_are_not_shown_as_a_perfect_result():
         text = console.export_text()
         assert shown in text
         assert ("0.0000" in text) == (n_held == 3)
+
+
+class _StopBeforeMeasuring(Exception):
+    pass
+
+
+@pytest.mark.parametrize(
+    ("overrides", "compliance", "count"),
+    [
+        ({}, True, 34),  # the base joint's and the last wrist's gravity torque never change
+        ({}, False, 30),  # 4 per joint + base and tool
+        ({"robot.payload_com_m": [0.05, 0.0, 0.05]}, True, 35),  # off the tool axis: the last wrist's moves
+    ],
+)
+def test_too_few_poses_is_told_with_the_count_the_fit_identifies(overrides, compliance, count):
+    """The early check said 36 (6 compliances), while the fit then reported 34 identifiable parameters."""
+    cfg = C.load_config(JOINT_TRAJ, overrides)
+    opts = CalibrationOptions(poses=8, holdout=1, check_poses=1, compliance=compliance)
+    assert identifiable_count(cfg, opts) == count
+    said: list[str] = []
+
+    def stop(message: str) -> None:  # the fit's own count, said before anything is measured
+        said.append(message)
+        raise _StopBeforeMeasuring
+
+    with pytest.raises(_StopBeforeMeasuring):
+        calibrate(cfg, opts, progress=stop)
+    assert f"8 poses, {count} identifiable parameters," in said[0]
+    need = math.ceil(count / 6) + 1  # 6 equations per pose, and one more
+    message = f"--poses {need - 1}: too few poses for the {count} identifiable parameters"
+    with pytest.raises(ConfigError, match=re.escape(f"{message} (6 equations per pose: at least {need})")):
+        calibrate(cfg, replace(opts, poses=need - 1))
+
+
+def test_the_command_refuses_too_few_poses_with_the_robots_count(tmp_path):
+    r = _calibrate_cli("--poses", "3", out=tmp_path / "out")
+    assert r.returncode == 2, r.stderr
+    message = "--poses 3: too few poses for the 34 identifiable parameters (6 equations per pose: at least 7)"
+    assert r.stderr.strip() == f"error: {message}", r.stderr
+    assert not (tmp_path / "out").exists()

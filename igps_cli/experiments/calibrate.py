@@ -92,9 +92,9 @@ class CalibrationOptions:
 # ------------------------------------------------------------------------------------------ bounds
 # Every option is refused up front (before the pool or the simulation is built) outside these bounds.
 
-#: --poses: 36 parameters at most; 1000 poses are 6000 equations, over 160 per parameter, where more poses
-#: only average the noise down (a longer --average-window-s does that cheaper), and each pose brings 20
-#: candidates to collision-check and rank (pool_size)
+#: --poses: 36 parameters at most (34 on the UR5, identifiable_count); 1000 poses are 6000 equations, over
+#: 160 per parameter, where more poses only average the noise down (a longer --average-window-s does that
+#: cheaper), and each pose brings 20 candidates to collision-check and rank (pool_size)
 MAX_POSES = 1000
 #: --holdout: the held-out RMS of 1000 poses is already known to about 2 % (1 / sqrt(2 N))
 MAX_HOLDOUT = 1000
@@ -131,6 +131,8 @@ def _check_range(option: str, value: float, lo: float, hi: float, unit: str) -> 
 def check_options(opts: CalibrationOptions, joints_source: Path | str | None = None) -> None:
     """Refuse options out of their bounds (above) before anything is built or simulated.
 
+    Not the pose count against the parameters: that needs the scenario's robot and payload
+    (``identifiable_count``), and ``calibrate`` checks it next.
     ``joints_source``: the ``--joints`` file the calibration poses come from (``opts.poses`` is then its
     length), so messages name that file instead of a ``--poses`` the user never gave.
     """
@@ -138,7 +140,6 @@ def check_options(opts: CalibrationOptions, joints_source: Path | str | None = N
         _check_range("--poses", opts.poses, 0, MAX_POSES, "poses")
     elif opts.poses > MAX_POSES:
         raise ConfigError(f"--joints {joints_source}: {opts.poses} poses, more than {MAX_POSES}")
-    check_pose_count(opts.poses, identifiable_count(opts.compliance), joints_source)
     _check_range("--holdout", opts.holdout, 0, MAX_HOLDOUT, "poses")
     _check_range("--check-poses", opts.check_poses, 1, MAX_CHECK_POSES, "poses")
     _check_range("--settle-s", opts.settle_s, 0.0, MAX_SETTLE_S, "s")
@@ -389,15 +390,56 @@ def _recorder_strategy():
 # ------------------------------------------------------------------------------------------ calibrate
 
 
-#: Identifiable geometric parameters of a 6R arm whose tool pose (position and orientation) is measured
-#: against an unknown base and tool frame: 4 per revolute joint + 6 (Everett, Driels and Mooring 1987,
-#: "Kinematic modelling for robot calibration"); the column selection finds exactly these on the UR5.
-IDENTIFIABLE_GEOMETRIC = 30
+#: Generic poses the robot's identifiable parameters are counted at (``identifiable_count``): uniform in the
+#: joint limits, so with probability one no pose is special, and the column selection finds the structural
+#: redundancies only; 40 poses give 240 equations, several times the 54 columns.
+GENERIC_POSES = 40
 
 
-def identifiable_count(compliance: bool) -> int:
-    """How many parameters a calibration identifies: the geometric ones plus one compliance per joint."""
-    return IDENTIFIABLE_GEOMETRIC + (6 if compliance else 0)
+def identifiable_parameters(
+    chain: Chain, Q: np.ndarray, tau_g: np.ndarray, w: Weights, compliance: bool
+) -> tuple[list[int], np.ndarray]:
+    """The parameters the poses ``Q`` (N, 6) identify, and the identification Jacobian's columns for them.
+
+    Column selection (``identify.select_columns``, in ``PREFERENCE`` order) on the nominal model's Jacobian
+    at the poses and their gravity torques ``tau_g`` (N, 6): no measurement enters. Returns the kept
+    parameter indices and the Jacobian (6 N, len(kept)). The one computation of the count, for the fit's
+    pool and for ``identifiable_count``'s generic poses alike.
+    """
+    columns = np.arange(N_PARAMS) if compliance else np.arange(COMPLIANCE.start)
+    order = tuple(c for c in PREFERENCE if c in set(columns.tolist()))
+    J = model_jacobian(chain, np.zeros(N_PARAMS), Q, tau_g, w, columns)
+    kept_local, _ = select_columns(J, [int(np.nonzero(columns == c)[0][0]) for c in order])
+    return [int(columns[k]) for k in kept_local], J[:, kept_local]
+
+
+def _gravity_torques(gravity, Q: np.ndarray) -> np.ndarray:
+    """Gravity torques (N, 6) N m of the nominal model with its payload (``NominalDynamics``) at rest at Q."""
+    return np.array([gravity.inverse_dynamics(q, np.zeros(6), np.zeros(6)) for q in Q])
+
+
+def identifiable_count(cfg: C.ScenarioConfig, opts: CalibrationOptions) -> int:
+    """How many parameters a calibration of this robot and payload can identify, before any pose is drawn.
+
+    Not the model's 36 that are independent in general (4 per joint + base and tool, Everett, Driels and
+    Mooring 1987, plus one compliance per joint): a joint whose gravity torque never changes has a
+    compliance no measurement sees. On the UR5 that is the base joint (a vertical axis) and, with the
+    payload's centre of mass on the tool axis, the last wrist joint: 34. Counted by the fit's own column
+    selection (``identifiable_parameters``) at generic poses; the fit counts again at its pool, which only a
+    joint range too narrow to move every joint (``--spread-rad``) makes fewer.
+    """
+    from igps_cli.world import NominalDynamics, nominal_with_payload_urdf
+
+    model_urdf = C.controller_urdf(cfg)
+    chain = load_chain(model_urdf)
+    Q = np.random.default_rng(0).uniform(chain.limits[:, 0], chain.limits[:, 1], (GENERIC_POSES, 6))
+    gravity = NominalDynamics(model_urdf, nominal_with_payload_urdf(model_urdf, cfg.robot))
+    try:
+        tau_g = _gravity_torques(gravity, Q)
+    finally:
+        gravity.close()
+    kept, _ = identifiable_parameters(chain, Q, tau_g, _weights(cfg, opts), opts.compliance)
+    return len(kept)
 
 
 def read_joints(path: Path) -> np.ndarray:
@@ -451,6 +493,7 @@ def calibrate(
     if joints is not None and len(joints) != opts.poses:
         opts = replace(opts, poses=len(joints))  # the bounds and the pool count the poses measured
     check_options(opts, source)  # every bound first, before the simulation's imports: bad input is told fast
+    check_pose_count(opts.poses, identifiable_count(cfg, opts), source)  # a gravity model only: still fast
 
     from igps_cli.io.recorder import NullRecorder
     from igps_cli.runner import Simulation
@@ -473,8 +516,6 @@ def calibrate(
         },
         f"{cfg.name} (calibration)",
     )
-    columns = np.arange(N_PARAMS) if opts.compliance else np.arange(COMPLIANCE.start)
-    order = tuple(c for c in PREFERENCE if c in set(columns.tolist()))
     w = _weights(cfg, opts)
     sim = Simulation(sim_cfg, NullRecorder(), strategy_factory=_recorder_strategy())
     payload_text = nominal_with_payload_urdf(model_urdf, cfg.robot)
@@ -482,7 +523,7 @@ def calibrate(
     try:
 
         def tau_of(Q: np.ndarray) -> np.ndarray:
-            return np.array([gravity.inverse_dynamics(q, np.zeros(6), np.zeros(6)) for q in Q])
+            return _gravity_torques(gravity, Q)
 
         rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 15]))
         box = scenario_joint_range(cfg, sim.ik)
@@ -497,12 +538,9 @@ def calibrate(
                 f"joint range widened by {opts.spread_rad} rad (need {need}): widen --spread-rad"
             )
         theta0 = np.zeros(N_PARAMS)
-        tau_pool = tau_of(pool)
-        J_pool = model_jacobian(chain, theta0, pool, tau_pool, w, columns)
-        kept_local, _ = select_columns(J_pool, [int(np.nonzero(columns == c)[0][0]) for c in order])
-        kept = [int(columns[k]) for k in kept_local]
+        kept, J_kept = identifiable_parameters(chain, pool, tau_of(pool), w, opts.compliance)
         check_pose_count(opts.poses, len(kept), source)
-        blocks = J_pool[:, kept_local].reshape(len(pool), 6, len(kept_local))
+        blocks = J_kept.reshape(len(pool), 6, len(kept))
         if joints is None:
             chosen = greedy_d_optimal(blocks, opts.poses)
             Q_cal = pool[chosen]
