@@ -960,12 +960,12 @@ def _number(value: Any) -> float | None:
 
 
 def validation_message(
-    source: str, err: ValidationError, blame: Callable[[tuple[Any, ...]], str] | None = None
+    source: str, err: ValidationError, blame: Callable[[tuple[Any, ...], str], str] | None = None
 ) -> str:
     """A pydantic error as the few lines a user reads: where (file and field), and what is wrong.
 
-    ``blame`` names the file that holds a field (the base of an ``extends`` chain holds some), else
-    ``source``.
+    ``blame`` names the file that holds a field (the base of an ``extends`` chain holds some), or the
+    command line, from the error's location and message; else ``source``.
     """
     lines = []
     errors = _useful_errors(err)
@@ -977,7 +977,7 @@ def validation_message(
         elif e["type"] in _RANGE_OPS and _number(e.get("input")) is not None:
             op, bound = _RANGE_OPS[e["type"]], e["ctx"][_RANGE_OPS[e["type"]][0]]
             msg = f"{_number(e['input']):g} is out of range: must be {op[1]} {bound:g}"
-        where = blame(e["loc"]) if blame is not None else source
+        where = blame(e["loc"], msg) if blame is not None else source
         lines.append(f"{where}: {loc}: {msg}")
     more = len(errors) - 8
     if more > 0:
@@ -1256,20 +1256,29 @@ def _holds(data: Any, loc: tuple[Any, ...]) -> bool:
 COMMAND_LINE = "{path} (the value set on the command line)"
 
 
+#: a dotted field path in a cross-field rule's message (``controller.rate_hz must divide sim.physics_hz``)
+_FIELD_PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)+")
+
+
 def _blamer(
     source: str, layers: list[tuple[str, dict[str, Any]]] | None
-) -> Callable[[tuple[Any, ...]], str] | None:
+) -> Callable[[tuple[Any, ...], str], str] | None:
     """Who holds a field: the first layer (the child first) that has it, else ``source`` (defaults).
 
     A layer is named by its file, or as :data:`COMMAND_LINE` says for the values of ``--set``, ``--seed``
-    and ``--strategy``: a wrong value given there is not the file's mistake.
+    and ``--strategy``: a wrong value given there is not the file's mistake. A cross-field rule's error
+    (top level, no field of its own) goes to the first layer when that layer holds a field the message
+    names: the first layer is the command line's when values were set there (``load_config``, ``batch``),
+    else the scenario file itself, ``source``, which such an error names as before.
     """
     if not layers or len(layers) < 2:
         return None
 
-    def blame(loc: tuple[Any, ...]) -> str:
+    def blame(loc: tuple[Any, ...], msg: str) -> str:
         if not loc:
-            return source
+            first, data = layers[0]
+            named = (tuple(path.split(".")) for path in _FIELD_PATH.findall(msg))
+            return first if any(_holds(data, path) for path in named) else source
         # The deepest layer that set the field wins the merge: the first from the child that holds it.
         for name, data in layers:
             if _holds(data, loc):

@@ -109,6 +109,28 @@ def test_set_overrides_and_shortcuts(short_yaml):
     assert r.exit_code == 2 and "expected KEY=VALUE" in r.output
 
 
+@pytest.mark.parametrize("command", ["run", "validate"])
+def test_a_cross_field_error_from_set_names_the_command_line(tmp_path, command):
+    """controller.rate_hz given by --set broke a rule between fields, and the scenario file was blamed."""
+    out = tmp_path / "runs"
+    out_option = ["--out", str(out)] if command == "run" else []
+    path = write_yaml(tmp_path / "good.yaml", SHORT)  # 125 Hz control, 1000 Hz physics: fine
+    rule = "(top level): controller.rate_hz = 300 must divide sim.physics_hz = 1000"
+    r = _invoke(command, str(path), "--set", "controller.rate_hz=300", *out_option)
+    assert r.exit_code == 2
+    assert r.output.strip() == f"error: {path} (the value set on the command line): {rule}", r.output
+    r = _invoke(command, str(path), "--set", "sim.physics_hz=1000.5", *out_option)
+    assert r.exit_code == 2 and "Traceback" not in r.output
+    assert f"{path} (the value set on the command line): (top level): sim.physics_hz must be" in r.output
+    assert not out.exists()
+    # The file's own cross-field mistake stays the file's, with or without an unrelated --set beside it.
+    bad = write_yaml(tmp_path / "bad.yaml", {**SHORT, "controller": {"rate_hz": 300}})
+    for extra in ([], ["--set", "sensors.igps.rate_hz=20"]):
+        r = _invoke(command, str(bad), *extra, *out_option)
+        assert r.exit_code == 2
+        assert r.output.strip() == f"error: {bad}: {rule}", r.output
+
+
 def test_relative_paths_resolve_against_the_config_file(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     cfg = load_config(CONFIGS / "joint_traj.yaml")
