@@ -169,11 +169,16 @@ def tiny_fs(tmp_path):
 
 def test_a_nearly_full_disk_is_refused_before_simulating(tmp_path, tiny_fs):
     path = write_yaml(tmp_path / "s.yaml", SHORT)
-    r = subprocess.run(
-        [*IGPS, "run", str(path), "--out", str(tiny_fs / "runs")], capture_output=True, text=True, timeout=120
-    )
-    assert r.returncode == 2 and "MB free" in r.stderr and "Traceback" not in r.stderr
-    assert list((tiny_fs / "runs").iterdir()) == []  # no half-made run folder left behind
+    mine = tiny_fs / "mine"
+    mine.mkdir()  # a folder the user had: kept, and no half-made run folder left in it
+    for out in (tiny_fs / "runs", tiny_fs / "new" / "deeper", mine):
+        r = subprocess.run(
+            [*IGPS, "run", str(path), "--out", str(out)], capture_output=True, text=True, timeout=120
+        )
+        assert r.returncode == 2 and "MB free" in r.stderr and "Traceback" not in r.stderr
+    # The --out folders the refused runs made are gone again: they would only hold an empty folder.
+    assert sorted(p.name for p in tiny_fs.iterdir()) == ["mine"]
+    assert list(mine.iterdir()) == []
 
 
 @pytest.mark.parametrize(
@@ -190,10 +195,15 @@ def test_a_nearly_full_disk_is_refused_before_simulating(tmp_path, tiny_fs):
 def test_a_sweep_on_a_nearly_full_disk_is_one_refusal_not_a_failed_run_each(tmp_path, tiny_fs, command):
     """As igps run: exit 2 and one message before any run, not exit 1 with every run failed."""
     path = write_yaml(tmp_path / "s.yaml", SHORT)
-    args = [command[0], str(path), *command[1:], "--out", str(tiny_fs / "out"), "--quiet", "--jobs", "1"]
-    r = subprocess.run([*IGPS, *args], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and r.stderr.count("MB free") == 1 and "Traceback" not in r.stderr, r.stderr
-    assert not list((tiny_fs / "out").rglob("log.mcap"))  # nothing simulated
+    had = tiny_fs / "had"
+    had.mkdir()
+    for out in (tiny_fs / "out", had):
+        args = [command[0], str(path), *command[1:], "--out", str(out), "--quiet", "--jobs", "1"]
+        r = subprocess.run([*IGPS, *args], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and r.stderr.count("MB free") == 1 and "Traceback" not in r.stderr, r.stderr
+    # Nothing simulated; the --out it made is not left behind, the user's stays, with nothing made in it.
+    assert not (tiny_fs / "out").exists()
+    assert had.is_dir() and list(had.iterdir()) == []
 
 
 def test_a_disk_that_fills_during_the_run_is_reported(tmp_path, tiny_fs, monkeypatch):

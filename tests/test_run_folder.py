@@ -14,7 +14,15 @@ import pytest
 from conftest import IGPS
 
 from igps_cli.errors import OutputError
-from igps_cli.io.run_folder import create_unique_folder, dumps, loads, read_json, write_json
+from igps_cli.io.run_folder import (
+    create_unique_folder,
+    dumps,
+    ensure_folder,
+    loads,
+    new_folders_removed_on_refusal,
+    read_json,
+    write_json,
+)
 
 
 def _strict_loads(text: str):
@@ -158,6 +166,27 @@ def test_a_nearly_full_disk_is_refused_and_the_folder_removed(tmp_path: Path) ->
     with pytest.raises(OutputError, match="MB free"):
         create_unique_folder(tmp_path, "run", min_free_bytes=1 << 62)
     assert list(tmp_path.iterdir()) == []
+    # A parent it made for the run folder goes too (a fresh --out), but not the one that was there.
+    with pytest.raises(OutputError, match="MB free"):
+        create_unique_folder(tmp_path / "new" / "deeper", "run", min_free_bytes=1 << 62)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_refusal_removes_only_the_empty_folders_it_made(tmp_path: Path) -> None:
+    had = tmp_path / "had"
+    had.mkdir()
+    with pytest.raises(OutputError, match="refused"):
+        with new_folders_removed_on_refusal(had / "a" / "b" / "c"):
+            ensure_folder(had / "a" / "b" / "c")
+            (had / "a" / "note").write_text("x")  # something in a folder it made: that one stays
+            raise OutputError("refused")
+    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")) == ["had", "had/a", "had/a/note"]
+    # Only a refusal: any other error leaves the folders as they are.
+    with pytest.raises(KeyError):
+        with new_folders_removed_on_refusal(tmp_path / "x"):
+            ensure_folder(tmp_path / "x")
+            raise KeyError("bug")
+    assert (tmp_path / "x").is_dir()
 
 
 def test_plots_keep_the_callers_matplotlib_backend(tmp_path: Path) -> None:

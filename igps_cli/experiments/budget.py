@@ -28,7 +28,13 @@ from igps_cli.errors import ConfigError
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
-from igps_cli.io.run_folder import check_free_space, ensure_folder, read_json, write_json
+from igps_cli.io.run_folder import (
+    check_free_space,
+    ensure_folder,
+    new_folders_removed_on_refusal,
+    read_json,
+    write_json,
+)
 from igps_cli.summary import Summary
 
 ZERO3 = [0.0, 0.0, 0.0]
@@ -298,8 +304,9 @@ def run_budget(
     runs = plan(cfg, sources)
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
     folder = budget_folder(cfg, out_dir)
-    ensure_folder(folder / "runs")
-    check_free_space(folder)
+    with new_folders_removed_on_refusal(folder / "runs"):  # a refused --out is not left behind, empty
+        ensure_folder(folder / "runs")
+        check_free_space(folder)
     done: dict[str, Summary] = {}
     todo: list[Job] = []
     #: each run's result file per seed, by run key

@@ -33,7 +33,14 @@ from igps_cli.estimation.properties import filter_properties
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
-from igps_cli.io.run_folder import check_free_space, ensure_folder, read_json, write_json, write_text
+from igps_cli.io.run_folder import (
+    check_free_space,
+    ensure_folder,
+    new_folders_removed_on_refusal,
+    read_json,
+    write_json,
+    write_text,
+)
 from igps_cli.strategies import registry
 from igps_cli.summary import Summary
 
@@ -197,8 +204,9 @@ def _key(cfg: C.ScenarioConfig, point: dict, seed: int) -> str:
 def tune_folder(cfg: C.ScenarioConfig, out_dir: Path | None) -> Path:
     """A stable folder per scenario name, so running the same command again resumes."""
     folder = Path(out_dir or cfg.output.dir) / f"tune-{cfg.name}"
-    ensure_folder(folder / "points")
-    check_free_space(folder)
+    with new_folders_removed_on_refusal(folder / "points"):  # a refused --out is not left behind, empty
+        ensure_folder(folder / "points")
+        check_free_space(folder)
     return folder
 
 

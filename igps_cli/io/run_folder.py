@@ -4,6 +4,8 @@ One module so that the three rules hold everywhere, not in the places someone re
 
 - **Folders**: a run (or compare, kf-test) folder is made with an exclusive ``mkdir`` under a unique name,
   so concurrent processes never share one; a stable folder (a batch's, a sweep's) is made if missing.
+  A refusal right after (too little free space) removes the folders that were made for it while they are
+  empty: never one that was there before, never one with anything in it.
 - **Atomic writes**: text goes to a temporary file in the target's folder, then ``os.replace`` puts it in
   place, so a reader (or a resumed batch) never sees half a file. On any failure the temporary file is
   removed and the old file, if there was one, is left as it was.
@@ -25,7 +27,7 @@ import os
 import secrets
 import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -48,6 +50,36 @@ def ensure_folder(path: Path) -> Path:
     except OSError as e:
         raise OutputError(f"{path}: cannot create ({e.strerror})") from None
     return path
+
+
+def _missing_folders(path: Path) -> list[Path]:
+    """``path`` and its ancestors that do not exist (not even as a dangling link), the deepest first."""
+    missing = []
+    folder = Path(path).absolute()
+    while not os.path.lexists(folder):
+        missing.append(folder)
+        folder = folder.parent
+    return missing
+
+
+@contextlib.contextmanager
+def new_folders_removed_on_refusal(path: Path) -> Iterator[None]:
+    """On an ``OutputError`` in the block, remove what of ``path`` and its ancestors the block made, if empty.
+
+    For a command that makes its output folder, then refuses to start (a nearly full disk): the user's
+    ``--out`` is not left behind as an empty folder they never had. Only folders missing on entry are
+    removed, the deepest first, each only while empty (``rmdir``); the first that is not stops it.
+    """
+    missing = _missing_folders(path)
+    try:
+        yield
+    except OutputError:
+        for folder in missing:
+            try:
+                folder.rmdir()
+            except OSError:  # not empty (or not ours any more): it and its ancestors stay
+                break
+        raise
 
 
 #: refuse to start a run, or a sweep's runs, with less free space than this in the output folder
@@ -81,34 +113,38 @@ def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) ->
         min_free_bytes: refuse (and remove the new folder) when less space than this is free.
 
     Raises:
-        OutputError: the parent cannot be made or written, the disk is too full, or no unique name was found.
+        OutputError: the parent cannot be made or written, the disk is too full, or no unique name was found;
+            a parent this call made is removed again while empty.
     """
     parent = Path(parent)
-    ensure_folder(parent)
-    if not os.access(parent, os.W_OK):
-        raise OutputError(f"output folder {parent}: not writable")
-    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    for _ in range(100):
-        d = parent / f"{stem}-{stamp}-{secrets.token_hex(2)}"
-        try:
-            d.mkdir()
-        except FileExistsError:
-            continue
-        except OSError as e:
-            raise OutputError(f"output folder {parent}: cannot create a run folder ({e.strerror})") from None
-        try:
-            (d / ".write-test").write_bytes(b"x" * 4096)
-            (d / ".write-test").unlink()
-        except OSError as e:
-            shutil.rmtree(d, ignore_errors=True)
-            raise OutputError(f"run folder {d}: cannot write ({e.strerror})") from None
-        try:
-            check_free_space(parent, min_free_bytes)
-        except OutputError:
-            shutil.rmtree(d, ignore_errors=True)
-            raise
-        return d
-    raise OutputError(f"output folder {parent}: could not make a unique run folder")
+    with new_folders_removed_on_refusal(parent):
+        ensure_folder(parent)
+        if not os.access(parent, os.W_OK):
+            raise OutputError(f"output folder {parent}: not writable")
+        stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+        for _ in range(100):
+            d = parent / f"{stem}-{stamp}-{secrets.token_hex(2)}"
+            try:
+                d.mkdir()
+            except FileExistsError:
+                continue
+            except OSError as e:
+                raise OutputError(
+                    f"output folder {parent}: cannot create a run folder ({e.strerror})"
+                ) from None
+            try:
+                (d / ".write-test").write_bytes(b"x" * 4096)
+                (d / ".write-test").unlink()
+            except OSError as e:
+                shutil.rmtree(d, ignore_errors=True)
+                raise OutputError(f"run folder {d}: cannot write ({e.strerror})") from None
+            try:
+                check_free_space(parent, min_free_bytes)
+            except OutputError:
+                shutil.rmtree(d, ignore_errors=True)
+                raise
+            return d
+        raise OutputError(f"output folder {parent}: could not make a unique run folder")
 
 
 def _check_nearest_folder(start: Path, head: str) -> None:
