@@ -756,7 +756,7 @@ def calibrate(
         q_given = K.read_joints(joints) if joints is not None else None
         parent = Path(out or cfg.output.dir)
         # said now, not after the measuring and the identification (minutes with the default options)
-        check_output_folder(parent, "--out" if out is not None else "output.dir")
+        check_output_folder(parent, "--out" if out is not None else "output.dir", K.MIN_FREE_BYTES)
         opts = K.CalibrationOptions(
             poses=len(q_given) if q_given is not None else poses,
             holdout=holdout,

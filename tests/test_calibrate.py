@@ -533,3 +533,17 @@ def test_the_command_refuses_too_few_poses_with_the_robots_count(tmp_path):
     message = "--poses 3: too few poses for the 34 identifiable parameters (6 equations per pose: at least 7)"
     assert r.stderr.strip() == f"error: {message}", r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_poses_lost_to_dropouts_are_told_as_such_not_as_a_poses_option(tmp_path):
+    """A dropout over most poses: the refusal named "--poses 1", a count the user never gave."""
+    scenario = write_yaml(tmp_path / "s.yaml", SHORT)
+    # from 0.5 s on the sensor sees nothing: the first pose or two are measured, the rest are lost
+    cfg = C.load_config(scenario, {"sensors.igps.dropouts": [{"start_s": 0.5, "end_s": 3600.0}]})
+    opts = CalibrationOptions(poses=7, holdout=0, check_poses=1, settle_s=0.1, average_window_s=0.1)
+    with pytest.raises(ConfigError) as e:
+        calibrate(cfg, opts)
+    message = str(e.value)
+    assert message.startswith("--poses 7: the sensor measured only "), message
+    assert "of the 7 calibration poses" in message and "sensors.igps.dropouts" in message, message
+    assert "the 34 identifiable parameters" in message and "at least 7" in message, message

@@ -206,6 +206,24 @@ def test_a_sweep_on_a_nearly_full_disk_is_one_refusal_not_a_failed_run_each(tmp_
     assert had.is_dir() and list(had.iterdir()) == []
 
 
+def test_calibrate_on_a_nearly_full_disk_is_refused_before_measuring(tmp_path, tiny_fs):
+    """calibrate wrote its folder only after minutes of measuring, with no free-space check at all."""
+    path = write_yaml(tmp_path / "s.yaml", SHORT)
+    for out in (tiny_fs / "cal", tiny_fs):
+        t0 = time.monotonic()
+        r = subprocess.run(
+            [*IGPS, "calibrate", str(path), "--poses", "7", "--out", str(out)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert r.returncode == 2 and "MB free" in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert f"--out {out}: only" in r.stderr, r.stderr
+        assert "poses, " not in r.stderr  # refused before the pose set was even chosen
+        assert time.monotonic() - t0 < 30
+    assert list(tiny_fs.iterdir()) == []
+
+
 def test_a_disk_that_fills_during_the_run_is_reported(tmp_path, tiny_fs, monkeypatch):
     import igps_cli.runner as runner
     from igps_cli.errors import OutputError

@@ -96,6 +96,9 @@ class CalibrationOptions:
 #: 160 per parameter, where more poses only average the noise down (a longer --average-window-s does that
 #: cheaper), and each pose brings 20 candidates to collision-check and rank (pool_size)
 MAX_POSES = 1000
+#: free space --out must have before the measuring: calibration.json keeps about 1.2 kB a pose, 2.4 MB at
+#: the most --poses and --holdout allow, beside a plot and a URDF of under 0.1 MB; four times that
+MIN_FREE_BYTES = 10_000_000
 #: --holdout: the held-out RMS of 1000 poses is already known to about 2 % (1 / sqrt(2 N))
 MAX_HOLDOUT = 1000
 #: --check-poses: the same 2 % for the geometry RMS; they are drawn from the collision-checked pool
@@ -458,6 +461,26 @@ def read_joints(path: Path) -> np.ndarray:
     return np.array(data, dtype=float).reshape(-1, 6)
 
 
+def check_measured_count(
+    n_measured: int, n_asked: int, n_params: int, joints_source: Path | str | None = None
+) -> None:
+    """After the measuring: refuse a fit when dropouts left too few poses for the identifiable parameters.
+
+    Not ``check_pose_count``'s message: that one names ``--poses N`` with N the poses measured, which the
+    user never gave (``--poses 7`` read "--poses 1: too few poses"). Here the poses asked for, the poses the
+    sensor saw, and why the others are missing.
+    """
+    need = math.ceil(n_params / 6) + 1
+    if n_measured >= need:
+        return
+    asked = f"--joints {joints_source}" if joints_source is not None else f"--poses {n_asked}"
+    raise ConfigError(
+        f"{asked}: the sensor measured only {n_measured} of the {n_asked} calibration poses (a dropout "
+        f"over a pose's whole averaging window: sensors.igps.dropouts or dropout_rate_hz), too few for "
+        f"the {n_params} identifiable parameters (6 equations per pose: at least {need})"
+    )
+
+
 def check_pose_count(n_poses: int, n_params: int, joints_source: Path | str | None = None) -> None:
     """Refuse a pose count that cannot determine the identifiable parameters (6 equations per pose).
 
@@ -565,8 +588,7 @@ def calibrate(
         )
         m_cal = measure(sim, Q_cal, opts)
         m_hold = measure(sim, Q_hold, opts)
-        if len(m_cal.kept) < len(Q_cal):
-            check_pose_count(len(m_cal.kept), len(kept))
+        check_measured_count(len(m_cal.kept), len(Q_cal), len(kept), source)
         data = Data(np.array(m_cal.q_motor), tau_of(np.array(m_cal.q_motor)), np.array(m_cal.T_meas))
         hold = Data(
             np.array(m_hold.q_motor).reshape(-1, 6),

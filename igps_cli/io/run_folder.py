@@ -147,8 +147,8 @@ def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) ->
         raise OutputError(f"output folder {parent}: could not make a unique run folder")
 
 
-def _check_nearest_folder(start: Path, head: str) -> None:
-    """The nearest existing one of ``start`` and its ancestors must be a writable folder.
+def _check_nearest_folder(start: Path, head: str) -> Path:
+    """The nearest existing one of ``start`` and its ancestors must be a writable folder; it is returned.
 
     What is missing below it is made when the output is written. ``head`` starts each message
     (``--junit report.xml``).
@@ -160,6 +160,7 @@ def _check_nearest_folder(start: Path, head: str) -> None:
         raise OutputError(f"{head}: {existing} is a file, not a folder")
     if not os.access(existing, os.W_OK):
         raise OutputError(f"{head}: folder {existing} is not writable")
+    return existing
 
 
 def check_output_file(path: Path, what: str) -> None:
@@ -181,11 +182,12 @@ def check_output_file(path: Path, what: str) -> None:
     _check_nearest_folder(path.absolute().parent, f"{what} {path}")
 
 
-def check_output_folder(folder: Path, what: str) -> None:
+def check_output_folder(folder: Path, what: str, min_free_bytes: int = 0) -> None:
     """Refuse, before any work, an output folder that could not be made or written when the work is done.
 
     For a command whose results come after minutes of simulation (``calibrate``): it must be a folder or
-    not exist yet, and its nearest existing ancestor a writable folder. Nothing is created here.
+    not exist yet, its nearest existing ancestor a writable folder on a disk with ``min_free_bytes`` free.
+    Nothing is created here.
 
     Raises:
         OutputError: naming ``what`` (the option, e.g. ``--out``) and the path.
@@ -193,7 +195,13 @@ def check_output_folder(folder: Path, what: str) -> None:
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise OutputError(f"{what} {folder}: is a file, not a folder")
-    _check_nearest_folder(folder, f"{what} {folder}")
+    existing = _check_nearest_folder(folder, f"{what} {folder}")
+    free = shutil.disk_usage(existing).free
+    if free < min_free_bytes:
+        raise OutputError(
+            f"{what} {folder}: only {free / 1e6:.1f} MB free "
+            f"(at least {min_free_bytes / 1e6:.0f} MB are required)"
+        )
 
 
 def prepare_output_file(path: Path, what: str) -> None:
