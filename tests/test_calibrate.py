@@ -547,3 +547,13 @@ def test_poses_lost_to_dropouts_are_told_as_such_not_as_a_poses_option(tmp_path)
     assert message.startswith("--poses 7: the sensor measured only "), message
     assert "of the 7 calibration poses" in message and "sensors.igps.dropouts" in message, message
     assert "the 34 identifiable parameters" in message and "at least 7" in message, message
+
+
+def test_a_pose_range_too_narrow_for_every_parameter_is_warned(tmp_path):
+    """obstacle.yaml's short path with --spread-rad 0 identified 11 of the 34 parameters, silently."""
+    opts = CalibrationOptions(poses=7, holdout=0, check_poses=1, settle_s=0.1, average_window_s=0.1)
+    narrow = calibrate(C.load_config(ROOT / "configs" / "obstacle.yaml"), replace(opts, spread_rad=0.0))
+    (warning,) = [w for w in narrow.warnings if "identifies only" in w]
+    assert f"only {len(narrow.fit.kept)} of the 34 parameters" in warning and "--spread-rad" in warning
+    wide = calibrate(C.load_config(write_yaml(tmp_path / "s.yaml", SHORT)), opts)
+    assert len(wide.fit.kept) == 34 and not any("identifies only" in w for w in wide.warnings)

@@ -516,7 +516,8 @@ def calibrate(
     if joints is not None and len(joints) != opts.poses:
         opts = replace(opts, poses=len(joints))  # the bounds and the pool count the poses measured
     check_options(opts, source)  # every bound first, before the simulation's imports: bad input is told fast
-    check_pose_count(opts.poses, identifiable_count(cfg, opts), source)  # a gravity model only: still fast
+    n_robot = identifiable_count(cfg, opts)  # a gravity model only: still fast
+    check_pose_count(opts.poses, n_robot, source)
 
     from igps_cli.io.recorder import NullRecorder
     from igps_cli.runner import Simulation
@@ -620,6 +621,13 @@ def calibrate(
     )
     if not fit.converged:
         warnings.append(f"the least-squares fit did not converge ({fit.message}): do not use this model")
+    if len(kept) < n_robot:
+        # The pool's joint range moves some joints too little to tell their parameters from the others':
+        # those stay at the nominal model's values, a calibration of part of the arm only.
+        warnings.append(
+            f"the poses' joint range identifies only {len(kept)} of the {n_robot} parameters this robot "
+            "can identify (the rest keep their nominal values): widen --spread-rad"
+        )
     if opts.drive_rad_s == 0.0 and any(b > 0.0 for b in cfg.robot.errors.backlash_rad):
         # Each pose is reached by placing the arm at rest, not by a move: with backlash the measured pose
         # sits where the controller's hold leaves it in the dead band, not where an approach from a given
