@@ -997,6 +997,27 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
     return data
 
 
+def command_line_paths(overrides: Mapping[str, Any], base: Path) -> dict[str, Any]:
+    """``--set`` values with their file paths (``robot.urdf``, ...) made absolute against ``base``.
+
+    A path typed on the command line is the shell's, relative to the working folder (as ``--out`` is); it
+    was checked there, but kept relative it reached the run folder's scenario.yaml as it was typed, and
+    ``igps run RUN_DIR/scenario.yaml`` (or a worker in another folder) then looked for it beside that file.
+    """
+    import copy
+
+    out = dict(overrides)
+    for dotted, value in overrides.items():
+        keys = dotted.split(".")
+        if not all(keys):
+            continue  # apply_overrides names the empty key
+        node: Any = _resolve_paths(apply_overrides({}, {dotted: copy.deepcopy(value)}), base)
+        for key in keys:
+            node = node[key]
+        out[dotted] = node
+    return out
+
+
 def option_list(text: str, option: str) -> list[str]:
     """The names of a comma-separated option (``--strategies none,joint_traj``), each once, none empty.
 

@@ -137,6 +137,19 @@ def test_relative_paths_resolve_against_the_config_file(tmp_path, monkeypatch):
     assert cfg.robot.urdf == (CONFIGS.parent / "robots" / "ur5.urdf").resolve()
 
 
+def test_a_path_set_on_the_command_line_is_kept_absolute_in_the_run_folder(short_yaml, tmp_path, monkeypatch):
+    """``--set robot.urdf=robots/ur5.urdf`` is the shell's path: scenario.yaml reproduces from anywhere."""
+    monkeypatch.chdir(CONFIGS.parent)
+    out = str(tmp_path / "runs")
+    r = _invoke("run", str(short_yaml), "--set", "robot.urdf=robots/ur5.urdf", "--out", out)
+    assert r.exit_code == 0, r.output
+    (d,) = (tmp_path / "runs").iterdir()
+    urdf = (CONFIGS.parent / "robots" / "ur5.urdf").resolve()
+    assert yaml.safe_load((d / "scenario.yaml").read_text())["robot"]["urdf"] == str(urdf)
+    monkeypatch.chdir(tmp_path)
+    assert load_config(d / "scenario.yaml").robot.urdf == urdf
+
+
 def test_schema_is_json_schema_of_the_scenario():
     r = _invoke("schema")
     schema = json.loads(r.output)

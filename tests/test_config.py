@@ -18,6 +18,7 @@ from igps_cli.config import (
     ConfigError,
     ScenarioConfig,
     apply_overrides,
+    command_line_paths,
     load_config,
     parse_value,
     with_overrides,
@@ -103,6 +104,22 @@ def test_a_missing_relative_file_is_reported_at_its_resolved_place(tmp_path, mon
     (tmp_path / "else" / "where" / "poses.csv").write_text("decoy\n")  # a CWD-relative file must not count
     with pytest.raises(ConfigError, match=_errors(t["yaml"], "trajectory.poses_file") + "no such file"):
         load_config(t["yaml"])
+
+
+def test_command_line_paths_resolve_against_the_given_folder_in_any_form(tmp_path):
+    given = {
+        "robot.urdf": "arm.urdf",
+        "robot": {"controller_urdf": "cal/c.urdf", "payload_kg": 1.0},
+        "trajectory.poses_file": str(tmp_path / "abs.txt"),
+        "sensors.igps.rate_hz": 20,
+        "name": "arm.urdf",
+    }
+    out = command_line_paths(given, tmp_path)
+    assert out["robot.urdf"] == str(tmp_path / "arm.urdf")
+    assert out["robot"] == {"controller_urdf": str(tmp_path / "cal" / "c.urdf"), "payload_kg": 1.0}
+    assert out["trajectory.poses_file"] == str(tmp_path / "abs.txt")
+    assert out["sensors.igps.rate_hz"] == 20 and out["name"] == "arm.urdf"
+    assert given["robot"]["controller_urdf"] == "cal/c.urdf"  # the caller's values are not changed
 
 
 def test_paths_in_an_extended_base_resolve_against_the_base_not_the_child(tmp_path, monkeypatch):
