@@ -19,7 +19,15 @@ from mcap.writer import CompressionType
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
-from igps_cli.io.readers import read_joint_states, read_metadata, read_poses, read_vector3, topic_counts
+from igps_cli.io.readers import (
+    NotMcapError,
+    log_contents,
+    read_joint_states,
+    read_metadata,
+    read_poses,
+    read_vector3,
+    topic_counts,
+)
 from igps_cli.io.recorder import NullRecorder, Recorder
 
 NAMES = (
@@ -776,6 +784,30 @@ def test_reader_helpers(tmp_path: Path) -> None:
     assert read_poses(path, "/nothing").position.shape == (0, 3)
     with pytest.raises(ValueError, match="carries"):
         read_poses(path, "/kf/sensor_0")
+
+
+@pytest.mark.parametrize("content", [b"", b"name: short\nseed: 3\n", b"\x89PNG\r\n\x1a\n" + bytes(64)])
+def test_readers_refuse_a_file_that_is_not_mcap(tmp_path: Path, content: bytes) -> None:
+    """A scenario.yaml or an empty file given as the log is an error, not a log with no messages."""
+    path = tmp_path / "not.mcap"
+    path.write_bytes(content)
+    why = "the file is empty" if not content else "it does not start with the MCAP magic"
+    for read in (
+        lambda: read_poses(path, "/ee/true"),
+        lambda: read_joint_states(path, "/joint_states/true"),
+        lambda: read_vector3(path, "/ee/error"),
+        lambda: topic_counts(path),
+        lambda: log_contents(path),
+        lambda: read_metadata(path),
+    ):
+        with pytest.raises(NotMcapError, match=re.escape(f"{path}: not an MCAP file ({why})")):
+            read()
+
+
+def test_readers_still_read_a_log_cut_short_inside_its_magic(tmp_path: Path) -> None:
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(b"\x89MCA")
+    assert len(read_poses(path, "/ee/true")) == 0 and topic_counts(path) == {}
 
 
 def test_recorder_bench_runs() -> None:

@@ -138,6 +138,41 @@ def _log_file(path: str | os.PathLike[str]) -> str | os.PathLike[str]:
     return log
 
 
+def _check_magic(f: IO[bytes]) -> None:
+    """Refuse a file that is no MCAP at all (empty, or another file's bytes); leave it at its start.
+
+    A file cut short inside the magic itself still counts as MCAP, as ``log_integrity`` has it (truncated).
+
+    Raises:
+        NotMcapError: the file is empty or does not start with the MCAP magic.
+    """
+    head = f.read(len(_MAGIC))
+    f.seek(0)
+    if not head:
+        raise NotMcapError("the file is empty")
+    if head != _MAGIC[: len(head)]:
+        raise NotMcapError("it does not start with the MCAP magic")
+
+
+def _open_log(path: str | os.PathLike[str]) -> IO[bytes]:
+    """The log (``path``, or its run folder's) opened for reading, refused if it is no MCAP file.
+
+    Why: the readers stream what they can from a file cut short, and a stream of bytes that are not MCAP
+    at all ends at once, so a scenario.yaml or an empty file read as a log gave empty series, no error.
+
+    Raises:
+        NotMcapError: the file is empty or not MCAP (its message names the file).
+    """
+    log = _log_file(path)
+    f = open(log, "rb")  # the caller closes it (its ``with``)
+    try:
+        _check_magic(f)
+    except NotMcapError as e:
+        f.close()
+        raise NotMcapError(f"{os.fspath(log)}: not an MCAP file ({e})") from None
+    return f
+
+
 def log_integrity(path: str | os.PathLike[str]) -> str:
     """How whole an MCAP file is: ``"complete"``, ``"truncated"`` or ``"damaged"``.
 
@@ -149,11 +184,7 @@ def log_integrity(path: str | os.PathLike[str]) -> str:
         NotMcapError: the file is empty or does not start with the MCAP magic.
     """
     with open(_log_file(path), "rb") as f:
-        head = f.read(len(_MAGIC))
-        if not head:
-            raise NotMcapError("the file is empty")
-        if head != _MAGIC[: len(head)]:
-            raise NotMcapError("it does not start with the MCAP magic")
+        _check_magic(f)
         if _seeking_summary(f) is not None:
             return "complete"
         f.seek(0, os.SEEK_END)
@@ -201,7 +232,7 @@ def _stream_records(f: IO[bytes]) -> Iterator[Any]:
 
 def _messages(path: str | os.PathLike[str], topic: str, schema_name: str) -> list[_Decoded]:
     """Decode every message of ``topic`` in file order, checking that it carries ``schema_name``."""
-    with open(_log_file(path), "rb") as f:
+    with _open_log(path) as f:
         reader = _seeking_summary(f)
         if reader is not None:
             items = [
@@ -334,7 +365,7 @@ def read_vector3(path: str | os.PathLike[str], topic: str) -> Vector3Series:
 def topic_counts(path: str | os.PathLike[str]) -> dict[str, int]:
     """Number of messages per topic, from the summary statistics or, if absent, by streaming."""
     counts: dict[str, int] = {}
-    with open(_log_file(path), "rb") as f:
+    with _open_log(path) as f:
         reader = _seeking_summary(f)
         summary = reader.get_summary() if reader is not None else None
         if summary is not None and summary.statistics is not None:
@@ -371,7 +402,7 @@ class LogContents:
 
 def log_contents(path: str | os.PathLike[str]) -> LogContents:
     """Topics, types, counts and time span from the summary of a complete file, else by streaming it."""
-    with open(_log_file(path), "rb") as f:
+    with _open_log(path) as f:
         reader = _seeking_summary(f)
         summary = reader.get_summary() if reader is not None else None
         if summary is not None and summary.statistics is not None:
@@ -413,7 +444,7 @@ def log_contents(path: str | os.PathLike[str]) -> LogContents:
 def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
     """All Metadata records, name -> {key: value} (a later record of the same name wins)."""
     out: dict[str, dict[str, str]] = {}
-    with open(_log_file(path), "rb") as f:
+    with _open_log(path) as f:
         reader = _seeking_summary(f)
         records = reader.iter_metadata() if reader is not None else _stream_records(f)
         for record in records:
