@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -375,6 +376,22 @@ def test_executor_factory_arguments():
         make_executor("local", scheduler="tcp://127.0.0.1:8786")
     with pytest.raises(ExecutorError, match="cannot connect"):
         list(DaskExecutor(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)([Job("one", SHORT, None)], 1))
+
+
+@pytest.mark.parametrize(
+    "address, why",
+    [
+        ("tcp://127.0.0.1:9", "connection refused: nothing listens on port 9"),
+        ("127.0.0.1:9", "connection refused: nothing listens on port 9"),
+        ("tcp://nosuchhost.invalid:8786", "no host 'nosuchhost.invalid'"),
+    ],
+)
+def test_a_scheduler_address_nothing_answers_at_is_named_at_once(address, why):
+    """distributed retries a refused connection and an unknown host for its whole timeout (20 s)."""
+    t0 = time.monotonic()
+    with pytest.raises(ExecutorError, match=re.escape(f"--scheduler {address}: cannot connect ({why}")):
+        DaskExecutor(scheduler=address, connect_timeout_s=20.0).check()
+    assert time.monotonic() - t0 < 5.0
 
 
 def test_a_server_that_is_no_dask_scheduler_is_named_and_not_waited_on_for_ever(tmp_path):

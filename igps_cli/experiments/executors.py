@@ -455,6 +455,8 @@ def _check_is_scheduler(address: str, timeout_s: float) -> None:
 
     from distributed.comm import connect
 
+    _check_listening(address, timeout_s)
+
     async def identity() -> object:
         # connect's own timeout says "cannot connect" where nothing listens; the extra second is for a
         # server that accepts but never completes Dask's handshake
@@ -480,6 +482,36 @@ def _check_is_scheduler(address: str, timeout_s: float) -> None:
         ) from None
     if not (isinstance(answer, dict) and answer.get("type") == "Scheduler"):
         raise ExecutorError(f"--scheduler {address}: not a Dask scheduler (it says it is {answer!r:.80})")
+
+
+def _check_listening(address: str, timeout_s: float) -> None:
+    """One plain TCP connect to a ``tcp://`` or ``tls://`` address; ExecutorError at once if it cannot be.
+
+    distributed's ``connect`` retries a refused connection and an unknown host name until its timeout, so a
+    mistyped port or host answered "cannot connect" only after the whole 20 s; the kernel's answer is
+    immediate and says which of the two it was. Other schemes are left to distributed.
+    """
+    import socket
+
+    scheme, sep, location = address.partition("://")
+    if not sep:
+        scheme, location = "tcp", address
+    if scheme not in ("tcp", "tls"):
+        return
+    host, _, port = location.rpartition(":")
+    host = host.removeprefix("[").removesuffix("]")  # an IPv6 literal
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+        return
+    except socket.gaierror as e:
+        why = f"no host {host!r}: {e.strerror}"
+    except ConnectionRefusedError:
+        why = f"connection refused: nothing listens on port {port}"
+    except TimeoutError:
+        why = f"no answer within {timeout_s:g} s"
+    except OSError as e:
+        why = e.strerror or str(e)
+    raise ExecutorError(f"--scheduler {address}: cannot connect ({why})")
 
 
 #: the address schemes of distributed's comms (``distributed.comm.registry.backends``), named here so that
