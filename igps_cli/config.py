@@ -1209,7 +1209,7 @@ def validate_dict(
     try:
         return scenario_model(data).model_validate(data)
     except ValidationError as e:
-        raise ConfigError(validation_message(source, e, _blamer(source, layers))) from None
+        raise ConfigError(validation_message(source, e, field_blamer(source, layers))) from None
     except RecursionError:
         raise ConfigError(f"{source}: document nested too deeply") from None
 
@@ -1281,7 +1281,7 @@ COMMAND_LINE = "{path} (the value set on the command line)"
 _FIELD_PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)+")
 
 
-def _blamer(
+def field_blamer(
     source: str, layers: list[tuple[str, dict[str, Any]]] | None
 ) -> Callable[[tuple[Any, ...], str], str] | None:
     """Who holds a field: the first layer (the child first) that has it, else ``source`` (defaults).

@@ -15,6 +15,7 @@ Covers:
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import textwrap
@@ -288,8 +289,25 @@ def test_unreadable_files(tmp_path: Path):
 def test_overrides_are_validated_too():
     cfg = load_kf_test(CONFIGS / "kf_single.yaml", {"seed": 5, "duration_s": 2})
     assert cfg.seed == 5 and cfg.steps == 200
-    with pytest.raises(ConfigError, match=r"kf_single\.yaml: sensors\[0\]\.rate_hz"):
+    given = r"kf_single\.yaml \(the value set on the command line\): sensors\[0\]\.rate_hz"
+    with pytest.raises(ConfigError, match=given):
         load_kf_test(CONFIGS / "kf_single.yaml", {"sensors": [{"rate_hz": 0, "r": 0.01}]})
+
+
+def test_a_wrong_value_set_on_the_command_line_is_named_as_the_command_line_s(tmp_path: Path):
+    """As for a scenario (README, Reliability): a --set or --seed value is not the file's mistake."""
+    single = CONFIGS / "kf_single.yaml"
+    for args, field in (
+        (["kf-test", str(single), "--seed", "-1", "--out", str(tmp_path / "o")], "seed: -1 is out of range"),
+        (["validate", str(single), "--set", "q=-1"], "q: a variance"),
+    ):
+        r = run_cli(*args, timeout=60)
+        assert r.returncode == 2, r.stderr
+        assert r.stderr.startswith(f"error: {single} (the value set on the command line): {field}"), r.stderr
+    assert not (tmp_path / "o").exists()
+    bad = write_yaml(tmp_path / "bad.yaml", {**yaml.safe_load(single.read_text()), "q": -1})
+    with pytest.raises(ConfigError, match=rf"^{re.escape(str(bad))}: q: a variance"):
+        load_kf_test(bad, {"seed": 4})  # the file's own mistake stays the file's
 
 
 def test_estimator_errors_become_config_errors():

@@ -38,12 +38,14 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from igps_cli.config import (
+    COMMAND_LINE,
     Finite,
     NonNeg,
     OutputConfig,
     Positive,
     apply_overrides,
     check_safe_name,
+    field_blamer,
     is_scenario_data,
     read_yaml,
     validation_message,
@@ -392,21 +394,24 @@ def _memory_problem(cfg: KfTestConfig, steps: int) -> str | None:
 # loading
 
 
-def _message(source: str, err: ValidationError) -> str:
+def _message(source: str, err: ValidationError, layers: list[tuple[str, dict[str, Any]]] | None) -> str:
     """The scenario loader's error text; cross-field problems name their field themselves."""
-    return validation_message(source, err).replace(": (top level): ", ": ")
+    return validation_message(source, err, field_blamer(source, layers)).replace(": (top level): ", ": ")
 
 
-def validate_kf_test(data: Mapping[str, Any], source: str) -> KfTestConfig:
+def validate_kf_test(
+    data: Mapping[str, Any], source: str, layers: list[tuple[str, dict[str, Any]]] | None = None
+) -> KfTestConfig:
     """Validate a kf-test dict; every problem is a ConfigError naming ``source`` and the dotted field.
 
+    ``layers`` name who holds a field as the scenario loader's do (``--set`` values the command line's).
     Also builds the filter model once, so anything the estimator itself refuses is reported here, at the
     edge, instead of at run time.
     """
     try:
         cfg = KfTestConfig.model_validate(dict(data))
     except ValidationError as e:
-        raise ConfigError(_message(source, e)) from None
+        raise ConfigError(_message(source, e, layers)) from None
     except RecursionError:
         raise ConfigError(f"{source}: document nested too deeply") from None
     build_model(cfg, source)
@@ -425,8 +430,11 @@ def load_kf_test(path: Path | str, overrides: Mapping[str, Any] | None = None) -
         raise ConfigError(
             f"{path}: a run scenario, not a kf-test file: run it with igps run (or igps compare)"
         )
+    layers = None
+    if overrides:  # a --set or --seed value is the command line's, not the file's (as for a scenario)
+        layers = [(COMMAND_LINE.format(path=path), apply_overrides({}, overrides)), (str(path), data)]
     data = apply_overrides(data, overrides or {})
-    return validate_kf_test(data, str(path))
+    return validate_kf_test(data, str(path), layers)
 
 
 def to_yaml(cfg: KfTestConfig) -> str:
