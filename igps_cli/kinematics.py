@@ -366,6 +366,15 @@ RZ_PI = np.diag([-1.0, -1.0, 1.0, 1.0])
 NEAR_DH_M = 0.02
 
 
+def _off_dh(chain: Chain, solver: object) -> float:
+    """How far (m) a chain's FK is from an ur-analytic-ik solver's DH model, at 5 fixed random poses."""
+    rng = np.random.default_rng(1)
+    return max(
+        float(np.abs(fk(chain, q) - RZ_PI @ solver.forward_kinematics(*q)).max())  # type: ignore[attr-defined]
+        for q in rng.uniform(-math.pi, math.pi, (5, chain.n))
+    )
+
+
 class IkSolver:
     """IK returning the joint solution closest to a seed, within the joint limits.
 
@@ -389,15 +398,24 @@ class IkSolver:
             import ur_analytic_ik
 
             self._ur = getattr(ur_analytic_ik, model)  # the solver of that arm (ur5 by default)
-            rng = np.random.default_rng(1)
-            worst = max(
-                float(np.abs(fk(chain, q) - RZ_PI @ self._ur.forward_kinematics(*q)).max())
-                for q in rng.uniform(-math.pi, math.pi, (5, chain.n))
-            )
+            worst = _off_dh(chain, self._ur)
             if worst > NEAR_DH_M:
+                # Another arm's URDF under the scenario's model is the likely slip: say which arm it is.
+                from igps_cli.ur_models import MODELS
+
+                near = [
+                    m
+                    for m in MODELS
+                    if m != model and _off_dh(chain, getattr(ur_analytic_ik, m)) <= NEAR_DH_M
+                ]
+                off = f"this chain is {worst * 1e3:.1f} mm off it"
+                fix = "use 'numeric'"
+                if near:
+                    off += f"; it is the {near[0].upper()}'s"
+                    fix = f"set robot.model: {near[0]}, or {fix}"
                 raise ConfigError(
                     f"{urdf}: trajectory.ik 'analytic' needs the {model.upper()}'s DH kinematics "
-                    f"(robot.model: {model}; this chain is {worst * 1e3:.1f} mm off it); use 'numeric'"
+                    f"(robot.model: {model}; {off}); {fix}"
                 )
             # A calibrated arm is a few mm off the DH model: the closed form seeds, Newton steps finish.
             self.refine = worst > 1e-9

@@ -72,7 +72,10 @@ def check_scenario(cfg: C.ScenarioConfig, source: str) -> Work:
             f"{source}: trajectory: {len(poses)} pose(s) and no start_joints is no motion (the run starts "
             "at the first pose): give a second pose or start_joints"
         )
-    ik = IkSolver(chain, model_urdf, traj.ik, cfg.robot.model)
+    try:
+        ik = IkSolver(chain, model_urdf, traj.ik, cfg.robot.model)
+    except ConfigError as e:  # it names the URDF; the fix is in the scenario, so that file comes first
+        raise ConfigError(f"{source}: {e}") from None
     q0, path, tool_m = _joint_path(cfg, chain, ik, poses, names, source)
     _check_collisions(cfg, chain, path, source)
     work = estimate_work(cfg, path, tool_m)

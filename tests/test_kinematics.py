@@ -228,6 +228,27 @@ def test_the_analytic_ik_of_one_model_refuses_another_models_urdf():
         IkSolver(load_chain(urdf), urdf, "analytic", "ur5")
 
 
+def test_another_arms_urdf_under_the_wrong_model_names_the_arm_and_the_scenario(tmp_path):
+    """A UR10's URDF copied elsewhere, under the default model: the fix is robot.model, said with its file."""
+    import shutil
+
+    from conftest import CONFIGS, run_cli
+
+    arm = tmp_path / "cell_arm.urdf"
+    shutil.copy(ROOT / "robots" / "ur10.urdf", arm)
+    scenario = CONFIGS / "joint_traj.yaml"
+    r = run_cli("validate", str(scenario), "--set", f"robot.urdf={arm}", timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip() == (
+        f"error: {scenario}: {arm}: trajectory.ik 'analytic' needs the UR5's DH kinematics "
+        "(robot.model: ur5; this chain is 343.7 mm off it; it is the UR10's); set robot.model: ur10, or use "
+        "'numeric'"
+    )
+    ur10 = ["--set", f"robot.urdf={arm}", "--set", "robot.model=ur10"]
+    r = run_cli("validate", str(scenario), *ur10, timeout=60)
+    assert r.returncode == 0, r.stderr
+
+
 def test_the_urdfs_are_what_the_generator_writes():
     import subprocess
     import sys
