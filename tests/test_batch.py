@@ -25,7 +25,14 @@ from conftest import SHORT, diverging_scenario, run_cli, write_yaml
 
 from igps_cli.config import ConfigError, deep_merge
 from igps_cli.experiments import batch as B
-from igps_cli.experiments.executors import DaskExecutor, ExecutorError, Job, make_executor
+from igps_cli.experiments.executors import (
+    REFUSED_GRACE_S,
+    DaskExecutor,
+    ExecutorError,
+    Job,
+    _check_listening,
+    make_executor,
+)
 from igps_cli.metrics import ErrorMetrics
 
 # --------------------------------------------------------------------------------------------- helpers
@@ -387,11 +394,40 @@ def test_executor_factory_arguments():
     ],
 )
 def test_a_scheduler_address_nothing_answers_at_is_named_at_once(address, why):
-    """distributed retries a refused connection and an unknown host for its whole timeout (20 s)."""
+    """distributed retries a refused connection and an unknown host for its whole timeout (20 s).
+
+    An unknown host is final; a refused port is tried for REFUSED_GRACE_S (a scheduler still starting).
+    """
     t0 = time.monotonic()
     with pytest.raises(ExecutorError, match=re.escape(f"--scheduler {address}: cannot connect ({why}")):
         DaskExecutor(scheduler=address, connect_timeout_s=20.0).check()
-    assert time.monotonic() - t0 < 5.0
+    assert time.monotonic() - t0 < REFUSED_GRACE_S + 4.0  # a hang guard: the 20 s timeout is not waited out
+
+
+def test_a_scheduler_that_starts_listening_within_the_grace_is_not_refused():
+    """``dask scheduler &`` then igps at once: the port is bound a moment later, and that is no error."""
+    import socket
+    import threading
+
+    probe = socket.socket()
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()  # a free port, refused until the listener below binds it
+    listener = socket.socket()
+
+    def start_late() -> None:
+        time.sleep(1.0)
+        listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        listener.bind(("127.0.0.1", port))
+        listener.listen()
+
+    thread = threading.Thread(target=start_late, daemon=True)
+    thread.start()
+    try:
+        _check_listening(f"tcp://127.0.0.1:{port}", 20.0)  # returns once the port answers
+    finally:
+        thread.join()
+        listener.close()
 
 
 def test_a_server_that_is_no_dask_scheduler_is_named_and_not_waited_on_for_ever(tmp_path):

@@ -484,12 +484,18 @@ def _check_is_scheduler(address: str, timeout_s: float) -> None:
         raise ExecutorError(f"--scheduler {address}: not a Dask scheduler (it says it is {answer!r:.80})")
 
 
+#: how long a refused connection is tried again: a scheduler started just before the command (``dask
+#: scheduler &`` in a job script) binds its port within a few seconds of its imports on a busy 2-core machine
+REFUSED_GRACE_S = 5.0
+
+
 def _check_listening(address: str, timeout_s: float) -> None:
-    """One plain TCP connect to a ``tcp://`` or ``tls://`` address; ExecutorError at once if it cannot be.
+    """One plain TCP connect to a ``tcp://`` or ``tls://`` address; ExecutorError soon if it cannot be.
 
     distributed's ``connect`` retries a refused connection and an unknown host name until its timeout, so a
-    mistyped port or host answered "cannot connect" only after the whole 20 s; the kernel's answer is
-    immediate and says which of the two it was. Other schemes are left to distributed.
+    mistyped port or host answered "cannot connect" only after the whole 20 s. An unknown host is final at
+    once; a refused connection is tried again for ``REFUSED_GRACE_S`` only (a scheduler still starting), and
+    the message says which of the two it was. Other schemes are left to distributed.
     """
     import socket
 
@@ -500,18 +506,23 @@ def _check_listening(address: str, timeout_s: float) -> None:
         return
     host, _, port = location.rpartition(":")
     host = host.removeprefix("[").removesuffix("]")  # an IPv6 literal
-    try:
-        socket.create_connection((host, int(port)), timeout=timeout_s).close()
-        return
-    except socket.gaierror as e:
-        why = f"no host {host!r}: {e.strerror}"
-    except ConnectionRefusedError:
-        why = f"connection refused: nothing listens on port {port}"
-    except TimeoutError:
-        why = f"no answer within {timeout_s:g} s"
-    except OSError as e:
-        why = e.strerror or str(e)
-    raise ExecutorError(f"--scheduler {address}: cannot connect ({why})")
+    give_up = time.monotonic() + min(REFUSED_GRACE_S, timeout_s)
+    while True:
+        try:
+            socket.create_connection((host, int(port)), timeout=timeout_s).close()
+            return
+        except socket.gaierror as e:
+            why = f"no host {host!r}: {e.strerror}"
+        except ConnectionRefusedError:
+            if time.monotonic() < give_up:
+                time.sleep(0.2)
+                continue
+            why = f"connection refused: nothing listens on port {port} (tried for {REFUSED_GRACE_S:g} s)"
+        except TimeoutError:
+            why = f"no answer within {timeout_s:g} s"
+        except OSError as e:
+            why = e.strerror or str(e)
+        raise ExecutorError(f"--scheduler {address}: cannot connect ({why})")
 
 
 #: the address schemes of distributed's comms (``distributed.comm.registry.backends``), named here so that
