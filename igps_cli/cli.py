@@ -220,7 +220,7 @@ def _overrides(sets: list[str] | None, seed: int | None = None, strategy: str | 
         if not sep or not key.strip():
             raise C.ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. sensors.igps.rate_hz=20")
         out[key.strip()] = C.parse_value(value)
-    out = C.command_line_paths(out, Path.cwd())  # a path typed here is the shell's, as --out is
+    out = C.override_paths(out, Path.cwd())  # a path typed here is the shell's, as --out is
     if seed is not None:
         out["seed"] = seed
     if strategy is not None:

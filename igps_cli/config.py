@@ -997,12 +997,13 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
     return data
 
 
-def command_line_paths(overrides: Mapping[str, Any], base: Path) -> dict[str, Any]:
-    """``--set`` values with their file paths (``robot.urdf``, ...) made absolute against ``base``.
+def override_paths(overrides: Mapping[str, Any], base: Path) -> dict[str, Any]:
+    """Dotted overrides with their file paths (``robot.urdf``, ...) made absolute against ``base``.
 
-    A path typed on the command line is the shell's, relative to the working folder (as ``--out`` is); it
-    was checked there, but kept relative it reached the run folder's scenario.yaml as it was typed, and
-    ``igps run RUN_DIR/scenario.yaml`` (or a worker in another folder) then looked for it beside that file.
+    ``--set`` values against the working folder: a path typed on the command line is the shell's (as
+    ``--out`` is). A batch matrix's ``set:`` values against the matrix file's folder. Kept relative, a path
+    reached the run folder's scenario.yaml as it was typed, and ``igps run RUN_DIR/scenario.yaml`` (or a
+    worker in another folder) then looked for it beside that file.
     """
     import copy
 

@@ -21,7 +21,7 @@ from xml.etree import ElementTree as ET
 
 import pytest
 import yaml
-from conftest import SHORT, diverging_scenario, run_cli, write_yaml
+from conftest import SHORT, URDF, diverging_scenario, run_cli, write_yaml
 
 from igps_cli.config import ConfigError, deep_merge
 from igps_cli.experiments import batch as B
@@ -186,6 +186,24 @@ def test_matrix_files_and_batch_files(tmp_path):
         B.parse_matrix({"seeds": [1, 2]}, "m.yaml")
     with pytest.raises(ConfigError, match="at least one value"):
         B.parse_matrix({"strategy": []}, "m.yaml")
+
+
+def test_a_matrix_path_is_relative_to_the_matrix_file_and_made_absolute(tmp_path, monkeypatch):
+    """It was looked up in the working folder and kept as typed in the run's scenario (and identity)."""
+    study = tmp_path / "study"
+    study.mkdir()
+    (study / "my.urdf").write_text(URDF.read_text())
+    s = write_yaml(tmp_path / "s.yaml", scenario("s"))
+    monkeypatch.chdir(tmp_path)  # not the matrix file's folder: my.urdf is not here
+    mf = write_yaml(study / "m.yaml", {"set": {"robot.urdf": ["my.urdf"]}})
+    bf = write_yaml(study / "ci.yaml", dict(scenarios=[str(s)], matrix={"set": {"robot.urdf": ["my.urdf"]}}))
+    for run in (*B.plan_batch([s], matrix=B.load_matrix(mf)), *B.plan_batch([bf])):
+        assert run.scenario["robot"]["urdf"] == str(study / "my.urdf")
+        assert run.overrides == {"robot.urdf": str(study / "my.urdf")}
+    # the file named by the resolved path is what the run reads: a different file, a different identity
+    (study / "other.urdf").write_text(URDF.read_text())
+    other = B.plan_batch([s], matrix=B.parse_matrix({"set": {"robot.urdf": ["other.urdf"]}}, "m", study))
+    assert other[0].id != B.plan_batch([s], matrix=B.load_matrix(mf))[0].id
 
 
 def test_every_invalid_file_is_reported_before_anything_runs(tmp_path):

@@ -18,8 +18,8 @@ from igps_cli.config import (
     ConfigError,
     ScenarioConfig,
     apply_overrides,
-    command_line_paths,
     load_config,
+    override_paths,
     parse_value,
     with_overrides,
 )
@@ -114,7 +114,7 @@ def test_command_line_paths_resolve_against_the_given_folder_in_any_form(tmp_pat
         "sensors.igps.rate_hz": 20,
         "name": "arm.urdf",
     }
-    out = command_line_paths(given, tmp_path)
+    out = override_paths(given, tmp_path)
     assert out["robot.urdf"] == str(tmp_path / "arm.urdf")
     assert out["robot"] == {"controller_urdf": str(tmp_path / "cal" / "c.urdf"), "payload_kg": 1.0}
     assert out["trajectory.poses_file"] == str(tmp_path / "abs.txt")

@@ -119,8 +119,14 @@ def _axis(values: Any, where: str) -> tuple[Any, ...]:
     return (values,)
 
 
-def parse_matrix(data: Any, source: str) -> Matrix:
-    """A matrix from its YAML data; unknown keys are errors (a typo must not shrink the product silently)."""
+def parse_matrix(data: Any, source: str, base: Path | None = None) -> Matrix:
+    """A matrix from its YAML data; unknown keys are errors (a typo must not shrink the product silently).
+
+    ``base``: the folder of the file the matrix is in. A file path among its ``set:`` values
+    (``robot.urdf``, ...) is relative to it, as a scenario file's are to that file, and is made absolute
+    here: kept as typed, it was looked up in the working folder, and the run folder's scenario.yaml (and the
+    run's identity) named a file that ``igps run`` of it could not find.
+    """
     if data is None:
         return Matrix()
     if not isinstance(data, Mapping):
@@ -144,7 +150,10 @@ def parse_matrix(data: Any, source: str) -> Matrix:
             raise ConfigError(f"{source}: matrix.set: '{key}': empty key in dotted path")
         if key in dict(axes):
             raise ConfigError(f"{source}: matrix.set.{key}: given twice")
-        axes.append((key, _axis(values, f"{source}: matrix.set.{key}")))
+        values = _axis(values, f"{source}: matrix.set.{key}")
+        if base is not None:
+            values = tuple(C.override_paths({key: v}, base)[key] for v in values)
+        axes.append((key, values))
     m = Matrix(tuple(axes))
     n = math.prod(len(v) for _, v in m.axes) if m.axes else 1
     if n > MAX_RUNS:
@@ -157,7 +166,7 @@ def load_matrix(path: Path) -> Matrix:
     data = C.read_yaml(Path(path))
     if set(data) == {"matrix"}:
         data = data["matrix"]
-    return parse_matrix(data, str(path))
+    return parse_matrix(data, str(path), Path(path).resolve().parent)
 
 
 # --------------------------------------------------------------------------------------------- plan
@@ -297,7 +306,7 @@ def expand_paths(
                 problems.append(f"{f}: scenarios: expected a non-empty list of files, folders or globs")
                 continue
             try:
-                sub_matrix = parse_matrix(data.get("matrix"), str(f))
+                sub_matrix = parse_matrix(data.get("matrix"), str(f), f.resolve().parent)
             except ConfigError as e:
                 problems.append(str(e))
                 continue
