@@ -743,7 +743,34 @@ class Simulation:
                     f"{n} readings of {name} were rejected as older than the estimator history "
                     f"(kf.history_s = {self.cfg.kf.history_s:g} s); {applied} were applied"
                 )
-        return stages + self.run_warnings
+        taken, in_flight = counts.get("igps_readings", 0), counts.get("igps_in_flight_at_end", 0)
+        if self.estimation is not None and taken > 0 and counts.get(f"kf_{IGPS}_applied", 0) == 0:
+            # The table's "iGPS readings" counts readings taken: with a latency beyond the run none arrives,
+            # and the run is the uncorrected one under another name.
+            late = (
+                f", {in_flight} still in flight at the end "
+                f"(sensors.igps.latency_s = {self.cfg.sensors.igps.latency_s:g} s)"
+                if in_flight
+                else ""
+            )
+            stages.append(
+                f"no iGPS reading reached the filter: of {taken} taken, none was applied{late}; "
+                "the iGPS corrected nothing"
+            )
+        return stages + self._payload_warnings() + self.run_warnings
+
+    def _payload_warnings(self) -> list[str]:
+        """A payload above the arm's rated one: a real controller refuses it; the numbers forecast nothing."""
+        from igps_cli.ur_models import MODELS
+
+        arm, payload = MODELS[self.cfg.robot.model], self.cfg.robot.payload_kg
+        if payload <= arm.payload_kg:
+            return []
+        return [
+            f"robot.payload_kg = {payload:g} kg is above the {arm.name.upper()}'s rated payload of "
+            f"{arm.payload_kg:g} kg (UR's specification sheet): a real arm would not run it, so these errors "
+            "are an overloaded arm's, not a forecast"
+        ]
 
     def _log_static(self) -> None:
         rec = self.rec

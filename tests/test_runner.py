@@ -172,3 +172,27 @@ def test_a_noted_signal_stops_one_run_not_every_later_one(tmp_path):
     assert info.value.signum == signal.SIGTERM
     again = run_scenario(cfg, write=False)
     assert again.status == "complete" and again.metrics.samples > 0
+
+
+def test_a_run_whose_igps_readings_never_arrive_says_the_igps_corrected_nothing(tmp_path):
+    """Latency beyond the run: the table still counted the readings taken. An uncorrected run, told so."""
+    late = {**SHORT, "strategy": "joint_traj", "sensors": {"igps": {**IDEAL_IGPS, "latency_s": 8.0}}}
+    cfg = validate_dict(late, "late.yaml")
+    s = run_scenario(cfg, out_dir=tmp_path).summary
+    assert s.sensors.igps_readings > 0 and s.sensors.extra["kf_igps_applied"] == 0
+    (warning,) = [w for w in s.warnings if w.startswith("no iGPS reading reached the filter")]
+    assert f"of {s.sensors.igps_readings} taken, none was applied" in warning
+    assert "still in flight at the end (sensors.igps.latency_s = 8 s)" in warning
+    on_time = run_scenario(validate_dict({**late, "sensors": SHORT["sensors"]}, "s.yaml"), write=False)
+    assert not any("no iGPS reading" in w for w in on_time.summary.warnings)
+
+
+@pytest.mark.parametrize("payload_kg, warned", [(5.0, False), (6.0, True)])
+def test_a_payload_above_the_arms_rating_is_warned(payload_kg, warned):
+    """The UR5 is rated for 5 kg: above it a real controller would not run; the errors forecast nothing."""
+    data = {**SHORT, "robot": {**SHORT["robot"], "payload_kg": payload_kg}}
+    s = run_scenario(validate_dict(data, "p.yaml"), write=False).summary
+    said = [w for w in s.warnings if w.startswith("robot.payload_kg")]
+    assert said == ([f"robot.payload_kg = {payload_kg:g} kg is above the UR5's rated payload of 5 kg "
+                     "(UR's specification sheet): a real arm would not run it, so these errors are an "
+                     "overloaded arm's, not a forecast"] if warned else [])  # fmt: skip
