@@ -912,8 +912,18 @@ def report(
 
 
 @app.command()
-def schema() -> None:
+def schema(
+    kf_test: Annotated[
+        bool, typer.Option("--kf-test", help="The schema of kf-test files (kind: kf_test) instead.")
+    ] = False,
+) -> None:
     """Print the JSON Schema of scenario files (for editors' YAML autocompletion)."""
+    if kf_test:
+        # a kf-test file is no scenario: the scenario schema flags every one of its keys
+        from igps_cli.experiments.kftest import KfTestConfig
+
+        print(json.dumps(KfTestConfig.model_json_schema(), indent=2))
+        return
     from igps_cli import config as C
 
     print(json.dumps(C.json_schema(), indent=2))

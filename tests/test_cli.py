@@ -159,6 +159,21 @@ def test_schema_is_json_schema_of_the_scenario():
     assert schema["additionalProperties"] is False
 
 
+KF = "kf_test"
+
+
+def test_schema_kf_test_is_the_schema_of_the_shipped_kf_test_files():
+    """The scenario schema refuses every kf-test file (an editor pointed at configs/ flagged all three)."""
+    scenario, kf = json.loads(_invoke("schema").output), json.loads(_invoke("schema", "--kf-test").output)
+    files = [f for f in sorted(CONFIGS.glob("*.yaml")) if yaml.safe_load(f.read_text()).get("kind") == KF]
+    assert len(files) == 3
+    for f in files:
+        keys = set(yaml.safe_load(f.read_text()))
+        assert keys <= set(kf["properties"]), f
+        assert not keys <= set(scenario["properties"]), f
+    assert kf["additionalProperties"] is False and kf["properties"]["kind"]["const"] == "kf_test"
+
+
 def test_run_prints_the_table_and_the_folder(short_yaml, tmp_path):
     r = _invoke("run", str(short_yaml), "--out", str(tmp_path / "runs"))
     assert r.exit_code == 0, r.output
