@@ -819,7 +819,7 @@ def budget(
         from igps_cli.experiments import budget as B
 
         picked = B.pick_sources(C.option_list(sources, "--sources") if sources is not None else None)
-        n_runs = len(B.plan(cfg, picked)) * seeds
+        n_runs = len(B.plan(cfg, picked, str(scenario))) * seeds  # refusals name the file
         with _running(_show(quiet, json_), "runs", n_runs) as advance:
             result = B.run_budget(
                 cfg, sources=picked, n_seeds=seeds, jobs=jobs, out_dir=out, execute=execute, on_result=advance

@@ -110,7 +110,7 @@ def test_bad_sources_exit_2_before_anything_runs(tmp_path):
     r = run_cli("budget", str(path), "--sources", "tool_offset,wind", "--out", str(tmp_path / "b"))
     assert r.returncode == 2 and "unknown source 'wind'" in r.stderr and "Traceback" not in r.stderr
     r = run_cli("budget", str(path), "--sources", "backlash", "--out", str(tmp_path / "b"))
-    assert r.returncode == 2 and "none of the sources is active" in r.stderr
+    assert r.returncode == 2 and f"{path}: none of the sources is active" in r.stderr  # the file, not a name
     assert not (tmp_path / "b").exists()
 
 

@@ -240,8 +240,12 @@ def pick_sources(names: list[str] | None) -> tuple[ErrorSource, ...]:
     return tuple(by_name[n] for n in dict.fromkeys(names))
 
 
-def plan(cfg: C.ScenarioConfig, sources: tuple[ErrorSource, ...]) -> dict[str, C.ScenarioConfig]:
+def plan(
+    cfg: C.ScenarioConfig, sources: tuple[ErrorSource, ...], source: str | None = None
+) -> dict[str, C.ScenarioConfig]:
     """Every run of the budget, by key: full, all_removed, removed:<name>, alone:<name>.
+
+    ``source``: the scenario's file, which the refusal names (else the scenario's name).
 
     Raises:
         ConfigError: none of the sources is active in the scenario.
@@ -249,7 +253,9 @@ def plan(cfg: C.ScenarioConfig, sources: tuple[ErrorSource, ...]) -> dict[str, C
     all_active = [s for s in SOURCES if s.active(cfg)]
     active = [s for s in sources if s in all_active]
     if not active:
-        raise ConfigError(f"{cfg.name}: none of the sources is active in this scenario, nothing to budget")
+        raise ConfigError(
+            f"{source or cfg.name}: none of the sources is active in this scenario, nothing to budget"
+        )
     every_off: dict[str, Any] = {}
     for s in all_active:  # the floor: every source off, not only the ones asked about
         every_off.update(s.off)
