@@ -250,7 +250,7 @@ def test_a_list_option_refuses_empty_items_and_repeats_before_any_run(short_yaml
         ("garbage", "expected tcp://HOST:PORT"),
         ("http://127.0.0.1:8786", "'http' is not an address scheme of Dask"),
         ("tcp://127.0.0.1", "expected tcp://HOST:PORT"),
-        ("tcp://127.0.0.1:99999", "expected tcp://HOST:PORT"),
+        ("tcp://127.0.0.1:99999", "port 99999 is out of range (1 to 65535)"),
         (" ", "--scheduler: empty address"),
     ],
 )

@@ -546,7 +546,9 @@ def check_scheduler_address(address: str) -> None:
     if scheme == "inproc":
         return
     host, colon, port = location.rpartition(":")
-    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+    if colon and host and port.isdigit() and not 0 < int(port) < 65536:
+        raise C.ConfigError(f"--scheduler {address}: port {port} is out of range (1 to 65535)")
+    if not colon or not host or not port.isdigit():
         raise C.ConfigError(
             f"--scheduler {address}: expected {scheme}://HOST:PORT, e.g. tcp://127.0.0.1:8786"
         )
