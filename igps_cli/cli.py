@@ -162,6 +162,15 @@ SetOpt = Annotated[
         "--set", metavar="KEY=VALUE", help="Override a key by dotted path, e.g. sensors.igps.rate_hz=20."
     ),
 ]
+#: kf-test files have other keys: their sensors are a list, set whole
+KfSetOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        metavar="KEY=VALUE",
+        help="Override a key by dotted path, e.g. duration_s=10 or sensors='[{rate_hz: 100, r: 0.01}]'.",
+    ),
+]
 
 
 def _out_path(text: str | Path) -> Path:
@@ -833,7 +842,11 @@ def budget(
 
 @app.command("kf-test")
 def kf_test(
-    config: KfConfigArg, set_: SetOpt = None, seed: SeedOpt = None, out: OutOpt = None, json_: JsonOpt = False
+    config: KfConfigArg,
+    set_: KfSetOpt = None,
+    seed: SeedOpt = None,
+    out: OutOpt = None,
+    json_: JsonOpt = False,
 ) -> None:
     """The thesis's Kalman-filter tests (section 5.2): RMS error of each sensor and of the fused output."""
     from igps_cli.experiments.kftest import load_kf_test, run_kf_test

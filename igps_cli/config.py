@@ -1110,6 +1110,11 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[
             child = node.get(key)
             if child is None:
                 child = node[key] = {}
+            if isinstance(child, list):  # a list's items have no dotted path: the list is set whole
+                raise ConfigError(
+                    f"--set {dotted}: '{key}' is a list, not a section; set it whole "
+                    f"(--set {key}='[...]', YAML) or edit the file"
+                )
             if not isinstance(child, dict):
                 raise ConfigError(f"--set {dotted}: '{key}' is not a section")
             node = child

@@ -268,3 +268,10 @@ def test_a_well_formed_scheduler_address_passes_the_check():
 
     for address in ("tcp://127.0.0.1:8786", "127.0.0.1:8786", "tls://sched.lab:8786", "tcp://[::1]:8786"):
         check_scheduler_address(address)  # no exception: distributed's own connect takes it from here
+
+
+def test_kf_test_help_gives_a_set_example_of_kf_test_files():
+    """It offered sensors.igps.rate_hz=20, a scenario key no kf-test file has."""
+    text = " ".join(_invoke("kf-test", "--help").output.split())
+    assert "duration_s=10" in text and "sensors='[{rate_hz: 100, r: 0.01}]'" in text, text
+    assert "sensors.igps" not in text

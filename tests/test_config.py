@@ -319,11 +319,20 @@ def test_apply_overrides_sets_dotted_keys_in_a_copy():
 
 
 @pytest.mark.parametrize(
-    ("dotted", "pattern"), [("seed.x", r"'seed' is not a section"), ("sensors..rate_hz", r"empty key")]
+    ("dotted", "pattern"),
+    [
+        ("seed.x", r"'seed' is not a section"),
+        ("sensors..rate_hz", r"empty key"),
+        # a kf-test file's sensors: the message said "not a section" and no way on
+        (
+            "sensors.0.rate_hz",
+            r"'sensors' is a list, not a section; set it whole \(--set sensors='\[\.\.\.\]'",
+        ),
+    ],
 )
 def test_apply_overrides_refuses_bad_paths(dotted, pattern):
     with pytest.raises(ConfigError, match=rf"--set {re.escape(dotted)}: {pattern}"):
-        apply_overrides({"seed": 1}, {dotted: 2})
+        apply_overrides({"seed": 1, "sensors": [{"rate_hz": 100}]}, {dotted: 2})
 
 
 def test_load_config_overrides_are_validated(short_yaml):
