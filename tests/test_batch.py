@@ -51,15 +51,6 @@ def metrics_by_label(result: B.BatchResult) -> dict[str, ErrorMetrics]:
     return {r.run.label: r.summary.metrics for r in result.records}
 
 
-def cli_has_batch() -> bool:
-    from igps_cli.cli import app
-
-    return any((c.name or c.callback.__name__) == "batch" for c in app.registered_commands)
-
-
-needs_cli = pytest.mark.skipif(not cli_has_batch(), reason="the batch command is not wired into cli.py yet")
-
-
 # A JUnit schema written for these tests after the structure that Jenkins' and Ant's JUnit schemas describe
 # (what GitHub test reporters, GitLab and Jenkins read), with counts and times typed: a bad number fails.
 JUNIT_XSD = """<?xml version="1.0" encoding="UTF-8"?>
@@ -705,7 +696,6 @@ def test_dask_worker_death_beyond_allowed_failures_is_an_error_entry(dask_cluste
 # ------------------------------------------------------------------------------------------------- CLI
 
 
-@needs_cli
 def test_cli_exit_codes_reports_and_dask(dask_cluster, tmp_path):
     suite = tmp_path / "suite"
     suite.mkdir()
@@ -739,7 +729,6 @@ def test_cli_exit_codes_reports_and_dask(dask_cluster, tmp_path):
     assert r.returncode == 2 and "--scheduler needs --executor dask" in r.stderr
 
 
-@needs_cli
 def test_cli_interrupted_batch_keeps_finished_runs_and_resume_completes_it(tmp_path):
     from conftest import IGPS
 
@@ -772,7 +761,6 @@ def _refused(r: subprocess.CompletedProcess, option: str) -> None:
     assert option in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
-@needs_cli
 def test_cli_refuses_a_report_over_a_file_the_batch_reads(tmp_path):
     f = write_yaml(tmp_path / "s.yaml", scenario("s"))
     m = write_yaml(tmp_path / "m.yaml", {"seed": [1]})
@@ -795,7 +783,6 @@ def test_cli_refuses_a_report_over_a_file_the_batch_reads(tmp_path):
         assert not out.exists()  # refused before any run
 
 
-@needs_cli
 def test_cli_refuses_a_report_over_the_batch_records(tmp_path):
     f = write_yaml(tmp_path / "s.yaml", scenario("s"))
     out = tmp_path / "out"
@@ -820,7 +807,6 @@ def test_cli_refuses_a_report_over_the_batch_records(tmp_path):
     validate_junit((out / "junit.xml").read_text())
 
 
-@needs_cli
 def test_cli_refuses_one_path_for_both_reports(tmp_path):
     f = write_yaml(tmp_path / "s.yaml", scenario("s"))
     out = tmp_path / "out"
@@ -831,7 +817,6 @@ def test_cli_refuses_one_path_for_both_reports(tmp_path):
         assert not out.exists() and not (tmp_path / "r.txt").exists()
 
 
-@needs_cli
 @pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux /proc")
 def test_cli_refuses_an_uncreatable_report_folder_before_any_run(tmp_path):
     f = write_yaml(tmp_path / "s.yaml", scenario("s"))
