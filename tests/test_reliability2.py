@@ -332,12 +332,21 @@ def test_report_on_a_damaged_log_is_a_clean_error(tmp_path, short_run, at):
     d = _copy(short_run, tmp_path / "run")
     _flip(d / "log.mcap", at)
     r = _run(["report", str(d)], tmp_path)
-    assert r.returncode in (0, 1, 2), r.stderr  # some flips hit bytes the metrics never read
     assert "Traceback" not in r.stderr
+    # A clean refusal naming the log, or (some flips hit bytes the metrics never read) the summary's own
+    # numbers again; never exit 1, metrics that a damaged log silently changed.
+    assert r.returncode in (0, 2), r.stdout + r.stderr
     if r.returncode == 2:
-        assert "log.mcap:" in r.stderr
+        assert _one_error_line(r).startswith(f"error: {d}/log.mcap: "), r.stderr
+    else:
+        assert "largest difference 0.00e+00" in r.stdout, r.stdout
+    if at == 0.0:  # the magic at the start
+        assert r.returncode == 2 and "log.mcap: not an MCAP file" in r.stderr, r.stderr
     if at == 0.33:  # inside a chunk: its CRC no longer matches
         assert r.returncode == 2 and "log.mcap: damaged" in r.stderr, r.stderr
+    if at == 0.999:  # in the summary section: the chunks are whole, the metrics rebuilt, and said so
+        assert r.returncode == 0, r.stderr
+        assert f"warning: {d}/log.mcap: damaged (its summary or footer cannot be read)" in r.stderr, r.stderr
 
 
 @pytest.mark.parametrize(
@@ -794,10 +803,8 @@ def test_run_json_names_the_run_folder_and_warns_of_a_zero_length_path(tmp_path)
     scenario = {**SHORT, "trajectory": {**SHORT["trajectory"], "waypoints": [same, same]}}
     path = write_yaml(tmp_path / "s.yaml", scenario)
     # Not --quiet: that prints nothing but errors, so the warning would be in the JSON only.
+    # A path of one point is a valid scenario (holding still, scored): it runs, with the warning.
     r = _run(["run", str(path), "--out", str(tmp_path / "runs"), "--json"], tmp_path)
-    if r.returncode == 2:  # validation may refuse identical waypoints outright: that is a clear answer too
-        assert "waypoint" in r.stderr and "Traceback" not in r.stderr
-        return
     assert r.returncode == 0, r.stderr
     data = _strict_json(r.stdout)
     run_dir = Path(data["run_dir"])
@@ -842,7 +849,7 @@ def test_a_strategy_listed_twice_is_refused(tmp_path):
         tmp_path,
     )
     assert r.returncode == 2 and "joint_traj listed twice" in r.stderr, r.stderr
-    assert not (tmp_path / "o").exists() or not list((tmp_path / "o").rglob("log.mcap"))
+    assert not (tmp_path / "o").exists()  # refused before a folder or a run
 
 
 # ---------------------------------------------------------------------------------------- leftovers
