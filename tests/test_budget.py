@@ -7,7 +7,6 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
@@ -72,6 +71,17 @@ def test_the_toy_budget_has_its_known_contributions(toy):
     assert set(data) >= {"scenario", "strategy", "full", "all_removed", "sources"}
     assert {"name", "active", "removed", "alone"} <= set(data["sources"][0])
     assert {"path_rms_mm", "path_max_mm", "sensor_path_rms_mm"} <= set(data["full"])
+    # ... and the file holds the numbers measured, each under its own name
+    assert (data["scenario"], data["strategy"]) == (cfg.name, "joint_traj")
+    assert data["full"]["path_rms_mm"] == result.full.path_rms_mm
+    assert data["all_removed"]["path_rms_mm"] == result.all_removed.path_rms_mm
+    assert [s["name"] for s in data["sources"]] == [s.name for s in result.sources]
+    stored = {s["name"]: s for s in data["sources"]}
+    for name, removed, alone in (("frame_calibration", 0.5, 1.0), ("tool_offset", 1.0, 0.5)):
+        assert stored[name]["active"] is True
+        assert stored[name]["removed"]["path_rms_mm"] == pytest.approx(removed, rel=0.05)
+        assert stored[name]["alone"]["path_rms_mm"] == pytest.approx(alone, rel=0.05)
+    assert all(stored[s.name]["removed"] is None for s in result.sources if not s.active)
     assert (result.out_dir / "budget.png").stat().st_size > 10_000
 
 
@@ -126,13 +136,15 @@ def test_an_interrupted_budget_resumes_to_the_same_result(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err.decode()
-    kept = len(list(runs.iterdir()))
-    assert 1 <= kept < len(plan(load_config(path), SOURCES))
+    stamps = {p: p.stat().st_mtime_ns for p in runs.iterdir()}
+    n_runs = len(plan(load_config(path), SOURCES))
+    assert 1 <= len(stamps) < n_runs
     r = run_cli("budget", str(path), "--json", "--quiet", "--out", str(tmp_path / "i"))
     assert r.returncode == 0, r.stderr
+    # resumed: the kept runs were not run again, the others were
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps and len(list(runs.iterdir())) == n_runs
     fresh = run_cli("budget", str(path), "--json", "--quiet", "--out", str(tmp_path / "f"))
     assert json.loads(r.stdout) == json.loads(fresh.stdout)
-    assert sys.executable  # the runs above used this interpreter
 
 
 def test_the_same_budget_on_a_dask_cluster(toy, tmp_path):
