@@ -16,7 +16,7 @@ import pytest
 import yaml
 from conftest import SHORT, write_yaml
 
-from igps_cli.config import load_config
+from igps_cli.config import load_config, validate_dict
 from igps_cli.runner import run_scenario
 
 PLUGIN = '''
@@ -190,6 +190,12 @@ def test_tune_kf_accepts_a_fusing_plugin_strategy(plugin_path, tmp_path):
     )
     assert r.returncode == 0, r.stderr
     result = json.loads(r.stdout)
-    # the swept point, and the scenario's own setting as the reference
-    assert sorted(p["params"]["q_bias"] for p in result["points"]) == [1e-9, 1e-8]
-    assert yaml.safe_load(yaml.safe_dump(result))  # plain data
+    # the swept points, each run with the plug-in strategy, and the scenario's own setting as the reference
+    points = {p["params"]["q_bias"]: p for p in result["points"]}
+    assert sorted(points) == [1e-9, 1e-8]
+    assert all(p["runs"] == 1 and not p["errors"] for p in points.values())
+    own = validate_dict({**TINY, "strategy": "none"}, "tiny").kf  # the file's filter (no strategy's override)
+    assert result["reference"]["params"] == {"model": own.model, "q_bias": own.q_bias}
+    # the swept q_bias reached the plug-in's filter: the two runs differ
+    assert points[1e-9]["path_rms_mm"] != points[1e-8]["path_rms_mm"]
+    assert yaml.safe_load(yaml.safe_dump(result)) == result  # plain data
