@@ -111,17 +111,35 @@ def test_a_full_disk_mid_write_keeps_the_old_file_and_leaves_no_temp_file(tiny_f
     assert target.read_text() == before and _leftovers(tiny_fs) == []
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_a_read_only_folder_is_an_output_error_and_the_old_file_stays(tmp_path: Path) -> None:
-    target = tmp_path / "batch.json"
-    write_json(target, {"n": 1})
-    tmp_path.chmod(0o500)
+@pytest.fixture
+def read_only(tmp_path: Path):
+    """A folder holding batch.json ({"n": 1}) and a read-only view of it: a read-only bind mount as root
+    (who ignores permission bits), else the folder itself with its write bit cleared."""
+    folder = tmp_path / "rw"
+    folder.mkdir()
+    write_json(folder / "batch.json", {"n": 1})
+    if os.geteuid() != 0:
+        folder.chmod(0o500)
+        yield folder, folder
+        folder.chmod(0o700)
+        return
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    if subprocess.run(["mount", "--bind", str(folder), str(ro)], capture_output=True).returncode != 0:
+        pytest.skip("cannot bind-mount here")
     try:
-        with pytest.raises(OutputError, match="batch.json: cannot write"):
-            write_json(target, {"n": 2})
+        if subprocess.run(["mount", "-o", "remount,ro,bind", str(ro)], capture_output=True).returncode != 0:
+            pytest.skip("cannot remount read-only here")
+        yield folder, ro
     finally:
-        tmp_path.chmod(0o700)
-    assert read_json(target) == {"n": 1} and _leftovers(tmp_path) == []
+        subprocess.run(["umount", str(ro)], check=False)
+
+
+def test_a_read_only_folder_is_an_output_error_and_the_old_file_stays(read_only) -> None:
+    folder, view = read_only
+    with pytest.raises(OutputError, match="batch.json: cannot write"):
+        write_json(view / "batch.json", {"n": 2})
+    assert read_json(view / "batch.json") == {"n": 1} and _leftovers(folder) == []
 
 
 def test_a_read_only_folder_as_root_still_leaves_no_temp_file(tmp_path: Path, monkeypatch) -> None:
