@@ -8,7 +8,7 @@ from conftest import IDEAL_IGPS, SHORT, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.errors import SimulationError
-from igps_cli.io.readers import read_joint_states
+from igps_cli.io.readers import read_joint_states, read_poses
 from igps_cli.runner import run_scenario
 
 BASE = {**SHORT, "strategy": "joint_loop"}
@@ -61,6 +61,9 @@ def test_a_stuck_sensor_is_detected_by_its_repeats(tmp_path, clean):
 
 def test_timing_jitter_reorders_readings_and_the_filter_copes(tmp_path, clean):
     r = _run(tmp_path, {"jitter_s": 0.03}, {"history_s": 0.5}, write=True)
+    # reordered in flight: logged as they arrived, some were taken before one logged ahead of them
+    igps = read_poses(r.run_dir / "log.mcap", "/igps/pose")
+    assert np.all(np.diff(igps.log_ns) >= 0) and np.any(np.diff(igps.stamp_ns) < 0)
     s = r.summary.sensors.to_dict()
     assert s["kf_igps_applied"] >= clean.summary.sensors.extra["kf_igps_applied"] - 3
     assert r.metrics.path_rms_mm < 1.5 * clean.metrics.path_rms_mm
