@@ -199,3 +199,67 @@ def test_tune_kf_accepts_a_fusing_plugin_strategy(plugin_path, tmp_path):
     # the swept q_bias reached the plug-in's filter: the two runs differ
     assert points[1e-9]["path_rms_mm"] != points[1e-8]["path_rms_mm"]
     assert yaml.safe_load(yaml.safe_dump(result)) == result  # plain data
+
+
+BROKEN_OPTIONS = '''
+from pydantic import BaseModel
+
+from igps_cli.schema import InputModel
+from igps_cli.strategies import Strategy
+
+
+class Loose(BaseModel):
+    gain: float = 1.0
+
+
+class LooseOptions(Strategy):
+    """A plain pydantic model: a misspelt key would be dropped without a word."""
+
+    Options = Loose
+
+
+class DictOptions(Strategy):
+    Options = {"gain": 1.0}
+
+
+class Required(InputModel):
+    gain: float
+
+
+class RequiredOption(Strategy):
+    Options = Required
+'''
+
+
+def make_site(root: Path, package: str, code: str, entry_points: str) -> Path:
+    """A one-module installed package (a dist-info on PYTHONPATH) declaring ``entry_points``."""
+    (root / package).mkdir(parents=True)
+    (root / package / "__init__.py").write_text(textwrap.dedent(code))
+    info = root / f"{package}-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {package}\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[igps.strategies]\n{entry_points}\n")
+    return root
+
+
+NOT_INPUT_MODEL = "its Options is not a subclass of igps_cli.schema.InputModel"
+
+
+@pytest.mark.parametrize(
+    ("entry", "says"),
+    [
+        ("loose = igps_broken:LooseOptions", NOT_INPUT_MODEL),
+        ("dict_opts = igps_broken:DictOptions", NOT_INPUT_MODEL),
+        ("required = igps_broken:RequiredOption", "needs a default (a scenario without a 'required:'"),
+    ],
+)
+def test_a_plugin_whose_options_cannot_validate_its_section_is_refused_by_name(tmp_path, entry, says):
+    """Before: a plain pydantic model ran a misspelt key as the default (exit 0), a dict was an exit 3
+    ``KeyError: 'type'`` and a field without a default was 'gain: Field required' without its section."""
+    site = make_site(tmp_path / "site", "igps_broken", BROKEN_OPTIONS, entry)
+    name = entry.split(" =")[0]
+    scenario = write_yaml(tmp_path / "s.yaml", {**TINY, "strategy": name, name: {"gian": 1.0}})
+    r = igps(site, "validate", str(scenario), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert f"entry point '{entry}'" in line and says in line, line

@@ -53,8 +53,9 @@ def registry() -> dict[str, type[Strategy]]:
     """Every strategy: the built-in ones, then those that installed packages declare as entry points.
 
     Raises:
-        ConfigError: an entry point that does not load, is not a Strategy subclass, or takes a name that
-            is already used (a built-in strategy or a scenario section).
+        ConfigError: an entry point that does not load, is not a Strategy subclass, has ``Options`` that
+            are not an ``InputModel`` with a default for every field, or takes a name that is already used
+            (a built-in strategy or a scenario section).
     """
     out = dict(BUILTIN)
     for ep in sorted(metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
@@ -67,8 +68,39 @@ def registry() -> dict[str, type[Strategy]]:
             raise ConfigError(f"{where}: cannot load ({type(e).__name__}: {e})") from None
         if not (isinstance(cls, type) and issubclass(cls, Strategy)):
             raise ConfigError(f"{where}: not a subclass of igps_cli.strategies.Strategy")
+        _check_options(cls, ep.name, where)
         out[ep.name] = cls
     return out
+
+
+def _check_options(cls: type[Strategy], name: str, where: str) -> None:
+    """A plug-in's ``Options`` must be an ``InputModel`` whose every field has a default.
+
+    Checked here, once, because each shortcut fails far from the plug-in: a plain pydantic model ignores
+    a misspelt key (the run goes on with the default), anything else breaks pydantic's schema building
+    with a ``KeyError`` (exit 3), and a field without a default fails every scenario that lacks the
+    section, even those of other strategies, naming the field without its section.
+
+    Raises:
+        ConfigError: naming the entry point and what its ``Options`` lacks.
+    """
+    from pydantic import ValidationError
+
+    from igps_cli.schema import InputModel
+
+    options = cls.Options
+    if options is None:
+        return
+    if not (isinstance(options, type) and issubclass(options, InputModel)):
+        raise ConfigError(f"{where}: its Options is not a subclass of igps_cli.schema.InputModel")
+    try:
+        options()
+    except ValidationError as e:
+        fields = ", ".join(".".join(str(x) for x in err["loc"]) for err in e.errors())
+        raise ConfigError(
+            f"{where}: every field of its Options needs a default (a scenario without a '{name}:' "
+            f"section uses them); none for: {fields}"
+        ) from None
 
 
 def strategy_class(name: str) -> type[Strategy]:
