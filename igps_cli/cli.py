@@ -939,7 +939,9 @@ def schema(
         return
     from igps_cli import config as C
 
-    print(json.dumps(C.json_schema(), indent=2))
+    with _command():  # the schema holds the installed plug-ins' sections: a broken one is a message
+        text = json.dumps(C.json_schema(), indent=2)
+    print(text)
 
 
 #: exit code of a bug in igps (an exception that is not an ``IgpsError``): CI tells it from a failed check

@@ -263,3 +263,15 @@ def test_a_plugin_whose_options_cannot_validate_its_section_is_refused_by_name(t
     assert r.returncode == 2, r.stderr
     (line,) = r.stderr.strip().splitlines()
     assert f"entry point '{entry}'" in line and says in line, line
+
+
+def test_schema_with_a_plugin_that_fails_to_import_names_it_and_exits_2(tmp_path):
+    """Before: ``igps schema`` let the registry's ConfigError escape (exit 3, 'internal error')."""
+    site = make_site(
+        tmp_path / "site", "igps_unimportable", "import igps_no_such_module\n", "gone = igps_unimportable:X"
+    )
+    r = igps(site, "schema", cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("error: entry point 'gone = igps_unimportable:X'") and "cannot load" in line, line
+    assert r.stdout == ""
