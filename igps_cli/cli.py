@@ -463,7 +463,11 @@ def compare(
         console.print(render.compare_table(result))
     for row in result.rows:
         for e in row.errors:
-            err_console.print(f"[bold red]{row.strategy} failed:[/] {escape(e)}", highlight=False)
+            err_console.print(
+                f"[bold red]{row.strategy} failed:[/] {escape(_first_line(e))}",
+                highlight=False,
+                soft_wrap=True,
+            )
     if not json_:
         console.print(
             f"compare folder: {result.out_dir}  (compare.json, compare.png, one run folder per run)",
@@ -471,6 +475,15 @@ def compare(
         )
     if any(row.errors for row in result.rows):  # the same exit code with and without --json
         raise typer.Exit(1)
+
+
+def _first_line(error: str) -> str:
+    """A run's error as printed: its first line.
+
+    A bug's traceback follows that line in compare.json and the run folder's traceback.txt; on the
+    terminal it is no message.
+    """
+    return (error.strip().splitlines() or [""])[0]
 
 
 def _compare_sensors(
@@ -505,7 +518,11 @@ def _compare_sensors(
     failed = [(sensor, row) for sensor, row in result.rows if row.errors]
     for sensor, row in failed:
         for e in row.errors:
-            err_console.print(f"[bold red]{sensor} {row.strategy} failed:[/] {e}", highlight=False)
+            err_console.print(
+                f"[bold red]{sensor} {row.strategy} failed:[/] {escape(_first_line(e))}",
+                highlight=False,
+                soft_wrap=True,
+            )
     console.print(
         f"compare folder: {result.out_dir}  (compare.json, sensors.png, one run folder per run)",
         highlight=False,

@@ -780,6 +780,27 @@ def test_a_bug_exits_3_with_one_line_and_a_saved_traceback(tmp_path, buggy_plugi
     assert "internal error: ZeroDivisionError" in b.stderr + b.stdout
 
 
+def test_a_bug_in_a_compare_run_is_one_line_with_the_run_folders_saved_traceback(tmp_path, buggy_plugin):
+    """Before: compare printed the worker's whole traceback on stderr and saved none in the run folder."""
+    path = write_yaml(tmp_path / "s.yaml", SHORT)
+    out = tmp_path / "cmp"
+    r = subprocess.run(
+        [*IGPS, "compare", str(path), "--strategies", "none,crash", "--out", str(out), "--quiet",
+         "--jobs", "1"],
+        capture_output=True, text=True, cwd=tmp_path, env=buggy_plugin, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 1, r.stderr  # a run of compare failed (README's exit-code table)
+    assert "Traceback" not in r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("crash failed: internal error: ZeroDivisionError"), line
+    (saved,) = out.glob("compare-*/short-crash-*/traceback.txt")
+    assert f"(traceback saved to {saved})" in line
+    assert "igps_buggy" in saved.read_text()
+    (record,) = out.glob("compare-*/compare.json")
+    runs = json.loads(record.read_text())["runs"]
+    assert any("Traceback" in (run["error"] or "") for run in runs.values()), runs  # kept in the record
+
+
 def test_a_bug_before_any_run_folder_saves_its_traceback_in_a_temp_file(tmp_path, buggy_plugin):
 
     path = write_yaml(tmp_path / "s.yaml", {**SHORT, "strategy": "bad_check", "bad_check": {"gain": 2.0}})

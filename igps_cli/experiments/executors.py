@@ -212,7 +212,9 @@ def run_job_guarded(job: Job) -> JobResult:
     """``run_job`` for batches: a bug in one run becomes that run's error result, traceback included.
 
     Interactive commands let a bug raise (it is a bug, the traceback must be seen); a batch of a hundred runs
-    must not lose ninety-nine results to one of them, so the traceback travels in the error text instead.
+    must not lose ninety-nine results to one of them, so the traceback travels in the error text instead,
+    after a first line that the commands print alone. When the run had a folder, the traceback is also
+    saved there as ``traceback.txt`` (as ``igps run`` saves its own) and the first line says so.
     """
     from igps_cli.signals import Interrupted
 
@@ -223,9 +225,29 @@ def run_job_guarded(job: Job) -> JobResult:
         raise  # a stop, not a result: the parent is interrupting the batch
     except Exception as e:
         tb = traceback.format_exc(limit=20)
+        first = (str(e).splitlines() or [""])[0]
+        run_dir = getattr(e, "igps_run_dir", None)
+        saved = _save_run_traceback(run_dir, tb)
+        where = f" (traceback saved to {saved})" if saved else ""
         return JobResult(
-            job.key, None, f"{INTERNAL_ERROR} {type(e).__name__}: {e}\n{tb}", None, time.perf_counter() - t0
+            job.key,
+            None,
+            f"{INTERNAL_ERROR} {type(e).__name__}: {first}{where}\n{tb}",
+            None,  # no result to read back: the commands plot and score only finished runs
+            time.perf_counter() - t0,
         )
+
+
+def _save_run_traceback(run_dir: str | None, text: str) -> Path | None:
+    """``traceback.txt`` in the run folder a bug came from (the runner tags it); None without one."""
+    if run_dir is None or not Path(run_dir).is_dir():
+        return None
+    path = Path(run_dir) / "traceback.txt"
+    try:
+        path.write_text(text)
+    except OSError:
+        return None
+    return path
 
 
 def _lost(job: Job, why: str) -> JobResult:
