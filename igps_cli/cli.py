@@ -985,6 +985,40 @@ def _save_traceback(e: BaseException) -> Path | None:
         return None
 
 
+def _culprit(e: BaseException) -> str:
+    """Whose bug: a loaded plug-in strategy whose code is in the traceback, else igps.
+
+    A plug-in's author is the one who can fix it, and without its name they would report it to igps. The
+    innermost frame in a plug-in's package decides: a method of the strategy (or of its ``Options``) names
+    that strategy; other code of the package names the package and the strategies it declares. Only
+    plug-ins already loaded are considered (the registry is never loaded here just to name one).
+    """
+    import traceback
+
+    from igps_cli.strategies import BUILTIN, registry
+
+    if registry.cache_info().currsize == 0:
+        return "igps"
+    plugins = [
+        (name, cls)
+        for name, cls in registry().items()
+        if name not in BUILTIN and not cls.__module__.startswith("igps_cli")
+    ]
+    for frame, _ in reversed(list(traceback.walk_tb(e.__traceback__))):  # the innermost frame first
+        module = str(frame.f_globals.get("__name__", ""))
+        qualname = getattr(frame.f_code, "co_qualname", frame.f_code.co_name)
+        for name, cls in plugins:
+            owners = [c for c in (cls, cls.Options) if c is not None and c.__module__ == module]
+            if any(qualname.startswith(c.__qualname__ + ".") for c in owners):
+                return f"the plug-in strategy '{name}' ({cls.__module__}:{cls.__qualname__})"
+        package = module.partition(".")[0]
+        declared = [name for name, cls in plugins if cls.__module__.partition(".")[0] == package]
+        if declared:
+            names = ", ".join(f"'{n}'" for n in declared)
+            return f"the plug-in package '{package}' (strategy {names})"
+    return "igps"
+
+
 #: library warnings a user cannot act on (numpy's "mean of empty slice" over failed runs, matplotlib's
 #: "no artists" for an empty plot): igps says what went wrong in its own messages instead
 #: and the resource tracker's "leaked semaphore objects" after a killed parent (it frees them itself)
@@ -1059,7 +1093,7 @@ def main() -> None:
         first = (str(e).splitlines() or [""])[0]
         err_console.print(
             f"[bold red]internal error:[/] {escape(type(e).__name__)}: {escape(first)} "
-            f"(a bug in igps; {where})",
+            f"(a bug in {escape(_culprit(e))}; {where})",
             highlight=False,
             soft_wrap=True,
         )

@@ -766,6 +766,7 @@ def test_a_bug_exits_3_with_one_line_and_a_saved_traceback(tmp_path, buggy_plugi
     assert r.returncode == 3, r.stderr
     (line,) = r.stderr.strip().splitlines()
     assert line.startswith("internal error: ZeroDivisionError") and "Traceback" not in r.stderr
+    assert "(a bug in the plug-in strategy 'crash' (igps_buggy:Crash);" in line  # whose bug: the plug-in's
     (run_dir,) = runs.iterdir()
     saved = run_dir / "traceback.txt"
     assert str(saved) in line
@@ -813,6 +814,7 @@ def test_a_bug_before_any_run_folder_saves_its_traceback_in_a_temp_file(tmp_path
     assert r.returncode == 3, r.stderr
     (line,) = r.stderr.strip().splitlines()
     assert line.startswith("internal error: KeyError") and "Traceback" not in r.stderr
+    assert "(a bug in the plug-in strategy 'bad_check' (igps_buggy:BadCheck);" in line
     (saved,) = tmp.glob("igps-traceback-*.txt")
     assert str(saved) in line and "igps_buggy" in saved.read_text()
     r = _run(["report", str(tmp_path / "nothing")], tmp_path)
