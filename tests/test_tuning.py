@@ -102,6 +102,20 @@ def test_grid_sweep_writes_results_and_resumes(tmp_path):
     assert [p.path_rms_mm for p in again.points] == rms
 
 
+def test_tune_csv_holds_every_number_of_the_table(tmp_path):
+    """Before: tune.csv had no offset_response_s, which the table and tune.json's points show."""
+    import csv
+
+    from igps_cli.experiments.tuning import Grid, TunePoint, TuneResult, write_tune
+
+    point = TunePoint("k", {"model": "bias", "q_bias": 1e-8}, 0.25, 3.0, 2.9e-4, 0.0, 0.456, 1)
+    result = TuneResult((point,), tmp_path, computed=1, baseline=point, total=1)
+    write_tune(result, Grid({"q_bias": [1e-8]}, ["bias"], (1,)))
+    (row,) = csv.DictReader((tmp_path / "tune.csv").open())
+    assert float(row["offset_response_s"]) == 0.456
+    assert float(row["path_rms_mm"]) == 0.25 and float(row["q_bias"]) == 1e-8
+
+
 def test_grid_sweep_on_two_workers_gives_the_serial_sweep_row_for_row(tmp_path):
     """With workers the filter's properties are worked out beside the runs: the same rows as one by one."""
     cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))

@@ -368,7 +368,19 @@ def write_tune(result: TuneResult, grid: Grid) -> None:
     write_json(folder / "tune.json", data, default=str)
     f = io.StringIO(newline="")
     w = csv.writer(f)
-    w.writerow(["rank", "model", *PARAMS, "path_rms_mm", "path_max_mm", "output_std_rad", "response_time_s"])
+    # every number of the table and of tune.json's points (offset_response_s last: older columns keep places)
+    w.writerow(
+        [
+            "rank",
+            "model",
+            *PARAMS,
+            "path_rms_mm",
+            "path_max_mm",
+            "output_std_rad",
+            "response_time_s",
+            "offset_response_s",
+        ]
+    )
     for i, p in enumerate(result.points, 1):
         w.writerow(
             [
@@ -379,6 +391,7 @@ def write_tune(result: TuneResult, grid: Grid) -> None:
                 p.path_max_mm,
                 p.output_std_rad,
                 p.response_time_s,
+                p.offset_response_s,
             ]
         )
     write_text(folder / "tune.csv", f.getvalue())
