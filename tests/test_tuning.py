@@ -116,6 +116,29 @@ def test_tune_csv_holds_every_number_of_the_table(tmp_path):
     assert float(row["path_rms_mm"]) == 0.25 and float(row["q_bias"]) == 1e-8
 
 
+def test_tune_png_keys_the_response_panels_two_curves(tmp_path, monkeypatch):
+    """Before: the response panel drew the response and the offset response per setting, with no legend."""
+    from matplotlib.figure import Figure
+
+    from igps_cli.experiments.tuning import Grid, TunePoint, TuneResult, plot_tune
+
+    saved: list[Figure] = []
+    real = Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda fig, *a, **k: (saved.append(fig), real(fig, *a, **k)))
+    points = tuple(
+        TunePoint(f"k{q}", {"model": "bias", "q": q}, 0.25, 3.0, 2.9e-4, 0.0, 0.456, 1) for q in (1e-6, 1e-5)
+    )
+    plot_tune(
+        TuneResult(points, tmp_path, 2, None, 2),
+        Grid({"q": [1e-6, 1e-5]}, ["bias"], (1,)),
+        tmp_path / "t.png",
+    )
+    (fig,) = saved
+    response = fig.axes[2]
+    labels = [t.get_text() for t in response.get_legend().get_texts()]
+    assert labels == ["bias", "bias (offset)"]
+
+
 def test_grid_sweep_on_two_workers_gives_the_serial_sweep_row_for_row(tmp_path):
     """With workers the filter's properties are worked out beside the runs: the same rows as one by one."""
     cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))

@@ -432,6 +432,8 @@ def plot_tune(result: TuneResult, grid: Grid, path: Path) -> None:
     a2.set(title="steady output std", ylabel="rad")
     a3.set(title="filter response time (5 %)", ylabel="s")
     a1.legend(fontsize=7)
+    if a3.lines:  # two curves per setting here (response, offset response): unreadable without a key
+        a3.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
