@@ -458,7 +458,8 @@ def compare(
                 calibrated=calibrated,
             )
     if json_:
-        print(dumps(experiments.compare_to_dict(result)))
+        # the folder too: the compare.png and compare.json a script goes on to (as calibrate --json says)
+        print(dumps({**experiments.compare_to_dict(result), "folder": str(result.out_dir)}))
     else:
         console.print(render.compare_table(result))
     for row in result.rows:
@@ -512,7 +513,7 @@ def _compare_sensors(
                 execute=execute,
             )
     if json_:
-        print(dumps(experiments.sensors_to_dict(result)))
+        print(dumps({**experiments.sensors_to_dict(result), "folder": str(result.out_dir)}))
         return
     console.print(render.sensor_compare_table(result))
     failed = [(sensor, row) for sensor, row in result.rows if row.errors]

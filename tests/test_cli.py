@@ -275,3 +275,13 @@ def test_kf_test_help_gives_a_set_example_of_kf_test_files():
     text = " ".join(_invoke("kf-test", "--help").output.split())
     assert "duration_s=10" in text and "sensors='[{rate_hz: 100, r: 0.01}]'" in text, text
     assert "sensors.igps" not in text
+
+
+def test_compare_json_names_its_folder(short_yaml, tmp_path):
+    """--json dropped the "compare folder:" line; the JSON named only each run's folder, not the plot's."""
+    args = ("--strategies", "none", "--jobs", "1", "--json", "--out", str(tmp_path))
+    r = run_cli("compare", str(short_yaml), *args)
+    assert r.returncode == 0, r.stderr
+    folder = tmp_path / json.loads(r.stdout)["folder"]  # absolute: the join keeps it
+    assert folder.parent == tmp_path
+    assert (folder / "compare.json").is_file() and (folder / "compare.png").is_file()
