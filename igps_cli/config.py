@@ -1106,14 +1106,15 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[
         if not all(keys):
             raise ConfigError(f"--set {dotted}: empty key in dotted path")
         node = out
-        for key in keys[:-1]:
+        for i, key in enumerate(keys[:-1]):
             child = node.get(key)
             if child is None:
                 child = node[key] = {}
             if isinstance(child, list):  # a list's items have no dotted path: the list is set whole
+                whole = ".".join(keys[: i + 1])  # its own dotted path: trajectory.waypoints, not waypoints
                 raise ConfigError(
-                    f"--set {dotted}: '{key}' is a list, not a section; set it whole "
-                    f"(--set {key}='[...]', YAML) or edit the file"
+                    f"--set {dotted}: '{whole}' is a list, not a section; set it whole "
+                    f"(--set {whole}='[...]', YAML) or edit the file"
                 )
             if not isinstance(child, dict):
                 raise ConfigError(f"--set {dotted}: '{key}' is not a section")

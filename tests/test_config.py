@@ -328,11 +328,18 @@ def test_apply_overrides_sets_dotted_keys_in_a_copy():
             "sensors.0.rate_hz",
             r"'sensors' is a list, not a section; set it whole \(--set sensors='\[\.\.\.\]'",
         ),
+        # a list below the top level is set whole by its own dotted path, not by its last key
+        (
+            "trajectory.waypoints.0",
+            r"'trajectory.waypoints' is a list, not a section; set it whole "
+            r"\(--set trajectory.waypoints='\[\.\.\.\]'",
+        ),
     ],
 )
 def test_apply_overrides_refuses_bad_paths(dotted, pattern):
+    data = {"seed": 1, "sensors": [{"rate_hz": 100}], "trajectory": {"waypoints": [[0.4, 0, 0.3, 0, 0, 0]]}}
     with pytest.raises(ConfigError, match=rf"--set {re.escape(dotted)}: {pattern}"):
-        apply_overrides({"seed": 1, "sensors": [{"rate_hz": 100}]}, {dotted: 2})
+        apply_overrides(data, {dotted: 2})
 
 
 def test_load_config_overrides_are_validated(short_yaml):
