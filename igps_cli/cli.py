@@ -458,8 +458,9 @@ def compare(
                 calibrated=calibrated,
             )
     if json_:
-        # the folder too: the compare.png and compare.json a script goes on to (as calibrate --json says)
-        print(dumps({**experiments.compare_to_dict(result), "folder": str(result.out_dir)}))
+        # the folder too: the compare.png and compare.json a script goes on to (as calibrate --json says);
+        # absolute, as run --json's run_dir: a relative --out would name it from the working folder only
+        print(dumps({**experiments.compare_to_dict(result), "folder": str(result.out_dir.resolve())}))
     else:
         console.print(render.compare_table(result))
     for row in result.rows:
@@ -513,7 +514,7 @@ def _compare_sensors(
                 execute=execute,
             )
     if json_:
-        print(dumps({**experiments.sensors_to_dict(result), "folder": str(result.out_dir)}))
+        print(dumps({**experiments.sensors_to_dict(result), "folder": str(result.out_dir.resolve())}))
         return
     console.print(render.sensor_compare_table(result))
     failed = [(sensor, row) for sensor, row in result.rows if row.errors]

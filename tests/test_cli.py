@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import pytest
 import yaml
@@ -279,9 +280,10 @@ def test_kf_test_help_gives_a_set_example_of_kf_test_files():
 
 def test_compare_json_names_its_folder(short_yaml, tmp_path):
     """--json dropped the "compare folder:" line; the JSON named only each run's folder, not the plot's."""
-    args = ("--strategies", "none", "--jobs", "1", "--json", "--out", str(tmp_path))
-    r = run_cli("compare", str(short_yaml), *args)
+    # a relative --out: the folder is still named absolutely (as run --json's run_dir), usable from anywhere
+    args = ("--strategies", "none", "--jobs", "1", "--json", "--out", "cmp")
+    r = run_cli("compare", str(short_yaml), *args, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    folder = tmp_path / json.loads(r.stdout)["folder"]  # absolute: the join keeps it
-    assert folder.parent == tmp_path
+    folder = Path(json.loads(r.stdout)["folder"])
+    assert folder.is_absolute() and folder.parent == (tmp_path / "cmp").resolve(), folder
     assert (folder / "compare.json").is_file() and (folder / "compare.png").is_file()
