@@ -190,6 +190,24 @@ def test_a_nearly_full_disk_is_refused_and_the_folder_removed(tmp_path: Path) ->
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_parent_removed_by_another_commands_refusal_is_made_again(tmp_path: Path, monkeypatch) -> None:
+    """Two runs into a fresh runs/: the one refused for space removes runs/ while it is empty, which can be
+    just before the other's run folder mkdir. That other run must not fail for it."""
+    import igps_cli.io.run_folder as RF
+
+    parent, real, raced = tmp_path / "runs", RF.secrets.token_hex, []
+
+    def racing(n: int) -> str:  # drawn right before the mkdir: the other command's rmdir lands here, once
+        if not raced:
+            raced.append(parent)
+            parent.rmdir()
+        return real(n)
+
+    monkeypatch.setattr(RF.secrets, "token_hex", racing)
+    d = RF.create_unique_folder(parent, "run")
+    assert raced and d.is_dir() and d.parent == parent
+
+
 def test_a_refusal_removes_only_the_empty_folders_it_made(tmp_path: Path) -> None:
     had = tmp_path / "had"
     had.mkdir()

@@ -128,6 +128,11 @@ def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) ->
                 d.mkdir()
             except FileExistsError:
                 continue
+            except FileNotFoundError:
+                # Another command, refused for space, removed the parent it had found empty (its own
+                # new_folders_removed_on_refusal) between this one's ensure_folder and mkdir: make it again.
+                ensure_folder(parent)
+                continue
             except OSError as e:
                 raise OutputError(
                     f"output folder {parent}: cannot create a run folder ({e.strerror})"
