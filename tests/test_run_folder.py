@@ -17,9 +17,8 @@ from igps_cli.errors import OutputError
 from igps_cli.io.run_folder import (
     create_unique_folder,
     dumps,
-    ensure_folder,
+    folder_removed_on_refusal,
     loads,
-    new_folders_removed_on_refusal,
     read_json,
     write_json,
 )
@@ -212,17 +211,36 @@ def test_a_refusal_removes_only_the_empty_folders_it_made(tmp_path: Path) -> Non
     had = tmp_path / "had"
     had.mkdir()
     with pytest.raises(OutputError, match="refused"):
-        with new_folders_removed_on_refusal(had / "a" / "b" / "c"):
-            ensure_folder(had / "a" / "b" / "c")
+        with folder_removed_on_refusal(had / "a" / "b" / "c") as made:
+            assert made.is_dir()
             (had / "a" / "note").write_text("x")  # something in a folder it made: that one stays
             raise OutputError("refused")
     assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")) == ["had", "had/a", "had/a/note"]
     # Only a refusal: any other error leaves the folders as they are.
     with pytest.raises(KeyError):
-        with new_folders_removed_on_refusal(tmp_path / "x"):
-            ensure_folder(tmp_path / "x")
+        with folder_removed_on_refusal(tmp_path / "x"):
             raise KeyError("bug")
     assert (tmp_path / "x").is_dir()
+
+
+def test_a_refusal_never_removes_a_folder_another_command_made(tmp_path: Path, monkeypatch) -> None:
+    """Two commands into a fresh runs/: the refused one removed what was missing when it looked, though the
+    other had made it meanwhile and was about to fill it."""
+    runs = tmp_path / "runs"
+    lexists = os.path.lexists
+
+    def racing(path) -> bool:  # runs/ is missing when looked at; the other command makes it just after
+        if Path(path) == runs and not lexists(path):
+            runs.mkdir()
+            return False
+        return lexists(path)
+
+    monkeypatch.setattr(os.path, "lexists", racing)
+    with pytest.raises(OutputError):
+        with folder_removed_on_refusal(runs):
+            raise OutputError("refused")
+    monkeypatch.undo()
+    assert runs.is_dir()  # the other command's: not this one's to remove
 
 
 def test_plots_keep_the_callers_matplotlib_backend(tmp_path: Path) -> None:

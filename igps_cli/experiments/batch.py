@@ -52,7 +52,7 @@ from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import (
     check_free_space,
     ensure_folder,
-    new_folders_removed_on_refusal,
+    folder_removed_on_refusal,
     prepare_output_file,
     read_json,
     write_json,
@@ -664,8 +664,7 @@ def run_batch(
     started = _now()
     out_dir = Path(out_dir)
     results_dir = out_dir / "results"
-    with new_folders_removed_on_refusal(results_dir):  # a refused --out is not left behind, empty
-        ensure_folder(results_dir)
+    with folder_removed_on_refusal(results_dir):  # a refused --out is not left behind, empty
         check_free_space(results_dir)
     execute = execute or make_executor("local")
     by_id = {p.id: p for p in plan}

@@ -30,8 +30,7 @@ from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import (
     check_free_space,
-    ensure_folder,
-    new_folders_removed_on_refusal,
+    folder_removed_on_refusal,
     read_json,
     write_json,
 )
@@ -310,8 +309,7 @@ def run_budget(
     runs = plan(cfg, sources)
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
     folder = budget_folder(cfg, out_dir)
-    with new_folders_removed_on_refusal(folder / "runs"):  # a refused --out is not left behind, empty
-        ensure_folder(folder / "runs")
+    with folder_removed_on_refusal(folder / "runs"):  # a refused --out is not left behind, empty
         check_free_space(folder)
     done: dict[str, Summary] = {}
     todo: list[Job] = []

@@ -35,8 +35,7 @@ from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import (
     check_free_space,
-    ensure_folder,
-    new_folders_removed_on_refusal,
+    folder_removed_on_refusal,
     read_json,
     write_json,
     write_text,
@@ -204,8 +203,7 @@ def _key(cfg: C.ScenarioConfig, point: dict, seed: int) -> str:
 def tune_folder(cfg: C.ScenarioConfig, out_dir: Path | None) -> Path:
     """A stable folder per scenario name, so running the same command again resumes."""
     folder = Path(out_dir or cfg.output.dir) / f"tune-{cfg.name}"
-    with new_folders_removed_on_refusal(folder / "points"):  # a refused --out is not left behind, empty
-        ensure_folder(folder / "points")
+    with folder_removed_on_refusal(folder / "points"):  # a refused --out is not left behind, empty
         check_free_space(folder)
     return folder
 

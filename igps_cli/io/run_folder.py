@@ -52,32 +52,49 @@ def ensure_folder(path: Path) -> Path:
     return path
 
 
-def _missing_folders(path: Path) -> list[Path]:
-    """``path`` and its ancestors that do not exist (not even as a dangling link), the deepest first."""
+def _make_folders(path: Path) -> list[Path]:
+    """``path`` and its missing ancestors made one by one; those this call's ``mkdir`` made, deepest first.
+
+    A folder another process makes meanwhile (``FileExistsError``) is not counted: it is not ours to remove.
+
+    Raises:
+        OutputError: a folder cannot be made (``ensure_folder``'s message).
+    """
     missing = []
     folder = Path(path).absolute()
     while not os.path.lexists(folder):
         missing.append(folder)
         folder = folder.parent
-    return missing
+    made = []
+    for folder in reversed(missing):  # the outermost first
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            continue
+        except OSError as e:
+            raise OutputError(f"{path}: cannot create ({e.strerror})") from None
+        made.append(folder)
+    return made[::-1]
 
 
 @contextlib.contextmanager
-def new_folders_removed_on_refusal(path: Path) -> Iterator[None]:
-    """On an ``OutputError`` in the block, remove what of ``path`` and its ancestors the block made, if empty.
+def folder_removed_on_refusal(path: Path) -> Iterator[Path]:
+    """``path`` made (with its parents); on an ``OutputError`` in the block, the folders it made are removed.
 
     For a command that makes its output folder, then refuses to start (a nearly full disk): the user's
-    ``--out`` is not left behind as an empty folder they never had. Only folders missing on entry are
-    removed, the deepest first, each only while empty (``rmdir``); the first that is not stops it.
+    ``--out`` is not left behind as an empty folder they never had. Only folders this call's own ``mkdir``
+    made are removed, the deepest first, each only while empty (``rmdir``); the first that is not stops
+    it. Never one that was there before, or that another command made at the same moment (two runs into a
+    fresh ``runs/``: the refused one must not take the other's folder away).
     """
-    missing = _missing_folders(path)
+    made = _make_folders(path)
     try:
-        yield
+        yield Path(path)
     except OutputError:
-        for folder in missing:
+        for folder in made:
             try:
                 folder.rmdir()
-            except OSError:  # not empty (or not ours any more): it and its ancestors stay
+            except OSError:  # not empty (another command's run folder, say): it and its ancestors stay
                 break
         raise
 
@@ -117,8 +134,7 @@ def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) ->
             a parent this call made is removed again while empty.
     """
     parent = Path(parent)
-    with new_folders_removed_on_refusal(parent):
-        ensure_folder(parent)
+    with folder_removed_on_refusal(parent):
         if not os.access(parent, os.W_OK):
             raise OutputError(f"output folder {parent}: not writable")
         stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
@@ -129,8 +145,7 @@ def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) ->
             except FileExistsError:
                 continue
             except FileNotFoundError:
-                # Another command, refused for space, removed the parent it had found empty (its own
-                # new_folders_removed_on_refusal) between this one's ensure_folder and mkdir: make it again.
+                # The parent went between its check and this mkdir (a user's rm, a cleaner): make it again.
                 ensure_folder(parent)
                 continue
             except OSError as e:
