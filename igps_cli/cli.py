@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
 
-from igps_cli.errors import ConfigError, IgpsError
+from igps_cli.errors import ConfigError, IgpsError, first_line
 from igps_cli.io.run_folder import dumps
 
 if TYPE_CHECKING:
@@ -466,7 +466,7 @@ def compare(
     for row in result.rows:
         for e in row.errors:
             err_console.print(
-                f"[bold red]{row.strategy} failed:[/] {escape(_first_line(e))}",
+                f"[bold red]{row.strategy} failed:[/] {escape(_run_error(e))}",
                 highlight=False,
                 soft_wrap=True,
             )
@@ -479,13 +479,15 @@ def compare(
         raise typer.Exit(1)
 
 
-def _first_line(error: str) -> str:
-    """A run's error as printed: its first line.
+def _run_error(error: str) -> str:
+    """A compare run's error as printed: a bug's first line, any other error whole.
 
-    A bug's traceback follows that line in compare.json and the run folder's traceback.txt; on the
-    terminal it is no message.
+    A bug's traceback is in compare.json and the run folder's traceback.txt, and on the terminal it is no
+    message; a worker's validation can list several problems, one a line, and each is the user's to read.
     """
-    return (error.strip().splitlines() or [""])[0]
+    from igps_cli.experiments.executors import INTERNAL_ERROR
+
+    return first_line(error) if error.startswith(INTERNAL_ERROR) else error.strip()
 
 
 def _compare_sensors(
@@ -521,7 +523,7 @@ def _compare_sensors(
     for sensor, row in failed:
         for e in row.errors:
             err_console.print(
-                f"[bold red]{sensor} {row.strategy} failed:[/] {escape(_first_line(e))}",
+                f"[bold red]{sensor} {row.strategy} failed:[/] {escape(_run_error(e))}",
                 highlight=False,
                 soft_wrap=True,
             )
@@ -693,7 +695,7 @@ def tune_kf(
             highlight=False,
         )
     for p in result.failed:
-        first = (p.errors[0].strip().splitlines() or [""])[0]
+        first = first_line(p.errors[0])
         err_console.print(
             f"[bold red]{escape(render.params_text(p.params))} failed:[/] {escape(first)}", highlight=False
         )
@@ -972,13 +974,13 @@ def _save_traceback(e: BaseException) -> Path | None:
     import tempfile
     import traceback
 
+    from igps_cli.io.run_folder import save_run_traceback
+
     text = "".join(traceback.format_exception(e))
-    run_dir = getattr(e, "igps_run_dir", None)
+    saved = save_run_traceback(getattr(e, "igps_run_dir", None), text)
+    if saved is not None:
+        return saved
     try:
-        if run_dir is not None and Path(run_dir).is_dir():
-            path = Path(run_dir) / "traceback.txt"
-            path.write_text(text)
-            return path
         fd, name = tempfile.mkstemp(prefix="igps-traceback-", suffix=".txt")
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
@@ -1092,7 +1094,7 @@ def main() -> None:
     except Exception as e:
         saved = _save_traceback(e)
         where = f"traceback saved to {saved}" if saved else "the traceback could not be saved"
-        first = (str(e).splitlines() or [""])[0]
+        first = first_line(str(e))
         err_console.print(
             f"[bold red]internal error:[/] {escape(type(e).__name__)}: {escape(first)} "
             f"(a bug in {escape(_culprit(e))}; {where})",

@@ -5,6 +5,15 @@ its traceback.
 """
 
 
+def first_line(text: str | None) -> str:
+    """What a one-line report of an error shows: its first non-blank line ("" for none).
+
+    A bug's error text carries its traceback after that line (in compare.json, batch results, the run
+    folder's traceback.txt); a terminal line, a table cell or a JUnit message is the line alone.
+    """
+    return (text or "").strip().partition("\n")[0].rstrip()
+
+
 class IgpsError(Exception):
     """Base class of every error igps reports to a user."""
 

@@ -287,3 +287,15 @@ def test_compare_json_names_its_folder(short_yaml, tmp_path):
     folder = Path(json.loads(r.stdout)["folder"])
     assert folder.is_absolute() and folder.parent == (tmp_path / "cmp").resolve(), folder
     assert (folder / "compare.json").is_file() and (folder / "compare.png").is_file()
+
+
+def test_compare_cuts_a_bugs_traceback_but_prints_a_users_errors_whole():
+    """Its failed-run lines were cut to their first line whatever the error: a worker's validation lists its
+    problems one a line, and only the first was shown."""
+    from igps_cli.cli import _run_error
+    from igps_cli.experiments.executors import INTERNAL_ERROR
+
+    head = f"{INTERNAL_ERROR} KeyError: 'x' (traceback saved to /r/traceback.txt)"
+    assert _run_error(f"{head}\nTraceback (most recent call last):\n  ...\n") == head
+    problems = "s.yaml: sensors.igps.rate_hz: must be > 0\ns.yaml: controller.rate_hz: must be > 0\n"
+    assert _run_error(problems) == problems.strip()

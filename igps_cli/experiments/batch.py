@@ -40,7 +40,7 @@ from xml.etree import ElementTree as ET
 
 from igps_cli import config as C
 from igps_cli import preflight
-from igps_cli.errors import ConfigError, InvalidBatch, OutputError
+from igps_cli.errors import ConfigError, InvalidBatch, OutputError, first_line
 from igps_cli.experiments.executors import (
     INTERNAL_ERROR,
     Execute,
@@ -780,10 +780,6 @@ class TableRow:
     detail: list[str] = field(default_factory=list)  # failed expectations or the error, one line each
 
 
-def _first_line(text: str | None) -> str:
-    return (text or "").strip().splitlines()[0] if (text or "").strip() else ""
-
-
 def table_rows(result: BatchResult) -> list[TableRow]:
     """The table both the CLI and ``markdown_summary`` show, in plan order."""
     rows = []
@@ -791,7 +787,7 @@ def table_rows(result: BatchResult) -> list[TableRow]:
         m = rec.summary.metrics if rec.summary else None
         exp = rec.expectations
         if rec.status == "error":
-            exp_text, detail = "error", [_first_line(rec.error)]
+            exp_text, detail = "error", [first_line(rec.error)]
         elif not exp:
             exp_text, detail = "-", []
         else:
@@ -869,7 +865,7 @@ def junit_xml(result: BatchResult, suite_name: str = "igps batch") -> str:
             err = ET.SubElement(
                 case,
                 "error",
-                {"message": _first_line(rec.error), "type": "WorkerLost" if rec.lost else "RunError"},
+                {"message": first_line(rec.error), "type": "WorkerLost" if rec.lost else "RunError"},
             )
             err.text = rec.error or ""
         elif rec.status == "failed":

@@ -28,8 +28,9 @@ from pathlib import Path
 from typing import Literal
 
 from igps_cli import config as C
-from igps_cli.errors import IgpsError
+from igps_cli.errors import IgpsError, first_line
 from igps_cli.experiments.pool_server import default_jobs, pool_context
+from igps_cli.io.run_folder import save_run_traceback
 from igps_cli.signals import check_stop
 from igps_cli.summary import Summary
 
@@ -225,9 +226,9 @@ def run_job_guarded(job: Job) -> JobResult:
         raise  # a stop, not a result: the parent is interrupting the batch
     except Exception as e:
         tb = traceback.format_exc(limit=20)
-        first = (str(e).splitlines() or [""])[0]
+        first = first_line(str(e))
         run_dir = getattr(e, "igps_run_dir", None)
-        saved = _save_run_traceback(run_dir, tb)
+        saved = save_run_traceback(run_dir, tb)
         where = f" (traceback saved to {saved})" if saved else ""
         return JobResult(
             job.key,
@@ -236,18 +237,6 @@ def run_job_guarded(job: Job) -> JobResult:
             None,  # no result to read back: the commands plot and score only finished runs
             time.perf_counter() - t0,
         )
-
-
-def _save_run_traceback(run_dir: str | None, text: str) -> Path | None:
-    """``traceback.txt`` in the run folder a bug came from (the runner tags it); None without one."""
-    if run_dir is None or not Path(run_dir).is_dir():
-        return None
-    path = Path(run_dir) / "traceback.txt"
-    try:
-        path.write_text(text)
-    except OSError:
-        return None
-    return path
 
 
 def _lost(job: Job, why: str) -> JobResult:

@@ -358,3 +358,18 @@ def write_json(
     intact.
     """
     write_text(path, dumps(data, indent=indent, default=default))
+
+
+def save_run_traceback(run_dir: str | os.PathLike[str] | None, text: str) -> Path | None:
+    """A bug's traceback as ``traceback.txt`` in the run folder it came from (the runner tags the error).
+
+    None when there is no such folder or it cannot be written: the caller says so, or saves it elsewhere.
+    """
+    if run_dir is None or not Path(run_dir).is_dir():
+        return None
+    path = Path(run_dir) / "traceback.txt"
+    try:
+        write_text(path, text)
+    except OutputError:
+        return None
+    return path
