@@ -743,19 +743,28 @@ class Simulation:
                     f"{n} readings of {name} were rejected as older than the estimator history "
                     f"(kf.history_s = {self.cfg.kf.history_s:g} s); {applied} were applied"
                 )
-        taken, in_flight = counts.get("igps_readings", 0), counts.get("igps_in_flight_at_end", 0)
-        if self.estimation is not None and taken > 0 and counts.get(f"kf_{IGPS}_applied", 0) == 0:
+        taken = counts.get("igps_readings", 0)
+        none_applied = counts.get(f"kf_{IGPS}_applied", 0) == 0
+        if (
+            self.estimation is not None
+            and taken > 0
+            and none_applied
+            and not counts.get(f"kf_{IGPS}_rejected_old")
+        ):
             # The table's "iGPS readings" counts readings taken: with a latency beyond the run none arrives,
-            # and the run is the uncorrected one under another name.
-            late = (
-                f", {in_flight} still in flight at the end "
-                f"(sensors.igps.latency_s = {self.cfg.sensors.igps.latency_s:g} s)"
-                if in_flight
-                else ""
+            # and the run is the uncorrected one under another name. (Readings too old for the history
+            # have their own warning above.)
+            latency = f"sensors.igps.latency_s = {self.cfg.sensors.igps.latency_s:g} s"
+            fates = (
+                (counts.get("igps_in_flight_at_end", 0), f"still in flight at the end ({latency})"),
+                (counts.get(f"kf_{IGPS}_gated", 0), "gated out by the filter (kf.gate_igps)"),
+                (counts.get("ik_failures", 0), "without an IK solution"),
+                (counts.get("igps_dropped", 0), "lost to dropouts"),
             )
+            why = [f"{n} {fate}" for n, fate in fates if n]
             stages.append(
-                f"no iGPS reading reached the filter: of {taken} taken, none was applied{late}; "
-                "the iGPS corrected nothing"
+                f"no iGPS reading was applied by the filter: of {taken} taken, "
+                f"{', '.join(why) or 'none reached it'}; the iGPS corrected nothing"
             )
         return stages + self._payload_warnings() + self.run_warnings
 

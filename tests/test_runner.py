@@ -180,11 +180,22 @@ def test_a_run_whose_igps_readings_never_arrive_says_the_igps_corrected_nothing(
     cfg = validate_dict(late, "late.yaml")
     s = run_scenario(cfg, out_dir=tmp_path).summary
     assert s.sensors.igps_readings > 0 and s.sensors.extra["kf_igps_applied"] == 0
-    (warning,) = [w for w in s.warnings if w.startswith("no iGPS reading reached the filter")]
-    assert f"of {s.sensors.igps_readings} taken, none was applied" in warning
-    assert "still in flight at the end (sensors.igps.latency_s = 8 s)" in warning
-    on_time = run_scenario(validate_dict({**late, "sensors": SHORT["sensors"]}, "s.yaml"), write=False)
-    assert not any("no iGPS reading" in w for w in on_time.summary.warnings)
+    n = s.sensors.igps_readings
+    assert [w for w in s.warnings if w.startswith("no iGPS reading")] == [
+        f"no iGPS reading was applied by the filter: of {n} taken, {n} still in flight at the end "
+        "(sensors.igps.latency_s = 8 s); the iGPS corrected nothing"
+    ]
+    on_time = {**late, "sensors": SHORT["sensors"]}
+    assert not any(
+        "no iGPS reading" in w
+        for w in run_scenario(validate_dict(on_time, "s"), write=False).summary.warnings
+    )
+    # every reading arrives and is gated out: said too, with its own reason
+    gated = run_scenario(
+        validate_dict({**on_time, "kf": {"model": "bias", "gate_igps": 1e-12}}, "g"), write=False
+    )
+    (warning,) = [w for w in gated.summary.warnings if w.startswith("no iGPS reading")]
+    assert "gated out by the filter (kf.gate_igps)" in warning, warning
 
 
 @pytest.mark.parametrize("payload_kg, warned", [(5.0, False), (6.0, True)])
