@@ -517,7 +517,8 @@ def _check_listening(address: str, timeout_s: float) -> None:
         return
     host, _, port = location.rpartition(":")
     host = host.removeprefix("[").removesuffix("]")  # an IPv6 literal
-    give_up = time.monotonic() + min(REFUSED_GRACE_S, timeout_s)
+    grace_s = min(REFUSED_GRACE_S, timeout_s)
+    give_up = time.monotonic() + grace_s
     while True:
         try:
             socket.create_connection((host, int(port)), timeout=timeout_s).close()
@@ -528,7 +529,7 @@ def _check_listening(address: str, timeout_s: float) -> None:
             if time.monotonic() < give_up:
                 time.sleep(0.2)
                 continue
-            why = f"connection refused: nothing listens on port {port} (tried for {REFUSED_GRACE_S:g} s)"
+            why = f"connection refused: nothing listens on port {port} (tried for {grace_s:g} s)"
         except TimeoutError:
             why = f"no answer within {timeout_s:g} s"
         except OSError as e:
