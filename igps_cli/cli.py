@@ -1019,7 +1019,8 @@ def _culprit(e: BaseException) -> str:
         declared = [name for name, cls in plugins if cls.__module__.partition(".")[0] == package]
         if declared:
             names = ", ".join(f"'{n}'" for n in declared)
-            return f"the plug-in package '{package}' (strategy {names})"
+            kind = "strategy" if len(declared) == 1 else "strategies"
+            return f"the plug-in package '{package}' ({kind} {names})"
     return "igps"
 
 

@@ -409,7 +409,7 @@ class IkSolver:
                     if m != model and _off_dh(chain, getattr(ur_analytic_ik, m)) <= NEAR_DH_M
                 ]
                 off = f"this chain is {worst * 1e3:.1f} mm off it"
-                fix = "use 'numeric'"
+                fix = "set trajectory.ik: numeric"
                 if near:
                     off += f"; it is the {near[0].upper()}'s"
                     fix = f"set robot.model: {near[0]}, or {fix}"

@@ -196,7 +196,7 @@ def test_analytic_solver_refuses_a_non_ur5_chain(tmp_path):
     text = URDF.read_text().replace('xyz="-0.425 0 0"', 'xyz="-0.5 0 0"')
     other = tmp_path / "long_arm.urdf"
     other.write_text(text)
-    with pytest.raises(ConfigError, match="use 'numeric'"):
+    with pytest.raises(ConfigError, match="set trajectory.ik: numeric"):
         IkSolver(load_chain(other), other, "analytic")
 
 
@@ -241,8 +241,8 @@ def test_another_arms_urdf_under_the_wrong_model_names_the_arm_and_the_scenario(
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip() == (
         f"error: {scenario}: {arm}: trajectory.ik 'analytic' needs the UR5's DH kinematics "
-        "(robot.model: ur5; this chain is 343.7 mm off it; it is the UR10's); set robot.model: ur10, or use "
-        "'numeric'"
+        "(robot.model: ur5; this chain is 343.7 mm off it; it is the UR10's); set robot.model: ur10, or set "
+        "trajectory.ik: numeric"
     )
     ur10 = ["--set", f"robot.urdf={arm}", "--set", "robot.model=ur10"]
     r = run_cli("validate", str(scenario), *ur10, timeout=60)
