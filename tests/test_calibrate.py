@@ -193,16 +193,16 @@ def test_same_seed_same_parameters_in_any_process(tmp_path):
     assert np.array_equal(a.fit.theta, b.fit.theta)
     r = _cli(
         "calibrate", str(scenario), "--poses", "7", "--holdout", "1", "--settle-s", "0.1",
-        "--average-window-s", "0.1", "--check-poses", "5", "--json", "--out", str(tmp_path), cwd=ROOT,
+        "--average-window-s", "0.1", "--check-poses", "5", "--json", "--out", "cal", cwd=tmp_path,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     values = {p["name"]: p["value"] for p in out["parameters"]}
     for i in a.fit.kept:
         assert values[PARAMETER_NAMES[i]] == a.fit.theta[i]
-    folder = next(tmp_path.glob("short-calibrate-*"))
+    folder = next((tmp_path / "cal").glob("short-calibrate-*"))
     assert {p.name for p in folder.iterdir()} >= {"calibrated.urdf", "calibration.json", "calibration.png"}
-    # --json says where it wrote: a script finds the model it is to use
+    # --json says where it wrote, absolutely (the --out was relative): a script finds the model it is to use
     assert out["folder"] == str(folder) and out["calibrated_urdf"] == str(folder / "calibrated.urdf")
 
 

@@ -762,6 +762,7 @@ def plot(result: CalibrationResult, path: Path) -> None:
 def result_json(result: CalibrationResult, folder: Path | None = None) -> str:
     """calibration.json as text (``--json``), with its folder: where a script finds calibrated.urdf."""
     data = result.to_dict()
-    if folder is not None:
+    if folder is not None:  # absolute, as run --json's run_dir: a relative --out names it from here only
+        folder = folder.resolve()
         data = {"folder": str(folder), "calibrated_urdf": str(folder / "calibrated.urdf"), **data}
     return json.dumps(data, allow_nan=False)
