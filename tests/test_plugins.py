@@ -202,7 +202,7 @@ def test_tune_kf_accepts_a_fusing_plugin_strategy(plugin_path, tmp_path):
 
 
 BROKEN_OPTIONS = '''
-from pydantic import BaseModel
+from pydantic import BaseModel, model_validator
 
 from igps_cli.schema import InputModel
 from igps_cli.strategies import Strategy
@@ -228,6 +228,33 @@ class Required(InputModel):
 
 class RequiredOption(Strategy):
     Options = Required
+
+
+class SelfRefusing(InputModel):
+    gain: float = -1.0
+
+    @model_validator(mode="after")
+    def _positive(self):
+        if self.gain <= 0:
+            raise ValueError("gain must be positive")
+        return self
+
+
+class SelfRefusingOptions(Strategy):
+    Options = SelfRefusing
+
+
+class Raising(InputModel):
+    gain: float = 1.0
+
+    @model_validator(mode="before")
+    @classmethod
+    def _boom(cls, data):
+        raise TypeError("no such thing")
+
+
+class RaisingOptions(Strategy):
+    Options = Raising
 '''
 
 
@@ -251,6 +278,9 @@ NOT_INPUT_MODEL = "its Options is not a subclass of igps_cli.schema.InputModel"
         ("loose = igps_broken:LooseOptions", NOT_INPUT_MODEL),
         ("dict_opts = igps_broken:DictOptions", NOT_INPUT_MODEL),
         ("required = igps_broken:RequiredOption", "needs a default (a scenario without a 'required:'"),
+        # defaults its own validator refuses said "needs a default ... none for: " (an empty list)
+        ("refusing = igps_broken:SelfRefusingOptions", "defaults do not pass its own validation"),
+        ("raising = igps_broken:RaisingOptions", "its Options() fails with TypeError: no such thing"),
     ],
 )
 def test_a_plugin_whose_options_cannot_validate_its_section_is_refused_by_name(tmp_path, entry, says):

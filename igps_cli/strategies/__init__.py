@@ -15,7 +15,7 @@ from __future__ import annotations
 import functools
 from importlib import metadata
 
-from igps_cli.errors import ConfigError
+from igps_cli.errors import ConfigError, first_line
 from igps_cli.strategies.base import LogSink, Move, Strategy, StrategyContext, Tick, build_moves
 from igps_cli.strategies.joint_loop import JointLoop
 from igps_cli.strategies.joint_traj import JointTraj
@@ -96,10 +96,19 @@ def _check_options(cls: type[Strategy], name: str, where: str) -> None:
     try:
         options()
     except ValidationError as e:
-        fields = ", ".join(".".join(str(x) for x in err["loc"]) for err in e.errors())
+        missing = [".".join(str(x) for x in err["loc"]) for err in e.errors() if err["type"] == "missing"]
+        if missing:
+            raise ConfigError(
+                f"{where}: every field of its Options needs a default (a scenario without a '{name}:' "
+                f"section uses them); none for: {', '.join(missing)}"
+            ) from None
         raise ConfigError(
-            f"{where}: every field of its Options needs a default (a scenario without a '{name}:' "
-            f"section uses them); none for: {fields}"
+            f"{where}: its Options' defaults do not pass its own validation (a scenario without a "
+            f"'{name}:' section uses them): {first_line(str(e.errors()[0]['msg']))}"
+        ) from None
+    except Exception as e:  # a validator that raises something else: the plug-in's, said with its name
+        raise ConfigError(
+            f"{where}: its Options() fails with {type(e).__name__}: {first_line(str(e))}"
         ) from None
 
 
