@@ -1365,25 +1365,36 @@ def load_config(path: Path | str, overrides: Mapping[str, Any] | None = None) ->
     if overrides:  # a --set value is the command line's, not a file's
         layers = [(COMMAND_LINE.format(path=path), apply_overrides({}, overrides)), *layers]
     cfg = validate_dict(data, str(path), layers)
-    check_files(cfg, str(path))
+    check_files(cfg, str(path), layers)
     return cfg
 
 
-def check_files(cfg: ScenarioConfig, source: str) -> None:
-    """Files the scenario names must exist (and a poses file must be one) before anything runs."""
+def check_files(
+    cfg: ScenarioConfig, source: str, layers: list[tuple[str, dict[str, Any]]] | None = None
+) -> None:
+    """Files the scenario names must exist (and a poses file must be one) before anything runs.
+
+    ``layers`` (as ``validate_dict`` takes them): a path given with ``--set`` is named as the command
+    line's, one from an ``extends`` base as that file's, like a wrong value.
+    """
+    blame = field_blamer(source, layers)
+
+    def where(*loc: str) -> str:
+        return f"{blame(loc, '') if blame is not None else source}: {'.'.join(loc)}"
+
     if not cfg.robot.urdf.is_file():
-        raise ConfigError(f"{source}: robot.urdf: no such file: {cfg.robot.urdf}")
-    _check_urdf_document(cfg.robot.urdf, f"{source}: robot.urdf")
+        raise ConfigError(f"{where('robot', 'urdf')}: no such file: {cfg.robot.urdf}")
+    _check_urdf_document(cfg.robot.urdf, where("robot", "urdf"))
     if cfg.robot.controller_urdf is not None:
-        check_controller_urdf(cfg.robot.controller_urdf, f"{source}: robot.controller_urdf")
+        check_controller_urdf(cfg.robot.controller_urdf, where("robot", "controller_urdf"))
     pf = cfg.trajectory.poses_file
     if pf is not None:
         if not pf.is_file():
-            raise ConfigError(f"{source}: trajectory.poses_file: no such file: {pf}")
+            raise ConfigError(f"{where('trajectory', 'poses_file')}: no such file: {pf}")
         try:
             read_poses_file(pf)
         except ConfigError as e:
-            raise ConfigError(f"{source}: trajectory.poses_file: {e}") from None
+            raise ConfigError(f"{where('trajectory', 'poses_file')}: {e}") from None
 
 
 def target_pose_rows(traj: TrajectoryConfig) -> list[list[float]]:

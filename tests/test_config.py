@@ -133,6 +133,20 @@ def test_paths_in_an_extended_base_resolve_against_the_base_not_the_child(tmp_pa
     assert cfg.robot.urdf == (tmp_path / "base" / "arm.urdf").resolve() and cfg.seed == 9
 
 
+def test_a_missing_file_is_named_where_its_path_was_given(tmp_path, monkeypatch):
+    """A --set path was blamed on the scenario file (the README says the command line is named), and a base's
+    path on the child."""
+    (tmp_path / "base").mkdir()
+    base = write_yaml(tmp_path / "base" / "base.yaml", _doc(robot={"urdf": "gone.urdf"}))
+    child = write_yaml(tmp_path / "c.yaml", {"extends": "base/base.yaml", "seed": 9})
+    with pytest.raises(ConfigError, match=re.escape(f"{base}: robot.urdf: no such file: ")):
+        load_config(child)
+    monkeypatch.chdir(tmp_path)
+    given = re.escape(f"{child} (the value set on the command line): robot.urdf: no such file: ")
+    with pytest.raises(ConfigError, match=given):
+        load_config(child, {"robot.urdf": str(tmp_path / "nope.urdf")})
+
+
 # ------------------------------------------------------------------------------------------- extends
 def test_extends_merges_section_by_section(tmp_path):
     base = _doc(

@@ -375,8 +375,9 @@ def plan_batch(
                 merged = C.apply_overrides(data, given)
                 # --set and matrix values are the command line's: blamed on the run, as its own file's
                 named = [(where, C.apply_overrides({}, given))] if given else []
-                cfg = C.validate_dict(merged, where, [*named, (where, layers[0][1]), *layers[1:]])
-                C.check_files(cfg, where)
+                blamed = [*named, (where, layers[0][1]), *layers[1:]]
+                cfg = C.validate_dict(merged, where, blamed)
+                C.check_files(cfg, where, blamed)
                 preflight.check_scenario(cfg, where)
             except ConfigError as e:
                 problems.append(str(e))
