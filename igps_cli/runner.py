@@ -43,6 +43,7 @@ from igps_cli.metrics import (
     polyline_length,
     target_error,
 )
+from igps_cli.schema import N_JOINTS
 from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_sensors, tick_ns
 from igps_cli.signals import Interrupted, check_stop
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
@@ -127,6 +128,10 @@ class _TickProbe:
 
     def tool_pose(self) -> np.ndarray:
         return self._T_tool
+
+
+#: the shape of every per-joint array a strategy hands the controller
+_SIX = (N_JOINTS,)
 
 
 def all_finite(*vectors: np.ndarray) -> bool:
@@ -624,6 +629,15 @@ class Simulation:
         if self.correcting:
             q_cmd, qd_cmd = self.strategy.setpoint(tick, q_d, qd_d)
             q_fb = self.strategy.feedback(tick)
+            for what, v in (("set-point", q_cmd), ("set-point velocity", qd_cmd), ("feedback", q_fb)):
+                if not (isinstance(v, np.ndarray) and v.shape == _SIX):
+                    # A plug-in's slip, said with its name: numpy would fail deep in the controller, and
+                    # the traceback would blame igps.
+                    got = f"shape {v.shape}" if isinstance(v, np.ndarray) else type(v).__name__
+                    raise SimulationError(
+                        f"strategy {self.cfg.strategy} returned a {what} of {got}, not an array of the "
+                        f"{N_JOINTS} joints, at t = {tick.k / self.physics_hz:.3f} s"
+                    )
         else:
             q_cmd, qd_cmd, q_fb = q_d, qd_d, tick.encoder.q
         if not all_finite(q_cmd, qd_cmd, q_fb):

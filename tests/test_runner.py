@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -207,3 +208,35 @@ def test_a_payload_above_the_arms_rating_is_warned(payload_kg, warned):
     assert said == ([f"robot.payload_kg = {payload_kg:g} kg is above the UR5's rated payload of 5 kg "
                      "(UR's specification sheet): a real arm would not run it, so these errors are an "
                      "overloaded arm's, not a forecast"] if warned else [])  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("bad", "says"),
+    [
+        (lambda q: q[:3], "returned a set-point of shape (3,), not an array of the 6 joints, at t = "),
+        (list, "returned a set-point of list, not an array of the 6 joints, at t = "),
+        (lambda q: q * np.nan, "produced a non-finite set-point or feedback at t = "),
+    ],
+    ids=["three joints", "a list", "NaN"],
+)
+def test_a_strategys_unusable_setpoint_stops_the_run_naming_the_strategy(bad, says):
+    """A plug-in returning three joints failed deep in the controller (numpy's broadcast error, exit 3 'a bug
+    in igps'); a NaN is never handed to the drives."""
+    from igps_cli.errors import SimulationError
+    from igps_cli.io.recorder import NullRecorder
+    from igps_cli.runner import Simulation
+    from igps_cli.strategies import strategy_class
+
+    class Slipping(strategy_class("joint_traj")):
+        def setpoint(self, tick, q_d, qd_d):
+            q, qd = super().setpoint(tick, q_d, qd_d)
+            return bad(q), qd
+
+    sim = Simulation(
+        validate_dict({**SHORT, "strategy": "joint_traj"}, "s"), NullRecorder(), strategy_factory=Slipping
+    )
+    try:
+        with pytest.raises(SimulationError, match=re.escape(f"strategy joint_traj {says}")):
+            sim.run()
+    finally:
+        sim.close()
