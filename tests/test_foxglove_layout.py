@@ -15,8 +15,8 @@ from igps_cli.runner import run_scenario
 
 LAYOUT = ROOT / "docs" / "foxglove-layout.json"
 #: /strategy/correction is a JointState (joint_traj, joint_loop) or a PoseStamped (pre_plan): the layout
-#: plots both forms, and a run has one
-EITHER_TYPE = {"/strategy/correction"}
+#: plots both forms, and a run has one, so each path must resolve in one of the two strategies' logs
+STRATEGIES = ("joint_traj", "pre_plan")
 
 
 def _paths(layout: dict) -> list[str]:
@@ -33,40 +33,61 @@ def _resolve(msg, field: str):
     return msg
 
 
-@pytest.fixture(scope="module")
-def first_messages(tmp_path_factory) -> dict:
-    """The first decoded message of every topic of a fresh joint_traj run."""
-    tmp = tmp_path_factory.mktemp("fox")
-    data = {**SHORT, "strategy": "joint_traj"}
-    run_dir = run_scenario(load_config(write_yaml(tmp / "s.yaml", data)), out_dir=tmp / "runs").run_dir
+def _first_messages(run_dir) -> tuple[dict, set[str]]:
+    """The first decoded message of every topic of a log, and every frame its tf tree names."""
     out: dict = {}
+    frames: set[str] = set()
     with open(run_dir / "log.mcap", "rb") as f:
         for _, channel, _, msg in make_reader(
             f, decoder_factories=[DecoderFactory()]
         ).iter_decoded_messages():
             out.setdefault(channel.topic, msg)
+            if channel.topic in ("/tf", "/tf_static"):
+                frames |= {n for t in msg.transforms for n in (t.header.frame_id, t.child_frame_id)}
+    return out, frames
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory) -> dict[str, tuple[dict, set[str]]]:
+    """Per strategy, the first message of every topic of a fresh run and its tf frames."""
+    tmp = tmp_path_factory.mktemp("fox")
+    out = {}
+    for strategy in STRATEGIES:
+        data = {**SHORT, "strategy": strategy}
+        cfg = load_config(write_yaml(tmp / f"{strategy}.yaml", data))
+        out[strategy] = _first_messages(run_scenario(cfg, out_dir=tmp / "runs").run_dir)
     return out
 
 
-def test_every_plotted_field_is_in_the_log(first_messages):
+@pytest.fixture(scope="module")
+def first_messages(logs) -> dict:
+    """The first decoded message of every topic of a fresh joint_traj run."""
+    return logs["joint_traj"][0]
+
+
+def test_every_plotted_field_is_in_the_log(logs):
     layout = json.loads(LAYOUT.read_text())
     paths = _paths(layout)
     assert paths, "the layout plots nothing"
-    resolved: dict[str, int] = {}
     for path in paths:
         topic, _, field = path.partition(".")
-        assert topic in first_messages, f"{path}: the log has no topic {topic}"
-        try:
-            value = _resolve(first_messages[topic], field)
-        except (AttributeError, IndexError):
-            assert topic in EITHER_TYPE, f"{path}: {topic} has no field {field}"
-            continue
-        assert isinstance(value, float), path
-        resolved[topic] = resolved.get(topic, 0) + 1
-    assert set(resolved) == {path.partition(".")[0] for path in paths}  # each topic plots something
+        found = []
+        for strategy, (messages, _) in logs.items():
+            if topic not in messages:
+                continue
+            try:
+                value = _resolve(messages[topic], field)
+            except (AttributeError, IndexError):
+                continue
+            assert isinstance(value, float), f"{path} ({strategy}'s log): not a number"
+            found.append(strategy)
+        assert found, f"{path}: no field {field} on {topic} in any of the logs of {', '.join(STRATEGIES)}"
+    # the correction panel's two forms are each the form of one strategy
+    correction = [p for p in paths if p.startswith("/strategy/correction.")]
+    assert any(".position[" in p for p in correction) and any(".pose." in p for p in correction)
 
 
-def test_the_3d_panel_draws_the_urdf_and_tf(first_messages):
+def test_the_3d_panel_draws_the_urdf_and_tf(first_messages, logs):
     layout = json.loads(LAYOUT.read_text())
     (panel,) = [c for key, c in layout["configById"].items() if key.startswith("3D!")]
     urdf = [layer for layer in panel["layers"].values() if layer["layerId"] == "foxglove.Urdf"]
@@ -74,6 +95,8 @@ def test_the_3d_panel_draws_the_urdf_and_tf(first_messages):
     for topic in panel["topics"]:
         assert topic in first_messages, topic
     assert {"/tf", "/tf_static", "/robot_description"} <= set(panel["topics"])
+    # the frame the camera follows is one the log's tf tree has
+    assert panel["followTf"] in logs["joint_traj"][1], panel["followTf"]
     # every panel the layout tree names is configured, and every configured panel is placed
     placed = set(re.findall(r'"((?:3D|Plot)![^"]+)"', json.dumps(layout["layout"])))
     assert placed == set(layout["configById"])
