@@ -1,8 +1,9 @@
 """Error metrics of a run (docs/DESIGN.md "Metrics"), pure functions of arrays, in millimetres and degrees.
 
-- Path error: distance from the true tool position to the nearest point of the desired Cartesian path
-  (nominal FK of the desired trajectory, a polyline through its control-rate samples). Ignores lag along
-  the path, as the thesis's "error in trajectory" does.
+- Path error: distance from the true tool position to the nearest point of the path the user asked for
+  (the straight lines between the waypoints, or for poses/joints the nominal FK of the uncorrected plan),
+  never a corrected command; the runner builds that polyline and logs it as /ee/reference. Ignores lag
+  along the path, as the thesis's "error in trajectory" does.
 - Tracking error: distance between true and desired tool position at the same instant.
 - Target error: at each target after settling, position (mm) and orientation (deg) error.
 The same functions serve the runner and ``igps report``, which recomputes them from the log alone.
