@@ -125,18 +125,18 @@ def cartesian_path(
     """Joint path through straight lines from FK(q_start) to each pose in turn.
 
     Raises:
-        PlanningError: naming the waypoint whose segment could not be completed (unreachable or a jump).
+        PlanningError: naming the waypoint whose segment could not be completed (unreachable or a jump),
+            with the fraction of the path's interpolated poses that was achieved (MoveIt's
+            ``fraction``: it counts rotation steps too, so a line that only turns the tool has one).
     """
     chain = ik.chain
     q = np.asarray(q_start, dtype=float)
     rows = [q]
     T_prev = fk(chain, q)
-    total = sum(
-        np.linalg.norm(b[:3, 3] - a[:3, 3]) for a, b in zip([T_prev, *poses[:-1]], poses, strict=True)
-    )
-    done = 0.0
-    for w, T_goal in enumerate(poses):
-        for T in interpolate_poses(T_prev, T_goal, eef_step_m):
+    lines = [interpolate_poses(a, b, eef_step_m) for a, b in zip([T_prev, *poses[:-1]], poses, strict=True)]
+    total = sum(len(line) for line in lines)
+    for w, line in enumerate(lines):
+        for T in line:
             q_next = ik.solve(T, q)
             reason = None
             if q_next is None:
@@ -151,7 +151,7 @@ def cartesian_path(
                 if np.linalg.norm(q_next - q) > jump_threshold * max(float(steps.mean()), 1e-12):
                     reason = f"joint step over trajectory.jump_threshold = {jump_threshold:g} x the mean step"
             if reason is not None:
-                frac = (done + float(np.linalg.norm(T[:3, 3] - T_prev[:3, 3]))) / total if total > 0 else 0.0
+                frac = (len(rows) - 1) / total
                 p = T[:3, 3]
                 raise PlanningError(
                     f"Cartesian path: waypoint {first_index + w} cannot be reached along a straight line: "
@@ -160,8 +160,6 @@ def cartesian_path(
                 )
             q = q_next
             rows.append(q)
-        done += float(np.linalg.norm(T_goal[:3, 3] - T_prev[:3, 3]))
-        T_prev = T_goal
     return CartesianPath(q=np.array(rows))
 
 

@@ -50,6 +50,21 @@ def test_cartesian_path_rejects_a_joint_jump():
         cartesian_path(IK, q0, [B], eef_step_m=0.001, max_joint_step_rad=1e-4)
 
 
+def test_the_fraction_achieved_counts_a_line_that_only_turns_the_tool():
+    # 0.1 m along y, then a quarter turn of the tool on the spot, which flips the IK branch 62 % of
+    # the way: the turn is part of the path, so the path is not "100 % achieved" (it was, counted by
+    # position only).
+    start = pose_from_list([0.45, -0.35, 0.25, 1.0, 0.0, 0.0, 0.0])
+    corner = pose_from_list([0.45, -0.25, 0.25, 1.0, 0.0, 0.0, 0.0])
+    turned = pose_from_list([0.45, -0.25, 0.25, 0.7071068, 0.0, 0.7071068, 0.0])
+    q0 = IK.solve(start, HOME)
+    with pytest.raises(PlanningError, match="waypoint 1 cannot be reached") as e:
+        cartesian_path(IK, q0, [corner, turned], eef_step_m=0.002)
+    achieved = float(str(e.value).rsplit("; ", 1)[1].split(" %")[0])
+    # 50 steps along the line and 79 of the turn (0.02 rad each): the flip comes after the line
+    assert 50 / 129 * 100 < achieved < 100.0
+
+
 def test_toppra_respects_limits_and_beats_the_trapezoid():
     path = _line().q
     dt = 1 / 125
