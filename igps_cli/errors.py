@@ -41,3 +41,15 @@ class InvalidBatch(ConfigError):
         self.problems = list(problems)
         head = f"{len(self.problems)} problem(s) in the batch ({n_runs} run(s) expanded); nothing was run"
         super().__init__("\n".join([head, *self.problems]))
+
+
+class CartesianPathError(PlanningError):
+    """A Cartesian path stopped at a waypoint; ``waypoint`` is its index, counted as the message counts it.
+
+    The index lets the caller name the field the waypoint came from (``trajectory.waypoints[i]`` or a line
+    of ``trajectory.poses_file``) instead of the message's bare number.
+    """
+
+    def __init__(self, message: str, waypoint: int) -> None:
+        super().__init__(message)
+        self.waypoint = waypoint

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from igps_cli import config as C
-from igps_cli.errors import ConfigError, PlanningError
+from igps_cli.errors import CartesianPathError, ConfigError, PlanningError
 from igps_cli.kinematics import Chain, IkSolver, fk, load_chain, pose_from_list, require_ik
 
 if TYPE_CHECKING:
@@ -76,8 +76,8 @@ def check_scenario(cfg: C.ScenarioConfig, source: str) -> Work:
         ik = IkSolver(chain, model_urdf, traj.ik, cfg.robot.model)
     except ConfigError as e:  # it names the URDF; the fix is in the scenario, so that file comes first
         raise ConfigError(f"{source}: {e}") from None
-    q0, path, tool_m = _joint_path(cfg, chain, ik, poses, names, source)
-    _check_collisions(cfg, chain, path, source)
+    q0, path, tool_m, labels = _joint_path(cfg, chain, ik, poses, names, source)
+    _check_collisions(cfg, chain, path, labels, source)
     work = estimate_work(cfg, path, tool_m)
     _check_work(cfg, work, source)
     return work
@@ -106,12 +106,14 @@ def _joint_path(
     poses: list[np.ndarray],
     names: list[str],
     source: str,
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """The start, a joint path through every target (the run's own for waypoints), and the tool's path length.
+) -> tuple[np.ndarray, np.ndarray, float, list[str]]:
+    """The start, a joint path through every target, the tool's path length and each row's field.
 
     For waypoints it is the run's Cartesian path (same IK, step and jump checks), so a line that leaves the
     workspace is found here; for poses and joints the straight joint segments between the targets (OMPL's
-    detours around obstacles only make the motion longer).
+    detours around obstacles only make the motion longer). A row is labelled with the field to change:
+    the start's ``trajectory.start_joints``, or the first pose's own field when the run starts there
+    without it; a target's, or a Cartesian row's, the waypoint (or poses-file pose) its line leads to.
     """
     from igps_cli.trajectory import cartesian_path
 
@@ -125,6 +127,8 @@ def _joint_path(
         q0 = _solve(ik, poses[0], home, f"{source}: {names[0]}")
     # The run starts at pose 0 without start_joints: messages still count from the file's first pose.
     skipped = 1 if traj.start_joints is None and traj.mode != "joints" else 0
+    start_label = names[0] if skipped else "trajectory.start_joints"
+    all_names = names
     poses, names = poses[skipped:], names[skipped:]
     if traj.mode == "joints":
         targets = [np.array(q, dtype=float) for q in traj.joints]
@@ -136,7 +140,7 @@ def _joint_path(
             targets.append(seed)
     else:
         try:
-            path = cartesian_path(
+            cpath = cartesian_path(
                 ik,
                 q0,
                 poses,
@@ -144,16 +148,21 @@ def _joint_path(
                 jump_threshold=traj.jump_threshold,
                 max_joint_step_rad=traj.max_joint_step_rad,
                 first_index=skipped,
-            ).q
-        except PlanningError as e:
-            raise ConfigError(f"{source}: trajectory.waypoints: {e}") from None
+            )
+        except CartesianPathError as e:  # its waypoint counts from the file's first pose, as names do
+            raise ConfigError(f"{source}: {all_names[e.waypoint]}: {e}") from None
+        labels = [start_label]
+        for name, a, b in zip(names, (0, *cpath.ends[:-1]), cpath.ends, strict=True):
+            labels += [name] * (b - a)
         ends = [fk(chain, q0)[:3, 3], *(T[:3, 3] for T in poses)]
         tool_m = float(sum(np.linalg.norm(b - a) for a, b in zip(ends[:-1], ends[1:], strict=True)))
-        return q0, path, tool_m
+        return q0, cpath.q, tool_m, labels
     path = np.array([q0, *targets])
     ends = [fk(chain, q)[:3, 3] for q in path]
     tool_m = float(sum(np.linalg.norm(b - a) for a, b in zip(ends[:-1], ends[1:], strict=True)))
-    return q0, path, tool_m
+    if traj.mode == "joints":
+        names = [f"trajectory.joints[{i}]" for i in range(len(targets))]
+    return q0, path, tool_m, [start_label, *names]
 
 
 def _solve(ik: IkSolver, T: np.ndarray, seed: np.ndarray, where: str) -> np.ndarray:
@@ -163,12 +172,14 @@ def _solve(ik: IkSolver, T: np.ndarray, seed: np.ndarray, where: str) -> np.ndar
         raise ConfigError(str(e)) from None
 
 
-def _check_collisions(cfg: C.ScenarioConfig, chain: Chain, path: np.ndarray, source: str) -> None:
+def _check_collisions(
+    cfg: C.ScenarioConfig, chain: Chain, path: np.ndarray, labels: list[str], source: str
+) -> None:
     """Targets free of the obstacles and of the robot itself, as the run's planner checks them.
 
     For waypoints every point of the Cartesian path is checked, but only with obstacles (the run checks
     nothing else there); for joints and poses the start and every target (the planner goes around
-    obstacles between them, or says it cannot).
+    obstacles between them, or says it cannot). ``labels`` names the field of each row of ``path``.
     """
     traj = cfg.trajectory
     if traj.mode == "waypoints" and not traj.obstacles:
@@ -185,23 +196,17 @@ def _check_collisions(cfg: C.ScenarioConfig, chain: Chain, path: np.ndarray, sou
             if bad is not None:
                 p = fk(chain, path[bad])[:3, 3]
                 what = "; ".join(scene.collisions(path[bad])) or "joint limits"
-                where = "trajectory.start" if bad == 0 else "trajectory.waypoints"
+                where = "" if bad == 0 else " on the line to it"
                 raise ConfigError(
-                    f"{source}: {where}: the tool path collides at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m "
-                    f"({what}){_obstacle_hint(scene, path[bad])}"
+                    f"{source}: {labels[bad]}: the tool path collides{where} at ({p[0]:.3f}, {p[1]:.3f}, "
+                    f"{p[2]:.3f}) m ({what}){_obstacle_hint(scene, path[bad])}"
                 )
             return
-        labels = ["the start"] + (
-            [f"trajectory.joints[{i}]" for i in range(len(path) - 1)]
-            if traj.mode == "joints"
-            else [f"trajectory pose {i}" for i in range(len(path) - 1)]
-        )
         for q, label in zip(path, labels, strict=True):
             what = scene.collisions(q)
             if what:
-                field = label if label != "the start" else "trajectory.start_joints"
                 hint = _obstacle_hint(scene, q)
-                raise ConfigError(f"{source}: {field}: the robot collides there ({'; '.join(what)}){hint}")
+                raise ConfigError(f"{source}: {label}: the robot collides there ({'; '.join(what)}){hint}")
 
 
 def _obstacle_hint(scene: PlanningScene, q: np.ndarray) -> str:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from igps_cli.errors import PlanningError
+from igps_cli.errors import CartesianPathError, PlanningError
 from igps_cli.kinematics import (
     Chain,
     IkSolver,
@@ -93,6 +93,8 @@ class CartesianPath:
     """Joint path of a Cartesian path; always the whole path (a point that cannot be reached raises)."""
 
     q: np.ndarray  # (M, 6)
+    #: row of ``q`` at which each waypoint's straight line ends (one per waypoint): which line a row is on
+    ends: tuple[int, ...] = ()
 
 
 def interpolate_poses(
@@ -125,13 +127,14 @@ def cartesian_path(
     """Joint path through straight lines from FK(q_start) to each pose in turn.
 
     Raises:
-        PlanningError: naming the waypoint whose segment could not be completed (unreachable or a jump),
-            with the fraction of the path's interpolated poses that was achieved (MoveIt's
+        CartesianPathError: naming the waypoint whose segment could not be completed (unreachable or a
+            jump), with the fraction of the path's interpolated poses that was achieved (MoveIt's
             ``fraction``: it counts rotation steps too, so a line that only turns the tool has one).
     """
     chain = ik.chain
     q = np.asarray(q_start, dtype=float)
     rows = [q]
+    ends = []
     T_prev = fk(chain, q)
     lines = [interpolate_poses(a, b, eef_step_m) for a, b in zip([T_prev, *poses[:-1]], poses, strict=True)]
     total = sum(len(line) for line in lines)
@@ -153,14 +156,16 @@ def cartesian_path(
             if reason is not None:
                 frac = (len(rows) - 1) / total
                 p = T[:3, 3]
-                raise PlanningError(
+                raise CartesianPathError(
                     f"Cartesian path: waypoint {first_index + w} cannot be reached along a straight line: "
                     f"{reason} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m; "
-                    f"{100 * frac:.1f} % of the path achieved"
+                    f"{100 * frac:.1f} % of the path achieved",
+                    first_index + w,
                 )
             q = q_next
             rows.append(q)
-    return CartesianPath(q=np.array(rows))
+        ends.append(len(rows) - 1)
+    return CartesianPath(q=np.array(rows), ends=tuple(ends))
 
 
 def retime(

@@ -96,7 +96,7 @@ def test_unreachable_waypoint_in_a_real_process(tmp_path):
         "run", str(write_yaml(tmp_path / "far.yaml", data)), "--quiet", "--out", str(tmp_path / "runs")
     )
     assert r.returncode == 2
-    assert "trajectory.waypoints: Cartesian path: waypoint 1 cannot be reached" in r.stderr
+    assert "trajectory.waypoints[1]: Cartesian path: waypoint 1 cannot be reached" in r.stderr
     assert "Traceback" not in r.stderr
     assert not (tmp_path / "runs").exists()  # refused before anything is written (issue 16)
 

@@ -470,3 +470,47 @@ def test_a_robot_urdf_that_is_not_a_urdf_is_named_with_its_field(tmp_path):
         with pytest.raises(ConfigError) as e:
             load_config(path)
         assert f"{path}: robot.urdf: {urdf}: not a URDF" in str(e.value) and why in str(e.value), str(e.value)
+
+
+_DOWN = [1.0, 0.0, 0.0, 0.0]
+#: a pose the IK reaches only with the wrist folded into the upper arm (from the line's first point)
+_SELF_COLLIDING = [0.15, 0.15, 0.02, *_DOWN]
+_LINE = [[0.45, y, 0.25, *_DOWN] for y in (-0.25, 0.0, 0.25)]
+
+
+def _ball_at(x: float, y: float, z: float) -> dict:
+    return {"kind": "sphere", "position_m": [x, y, z], "size_m": [0.05]}
+
+
+@pytest.mark.parametrize(
+    ("trajectory", "poses_file", "field"),
+    [
+        # the run starts at waypoint 0 (no start_joints): the colliding target is waypoint 1, not "pose 0"
+        ({"mode": "poses", "waypoints": [_LINE[0], _SELF_COLLIDING]}, None, "waypoints[1]"),
+        # the start is the first pose, not an unset trajectory.start_joints
+        ({"mode": "poses", "obstacles": [_ball_at(0.45, -0.10, 0.25)]}, None, "waypoints[0]"),
+        # the third pose of a poses file, counted from its first pose as the file's other messages are
+        (
+            {"mode": "poses", "waypoints": [], "obstacles": [_ball_at(0.45, 0.25, 0.25)]},
+            _LINE,
+            "poses_file pose 2",
+        ),
+        # a Cartesian path whose start is in the obstacle: "trajectory.start" is no field
+        ({"obstacles": [_ball_at(0.45, -0.10, 0.25)]}, None, "waypoints[0]"),
+        # a line through it is named by the waypoint it leads to
+        ({"obstacles": [_ball_at(0.45, 0.0, 0.25)]}, None, "waypoints[1]"),
+        # an unreachable line of a poses file in waypoints mode is not "trajectory.waypoints"
+        ({"waypoints": []}, [*_LINE[::2], [1.2, 0.25, 0.25, *_DOWN]], "poses_file pose 2"),
+    ],
+)
+def test_the_geometry_check_names_the_pose_at_fault(tmp_path, trajectory, poses_file, field):
+    from igps_cli.preflight import check_scenario
+
+    traj = {**SHORT["trajectory"], "max_tool_speed_m_s": None, **trajectory}
+    if poses_file is not None:
+        (tmp_path / "poses.txt").write_text("".join(" ".join(map(str, r)) + "\n" for r in poses_file))
+        traj["poses_file"] = "poses.txt"
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, "trajectory": traj})
+    with pytest.raises(ConfigError) as e:
+        check_scenario(load_config(path), str(path))
+    assert str(e.value).startswith(f"{path}: trajectory.{field}: "), str(e.value)

@@ -43,7 +43,7 @@ def _cases(tmp: Path) -> dict[str, tuple[dict, list[str], str]]:
         "unreachable waypoint": (
             _short(trajectory={"waypoints": [wp[0], [1.5, 0.0, 0.25, 1, 0, 0, 0]]}),
             [],
-            "trajectory.waypoints: Cartesian path: waypoint 1 cannot be reached",
+            "trajectory.waypoints[1]: Cartesian path: waypoint 1 cannot be reached",
         ),
         "non-unit quaternion": (
             _short(trajectory={"waypoints": [wp[0], [0.45, 0.1, 0.25, 2, 0, 0, 0]]}),
