@@ -178,11 +178,12 @@ def _check_collisions(
     """Targets free of the obstacles and of the robot itself, as the run's planner checks them.
 
     For waypoints every point of the Cartesian path is checked, but only with obstacles (the run checks
-    nothing else there); for joints and poses the start and every target (the planner goes around
-    obstacles between them, or says it cannot). ``labels`` names the field of each row of ``path``.
+    nothing else there) or a given ``start_joints``, which the run refuses when it is not free; for joints
+    and poses the start and every target (the planner goes around obstacles between them, or says it
+    cannot). ``labels`` names the field of each row of ``path``.
     """
     traj = cfg.trajectory
-    if traj.mode == "waypoints" and not traj.obstacles:
+    if traj.mode == "waypoints" and not traj.obstacles and traj.start_joints is None:
         return
     from igps_cli.scene import Obstacle, PlanningScene
 
@@ -192,7 +193,8 @@ def _check_collisions(
     ]
     with PlanningScene(C.controller_urdf(cfg), obstacles) as scene:
         if traj.mode == "waypoints":
-            bad = next((i for i, q in enumerate(path) if not scene.is_valid(q)), None)
+            checked = path if traj.obstacles else path[:1]  # the start alone: what the run checks
+            bad = next((i for i, q in enumerate(checked) if not scene.is_valid(q)), None)
             if bad is not None:
                 p = fk(chain, path[bad])[:3, 3]
                 what = "; ".join(scene.collisions(path[bad])) or "joint limits"

@@ -514,3 +514,17 @@ def test_the_geometry_check_names_the_pose_at_fault(tmp_path, trajectory, poses_
     with pytest.raises(ConfigError) as e:
         check_scenario(load_config(path), str(path))
     assert str(e.value).startswith(f"{path}: trajectory.{field}: "), str(e.value)
+
+
+def test_a_self_colliding_start_of_a_cartesian_path_is_refused_before_the_run(tmp_path):
+    # The run refuses a start that is not free ("the start state is not free", after making its folder);
+    # without obstacles the geometry check looked at nothing in waypoints mode and called it valid.
+    from igps_cli.preflight import check_scenario
+
+    folded = [-1.258, -0.486, -2.964, -2.361, 1.072, 0.925]  # wrist inside the upper arm, tool at the base
+    traj = {**SHORT["trajectory"], "start_joints": folded}
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, "trajectory": traj})
+    with pytest.raises(
+        ConfigError, match=r"trajectory\.start_joints: the tool path collides .*upper_arm_link"
+    ):
+        check_scenario(load_config(path), str(path))
