@@ -47,8 +47,11 @@ class Work:
     sim_s: float
     motion_s: float
     memory_bytes: float
-    #: the limit that makes the motion as long as ``motion_s`` (named when it is too long)
+    #: the field of the largest share of ``sim_s``: the limit that makes the motion as long as
+    #: ``motion_s``, or a hold (named when the run is too long)
     binding: str
+    #: moves the run makes, each followed by ``trajectory.settle_s``
+    moves: int = 1
 
 
 def check_scenario(cfg: C.ScenarioConfig, source: str) -> Work:
@@ -245,23 +248,38 @@ def motion_lower_bound_s(cfg: C.ScenarioConfig, path: np.ndarray, tool_m: float)
 
 
 def estimate_work(cfg: C.ScenarioConfig, path: np.ndarray, tool_m: float) -> Work:
-    """Simulated time (at least) and memory (at most, the run being stopped at sim.max_duration_s)."""
+    """Simulated time (at least) and memory (at most, the run being stopped at sim.max_duration_s).
+
+    The run holds ``settle_s`` after every move: once after a Cartesian path, after each target of the
+    joints and poses modes (``path`` is then the start and the targets). The binding field is the
+    largest share of the time, so a scenario that is too long for its holds names the hold.
+    """
     traj = cfg.trajectory
     motion_s, binding = motion_lower_bound_s(cfg, path, tool_m)
-    sim_s = traj.start_settle_s + traj.correction_hold_s + motion_s + traj.settle_s
+    moves = 1 if traj.mode == "waypoints" else max(1, len(path) - 1)
+    shares = {
+        binding: motion_s,
+        "trajectory.settle_s": traj.settle_s * moves,
+        "trajectory.start_settle_s": traj.start_settle_s,
+        "trajectory.correction_hold_s": traj.correction_hold_s,
+    }
+    sim_s = sum(shares.values())
+    binding = max(shares, key=shares.__getitem__)
     horizon = cfg.sim.max_duration_s
     memory = (
         horizon * cfg.controller.rate_hz * RUN_BYTES_PER_CONTROL_TICK
         + horizon * cfg.sensors.igps.rate_hz * RUN_BYTES_PER_READING
     )
-    return Work(sim_s=sim_s, motion_s=motion_s, memory_bytes=memory, binding=binding)
+    return Work(sim_s=sim_s, motion_s=motion_s, memory_bytes=memory, binding=binding, moves=moves)
 
 
 def _check_work(cfg: C.ScenarioConfig, work: Work, source: str) -> None:
     limit = cfg.sim.max_duration_s
     if work.sim_s > limit:
+        settle = f" ({cfg.trajectory.settle_s:g} s after each of {work.moves} moves)"
+        held = settle if work.binding == "trajectory.settle_s" else ""
         raise ConfigError(
-            f"{source}: {work.binding}: the motion takes at least {_seconds(work.motion_s)} "
+            f"{source}: {work.binding}{held}: the motion takes at least {_seconds(work.motion_s)} "
             f"(with the holds {_seconds(work.sim_s)} of simulated time), more than sim.max_duration_s = "
             f"{limit:g} s: faster limits, a shorter path or a longer sim.max_duration_s (at most 3600 s)"
         )

@@ -528,3 +528,26 @@ def test_a_self_colliding_start_of_a_cartesian_path_is_refused_before_the_run(tm
         ConfigError, match=r"trajectory\.start_joints: the tool path collides .*upper_arm_link"
     ):
         check_scenario(load_config(path), str(path))
+
+
+@pytest.mark.parametrize(
+    ("trajectory", "field"),
+    [
+        # five poses: the run settles 3 s after each of the four moves, 12 s, beyond the 10 s allowed (the
+        # estimate counted one settle and called it valid; the run stopped at sim.max_duration_s)
+        (
+            {"mode": "poses", "waypoints": _LINE + _LINE[1::-1], "settle_s": 3.0, "max_tool_speed_m_s": None},
+            "trajectory.settle_s (3 s after each of 4 moves): the motion takes at least",
+        ),
+        # the start hold alone is too long: it is named, not the tool-speed limit
+        ({"start_settle_s": 12.0}, "trajectory.start_settle_s: "),
+    ],
+)
+def test_the_work_estimate_counts_every_hold_and_names_the_one_too_long(tmp_path, trajectory, field):
+    from igps_cli.preflight import check_scenario
+
+    traj = {**SHORT["trajectory"], **trajectory}
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, "trajectory": traj, "sim": {"max_duration_s": 10.0}})
+    with pytest.raises(ConfigError, match="more than sim.max_duration_s = 10 s") as e:
+        check_scenario(load_config(path), str(path))
+    assert str(e.value).startswith(f"{path}: {field}"), str(e.value)
