@@ -35,7 +35,7 @@ def check_file(path: Path, what: str = "file", limit: int = MAX_CONFIG_BYTES) ->
 
 
 def read_text_file(path: Path, what: str = "file", limit: int = MAX_CONFIG_BYTES) -> str:
-    """A small UTF-8 text file's content; ConfigError (naming ``path``) for anything else.
+    """A small UTF-8 text file's content (without a byte-order mark); ConfigError (naming ``path``) else.
 
     The size and type are checked before reading: ``/dev/zero`` or a FIFO would otherwise be read for ever.
     """
@@ -48,7 +48,8 @@ def read_text_file(path: Path, what: str = "file", limit: int = MAX_CONFIG_BYTES
     if len(raw) > limit:
         raise ConfigError(f"{path}: file is larger than {limit} bytes")
     try:
-        text = raw.decode("utf-8")
+        # utf-8-sig: a leading byte-order mark (Windows editors write one) is not part of the text
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise ConfigError(f"{path}: not UTF-8 text (byte {e.start}), not a {what}") from None
     if "\x00" in text:

@@ -21,6 +21,7 @@ from igps_cli.config import (
     load_config,
     override_paths,
     parse_value,
+    read_poses_file,
     with_overrides,
 )
 from igps_cli.experiments.kftest import load_kf_test
@@ -95,6 +96,15 @@ def test_relative_urdf_and_poses_file_resolve_against_the_yaml_folder(tmp_path, 
     cfg = load_config(Path("../../scn/s.yaml"))
     assert cfg.robot.urdf == t["urdf"].resolve()
     assert cfg.trajectory.poses_file == t["poses"].resolve()
+
+
+def test_files_a_windows_editor_saved_with_a_byte_order_mark_are_read(tmp_path):
+    """A poses file starting with a UTF-8 BOM was refused: "line 1: expected 7 numbers"."""
+    t = _tree(tmp_path)
+    t["poses"].write_bytes(b"\xef\xbb\xbf0.4,0.0,0.3,1,0,0,0\n")
+    t["yaml"].write_bytes(b"\xef\xbb\xbf" + t["yaml"].read_bytes())  # the scenario too
+    cfg = load_config(t["yaml"])
+    assert read_poses_file(cfg.trajectory.poses_file) == [[0.4, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0]]
 
 
 def test_a_missing_relative_file_is_reported_at_its_resolved_place(tmp_path, monkeypatch):
