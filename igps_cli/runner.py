@@ -563,8 +563,19 @@ class Simulation:
         return q_m, dq_m
 
     def _suspects(self) -> str:
-        """What can make the loop unstable, the likeliest first: a late feedback signal before the springs."""
+        """What can make the loop unstable, the likeliest first.
+
+        A motion planned faster than the arm can go, then a late feedback signal, before the springs.
+        """
         late = []
+        tcfg = self.cfg.trajectory
+        asked = np.asarray(tcfg.velocity_limits_rad_s) * tcfg.speed_scale
+        if (asked > self.chain.velocity_limits).any():
+            # Then the arm is told to go faster than its drives' rated speed: no tuning makes it follow.
+            late.append(
+                f"trajectory.velocity_limits_rad_s x speed_scale (up to {asked.max():.2f} rad/s: above the "
+                "arm's rated joint speeds)"
+            )
         enc = self.cfg.sensors.encoder.latency_s
         if enc >= self.dt_c:  # the controller acts on a reading at least a period old
             late.append(f"sensors.encoder.latency_s = {enc:g} s (the joint loop acts on old readings)")

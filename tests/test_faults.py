@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import IDEAL_IGPS, SHORT, write_yaml
+from conftest import CONFIGS, IDEAL_IGPS, SHORT, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.errors import SimulationError
@@ -92,8 +92,31 @@ def test_a_spring_too_stiff_for_the_physics_rate_stops_the_run(tmp_path):
             "errors": {"stiffness_nm_per_rad": [2.0e4, 2.0e4, 1.0e4, 3.0e3, 3.0e3, 1.0e5]},
         },
     }
-    with pytest.raises(SimulationError, match=r"diverged at t = \d+\.\d+ s: wrist_3_joint"):
+    with pytest.raises(SimulationError, match=r"diverged at t = \d+\.\d+ s: wrist_3_joint") as e:
         run_scenario(load_config(write_yaml(tmp_path / "stiff.yaml", data)), write=False)
+    assert "check the stiffness, gains and physics rate" in str(e.value)  # not the speeds: they are the arm's
+
+
+def test_a_motion_planned_faster_than_the_arm_names_the_speed_limits_first():
+    """Velocity limits above the arm's rated speeds stopped the run with "check the stiffness, gains and
+    physics rate": the cause was the trajectory's own speed, which no tuning can follow."""
+    fast = {
+        "trajectory.obstacles": [],
+        "trajectory.velocity_limits_rad_s": [10.0] * 6,
+        "trajectory.acceleration_limits_rad_s2": [100.0] * 6,
+        "trajectory.speed_scale": 1.0,
+    }
+    with pytest.raises(SimulationError) as e:
+        run_scenario(load_config(CONFIGS / "obstacle.yaml", fast), write=False)
+    message = str(e.value)
+    assert (
+        "diverged" in message
+        and (
+            "; check trajectory.velocity_limits_rad_s x speed_scale (up to 10.00 rad/s: above the arm's rated "
+            "joint speeds), the stiffness, gains and physics rate"
+        )
+        in message
+    ), message
 
 
 def test_random_dropouts_and_encoder_latency(tmp_path):
