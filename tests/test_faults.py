@@ -109,14 +109,8 @@ def test_a_motion_planned_faster_than_the_arm_names_the_speed_limits_first():
     with pytest.raises(SimulationError) as e:
         run_scenario(load_config(CONFIGS / "obstacle.yaml", fast), write=False)
     message = str(e.value)
-    assert (
-        "diverged" in message
-        and (
-            "; check trajectory.velocity_limits_rad_s x speed_scale (up to 10.00 rad/s: above the arm's rated "
-            "joint speeds), the stiffness, gains and physics rate"
-        )
-        in message
-    ), message
+    said = "; check trajectory.velocity_limits_rad_s x speed_scale (up to 10.00 rad/s: above the arm's rated "
+    assert "diverged" in message and said + "joint speeds), the stiffness, gains and physics rate" in message
 
 
 def test_random_dropouts_and_encoder_latency(tmp_path):
