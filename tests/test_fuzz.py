@@ -340,6 +340,7 @@ def test_an_obstacle_on_the_path_is_named_with_the_path(tmp_path):
     doc = copy.deepcopy(FULL)
     doc["trajectory"]["obstacles"][0]["position_m"] = [0.0, 0.0, 0.0]
     path = write_yaml(tmp_path / "onto.yaml", doc)
-    with pytest.raises(ConfigError, match=r"trajectory\.start.*trajectory\.obstacles\[0\] \(position_m"):
+    named = r"trajectory\.waypoints\[0\]: .*trajectory\.obstacles\[0\] \(position_m"
+    with pytest.raises(ConfigError, match=named):
         preflight_check(load_config(path), str(path))
     _check_refused_or_bounded(doc, "trajectory.obstacles.position_m", tmp_path)
