@@ -416,8 +416,9 @@ class Simulation:
         path = polyline(np.array([T[:3, 3] for T in reference]))
         if by_lines and polyline_length(path) < ZERO_PATH_M:
             self.run_warnings.append(
-                "the path has zero length (the waypoints are all at the same position): the tool did not "
-                "travel, so the path error measures only holding still"
+                "the path has zero length (the waypoints are all at the same position): the tool's position "
+                "did not travel (its orientation may have turned), so the path error measures only holding "
+                "that position"
             )
         self._log_reference(reference)
         if self.hold_trace.p_true:

@@ -832,7 +832,9 @@ def test_run_json_names_the_run_folder_and_warns_of_a_zero_length_path(tmp_path)
     data = _strict_json(r.stdout)
     run_dir = Path(data["run_dir"])
     assert run_dir.is_absolute() and (run_dir / "summary.json").is_file()
-    assert any("zero length" in w for w in data["warnings"])
+    (warning,) = [w for w in data["warnings"] if "zero length" in w]
+    # not "the tool did not travel": a path that only turns the tool has zero length too
+    assert "the tool's position did not travel (its orientation may have turned)" in warning, warning
     assert "warning:" in r.stderr and "zero length" in r.stderr
 
 
