@@ -510,12 +510,9 @@ def _check_listening(address: str, timeout_s: float) -> None:
     """
     import socket
 
-    scheme, sep, location = address.partition("://")
-    if not sep:
-        scheme, location = "tcp", address
+    scheme, host, port = _split_address(address)
     if scheme not in ("tcp", "tls"):
         return
-    host, _, port = location.rpartition(":")
     host = host.removeprefix("[").removesuffix("]")  # an IPv6 literal
     grace_s = min(REFUSED_GRACE_S, timeout_s)
     give_up = time.monotonic() + grace_s
@@ -543,13 +540,23 @@ def _check_listening(address: str, timeout_s: float) -> None:
 DASK_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx", "inproc")
 
 
+def _split_address(address: str) -> tuple[str, str, str]:
+    """``[scheme://]HOST:PORT`` as distributed reads it: (scheme, host, port), tcp when no scheme is given.
+
+    Host or port is "" where the address has none; ``check_scheduler_address`` says what is missing.
+    """
+    scheme, sep, location = address.partition("://")
+    if not sep:
+        scheme, location = "tcp", address
+    host, _, port = location.rpartition(":")
+    return scheme, host, port
+
+
 def check_scheduler_address(address: str) -> None:
     """``[scheme://]HOST:PORT`` as distributed reads it (no scheme: tcp); ConfigError naming the option."""
     if not address.strip():
         raise C.ConfigError("--scheduler: empty address")
-    scheme, sep, location = address.partition("://")
-    if not sep:
-        scheme, location = "tcp", address
+    scheme, host, port = _split_address(address)
     if scheme not in DASK_SCHEMES:
         raise C.ConfigError(
             f"--scheduler {address}: '{scheme}' is not an address scheme of Dask "
@@ -557,10 +564,9 @@ def check_scheduler_address(address: str) -> None:
         )
     if scheme == "inproc":
         return
-    host, colon, port = location.rpartition(":")
-    if colon and host and port.isdigit() and not 0 < int(port) < 65536:
+    if host and port.isdigit() and not 0 < int(port) < 65536:
         raise C.ConfigError(f"--scheduler {address}: port {port} is out of range (1 to 65535)")
-    if not colon or not host or not port.isdigit():
+    if not host or not port.isdigit():
         raise C.ConfigError(
             f"--scheduler {address}: expected {scheme}://HOST:PORT, e.g. tcp://127.0.0.1:8786"
         )
