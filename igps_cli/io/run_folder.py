@@ -103,17 +103,25 @@ def folder_removed_on_refusal(path: Path) -> Iterator[Path]:
 MIN_FREE_BYTES = 20_000_000
 
 
-def check_free_space(folder: Path, min_free_bytes: int = MIN_FREE_BYTES) -> None:
+#: why a run needs its free space, as the refusal says it
+RUN_LOG_NEED = "a run's log needs about 0.1 MB per simulated second"
+
+
+def check_free_space(
+    folder: Path, min_free_bytes: int = MIN_FREE_BYTES, *, head: str | None = None, need: str = RUN_LOG_NEED
+) -> None:
     """OutputError if ``folder``'s disk has less than ``min_free_bytes`` free: said before a run, not during.
 
     A sweep checks once before its first run (then each run checks its own folder), so a nearly full disk
-    is one message and exit 2, not a failed run per strategy or seed.
+    is one message and exit 2, not a failed run per strategy or seed. ``head`` starts the message (default
+    ``output folder <folder>``; a command names its option there), ``need`` says what the space is for.
     """
     free = shutil.disk_usage(folder).free
     if free < min_free_bytes:
+        what_for = f"; {need}" if need else ""
         raise OutputError(
-            f"output folder {folder}: only {free / 1e6:.1f} MB free; a run's log needs about 0.1 MB per "
-            f"simulated second (at least {min_free_bytes / 1e6:.0f} MB are required)"
+            f"{head or f'output folder {folder}'}: only {free / 1e6:.1f} MB free{what_for} "
+            f"(at least {min_free_bytes / 1e6:.0f} MB are required)"
         )
 
 
@@ -216,12 +224,7 @@ def check_output_folder(folder: Path, what: str, min_free_bytes: int = 0) -> Non
     if folder.exists() and not folder.is_dir():
         raise OutputError(f"{what} {folder}: is a file, not a folder")
     existing = _check_nearest_folder(folder, f"{what} {folder}")
-    free = shutil.disk_usage(existing).free
-    if free < min_free_bytes:
-        raise OutputError(
-            f"{what} {folder}: only {free / 1e6:.1f} MB free "
-            f"(at least {min_free_bytes / 1e6:.0f} MB are required)"
-        )
+    check_free_space(existing, min_free_bytes, head=f"{what} {folder}", need="")
 
 
 def prepare_output_file(path: Path, what: str) -> None:
