@@ -461,6 +461,11 @@ def read_joints(path: Path) -> np.ndarray:
     return np.array(data, dtype=float).reshape(-1, 6)
 
 
+def poses_needed(n_params: int) -> int:
+    """The fewest poses that determine ``n_params`` parameters: 6 equations a pose, and one more pose."""
+    return math.ceil(n_params / 6) + 1
+
+
 def check_measured_count(
     n_measured: int, n_asked: int, n_params: int, joints_source: Path | str | None = None
 ) -> None:
@@ -470,7 +475,7 @@ def check_measured_count(
     user never gave (``--poses 7`` read "--poses 1: too few poses"). Here the poses asked for, the poses the
     sensor saw, and why the others are missing.
     """
-    need = math.ceil(n_params / 6) + 1
+    need = poses_needed(n_params)
     if n_measured >= need:
         return
     asked = f"--joints {joints_source}" if joints_source is not None else f"--poses {n_asked}"
@@ -486,7 +491,7 @@ def check_pose_count(n_poses: int, n_params: int, joints_source: Path | str | No
 
     ``joints_source``: the ``--joints`` file the poses come from, named instead of ``--poses``.
     """
-    need = math.ceil(n_params / 6) + 1
+    need = poses_needed(n_params)
     if n_poses < need and joints_source is not None:
         raise ConfigError(
             f"--joints {joints_source}: {n_poses} poses, too few for the {n_params} identifiable "
