@@ -21,6 +21,8 @@ from igps_cli.errors import ConfigError, IgpsError, first_line
 from igps_cli.io.run_folder import dumps
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable
+
     from rich.console import Console
 
     from igps_cli import config as C  # imported where used: pydantic's models are most of `--help`'s time
@@ -464,12 +466,7 @@ def compare(
     else:
         console.print(render.compare_table(result))
     for row in result.rows:
-        for e in row.errors:
-            err_console.print(
-                f"[bold red]{row.strategy} failed:[/] {escape(_run_error(e))}",
-                highlight=False,
-                soft_wrap=True,
-            )
+        _say_run_errors(row.strategy, row.errors)
     if not json_:
         console.print(
             f"compare folder: {result.out_dir}  (compare.json, compare.png, one run folder per run)",
@@ -477,6 +474,13 @@ def compare(
         )
     if any(row.errors for row in result.rows):  # the same exit code with and without --json
         raise typer.Exit(1)
+
+
+def _say_run_errors(row: str, errors: Iterable[str]) -> None:
+    """A compare row's failed runs, one message each (``_run_error``), on stderr."""
+    for e in errors:
+        message = escape(_run_error(e))
+        err_console.print(f"[bold red]{row} failed:[/] {message}", highlight=False, soft_wrap=True)
 
 
 def _run_error(error: str) -> str:
@@ -521,12 +525,7 @@ def _compare_sensors(
     console.print(render.sensor_compare_table(result))
     failed = [(sensor, row) for sensor, row in result.rows if row.errors]
     for sensor, row in failed:
-        for e in row.errors:
-            err_console.print(
-                f"[bold red]{sensor} {row.strategy} failed:[/] {escape(_run_error(e))}",
-                highlight=False,
-                soft_wrap=True,
-            )
+        _say_run_errors(f"{sensor} {row.strategy}", row.errors)
     console.print(
         f"compare folder: {result.out_dir}  (compare.json, sensors.png, one run folder per run)",
         highlight=False,
