@@ -20,6 +20,7 @@ import numpy as np
 
 from igps_cli.errors import CartesianPathError, PlanningError
 from igps_cli.kinematics import (
+    JOINT_NAMES,
     Chain,
     IkSolver,
     drop_repeats,
@@ -168,6 +169,14 @@ def cartesian_path(
     return CartesianPath(q=np.array(rows), ends=tuple(ends))
 
 
+#: toppra imposes the limits at its gridpoints only. Between them, where the spline bends sharply (the
+#: corners of an OMPL path), a trajectory on the first grid can exceed a limit: configs/obstacle.yaml's went
+#: to 1.40x its acceleration limit on 2 points per path row, 1.02x on 4 and 0.98x on 8. A sampled
+#: trajectory over a limit is parametrized again on a grid twice as dense, at most this many times (each
+#: doubling costs about twice the last parametrization: 19, 32, 57 ms there).
+GRID_REFINEMENTS = 4
+
+
 def retime(
     path: np.ndarray,
     *,
@@ -181,14 +190,21 @@ def retime(
 ) -> JointTrajectory:
     """Time-optimal trajectory along a joint path (toppra), at rest at both ends, sampled every dt_s.
 
-    Velocity and acceleration limits are scaled by ``speed_scale`` and by 0.95 (toppra imposes them at its
-    gridpoints only; the margin keeps the sampled trajectory inside the limits). A tool-speed limit becomes
-    a path-dependent joint velocity limit: |J_v(q) q'(s)| s_dot <= v_max, spread over the joints in
-    proportion to |q_i'(s)|, which bounds s_dot exactly as the Cartesian limit does.
+    Velocity and acceleration limits are scaled by ``speed_scale`` and by 0.95, a margin for toppra
+    imposing them at its gridpoints only. A tool-speed limit becomes a path-dependent joint velocity limit:
+    |J_v(q) q'(s)| s_dot <= v_max, spread over the joints in proportion to |q_i'(s)|, which bounds s_dot
+    exactly as the Cartesian limit does. The sampled trajectory is then checked against the limits
+    themselves (times ``speed_scale``, without the margin) and, where it exceeds one between gridpoints,
+    parametrized again on a denser grid (``GRID_REFINEMENTS``): the controller is given only what the
+    robot is allowed to do.
 
     A trajectory longer than ``max_duration_s`` is a PlanningError before it is sampled (1e-9 rad/s
     limits would otherwise allocate tens of GiB of samples); igps_cli.preflight refuses most such scenarios
     before a run, from a lower bound of the duration.
+
+    Raises:
+        PlanningError: toppra finds no parametrization, the trajectory is too long, or it still exceeds a
+            limit on the densest grid.
     """
     ta, algo, constraint = import_toppra()
     ta.setup_logging("ERROR")
@@ -202,15 +218,84 @@ def retime(
     s = np.concatenate([[0.0], np.cumsum(seg)])
     s /= s[-1]
     spline = ta.SplineInterpolator(s, path) if len(path) > 2 else _LinearPath(path)
-    vlim = np.asarray(velocity_limits) * speed_scale * 0.95
-    alim = np.asarray(acceleration_limits) * speed_scale * 0.95
+    limits = _Limits(
+        velocity_rad_s=np.asarray(velocity_limits) * speed_scale,
+        acceleration_rad_s2=np.asarray(acceleration_limits) * speed_scale,
+        tool_speed_m_s=max_tool_speed_m_s if chain is not None else None,
+    )
+    n_grid = int(np.clip(2 * len(path), 100, 1000))
+    for refinement in range(GRID_REFINEMENTS + 1):
+        grid = np.linspace(0.0, 1.0, n_grid)
+        traj = _parametrize(algo, constraint, spline, grid, limits, chain, max_duration_s, dt_s, path[-1])
+        over = limits.worst_excess(traj, chain)
+        if over is None:
+            return traj
+        if refinement < GRID_REFINEMENTS:
+            n_grid *= 2
+    what, ratio = over
+    raise PlanningError(
+        f"the trajectory exceeds {what} by {ratio:.2f}x between toppra's grid points, even on a grid of "
+        f"{n_grid} points (trajectory.velocity_limits_rad_s, acceleration_limits_rad_s2, speed_scale; a "
+        "path with fewer sharp corners)"
+    )
+
+
+@dataclass(frozen=True)
+class _Limits:
+    """What the robot may do along a trajectory: the limits times ``speed_scale``, no margin."""
+
+    velocity_rad_s: np.ndarray
+    acceleration_rad_s2: np.ndarray
+    tool_speed_m_s: float | None
+
+    def worst_excess(self, traj: JointTrajectory, chain: Chain | None) -> tuple[str, float] | None:
+        """The limit the sampled trajectory exceeds most and by what factor, or None within every limit.
+
+        A factor up to 1 + 1e-9 is within: toppra meets a limit exactly where it is active.
+        """
+        worst: tuple[str, float] | None = None
+        for name, values, limit in (
+            ("velocity", traj.qd, self.velocity_rad_s),
+            ("acceleration", traj.qdd, self.acceleration_rad_s2),
+        ):
+            ratio = np.abs(values).max(axis=0) / limit
+            j = int(np.argmax(ratio))
+            if ratio[j] > 1.0 + 1e-9 and (worst is None or ratio[j] > worst[1]):
+                worst = (f"{JOINT_NAMES[j]}'s {name} limit", float(ratio[j]))
+        if self.tool_speed_m_s is not None and chain is not None:
+            v_tool = np.linalg.norm(
+                np.einsum("nij,nj->ni", jacobian_batch(chain, traj.q)[:, :3], traj.qd), axis=1
+            )
+            ratio_tool = float(v_tool.max()) / self.tool_speed_m_s
+            if ratio_tool > 1.0 + 1e-9 and (worst is None or ratio_tool > worst[1]):
+                worst = ("the tool-speed limit (trajectory.max_tool_speed_m_s)", ratio_tool)
+        return worst
+
+
+def _parametrize(
+    algo: types.ModuleType,
+    constraint: types.ModuleType,
+    spline,
+    grid: np.ndarray,
+    limits: _Limits,
+    chain: Chain | None,
+    max_duration_s: float | None,
+    dt_s: float,
+    end: np.ndarray,
+) -> JointTrajectory:
+    """One toppra parametrization on one grid, with the 0.95 margin on every limit, sampled every ``dt_s``.
+
+    The last sample is ``end`` exactly, at rest: the move ends where the path does, whatever toppra's
+    spline returns there.
+    """
+    vlim = limits.velocity_rad_s * 0.95
+    alim = limits.acceleration_rad_s2 * 0.95
     constraints: list = [
         constraint.JointVelocityConstraint(vlim),
         constraint.JointAccelerationConstraint(alim),
     ]
-    grid = np.linspace(0.0, 1.0, int(np.clip(2 * len(path), 100, 1000)))
-    if max_tool_speed_m_s is not None and chain is not None:
-        v_tool = max_tool_speed_m_s * 0.95
+    if limits.tool_speed_m_s is not None and chain is not None:
+        v_tool = limits.tool_speed_m_s * 0.95
         # Tool speed per unit path speed at every gridpoint, in one batch (toppra asks point by point).
         dq_grid = spline(grid, 1)
         speed_per_s = np.linalg.norm(
@@ -247,7 +332,7 @@ def retime(
     q = traj(ts)
     qd = traj(ts, 1)
     qdd = traj(ts, 2)
-    q[-1], qd[-1], qdd[-1] = path[-1], 0.0, 0.0
+    q[-1], qd[-1], qdd[-1] = end, 0.0, 0.0
     return JointTrajectory(dt_s=dt_s, q=q, qd=qd, qdd=qdd, duration_s=T)
 
 

@@ -98,6 +98,44 @@ def test_speed_scale_and_tool_speed_limit():
     assert capped.duration_s >= 0.5 / 0.1
 
 
+def _corner_path() -> np.ndarray:
+    """A right-angle corner in joint space, densified as an OMPL path is (0.02 rad rows)."""
+    from igps_cli.runner import densify
+
+    corner = HOME + np.array([0.5, 0, 0, 0, 0, 0])
+    return densify(np.array([HOME, corner, corner + np.array([0, 0.5, 0, 0, 0, 0])]), 0.02)
+
+
+def test_a_sharp_corner_is_retimed_within_the_limits(monkeypatch: pytest.MonkeyPatch) -> None:
+    """toppra bounds the acceleration at its gridpoints only; at a corner the first grid exceeds it.
+
+    On the first grid alone (no refinement) the corner's trajectory goes 1.19x over shoulder_pan_joint's
+    acceleration limit, which ``retime`` must refuse rather than hand to the controller; with the denser
+    grids it stays within every limit, the 0.95 margin nearly kept.
+    """
+    import igps_cli.trajectory as T
+
+    path = _corner_path()
+    traj = retime(path, velocity_limits=VLIM, acceleration_limits=ALIM, speed_scale=1.0, dt_s=0.008)
+    assert np.all(np.abs(traj.qd) <= VLIM)
+    assert np.abs(traj.qdd / ALIM).max() <= 1.0
+    np.testing.assert_allclose(traj.q[-1], path[-1], atol=0)
+    monkeypatch.setattr(T, "GRID_REFINEMENTS", 0)
+    with pytest.raises(PlanningError, match=r"exceeds shoulder_pan_joint's acceleration limit by 1\.\d\dx"):
+        retime(path, velocity_limits=VLIM, acceleration_limits=ALIM, speed_scale=1.0, dt_s=0.008)
+
+
+def test_a_refined_grid_is_used_only_where_the_first_one_exceeds_a_limit(monkeypatch) -> None:
+    """A trajectory already within its limits keeps the first grid: its numbers do not change."""
+    import igps_cli.trajectory as T
+
+    path = _line().q
+    first = retime(path, velocity_limits=VLIM, acceleration_limits=ALIM, speed_scale=1.0, dt_s=0.008)
+    monkeypatch.setattr(T, "GRID_REFINEMENTS", 0)
+    only = retime(path, velocity_limits=VLIM, acceleration_limits=ALIM, speed_scale=1.0, dt_s=0.008)
+    assert first.duration_s == only.duration_s and np.array_equal(first.qdd, only.qdd)
+
+
 def test_two_point_joint_move():
     traj = retime(
         np.array([HOME, HOME + 0.3]),
