@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
 
-from igps_cli.errors import ConfigError, IgpsError, first_line
+from igps_cli.errors import ConfigError, IgpsError, bug_line, first_line
 from igps_cli.io.run_folder import dumps
 
 if TYPE_CHECKING:
@@ -988,41 +988,6 @@ def _save_traceback(e: BaseException) -> Path | None:
         return None
 
 
-def _culprit(e: BaseException) -> str:
-    """Whose bug: a loaded plug-in strategy whose code is in the traceback, else igps.
-
-    A plug-in's author is the one who can fix it, and without its name they would report it to igps. The
-    innermost frame in a plug-in's package decides: a method of the strategy (or of its ``Options``) names
-    that strategy; other code of the package names the package and the strategies it declares. Only
-    plug-ins already loaded are considered (the registry is never loaded here just to name one).
-    """
-    import traceback
-
-    from igps_cli.strategies import BUILTIN, registry
-
-    if registry.cache_info().currsize == 0:
-        return "igps"
-    plugins = [
-        (name, cls)
-        for name, cls in registry().items()
-        if name not in BUILTIN and not cls.__module__.startswith("igps_cli")
-    ]
-    for frame, _ in reversed(list(traceback.walk_tb(e.__traceback__))):  # the innermost frame first
-        module = str(frame.f_globals.get("__name__", ""))
-        qualname = getattr(frame.f_code, "co_qualname", frame.f_code.co_name)
-        for name, cls in plugins:
-            owners = [c for c in (cls, cls.Options) if c is not None and c.__module__ == module]
-            if any(qualname.startswith(c.__qualname__ + ".") for c in owners):
-                return f"the plug-in strategy '{name}' ({cls.__module__}:{cls.__qualname__})"
-        package = module.partition(".")[0]
-        declared = [name for name, cls in plugins if cls.__module__.partition(".")[0] == package]
-        if declared:
-            names = ", ".join(f"'{n}'" for n in declared)
-            kind = "strategy" if len(declared) == 1 else "strategies"
-            return f"the plug-in package '{package}' ({kind} {names})"
-    return "igps"
-
-
 #: library warnings a user cannot act on (numpy's "mean of empty slice" over failed runs, matplotlib's
 #: "no artists" for an empty plot): igps says what went wrong in its own messages instead
 #: and the resource tracker's "leaked semaphore objects" after a killed parent (it frees them itself)
@@ -1092,12 +1057,12 @@ def main() -> None:
         err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)
         sys.exit(130)
     except Exception as e:
+        from igps_cli.strategies import culprit
+
         saved = _save_traceback(e)
         where = f"traceback saved to {saved}" if saved else "the traceback could not be saved"
-        first = first_line(str(e))
         err_console.print(
-            f"[bold red]internal error:[/] {escape(type(e).__name__)}: {escape(first)} "
-            f"(a bug in {escape(_culprit(e))}; {where})",
+            f"[bold red]internal error:[/] {escape(bug_line(e, culprit(e), where))}",
             highlight=False,
             soft_wrap=True,
         )

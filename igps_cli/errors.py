@@ -14,6 +14,16 @@ def first_line(text: str | None) -> str:
     return (text or "").strip().partition("\n")[0].rstrip()
 
 
+def bug_line(e: BaseException, whose: str, where: str | None) -> str:
+    """A bug's report after ``internal error:``: its type, first line, whose bug, where its traceback is.
+
+    One wording for ``igps run`` (the CLI's top-level handler) and a sweep's run (its worker), so a user
+    reads the same line whichever command hit the bug.
+    """
+    said = f"{whose}; {where}" if where else whose
+    return f"{type(e).__name__}: {first_line(str(e))} (a bug in {said})"
+
+
 class IgpsError(Exception):
     """Base class of every error igps reports to a user."""
 

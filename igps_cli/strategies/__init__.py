@@ -13,6 +13,7 @@ section of its name, validated by its ``Options`` model.
 from __future__ import annotations
 
 import functools
+import traceback
 from importlib import metadata
 
 from igps_cli.errors import ConfigError, first_line
@@ -43,6 +44,7 @@ __all__ = [
     "StrategyContext",
     "Tick",
     "build_moves",
+    "culprit",
     "registry",
     "strategy_class",
 ]
@@ -120,3 +122,35 @@ def strategy_class(name: str) -> type[Strategy]:
     if name not in known:
         raise ConfigError(f"unknown strategy '{name}' (choose from {', '.join(known)})")
     return known[name]
+
+
+def culprit(e: BaseException) -> str:
+    """Whose bug ``e`` is: a loaded plug-in strategy whose code is in its traceback, else igps.
+
+    A plug-in's author is the one who can fix it, and without its name they would report it to igps. The
+    innermost frame in a plug-in's package decides: a method of the strategy (or of its ``Options``) names
+    that strategy; other code of the package names the package and the strategies it declares. Only
+    plug-ins already loaded are considered (the registry is never loaded here just to name one). Here, not
+    in the CLI, because a sweep's worker must name it too: the parent only ever sees the error's text.
+    """
+    if registry.cache_info().currsize == 0:
+        return "igps"
+    plugins = [
+        (name, cls)
+        for name, cls in registry().items()
+        if name not in BUILTIN and not cls.__module__.startswith("igps_cli")
+    ]
+    for frame, _ in reversed(list(traceback.walk_tb(e.__traceback__))):  # the innermost frame first
+        module = str(frame.f_globals.get("__name__", ""))
+        qualname = getattr(frame.f_code, "co_qualname", frame.f_code.co_name)
+        for name, cls in plugins:
+            owners = [c for c in (cls, cls.Options) if c is not None and c.__module__ == module]
+            if any(qualname.startswith(c.__qualname__ + ".") for c in owners):
+                return f"the plug-in strategy '{name}' ({cls.__module__}:{cls.__qualname__})"
+        package = module.partition(".")[0]
+        declared = [name for name, cls in plugins if cls.__module__.partition(".")[0] == package]
+        if declared:
+            names = ", ".join(f"'{n}'" for n in declared)
+            kind = "strategy" if len(declared) == 1 else "strategies"
+            return f"the plug-in package '{package}' ({kind} {names})"
+    return "igps"
