@@ -11,12 +11,14 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from xml.etree import ElementTree
 
 import pytest
 import yaml
 from conftest import SHORT, write_yaml
 
 from igps_cli.config import load_config, validate_dict
+from igps_cli.errors import first_line
 from igps_cli.runner import run_scenario
 
 PLUGIN = '''
@@ -305,3 +307,79 @@ def test_schema_with_a_plugin_that_fails_to_import_names_it_and_exits_2(tmp_path
     (line,) = r.stderr.strip().splitlines()
     assert line.startswith("error: entry point 'gone = igps_unimportable:X'") and "cannot load" in line, line
     assert r.stdout == ""
+
+
+# ------------------------------------------------------------------ a plug-in's bug inside a sweep
+CRASHING = '''
+"""A third-party package whose strategies have bugs in their hooks."""
+
+from igps_cli.strategies import Strategy
+
+
+class Crash(Strategy):
+    """Divides by zero at its first set-point."""
+
+    def setpoint(self, tick, q_d, qd_d):
+        return 1 // 0
+
+
+class LoopCrash(Strategy):
+    """Runs the filter (so tune-kf sweeps it), then fails at its first feedback."""
+
+    uses_estimate = True
+
+    def feedback(self, tick):
+        return {}[tick.k]
+'''
+
+#: how a sweep's run line names the plug-in, as ``igps run``'s does; the saved traceback's path follows
+CRASH_BUG = "(a bug in the plug-in strategy 'crash' (igps_crashing:Crash); traceback saved to "
+
+
+@pytest.fixture(scope="module")
+def crashing_site(tmp_path_factory) -> Path:
+    return make_site(
+        tmp_path_factory.mktemp("site"),
+        "igps_crashing",
+        CRASHING,
+        "crash = igps_crashing:Crash\nloop_crash = igps_crashing:LoopCrash",
+    )
+
+
+def test_a_plugin_bug_in_a_compare_worker_names_the_plugin(crashing_site, tmp_path):
+    """Before: 'internal error: ZeroDivisionError: ... (traceback saved to ...)', which reads as igps's bug:
+    the worker, the only process with the exception's frames, did not look for a plug-in in them."""
+    scenario = write_yaml(tmp_path / "short.yaml", TINY)
+    out = tmp_path / "o"
+    # two runs on --jobs 2: each in a pool worker, so the name must come back from another process
+    args = ["--strategies", "none,crash", "--quiet", "--out", str(out), "--jobs", "2"]
+    r = igps(crashing_site, "compare", str(scenario), *args, cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("crash failed: internal error: ZeroDivisionError"), line
+    (saved,) = out.glob("compare-*/short-crash-*/traceback.txt")
+    assert line.endswith(f"{CRASH_BUG}{saved})"), line
+    assert "igps_crashing" in saved.read_text()
+    (record,) = out.glob("compare-*/compare.json")
+    errors = [run["error"] for run in json.loads(record.read_text())["runs"].values() if run["error"]]
+    assert len(errors) == 1 and CRASH_BUG in first_line(errors[0])
+
+
+def test_a_plugin_bug_in_a_batch_is_named_in_its_problems_json_and_junit(crashing_site, tmp_path):
+    """Before: each of batch's reports of the run said 'internal error' without the plug-in's name."""
+    scenario = write_yaml(tmp_path / "short.yaml", TINY)
+    matrix = write_yaml(tmp_path / "m.yaml", {"strategy": ["none", "crash"]})
+    out, junit = tmp_path / "b", tmp_path / "junit.xml"
+    args = ["--matrix", str(matrix), "--out", str(out), "--junit", str(junit), "--jobs", "1"]
+    r = igps(crashing_site, "batch", str(scenario), *args, cwd=tmp_path)
+    assert r.returncode == 3, r.stderr  # one of its runs hit a bug
+    (saved,) = out.glob("short-crash-*/traceback.txt")
+    said = f"{CRASH_BUG}{saved})"
+    (line,) = r.stderr.strip().splitlines()  # the problem line under the table
+    assert line.startswith("run failed: short.yaml [crash s3]: internal error: ZeroDivisionError"), line
+    assert line.endswith(said), line
+    runs = {run["strategy"]: run for run in json.loads((out / "batch.json").read_text())["runs"]}
+    assert runs["none"]["status"] == "passed" and runs["crash"]["status"] == "error"
+    assert first_line(runs["crash"]["error"]).endswith(said)
+    (error,) = ElementTree.parse(junit).iter("error")
+    assert error.get("message").endswith(said) and "igps_crashing" in error.text

@@ -795,7 +795,7 @@ def test_a_bug_in_a_compare_run_is_one_line_with_the_run_folders_saved_traceback
     (line,) = r.stderr.strip().splitlines()
     assert line.startswith("crash failed: internal error: ZeroDivisionError"), line
     (saved,) = out.glob("compare-*/short-crash-*/traceback.txt")
-    assert f"(traceback saved to {saved})" in line
+    assert f"(a bug in the plug-in strategy 'crash' (igps_buggy:Crash); traceback saved to {saved})" in line
     assert "igps_buggy" in saved.read_text()
     (record,) = out.glob("compare-*/compare.json")
     runs = json.loads(record.read_text())["runs"]

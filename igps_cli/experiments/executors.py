@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Literal
 
 from igps_cli import config as C
-from igps_cli.errors import IgpsError, first_line
+from igps_cli.errors import IgpsError, bug_line
 from igps_cli.experiments.pool_server import default_jobs, pool_context
 from igps_cli.io.run_folder import save_run_traceback
 from igps_cli.signals import check_stop
@@ -214,10 +214,12 @@ def run_job_guarded(job: Job) -> JobResult:
 
     Interactive commands let a bug raise (it is a bug, the traceback must be seen); a batch of a hundred runs
     must not lose ninety-nine results to one of them, so the traceback travels in the error text instead,
-    after a first line that the commands print alone. When the run had a folder, the traceback is also
-    saved there as ``traceback.txt`` (as ``igps run`` saves its own) and the first line says so.
+    after a first line that the commands print alone. That line is ``igps run``'s: whose bug it is (a
+    plug-in strategy's, named here because only this process has the exception's frames) and where the
+    traceback was saved: ``traceback.txt`` in the run folder, when the run had one.
     """
     from igps_cli.signals import Interrupted
+    from igps_cli.strategies import culprit
 
     t0 = time.perf_counter()
     try:
@@ -226,14 +228,12 @@ def run_job_guarded(job: Job) -> JobResult:
         raise  # a stop, not a result: the parent is interrupting the batch
     except Exception as e:
         tb = traceback.format_exc(limit=20)
-        first = first_line(str(e))
-        run_dir = getattr(e, "igps_run_dir", None)
-        saved = save_run_traceback(run_dir, tb)
-        where = f" (traceback saved to {saved})" if saved else ""
+        saved = save_run_traceback(getattr(e, "igps_run_dir", None), tb)
+        where = f"traceback saved to {saved}" if saved else None
         return JobResult(
             job.key,
             None,
-            f"{INTERNAL_ERROR} {type(e).__name__}: {first}{where}\n{tb}",
+            f"{INTERNAL_ERROR} {bug_line(e, culprit(e), where)}\n{tb}",
             None,  # no result to read back: the commands plot and score only finished runs
             time.perf_counter() - t0,
         )
