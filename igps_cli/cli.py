@@ -695,8 +695,10 @@ def tune_kf(
         )
     for p in result.failed:
         first = first_line(p.errors[0])
-        err_console.print(
-            f"[bold red]{escape(render.params_text(p.params))} failed:[/] {escape(first)}", highlight=False
+        err_console.print(  # unwrapped, as compare's: the line ends with a traceback's path
+            f"[bold red]{escape(render.params_text(p.params))} failed:[/] {escape(first)}",
+            highlight=False,
+            soft_wrap=True,
         )
     if result.best is None:
         raise _fail("every point of the sweep failed; no setting to recommend", 1)

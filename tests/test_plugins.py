@@ -383,3 +383,30 @@ def test_a_plugin_bug_in_a_batch_is_named_in_its_problems_json_and_junit(crashin
     assert first_line(runs["crash"]["error"]).endswith(said)
     (error,) = ElementTree.parse(junit).iter("error")
     assert error.get("message").endswith(said) and "igps_crashing" in error.text
+
+
+def test_a_plugin_bug_in_tune_kf_saves_each_points_traceback_in_the_sweep_folder(crashing_site, tmp_path):
+    """Before: a point's bug was an 'internal error' line with no culprit and no traceback file (a tune
+    point has no run folder); the traceback was only inside the point's JSON."""
+    scenario = write_yaml(tmp_path / "loop.yaml", {**TINY, "strategy": "loop_crash"})
+    out = tmp_path / "t"
+    args = ["--q-bias", "1e-8,1e-7", "--quiet", "--out", str(out), "--jobs", "1"]
+    r = igps(crashing_site, "tune-kf", str(scenario), *args, cwd=tmp_path)
+    assert r.returncode == 1, r.stderr  # a failed sweep, not an igps bug
+    *failed, last = r.stderr.strip().splitlines()
+    assert last == "error: every point of the sweep failed; no setting to recommend"
+    assert len(failed) == 3, failed  # the two points and the scenario's own setting
+    bug = "(a bug in the plug-in strategy 'loop_crash' (igps_crashing:LoopCrash); traceback saved to "
+    points = out / "tune-short" / "points"
+    saved = set()
+    for line in failed:
+        assert " failed: internal error: KeyError" in line and bug in line, line
+        path = Path(line.partition(bug)[2].removesuffix(")"))
+        assert path.parent == points and path.name.endswith(".traceback.txt"), path
+        assert "igps_crashing" in path.read_text()
+        saved.add(path)
+    assert len(saved) == 3  # one file each
+    # named by the point's key, as its result file and tune.json's point are
+    result = json.loads((out / "tune-short" / "tune.json").read_text())
+    keys = {p["key"] for p in [*result["points"], result["reference"]]}
+    assert {p.name.removesuffix(".traceback.txt") for p in saved} == keys

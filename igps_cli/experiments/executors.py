@@ -30,7 +30,7 @@ from typing import Literal
 from igps_cli import config as C
 from igps_cli.errors import IgpsError, bug_line
 from igps_cli.experiments.pool_server import default_jobs, pool_context
-from igps_cli.io.run_folder import save_run_traceback
+from igps_cli.io.run_folder import save_run_traceback, save_traceback
 from igps_cli.signals import check_stop
 from igps_cli.summary import Summary
 
@@ -49,6 +49,9 @@ class Job:
     out_dir: str | None
     source: str = "job"
     task: Literal["run", "filter_properties"] = "run"
+    #: where a bug's traceback is saved when the run has no folder of its own (a tune-kf point); its
+    #: folder must exist. None: the traceback travels only in the error text.
+    traceback_file: str | None = None
 
 
 @dataclass(frozen=True)
@@ -216,7 +219,8 @@ def run_job_guarded(job: Job) -> JobResult:
     must not lose ninety-nine results to one of them, so the traceback travels in the error text instead,
     after a first line that the commands print alone. That line is ``igps run``'s: whose bug it is (a
     plug-in strategy's, named here because only this process has the exception's frames) and where the
-    traceback was saved: ``traceback.txt`` in the run folder, when the run had one.
+    traceback was saved: ``traceback.txt`` in the run folder when the run had one, else the job's
+    ``traceback_file``.
     """
     from igps_cli.signals import Interrupted
     from igps_cli.strategies import culprit
@@ -229,6 +233,8 @@ def run_job_guarded(job: Job) -> JobResult:
     except Exception as e:
         tb = traceback.format_exc(limit=20)
         saved = save_run_traceback(getattr(e, "igps_run_dir", None), tb)
+        if saved is None and job.traceback_file is not None:
+            saved = save_traceback(job.traceback_file, tb)
         where = f"traceback saved to {saved}" if saved else None
         return JobResult(
             job.key,

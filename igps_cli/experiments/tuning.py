@@ -256,7 +256,16 @@ def run_points(
                     continue
                 except (OSError, ValueError, KeyError, TypeError):
                     pass  # unreadable (or of an older format): run it again
-            runs.append(Job(key, C.apply_overrides(data, {"seed": seed}), None, source=f"tune point {point}"))
+            # no run folder (a point is a summary, not a log): a bug's traceback goes beside the point's file
+            runs.append(
+                Job(
+                    key,
+                    C.apply_overrides(data, {"seed": seed}),
+                    None,
+                    source=f"tune point {point}",
+                    traceback_file=str(folder / "points" / f"{key}.traceback.txt"),
+                )
+            )
         props = _properties_path(cfg, point, folder)
         if properties and not props.is_file():
             property_files[props.stem] = props

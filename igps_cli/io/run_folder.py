@@ -368,9 +368,19 @@ def save_run_traceback(run_dir: str | os.PathLike[str] | None, text: str) -> Pat
 
     None when there is no such folder or it cannot be written: the caller says so, or saves it elsewhere.
     """
-    if run_dir is None or not Path(run_dir).is_dir():
+    if run_dir is None:
         return None
-    path = Path(run_dir) / "traceback.txt"
+    return save_traceback(Path(run_dir) / "traceback.txt", text)
+
+
+def save_traceback(path: str | os.PathLike[str], text: str) -> Path | None:
+    """A bug's traceback written to ``path``; None when its folder is missing or it cannot be written.
+
+    None rather than an error: the bug is what the user must hear of, so the caller reports it either way.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        return None
     try:
         write_text(path, text)
     except OutputError:
