@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from rich.console import Console
 
     from igps_cli import config as C  # imported where used: pydantic's models are most of `--help`'s time
+    from igps_cli.experiments.tuning import SearchResult
 
 
 def _readable(params: list) -> list:
@@ -680,7 +681,7 @@ def tune_kf(
         with _running(_show(quiet, json_), "runs", tuning.count_runs(grid, search)) as advance:
             kwargs = {"out_dir": out, "jobs": jobs, "execute": execute, "on_result": advance}
             if search:
-                return _print_search(*tuning.tune_search(cfg, grid, search, **kwargs), json_)
+                return _print_search(tuning.tune_search(cfg, grid, search, **kwargs), json_)
             result = tuning.tune_grid(cfg, grid, **kwargs)
     if json_:
         print((result.out_dir / "tune.json").read_text())
@@ -716,20 +717,33 @@ def _print_measured_r(cfg: C.ScenarioConfig, r: dict[str, list[float]], json_: b
     console.print(f"paste into the scenario:\nkf:\n  r_encoder: [{enc}]\n  r_igps: [{ik}]", highlight=False)
 
 
-def _print_search(best, n_trials: int, folder: Path, json_: bool) -> None:
+def _print_search(result: SearchResult, json_: bool) -> None:
+    """The search's best trial, then each failed trial's line; exit 1 if any failed, as a grid does."""
+    best, folder = result.best, result.out_dir
     if json_:
-        data = {"best": best.__dict__ if best else None, "trials": n_trials, "folder": str(folder)}
-        print(dumps(data, default=str))
+        failed = [
+            {"trial": t.number, "params": t.params, "error": first_line(t.errors[0])} for t in result.failed
+        ]
+        data = {"best": best.__dict__ if best else None, "trials": result.finished, "folder": str(folder)}
+        print(dumps({**data, "failed": failed}, default=str))
+    elif best is not None:
+        console.print(
+            f"best of {result.finished} finished trials: {render.params_text(best.params)}: "
+            f"path RMS {best.path_rms_mm:.3f} mm, max {best.path_max_mm:.3f} mm",
+            highlight=False,
+        )
+        console.print(f"study: {folder / 'optuna.db'}", highlight=False)
+    for t in result.failed:
+        err_console.print(  # unwrapped, as the grid's: the line may end with a traceback's path
+            f"[bold red]trial {t.number} ({escape(render.params_text(t.params))}) failed:[/] "
+            f"{escape(first_line(t.errors[0]))}",
+            highlight=False,
+            soft_wrap=True,
+        )
     if best is None:
         raise _fail(f"no trial of the search finished (study: {folder / 'optuna.db'})", 1)
-    if json_:
-        return
-    console.print(
-        f"best of {n_trials} finished trials: {render.params_text(best.params)}: "
-        f"path RMS {best.path_rms_mm:.3f} mm, max {best.path_max_mm:.3f} mm",
-        highlight=False,
-    )
-    console.print(f"study: {folder / 'optuna.db'}", highlight=False)
+    if result.failed:
+        raise typer.Exit(1)
 
 
 KfConfigArg = Annotated[

@@ -272,6 +272,25 @@ def test_tune_kf_fails_when_every_point_failed(tmp_path):
     assert again.returncode == 1 and _strict_json(again.stdout)["best"] is None
 
 
+def test_tune_kf_search_says_why_its_trials_failed(tmp_path):
+    """Optuna keeps only a failed trial's state: the command must print each one's error, as a grid does."""
+    pytest.importorskip("optuna")
+    path = write_yaml(tmp_path / "far.yaml", {**diverging_scenario(), "strategy": "joint_loop"})
+    args = ["tune-kf", str(path), "--q", "1e-8:1e-6:3", "--search", "2", "--jobs", "1"]
+    r = _run([*args, "--out", str(tmp_path / "out")], tmp_path)
+    assert r.returncode == 1, r.stderr
+    lines = [line for line in r.stderr.splitlines() if " failed: " in line]
+    assert [line.split(" (")[0] for line in lines] == ["trial 0", "trial 1"], r.stderr
+    assert all("diverged" in line and "q=" in line for line in lines), lines
+    assert "no trial of the search finished" in r.stderr and "Traceback" not in r.stderr
+    as_json = _run([*args, "--out", str(tmp_path / "out2"), "--json"], tmp_path)
+    assert as_json.returncode == 1, as_json.stderr
+    data = _strict_json(as_json.stdout)
+    assert data["best"] is None and data["trials"] == 0
+    assert [t["trial"] for t in data["failed"]] == [0, 1]
+    assert all("diverged" in t["error"] and set(t["params"]) == {"model", "q"} for t in data["failed"])
+
+
 def test_interrupted_search_trial_is_marked_failed(tmp_path):
     optuna = pytest.importorskip("optuna")
     path = write_yaml(tmp_path / "t.yaml", {**LONG, "name": "srch", "strategy": "joint_loop"})

@@ -171,11 +171,10 @@ def test_bad_tune_input_exits_2_before_any_run(tmp_path):
 def test_search_keeps_its_study_and_continues(tmp_path):
     cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))
     grid = make_grid(cfg, {"q_bias": "1e-9:1e-7:3"}, None, None)
-    best, n, folder = tune_search(cfg, grid, 3, out_dir=tmp_path / "out", jobs=1)
-    assert n == 3 and (folder / "optuna.db").is_file()
-    assert 1e-9 <= best.params["q_bias"] <= 1e-7 and best.path_rms_mm > 0
-    _, n2, _ = tune_search(cfg, grid, 2, out_dir=tmp_path / "out", jobs=1)
-    assert n2 == 5
+    first = tune_search(cfg, grid, 3, out_dir=tmp_path / "out", jobs=1)
+    assert first.finished == 3 and (first.out_dir / "optuna.db").is_file() and first.failed == ()
+    assert 1e-9 <= first.best.params["q_bias"] <= 1e-7 and first.best.path_rms_mm > 0
+    assert tune_search(cfg, grid, 2, out_dir=tmp_path / "out", jobs=1).finished == 5
 
 
 def test_measure_r_matches_the_sensor_models(tmp_path):

@@ -448,6 +448,25 @@ def plot_tune(result: TuneResult, grid: Grid, path: Path) -> None:
 # ------------------------------------------------------------------------------------------ search
 
 
+@dataclass(frozen=True)
+class FailedTrial:
+    """A search trial with a failed run: Optuna keeps only its state, the user needs what went wrong."""
+
+    number: int  # the trial's number in the Optuna study
+    params: dict
+    errors: tuple[str, ...]  # each failed run's error text (its first line is what is printed)
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """A finished ``--search``: its best point, the study's finished trials, and this call's failures."""
+
+    best: TunePoint | None  # None when no trial of the study finished
+    finished: int  # COMPLETE trials in the study, earlier calls' included
+    out_dir: Path
+    failed: tuple[FailedTrial, ...] = ()
+
+
 def tune_search(
     cfg: C.ScenarioConfig,
     grid: Grid,
@@ -457,11 +476,13 @@ def tune_search(
     jobs: int | None = None,
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
-) -> tuple[TunePoint | None, int, Path]:
+) -> SearchResult:
     """Optuna TPE search over the grid's ranges (log-uniform between each sweep's ends).
 
-    Returns the best point (None when no trial finished), how many trials of the study finished, and the
-    sweep folder. Failed and interrupted trials are marked FAIL and count in neither.
+    Returns the best point (None when no trial finished), how many trials of the study finished, the
+    sweep folder, and this call's trials with a failed run. A trial none of whose runs finished, or one
+    interrupted, is marked FAIL and counts in neither the best nor the finished ones; a trial with some
+    seeds failed is told the mean of the others, and is reported failed as a grid point would be.
 
     The study lives in ``optuna.db`` (SQLite) in the sweep folder, so a search can be continued (the same
     command adds ``trials`` more) and inspected (``optuna-dashboard sqlite:///.../optuna.db``). Trials are
@@ -481,6 +502,7 @@ def tune_search(
         study.tell(stale.number, state=failed)  # left by a process that was killed mid-trial
     workers = jobs or default_jobs()
     remaining = trials
+    failed_trials: list[FailedTrial] = []
     while remaining > 0:
         batch = [study.ask() for _ in range(min(workers, remaining))]
         points = []
@@ -507,6 +529,9 @@ def tune_search(
         for trial, point in zip(batch, points, strict=True):
             recs = [done[_key(cfg, point, s)] for s in grid.seeds]
             vals = [r.summary.metrics.path_rms_mm for r in recs if r.summary]
+            errors = tuple(r.error for r in recs if r.error)
+            if errors:
+                failed_trials.append(FailedTrial(trial.number, point, errors))
             if vals:
                 study.tell(trial, float(np.mean(vals)))
             else:
@@ -514,13 +539,14 @@ def tune_search(
         remaining -= len(batch)
     complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     if not complete:
-        return None, 0, folder
+        return SearchResult(None, 0, folder, tuple(failed_trials))
     best = study.best_trial
     point = {"model": best.params.get("model", grid.models[0])}
     for name, vals in grid.values.items():
         point[name] = float(f"{best.params.get(name, min(vals)):.6g}")
     done, _ = run_points(cfg, [point], grid.seeds, folder, jobs=1, execute=execute)
-    return _summarize_point(cfg, point, grid.seeds, done, folder), len(complete), folder
+    best_point = _summarize_point(cfg, point, grid.seeds, done, folder)
+    return SearchResult(best_point, len(complete), folder, tuple(failed_trials))
 
 
 # ---------------------------------------------------------------------------------------- measure R
