@@ -341,7 +341,7 @@ def run(
 
         label = f"{cfg.name} ({cfg.strategy})"
         with _running(_show(quiet, json_), label, simulating=True) as tick:
-            result = run_scenario(cfg, out_dir=out, progress=tick)
+            result = run_scenario(cfg, out_dir=out, progress=tick, source=str(scenario))
     summary = result.summary
     for w in () if quiet else summary.warnings or ():
         err_console.print(f"[yellow]warning:[/] {w}", highlight=False)

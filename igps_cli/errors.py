@@ -53,6 +53,27 @@ class InvalidBatch(ConfigError):
         super().__init__("\n".join([head, *self.problems]))
 
 
+def named(message: str, source: str) -> str:
+    """``message`` led by ``source`` (``<file>: <message>``), as a validation error names its file.
+
+    A message that already starts with ``source:`` is returned unchanged: it is never named twice.
+    """
+    return message if message.startswith(f"{source}:") else f"{source}: {message}"
+
+
+def name_source(e: IgpsError, source: str) -> None:
+    """Make a run's error name the scenario it came from, in place, unless it is the run folder's.
+
+    A run's settings are checked up front with the file named; what only the run finds (the trajectory
+    takes longer than ``sim.max_duration_s``, a target out of reach, a diverged simulation) is raised deep
+    inside it, where the file is not known, so the run's caller names it here. The exception keeps its
+    type (and ``CartesianPathError.waypoint``): only its message changes. An ``OutputError`` is about
+    where the run writes, not about the scenario, and is left as it is.
+    """
+    if not isinstance(e, OutputError):
+        e.args = (named(str(e), source),)
+
+
 class CartesianPathError(PlanningError):
     """A Cartesian path stopped at a waypoint; ``waypoint`` is its index, counted as the message counts it.
 

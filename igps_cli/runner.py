@@ -22,7 +22,7 @@ import numpy as np
 
 from igps_cli import config as C
 from igps_cli.control import IntegralAction, JointControlLaw
-from igps_cli.errors import IgpsError, OutputError, PlanningError, SimulationError
+from igps_cli.errors import IgpsError, OutputError, PlanningError, SimulationError, name_source
 from igps_cli.estimation.stage import EstimationStage
 from igps_cli.io.run_folder import LOG_NAME, MIN_FREE_BYTES, create_unique_folder, write_json, write_text
 from igps_cli.kinematics import (
@@ -869,6 +869,7 @@ def run_scenario(
     out_dir: Path | None = None,
     write: bool = True,
     progress: Callable[[float], None] | None = None,
+    source: str | None = None,
 ) -> RunResult:
     """Simulate one scenario end to end and summarize its errors.
 
@@ -877,6 +878,8 @@ def run_scenario(
         out_dir: parent folder of the run folder (default: the scenario's ``output.dir``).
         write: False runs without a run folder (sweeps that keep only the numbers).
         progress: called with the simulated time now and then.
+        source: the scenario file (or the run of it) the run's errors name first, as validation's do
+            (``configs/x.yaml: sim.max_duration_s = 5 s reached ...``); None leaves them as raised.
 
     Returns:
         The metrics, the summary (as written to summary.json) and the run folder.
@@ -919,6 +922,8 @@ def run_scenario(
         raise OutputError(error) from None
     except BaseException as e:
         status = "failed"
+        if source is not None and isinstance(e, IgpsError):
+            name_source(e, source)  # before summary.json keeps the message: the same text as the user's
         error = str(e)
         if run_dir is not None and not isinstance(e, IgpsError):
             with contextlib.suppress(AttributeError):  # the CLI saves a bug's traceback in the run folder
@@ -935,7 +940,7 @@ def run_scenario(
                 pass  # best effort: the error being raised already says what went wrong
     if cfg.expect is not None:
         try:
-            expectations, baseline_rms_mm = check_expectations(cfg, metrics)
+            expectations, baseline_rms_mm = check_expectations(cfg, metrics, source)
         except BaseException as e:
             # The run itself is over and its log finalised; only the check (a baseline run) was cut short.
             # Its summary keeps the metrics and says the expectations were not checked.
@@ -965,11 +970,12 @@ def _write_bag_metadata(log: Path, *, best_effort: bool) -> None:
 
 
 def check_expectations(
-    cfg: C.ScenarioConfig, metrics: ErrorMetrics
+    cfg: C.ScenarioConfig, metrics: ErrorMetrics, source: str | None = None
 ) -> tuple[list[Expectation], float | None]:
     """Each bound of ``expect:`` against the measured value, and the baseline's path RMS when one was run.
 
-    ``rms_ratio_to_baseline`` needs the same scenario without correction, so it runs it (no run folder).
+    ``rms_ratio_to_baseline`` needs the same scenario without correction, so it runs it (no run folder);
+    its errors name ``source`` as the baseline's (``run_scenario``'s ``source``).
     """
     values: dict[str, float | None] = {
         "path_rms_mm": metrics.path_rms_mm,
@@ -983,7 +989,8 @@ def check_expectations(
     baseline_rms_mm = None
     if exp.rms_ratio_to_baseline is not None:
         base_cfg = C.with_overrides(cfg, {"strategy": "none", "expect": None}, f"{cfg.name} (baseline)")
-        baseline_rms_mm = run_scenario(base_cfg, write=False).metrics.path_rms_mm
+        named = None if source is None else f"{source} (baseline)"
+        baseline_rms_mm = run_scenario(base_cfg, write=False, source=named).metrics.path_rms_mm
         values["rms_ratio_to_baseline"] = metrics.path_rms_mm / baseline_rms_mm
     out = []
     for name, bound in exp:
