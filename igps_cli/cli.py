@@ -459,6 +459,7 @@ def compare(
                 on_result=advance,
                 execute=execute,
                 calibrated=calibrated,
+                source=str(scenario),
             )
     if json_:
         # the folder too: the compare.png and compare.json a script goes on to (as calibrate --json says);
@@ -519,6 +520,7 @@ def _compare_sensors(
                 out_dir=out,
                 on_result=advance,
                 execute=execute,
+                source=str(scenario),
             )
     if json_:
         print(dumps({**experiments.sensors_to_dict(result), "folder": str(result.out_dir.resolve())}))
@@ -669,7 +671,7 @@ def tune_kf(
 
         cfg = tuning.sweepable(cfg)
         if measure_r:
-            return _print_measured_r(cfg, tuning.measure_r(cfg), json_)
+            return _print_measured_r(cfg, tuning.measure_r(cfg, source=str(scenario)), json_)
         sweeps = {
             "q": q,
             "q_bias": q_bias,
@@ -679,7 +681,13 @@ def tune_kf(
         }
         grid = tuning.make_grid(cfg, sweeps, model, seeds)
         with _running(_show(quiet, json_), "runs", tuning.count_runs(grid, search)) as advance:
-            kwargs = {"out_dir": out, "jobs": jobs, "execute": execute, "on_result": advance}
+            kwargs = {
+                "out_dir": out,
+                "jobs": jobs,
+                "execute": execute,
+                "on_result": advance,
+                "source": str(scenario),
+            }
             if search:
                 return _print_search(tuning.tune_search(cfg, grid, search, **kwargs), json_)
             result = tuning.tune_grid(cfg, grid, **kwargs)
@@ -867,7 +875,14 @@ def budget(
         n_runs = len(B.plan(cfg, picked, str(scenario))) * seeds  # refusals name the file
         with _running(_show(quiet, json_), "runs", n_runs) as advance:
             result = B.run_budget(
-                cfg, sources=picked, n_seeds=seeds, jobs=jobs, out_dir=out, execute=execute, on_result=advance
+                cfg,
+                sources=picked,
+                n_seeds=seeds,
+                jobs=jobs,
+                out_dir=out,
+                execute=execute,
+                on_result=advance,
+                source=str(scenario),
             )
     if json_:
         print(dumps(result.to_dict()))

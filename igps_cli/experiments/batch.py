@@ -186,6 +186,11 @@ class PlannedRun:
     #: ``extends`` bases, the URDFs and poses file it names; a report must not overwrite any of them
     inputs: tuple[Path, ...] = ()
 
+    @property
+    def where(self) -> str:
+        """The run as its errors name it (``Job.source``): ``configs/x.yaml [joint_traj s3]``."""
+        return f"{self.source} [{self.label}]"
+
 
 def _display(path: Path) -> str:
     try:
@@ -699,11 +704,7 @@ def run_batch(
                     reused += 1
                     if on_result is not None:
                         on_result(rec)
-        todo = [
-            Job(p.id, p.scenario, str(out_dir), source=f"{p.source} [{p.label}]")
-            for p in plan
-            if p.id not in records
-        ]
+        todo = [Job(p.id, p.scenario, str(out_dir), source=p.where) for p in plan if p.id not in records]
         save_batch(finished=not todo)
         finished = False
         try:
@@ -788,7 +789,8 @@ def table_rows(result: BatchResult) -> list[TableRow]:
         m = rec.summary.metrics if rec.summary else None
         exp = rec.expectations
         if rec.status == "error":
-            exp_text, detail = "error", [first_line(rec.error)]
+            # The row names the run already (file and label): its error's own naming of it is not repeated.
+            exp_text, detail = "error", [first_line(rec.error).removeprefix(f"{rec.run.where}: ")]
         elif not exp:
             exp_text, detail = "-", []
         else:

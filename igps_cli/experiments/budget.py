@@ -304,9 +304,13 @@ def run_budget(
     out_dir: Path | None = None,
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
+    source: str | None = None,
 ) -> BudgetResult:
-    """Run (or resume) the budget of a scenario's strategy; write budget.json and budget.png."""
-    runs = plan(cfg, sources)
+    """Run (or resume) the budget of a scenario's strategy; write budget.json and budget.png.
+
+    ``source``: the scenario's file, which the refusal and each run's error name (else the scenario's name).
+    """
+    runs = plan(cfg, sources, source)
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
     folder = budget_folder(cfg, out_dir)
     with folder_removed_on_refusal(folder / "runs"):  # a refused --out is not left behind, empty
@@ -329,7 +333,10 @@ def run_budget(
                     pass  # unreadable: run it again
             todo.append(
                 Job(
-                    fkey, scfg.model_dump(mode="json", exclude_unset=True), None, source=f"{cfg.name} ({key})"
+                    fkey,
+                    scfg.model_dump(mode="json", exclude_unset=True),
+                    None,
+                    source=f"{source or cfg.name} ({key})",
                 )
             )
     errors: list[str] = []

@@ -78,9 +78,18 @@ def compare_jobs(
     out_dir: Path,
     calibrated_urdf: Path | None = None,
     calibrated_rows: Iterable[str] = CALIBRATED_STRATEGIES,
+    *,
+    source: str | None = None,
+    sensor: str | None = None,
 ) -> list[Job]:
-    """One job per strategy and seed, all on the same scenario (and per calibrated row, on its model)."""
+    """One job per strategy and seed, all on the same scenario (and per calibrated row, on its model).
+
+    ``source`` (the scenario file; default the scenario's name) names each run in its errors, with its
+    row and seed: ``configs/x.yaml (joint_traj, seed 3)``. ``sensor`` is a ``compare --sensors`` preset:
+    it leads the keys (``igps/none/s3``) and the rows (``igps none``).
+    """
     jobs = []
+    source = source or cfg.name
     base = cfg.model_dump(mode="json", exclude_unset=True)
     variants = [(s, s, {}) for s in strategies]
     if calibrated_urdf is not None:
@@ -89,9 +98,10 @@ def compare_jobs(
     for seed in seeds:
         for label, strategy, extra in variants:
             data = C.apply_overrides(base, {"strategy": strategy, "seed": seed, **extra})
-            jobs.append(
-                Job(f"{label}/s{seed}", data, str(out_dir), source=f"{cfg.name} ({label}, seed {seed})")
-            )
+            key, row = f"{label}/s{seed}", label
+            if sensor is not None:
+                key, row = f"{sensor}/{key}", f"{sensor} {label}"
+            jobs.append(Job(key, data, str(out_dir), source=f"{source} ({row}, seed {seed})"))
     return jobs
 
 
@@ -135,13 +145,14 @@ def compare(
     on_result: Callable[[JobResult], None] | None = None,
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     calibrated: Path | None = None,
+    source: str | None = None,
 ) -> CompareResult:
     """Run every strategy (or the ones named) on the same scenario and seeds; write compare.json and plots.
 
     ``calibrated`` (an ``igps calibrate`` folder or its calibrated.urdf) adds the rows ``calibrated+none``,
     ``calibrated+joint_traj`` and ``calibrated+joint_loop`` (those of them ``strategies`` names, when it is
     given): the same scenario with that model as ``robot.controller_urdf``, against the same uncalibrated
-    baseline.
+    baseline. ``source``: the scenario file, which each run's error names (``compare_jobs``).
     """
     calibrated_urdf = calibrated_model(calibrated) if calibrated is not None else None
     asked = strategies
@@ -157,7 +168,7 @@ def compare(
         Path(out_dir or cfg.output.dir), f"compare-{cfg.name}", min_free_bytes=MIN_FREE_BYTES
     )
     results: dict[str, JobResult] = {}
-    todo = compare_jobs(cfg, run_strategies, seeds, folder, calibrated_urdf, calibrated_rows)
+    todo = compare_jobs(cfg, run_strategies, seeds, folder, calibrated_urdf, calibrated_rows, source=source)
     import_plotting_meanwhile(execute, len(todo), jobs or default_jobs())
     for r in execute(todo, jobs or default_jobs()):
         results[r.key] = r
@@ -311,13 +322,15 @@ def compare_sensors(
     out_dir: Path | None = None,
     on_result: Callable[[JobResult], None] | None = None,
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
+    source: str | None = None,
 ) -> SensorCompareResult:
     """Every strategy under every sensor preset (``sensors.igps.preset``), all else the scenario's.
 
     What the scenario file sets in ``sensors.igps`` stays (e.g. physical_like.yaml's idealised
     integration: stamps at sampling, exact frame and tool offset); rate, noise and latency come from each
     preset. The filter keeps the scenario's tuning for every sensor. Each sensor gets its own baseline
-    (``none``) for the percentages, as the sensor-measured error depends on the sensor.
+    (``none``) for the percentages, as the sensor-measured error depends on the sensor. ``source``: the
+    scenario file, which each run's error names (``compare_jobs``).
     """
     strategies, run_strategies = _strategies(strategies)
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
@@ -329,8 +342,7 @@ def compare_sensors(
         # named after the sensor too, so each run folder says which sensor it ran with
         overrides = {"sensors.igps.preset": sensor, "name": f"{cfg.name}-{sensor}"}
         variant = C.with_overrides(cfg, overrides, f"--sensors {sensor}")
-        for job in compare_jobs(variant, run_strategies, seeds, folder):
-            all_jobs.append(Job(f"{sensor}/{job.key}", job.scenario, job.out_dir, f"{sensor}: {job.source}"))
+        all_jobs += compare_jobs(variant, run_strategies, seeds, folder, source=source, sensor=sensor)
     results: dict[str, JobResult] = {}
     import_plotting_meanwhile(execute, len(all_jobs), jobs or default_jobs())
     for r in execute(all_jobs, jobs or default_jobs()):

@@ -39,6 +39,9 @@ from igps_cli.summary import Summary
 class Job:
     """One run: a key for the results, the scenario as data, and the parent folder of its run folder.
 
+    ``source`` names the run in its errors, validation's and the run's own (``run_scenario``'s): the
+    scenario file it came from, with what the sweep changed (``configs/x.yaml (joint_traj, seed 3)``).
+
     ``task`` is what the worker does with the scenario: ``"run"`` (simulate it) or ``"filter_properties"``
     (its filter's own properties, no simulation: a sweep's other half-second of CPU a point, which must
     spread over the workers as the runs do, not wait in the parent).
@@ -85,7 +88,10 @@ def run_job(job: Job) -> JobResult:
             return JobResult(job.key, None, None, None, time.perf_counter() - t0, values=values)
         with simulating_signals():
             r = run_scenario(
-                cfg, out_dir=Path(job.out_dir) if job.out_dir else None, write=job.out_dir is not None
+                cfg,
+                out_dir=Path(job.out_dir) if job.out_dir else None,
+                write=job.out_dir is not None,
+                source=job.source,
             )
         return JobResult(
             job.key, r.summary, None, str(r.run_dir) if r.run_dir else None, time.perf_counter() - t0

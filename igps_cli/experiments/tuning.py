@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from igps_cli import config as C
-from igps_cli.errors import ConfigError
+from igps_cli.errors import ConfigError, IgpsError, name_source
 from igps_cli.estimation.models import FILTER_MODELS
 from igps_cli.estimation.properties import filter_properties
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
@@ -228,6 +228,7 @@ def run_points(
     on_result: Callable[[JobResult], None] | None = None,
     properties: bool = False,
     plot_after: bool = False,
+    source: str | None = None,
 ) -> tuple[dict[str, JobResult], int]:
     """Closed-loop runs for every point and seed; results stored as files, finished ones not recomputed.
 
@@ -236,6 +237,8 @@ def run_points(
     (on two cores that was a third of a cold 3 x 3 grid's wall time). Their files are what
     ``_cached_properties`` reads; a property job that fails leaves none, so the error shows there. With
     ``plot_after``, the plot's modules are imported beside the workers (``import_plotting_meanwhile``).
+    ``source`` (the scenario file; default the scenario's name) names each run in its errors, with its seed
+    (the point is the row the error is printed on).
 
     Returns:
         The runs' results by key, and how many runs were computed (property jobs not counted).
@@ -244,6 +247,7 @@ def run_points(
     runs: list[Job] = []
     property_jobs: list[Job] = []
     property_files: dict[str, Path] = {}  # a property job's key -> the file of its values
+    source = source or cfg.name
     for point in points:
         pcfg = point_config(cfg, point)
         data = pcfg.model_dump(mode="json", exclude_unset=True)
@@ -262,16 +266,14 @@ def run_points(
                     key,
                     C.apply_overrides(data, {"seed": seed}),
                     None,
-                    source=f"tune point {point}",
+                    source=f"{source} (seed {seed})",
                     traceback_file=str(folder / "points" / f"{key}.traceback.txt"),
                 )
             )
         props = _properties_path(cfg, point, folder)
         if properties and not props.is_file():
             property_files[props.stem] = props
-            property_jobs.append(
-                Job(props.stem, data, None, source=f"tune point {point}", task="filter_properties")
-            )
+            property_jobs.append(Job(props.stem, data, None, source=source, task="filter_properties"))
     todo = runs + property_jobs
     if plot_after:
         import_plotting_meanwhile(execute, len(todo), jobs or default_jobs())
@@ -336,8 +338,12 @@ def tune_grid(
     jobs: int | None = None,
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
+    source: str | None = None,
 ) -> TuneResult:
-    """Sweep the grid (plus the scenario's own setting as the reference); write tune.json/csv/png."""
+    """Sweep the grid (plus the scenario's own setting as the reference); write tune.json/csv/png.
+
+    ``source``: the scenario file, which each run's error names (``run_points``).
+    """
     folder = tune_folder(cfg, out_dir)
     points = grid.points()
     reference = {"model": cfg.kf.model, **{p: getattr(cfg.kf, p) for p in grid.values}}
@@ -352,6 +358,7 @@ def tune_grid(
         on_result=on_result,
         properties=True,
         plot_after=True,
+        source=source,
     )
     rows = [_summarize_point(cfg, p, grid.seeds, done, folder) for p in points]
     rows.sort(key=lambda r: (r.runs == 0 or math.isnan(r.path_rms_mm), r.path_rms_mm))
@@ -476,6 +483,7 @@ def tune_search(
     jobs: int | None = None,
     execute: Callable[[list[Job], int], Iterator[JobResult]] = LOCAL,
     on_result: Callable[[JobResult], None] | None = None,
+    source: str | None = None,
 ) -> SearchResult:
     """Optuna TPE search over the grid's ranges (log-uniform between each sweep's ends).
 
@@ -486,7 +494,8 @@ def tune_search(
 
     The study lives in ``optuna.db`` (SQLite) in the sweep folder, so a search can be continued (the same
     command adds ``trials`` more) and inspected (``optuna-dashboard sqlite:///.../optuna.db``). Trials are
-    asked ``jobs`` at a time and run in parallel; each is a closed-loop run like a grid point.
+    asked ``jobs`` at a time and run in parallel; each is a closed-loop run like a grid point. ``source``:
+    the scenario file, which each run's error names (``run_points``).
     """
     import optuna
 
@@ -519,7 +528,14 @@ def tune_search(
             points.append(point)
         try:
             done, _ = run_points(
-                cfg, points, grid.seeds, folder, jobs=workers, execute=execute, on_result=on_result
+                cfg,
+                points,
+                grid.seeds,
+                folder,
+                jobs=workers,
+                execute=execute,
+                on_result=on_result,
+                source=source,
             )
         except BaseException:
             # An interrupted trial has no value: it must not stay RUNNING nor count as one of the N.
@@ -544,7 +560,7 @@ def tune_search(
     point = {"model": best.params.get("model", grid.models[0])}
     for name, vals in grid.values.items():
         point[name] = float(f"{best.params.get(name, min(vals)):.6g}")
-    done, _ = run_points(cfg, [point], grid.seeds, folder, jobs=1, execute=execute)
+    done, _ = run_points(cfg, [point], grid.seeds, folder, jobs=1, execute=execute, source=source)
     best_point = _summarize_point(cfg, point, grid.seeds, done, folder)
     return SearchResult(best_point, len(complete), folder, tuple(failed_trials))
 
@@ -552,10 +568,13 @@ def tune_search(
 # ---------------------------------------------------------------------------------------- measure R
 
 
-def measure_r(cfg: C.ScenarioConfig, duration_s: float = 10.0) -> dict[str, list[float]]:
+def measure_r(
+    cfg: C.ScenarioConfig, duration_s: float = 10.0, source: str | None = None
+) -> dict[str, list[float]]:
     """Hold the robot still and measure the variance per joint of the encoder and iGPS-IK angles (rad^2).
 
     As the thesis did (5.2.4): in a static configuration, what the two sensors deliver to the filter.
+    ``source``: the scenario file, which the hold's errors name (as ``run_scenario``'s do).
     """
     from igps_cli.io.recorder import NullRecorder
     from igps_cli.runner import Simulation
@@ -577,17 +596,22 @@ def measure_r(cfg: C.ScenarioConfig, duration_s: float = 10.0) -> dict[str, list
                     self.ik_q.append(q)
 
     static = C.with_overrides(cfg, {"strategy": "none"}, "measure-r")
-    sim = Simulation(static, NullRecorder(), strategy_factory=_Recording)
-    rec = sim.strategy
     try:
-        q0, _ = sim.start([])
-        sim.power_up(q0)
-        sim.hold(q0, 1.0, scored=None)  # settle first
-        rec.enc.clear()
-        rec.ik_q.clear()
-        sim.hold(q0, duration_s, scored=None)
-    finally:
-        sim.close()
+        sim = Simulation(static, NullRecorder(), strategy_factory=_Recording)
+        rec = sim.strategy
+        try:
+            q0, _ = sim.start([])
+            sim.power_up(q0)
+            sim.hold(q0, 1.0, scored=None)  # settle first
+            rec.enc.clear()
+            rec.ik_q.clear()
+            sim.hold(q0, duration_s, scored=None)
+        finally:
+            sim.close()
+    except IgpsError as e:
+        if source is not None:
+            name_source(e, source)  # the hold is a run of the scenario: its errors name the file as a run's
+        raise
     enc, ik = np.array(rec.enc), np.array(rec.ik_q)
     return {
         "encoder_var_rad2": enc.var(axis=0, ddof=1).tolist(),
