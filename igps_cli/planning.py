@@ -193,7 +193,8 @@ def plan_joint_path(
 
     Raises:
         PlanningError: Unknown planner, bad arguments, start or goal out of limits or colliding, no exact
-            solution within the time limit, or a planned path failing the dense re-check.
+            solution within the time limit, or a planned path failing the dense re-check. Its hints name
+            the settings as a scenario's ``trajectory.planner`` section does: the fields a user changes.
     """
     t0 = time.perf_counter()
     name = resolve_planner(planner)
@@ -227,7 +228,8 @@ def plan_joint_path(
     if path is None:
         raise PlanningError(
             f"no collision-free path to {target} (joints {_fmt_q(qg)}) within {time_limit_s:g} s "
-            f"(planner {name}, {status}); a larger time_limit_s or another planner may help"
+            f"(planner {name}, {status}); a larger trajectory.planner.time_limit_s or another "
+            "trajectory.planner.name may help"
         )
     path = drop_repeats(path, 1e-12)
     if len(path) < 2 or np.max(np.abs(path[0] - qs)) > 1e-9 or np.max(np.abs(path[-1] - qg)) > 1e-9:
@@ -237,7 +239,8 @@ def plan_joint_path(
     if bad is not None:
         raise PlanningError(
             f"the {name} path to {target} (joints {_fmt_q(qg)}) collides between its waypoints {bad} and "
-            f"{bad + 1} when re-checked at {recheck_res:g} rad; try a smaller resolution_rad or a margin"
+            f"{bad + 1} when re-checked at {recheck_res:g} rad; try a smaller "
+            "trajectory.planner.resolution_rad or a margin"
         )
     return PlanResult(
         path=path,
