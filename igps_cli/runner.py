@@ -414,9 +414,9 @@ class Simulation:
         if not self.trace.p_true:
             raise PlanningError("the scenario has no motion (no targets or waypoints)")
         path = polyline(np.array([T[:3, 3] for T in reference]))
-        if by_lines and polyline_length(path) < ZERO_PATH_M:
+        if polyline_length(path) < ZERO_PATH_M:
             self.run_warnings.append(
-                "the path has zero length (the waypoints are all at the same position): the tool's position "
+                f"the path has zero length ({ZERO_PATH_CAUSE[cfg.trajectory.mode]}): the tool's position "
                 "did not travel (its orientation may have turned), so the path error measures only holding "
                 "that position"
             )
@@ -833,6 +833,13 @@ class Simulation:
 
 #: a path shorter than this (1 µm, well below the iGPS's 0.2 mm noise) is no motion at all
 ZERO_PATH_M = 1e-6
+#: why a scored path has zero length, by ``trajectory.mode``: the targets the user gave are in one place
+#: (for poses and joints the path is the planned motion's, so it is also one place in between)
+ZERO_PATH_CAUSE = {
+    "waypoints": "the waypoints are all at the same position",
+    "poses": "the poses are all at the same position",
+    "joints": "the joint targets all leave the tool at its start position",
+}
 
 
 def make_scene(cfg: C.ScenarioConfig):
