@@ -1,0 +1,153 @@
+"""What only a run finds is told like bad input: naming the scenario file, in every command that runs one.
+
+Covers:
+  * ``igps run``: a run-time error (the duration reached, a trajectory longer than the limit, a diverged
+    simulation) is one ``error: <file>: ...`` line, exit 2, and summary.json keeps the same text;
+  * ``compare``, ``batch``, ``tune-kf`` (its sweep and ``--measure-r``): each failed run's message names
+    its file, once;
+  * the zero-length-path warning in every trajectory mode, and not for a path that travels.
+
+Every run goes through the real CLI in a subprocess, on the short scenario of ``conftest``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from conftest import SHORT, diverging_scenario, run_cli, write_yaml
+
+from igps_cli.config import HOME
+from igps_cli.errors import OutputError, PlanningError, name_source, named
+
+#: valid up front (its least duration, 2.9 s with the holds, fits), but the run needs a little more
+TOO_SHORT = {**SHORT, "sim": {"max_duration_s": 3.0}}
+#: no holds, so the 2.2 s limit is the motion's own: toppra's trajectory (2.21 s) is just longer
+NO_HOLDS = {"start_settle_s": 0.0, "settle_s": 0.0}
+SLOW_TRAJECTORY = {**SHORT, "trajectory": {**SHORT["trajectory"], **NO_HOLDS}, "sim": {"max_duration_s": 2.2}}
+REACHED = "sim.max_duration_s = 3 s reached before the scenario ended"
+
+
+def _error_line(r) -> str:
+    """The one line a bad input gets on stderr (exit 2, nothing else)."""
+    assert r.returncode == 2, r.stdout + r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    return line
+
+
+@pytest.mark.parametrize(
+    ("scenario", "message"),
+    [
+        (TOO_SHORT, REACHED),
+        (
+            SLOW_TRAJECTORY,
+            "the trajectory takes 2.21 s, more than sim.max_duration_s = 2.2 s "
+            "(trajectory.velocity_limits_rad_s, acceleration_limits_rad_s2, speed_scale, max_tool_speed_m_s)",
+        ),
+        (diverging_scenario(), "the simulation diverged at t = "),
+    ],
+    ids=["duration-reached", "trajectory-too-long", "diverged"],
+)
+def test_a_run_time_error_of_run_names_the_scenario_file(tmp_path, scenario, message):
+    path = write_yaml(tmp_path / "scenario.yaml", scenario)
+    r = run_cli("run", str(path), "--out", str(tmp_path / "runs"), "--quiet", cwd=tmp_path)
+    line = _error_line(r)
+    assert line.startswith(f"error: {path}: {message}"), line
+    (run_dir,) = (tmp_path / "runs").iterdir()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "failed" and f"error: {summary['error']}" == line
+
+
+def test_a_value_set_on_the_command_line_names_the_file_too(tmp_path):
+    # as the work estimate of the same field does (preflight names the file given, not the layer)
+    path = write_yaml(tmp_path / "short.yaml", SHORT)
+    sets = ["--set", "sim.max_duration_s=3.0"]
+    r = run_cli("run", str(path), *sets, "--out", str(tmp_path / "runs"), "--quiet", cwd=tmp_path)
+    assert _error_line(r) == f"error: {path}: {REACHED}"
+
+
+def test_compare_names_the_file_of_each_failed_run(tmp_path):
+    path = write_yaml(tmp_path / "too_short.yaml", TOO_SHORT)
+    args = ["compare", str(path), "--strategies", "none", "--jobs", "1", "--out", str(tmp_path / "out")]
+    r = run_cli(*args, cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    assert f"none failed: {path} (none, seed 3): {REACHED}" in r.stderr.splitlines(), r.stderr
+    (record,) = (tmp_path / "out").glob("compare-*/compare.json")
+    assert f"{path} (none, seed 3): {REACHED}" in record.read_text()
+
+
+def test_batch_names_the_file_of_a_failed_run_once(tmp_path):
+    path = write_yaml(tmp_path / "too_short.yaml", TOO_SHORT)
+    r = run_cli("batch", str(path), "--jobs", "1", "--out", str(tmp_path / "batch"), cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    # the line names the run (file and label) once, though the run's error names it too
+    (line,) = [x for x in r.stderr.splitlines() if "failed" in x]
+    assert line == f"run failed: too_short.yaml [none s3]: {REACHED}", r.stderr
+    (run,) = json.loads((tmp_path / "batch" / "batch.json").read_text())["runs"]
+    assert run["error"] == f"too_short.yaml [none s3]: {REACHED}"
+
+
+def test_tune_kf_names_the_file_of_each_failed_point(tmp_path):
+    path = write_yaml(tmp_path / "too_short.yaml", TOO_SHORT)
+    args = ["tune-kf", str(path), "--strategy", "joint_loop", "--r-igps", "1e-6", "--jobs", "1"]
+    r = run_cli(*args, "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    failed = [x for x in r.stderr.splitlines() if " failed: " in x]
+    assert failed and all(x.endswith(f" failed: {path} (seed 3): {REACHED}") for x in failed), r.stderr
+
+
+def test_tune_kf_measure_r_names_the_file(tmp_path):
+    # the 11 s hold does not fit in 5 s: found only while holding
+    path = write_yaml(tmp_path / "short.yaml", {**SHORT, "sim": {"max_duration_s": 5.0}})
+    args = ["tune-kf", str(path), "--strategy", "joint_loop", "--measure-r", "--out", str(tmp_path / "out")]
+    r = run_cli(*args, cwd=tmp_path)
+    assert _error_line(r) == f"error: {path}: sim.max_duration_s = 5 s reached before the scenario ended"
+
+
+def test_an_error_is_named_once_and_a_run_folder_error_not_at_all():
+    assert named("sim.x: bad", "a.yaml") == "a.yaml: sim.x: bad"
+    assert named("a.yaml: sim.x: bad", "a.yaml") == "a.yaml: sim.x: bad"
+    planning = PlanningError("target 1: out of reach")
+    name_source(planning, "a.yaml")
+    name_source(planning, "a.yaml")
+    assert str(planning) == "a.yaml: target 1: out of reach"
+    output = OutputError("cannot write the run folder runs/x")
+    name_source(output, "a.yaml")  # the folder is --out's, not the scenario's
+    assert str(output) == "cannot write the run folder runs/x"
+
+
+# ------------------------------------------------------------------------------------- zero-length path
+SAME = SHORT["trajectory"]["waypoints"][0]
+JOINTS = {k: v for k, v in SHORT["trajectory"].items() if k != "waypoints"}
+MOVED = [HOME[0] + 0.2, *HOME[1:]]
+
+
+@pytest.mark.parametrize(
+    ("trajectory", "cause"),
+    [
+        (
+            {**SHORT["trajectory"], "mode": "poses", "waypoints": [SAME, SAME]},
+            "the poses are all at the same position",
+        ),
+        (
+            {**JOINTS, "mode": "joints", "joints": [list(HOME)]},
+            "the joint targets all leave the tool at its start position",
+        ),
+        ({**SHORT["trajectory"], "mode": "poses"}, None),
+        ({**JOINTS, "mode": "joints", "joints": [MOVED]}, None),
+    ],
+    ids=["poses-in-one-place", "joints-at-the-start", "poses", "joints"],
+)
+def test_the_zero_length_warning_in_every_mode(tmp_path, trajectory, cause):
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, "trajectory": trajectory})
+    r = run_cli("run", str(path), "--out", str(tmp_path / "runs"), "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    warnings = [w for w in json.loads(r.stdout)["warnings"] if "zero length" in w]
+    if cause is None:
+        assert not warnings and "zero length" not in r.stderr, r.stderr
+        return
+    assert warnings == [
+        f"the path has zero length ({cause}): the tool's position did not travel (its orientation may have "
+        "turned), so the path error measures only holding that position"
+    ]
+    assert f"warning: {warnings[0]}" in " ".join(r.stderr.split())  # rich wraps a warning at 80 columns
