@@ -22,7 +22,14 @@ import numpy as np
 
 from igps_cli import config as C
 from igps_cli.control import IntegralAction, JointControlLaw
-from igps_cli.errors import IgpsError, OutputError, PlanningError, SimulationError, name_source
+from igps_cli.errors import (
+    CartesianPathError,
+    IgpsError,
+    OutputError,
+    PlanningError,
+    SimulationError,
+    name_source,
+)
 from igps_cli.estimation.stage import EstimationStage
 from igps_cli.io.run_folder import LOG_NAME, MIN_FREE_BYTES, create_unique_folder, write_json, write_text
 from igps_cli.kinematics import (
@@ -48,7 +55,7 @@ from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_se
 from igps_cli.signals import Interrupted, check_stop
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
 from igps_cli.summary import Expectation, ScoringFacts, SensorCounts, Summary, TrajectoryFacts
-from igps_cli.trajectory import JointTrajectory, cartesian_path, retime
+from igps_cli.trajectory import CartesianPath, JointTrajectory, cartesian_path, retime
 
 PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
 
@@ -309,7 +316,9 @@ class Simulation:
                 jump_threshold=tcfg.jump_threshold,
                 max_joint_step_rad=tcfg.max_joint_step_rad,
                 first_index=move.index,
-            ).q
+            )
+            self.check_cartesian_path(path, move.index)
+            path = path.q
             self.planners.append("cartesian")
         else:
             q_goal = move.q_goal
@@ -355,6 +364,32 @@ class Simulation:
         path = plan.path if len(plan.path) > 1 else np.vstack([plan.path, plan.path])
         # Dense rows: the spline toppra fits then follows the checked polyline closely.
         return densify(path, 0.02)
+
+    def check_cartesian_path(self, path: CartesianPath, first_index: int) -> None:
+        """A Cartesian path's IK rows must be free of self-collision and obstacles, as a planned path is.
+
+        OMPL's joint moves are planned around the robot's own links; a straight line of the tool was not,
+        and without this a line through the arm's own base would be simulated as if the links were not
+        there (the true robot's links do not collide with each other). Checked on the rows, before the
+        retiming, so the error can name the waypoint whose line collides, as an unreachable one is named.
+
+        Raises:
+            CartesianPathError: the waypoint, the colliding links and where the tool is.
+        """
+        row = self.scene.first_invalid_row(path.q, self.cfg.trajectory.planner.resolution_rad)
+        if row is None:
+            return
+        q = path.q[row]
+        what = "; ".join(self.scene.collisions(q)) or "joint limits"
+        w = next(k for k, end in enumerate(path.ends) if end >= row)
+        p = fk(self.chain, q)[:3, 3]
+        frac = max(row - 1, 0) / max(len(path.q) - 1, 1)
+        raise CartesianPathError(
+            f"Cartesian path: waypoint {first_index + w} cannot be reached along a straight line: the robot "
+            f"collides ({what}) at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m; {100 * frac:.1f} % of the path "
+            "achieved",
+            first_index + w,
+        )
 
     def check_trajectory(self, traj: JointTrajectory, index: int) -> None:
         """The sampled trajectory (not only the planned polyline) must be collision-free."""

@@ -457,6 +457,36 @@ class PlanningScene:
                     return i
         return None
 
+    def first_invalid_row(self, rows: np.ndarray, resolution_rad: float = 0.01) -> int | None:
+        """The first invalid row of a densely sampled joint path, its rows checked ``resolution_rad`` apart.
+
+        A path sampled far finer than the resolution (a Cartesian path's IK rows at 1 mm) need not be
+        checked at every row: a row is checked whenever the path has gone ``resolution_rad`` (L2, summed
+        along the rows) since the last checked one, which keeps :meth:`first_invalid`'s guarantee (no two
+        consecutive checked states farther apart) with a fraction of its checks (configs/joint_traj.yaml's
+        line: about 150 of 500 rows). A step between two rows longer than that is checked along its length,
+        as :meth:`first_invalid` does.
+
+        Returns:
+            The index of the first row found invalid (or of the row that ends a long step whose inside is
+            invalid), or None if every checked state is valid.
+        """
+        rows = np.asarray(rows, dtype=float)
+        if not self.is_valid(rows[0]):
+            return 0
+        steps = np.linalg.norm(np.diff(rows, axis=0), axis=1)
+        picked = [0]
+        since = 0.0  # path length from the last picked row to row i
+        for i, step in enumerate(steps.tolist()):
+            if since + step > resolution_rad and picked[-1] != i:
+                picked.append(i)
+                since = 0.0
+            since += step
+        if picked[-1] != len(rows) - 1:
+            picked.append(len(rows) - 1)
+        bad = self.first_invalid(rows[picked], resolution_rad)
+        return None if bad is None else picked[bad + 1]
+
     def add_to_world(self, client_id: int) -> list[int]:
         """Create the same obstacles (static, mass 0, with a visual shape) in ANOTHER pybullet client.
 

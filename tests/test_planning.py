@@ -143,6 +143,63 @@ def test_first_invalid(wall_scene):
     assert wall_scene.first_invalid(np.stack([FOLDED_PLUS]), 0.005) == 0
 
 
+def _folding_line_rows() -> np.ndarray:
+    """IK rows (1 mm) of a straight tool line at 5 cm height towards the base: the forearm folds onto the
+    shoulder on the way (no IK jump, every point reachable), as a Cartesian path may."""
+    from igps_cli.kinematics import IkSolver, load_chain, pose_from_list
+    from igps_cli.trajectory import cartesian_path
+
+    ik = IkSolver(load_chain(URDF), URDF, "analytic")
+    a = pose_from_list([0.35, 0.1, 0.05, 1.0, 0.0, 0.0, 0.0])
+    b = pose_from_list([0.13, 0.1, 0.05, 1.0, 0.0, 0.0, 0.0])
+    return cartesian_path(ik, ik.solve(a, HOME), [b], eef_step_m=0.001).q
+
+
+def test_first_invalid_row_keeps_the_guarantee_with_fewer_checks(free_scene, monkeypatch):
+    """Rows are checked resolution_rad apart along the path, not each of them: the first invalid row it
+    finds is the densely found one or at most resolution_rad of path after it."""
+    rows = _folding_line_rows()
+    res = 0.01
+    dense = free_scene.first_invalid(rows, res)
+    assert dense is not None and free_scene.collisions(rows[dense + 1]) == ["shoulder_link–forearm_link"]
+    checks = []
+    real = free_scene.is_valid
+    monkeypatch.setattr(free_scene, "is_valid", lambda q: checks.append(1) or real(q))
+    row = free_scene.first_invalid_row(rows, res)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(rows, axis=0), axis=1))])
+    assert dense + 1 <= row and arc[row] - arc[dense + 1] <= res
+    assert not free_scene.is_valid(rows[row])
+    assert len(checks) < (dense + 1) / 2  # a fraction of the rows up to there
+    checks.clear()
+    valid = rows[: dense - 5]
+    assert free_scene.first_invalid_row(valid, res) is None
+    assert 1 < len(checks) < len(valid) / 2
+    steps = np.linalg.norm(np.diff(valid, axis=0), axis=1).sum()
+    assert len(checks) >= steps / res  # but never more than resolution_rad of path between two checks
+    assert free_scene.first_invalid_row(np.stack([FOLDED_PLUS, HOME]), res) == 0
+    assert free_scene.first_invalid_row(np.stack([HOME, FOLDED_PLUS]), res) == 1  # a long step, checked along
+
+
+def test_a_cartesian_line_through_the_arm_itself_is_refused_naming_its_waypoint(tmp_path):
+    """The true robot's links do not collide with each other: a line that folds the forearm onto the
+    shoulder must not be simulated as if it could be driven; the run stops before the move."""
+    from conftest import SHORT, run_cli, write_yaml
+
+    waypoints = [[0.35, 0.1, 0.05, 1, 0, 0, 0], [0.13, 0.1, 0.05, 1, 0, 0, 0]]
+    path = write_yaml(
+        tmp_path / "fold.yaml", {**SHORT, "trajectory": {**SHORT["trajectory"], "waypoints": waypoints}}
+    )
+    r = run_cli("run", str(path), "--out", str(tmp_path / "out"))
+    assert r.returncode == 2, r.stderr
+    assert (
+        "waypoint 1 cannot be reached along a straight line: the robot collides (shoulder_link–forearm_link)"
+        in (" ".join(r.stderr.split()))
+    )
+    assert "Traceback" not in r.stderr
+    (summary,) = (tmp_path / "out").glob("*/summary.json")
+    assert json.loads(summary.read_text())["status"] == "failed"
+
+
 def test_add_to_world(wall_scene):
     cid = p.connect(p.DIRECT)
     try:
