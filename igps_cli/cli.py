@@ -874,16 +874,21 @@ def budget(
         picked = B.pick_sources(C.option_list(sources, "--sources") if sources is not None else None)
         n_runs = len(B.plan(cfg, picked, str(scenario))) * seeds  # refusals name the file
         with _running(_show(quiet, json_), "runs", n_runs) as advance:
-            result = B.run_budget(
-                cfg,
-                sources=picked,
-                n_seeds=seeds,
-                jobs=jobs,
-                out_dir=out,
-                execute=execute,
-                on_result=advance,
-                source=str(scenario),
-            )
+            try:
+                result = B.run_budget(
+                    cfg,
+                    sources=picked,
+                    n_seeds=seeds,
+                    jobs=jobs,
+                    out_dir=out,
+                    execute=execute,
+                    on_result=advance,
+                    source=str(scenario),
+                )
+            except B.RunsFailed as e:  # a run's bug is igps's (or a plug-in's): exit 3, as batch's
+                if not e.bug:
+                    raise
+                raise _fail(str(e), EXIT_INTERNAL) from None
     if json_:
         print(dumps(result.to_dict()))
         return

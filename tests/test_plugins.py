@@ -410,3 +410,25 @@ def test_a_plugin_bug_in_tune_kf_saves_each_points_traceback_in_the_sweep_folder
     result = json.loads((out / "tune-short" / "tune.json").read_text())
     keys = {p["key"] for p in [*result["points"], result["reference"]]}
     assert {p.name.removesuffix(".traceback.txt") for p in saved} == keys
+
+
+def test_a_plugin_bug_in_budget_exits_3_with_one_line_a_run_and_its_traceback_saved(crashing_site, tmp_path):
+    """Before: a budget whose runs hit a bug printed every run's whole traceback on the terminal and exited 2,
+    as for bad input; nothing was saved (a budget's run has no run folder)."""
+    scenario = write_yaml(tmp_path / "short.yaml", {**TINY, "strategy": "crash"})
+    out = tmp_path / "b"
+    args = ["--sources", "payload", "--quiet", "--out", str(out), "--jobs", "1"]
+    r = igps(crashing_site, "budget", str(scenario), *args, cwd=tmp_path)
+    assert r.returncode == 3, r.stderr
+    assert "Traceback" not in r.stderr, r.stderr
+    head, *lines = r.stderr.strip().splitlines()
+    assert head == "error: budget: some runs failed, nothing summarised:"
+    assert len(lines) == 4, lines  # full, all removed, payload removed and payload alone
+    bug = "(a bug in the plug-in strategy 'crash' (igps_crashing:Crash); traceback saved to "
+    runs = out / "budget-short-crash" / "runs"
+    for line in lines:
+        key, _, said = line.partition(": ")
+        assert said.startswith("internal error: ZeroDivisionError") and bug in said, line
+        path = Path(said.partition(bug)[2].removesuffix(")"))
+        assert path == runs / f"{key}.traceback.txt", path
+        assert "igps_crashing" in path.read_text()

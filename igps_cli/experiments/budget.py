@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from igps_cli import config as C
-from igps_cli.errors import ConfigError
-from igps_cli.experiments.executors import LOCAL, Job, JobResult
+from igps_cli.errors import ConfigError, IgpsError, first_line
+from igps_cli.experiments.executors import INTERNAL_ERROR, LOCAL, Job, JobResult
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import (
@@ -38,6 +38,19 @@ from igps_cli.summary import Summary
 
 ZERO3 = [0.0, 0.0, 0.0]
 ZERO6 = [0.0] * 6
+
+
+class RunsFailed(IgpsError):
+    """Some of the budget's runs failed, so nothing is summarised: one line per failed run.
+
+    ``bug``: one of them hit a bug (in igps or a plug-in strategy), which the CLI tells by exit 3 as
+    ``batch`` does; its line is the bug's first line, which names where its traceback was saved
+    (``runs/<key>.traceback.txt``: a budget's run has no run folder).
+    """
+
+    def __init__(self, lines: list[str], bug: bool) -> None:
+        super().__init__("budget: some runs failed, nothing summarised:\n" + "\n".join(lines))
+        self.bug = bug
 
 
 @dataclass(frozen=True)
@@ -337,20 +350,25 @@ def run_budget(
                     scfg.model_dump(mode="json", exclude_unset=True),
                     None,
                     source=f"{source or cfg.name} ({key})",
+                    traceback_file=str(folder / "runs" / f"{fkey}.traceback.txt"),
                 )
             )
     errors: list[str] = []
+    bug = False
     import_plotting_meanwhile(execute, len(todo), jobs or default_jobs())
     for r in execute(todo, jobs or default_jobs()):
         if r.summary is not None and r.summary.metrics is not None:
             write_json(folder / "runs" / f"{r.key}.json", r.summary.to_dict())
             done[r.key] = r.summary
         else:
-            errors.append(f"{r.key}: {r.error}")
+            # a bug's error carries its traceback after its first line: the line alone here, the file has it
+            is_bug = (r.error or "").startswith(INTERNAL_ERROR)
+            bug = bug or is_bug
+            errors.append(f"{r.key}: {first_line(r.error) if is_bug else (r.error or '').strip()}")
         if on_result is not None:
             on_result(r)
     if errors:
-        raise ConfigError("budget: some runs failed, nothing summarised:\n" + "\n".join(errors))
+        raise RunsFailed(errors, bug)
 
     def measures(key: str) -> Measures:
         return _measures([done[fkey] for fkey in files[key]])
