@@ -732,7 +732,12 @@ def _print_search(result: SearchResult, json_: bool) -> None:
         failed = [
             {"trial": t.number, "params": t.params, "error": first_line(t.errors[0])} for t in result.failed
         ]
-        data = {"best": best.__dict__ if best else None, "trials": result.finished, "folder": str(folder)}
+        # absolute, as compare --json's folder: a relative --out would name it from the working folder only
+        data = {
+            "best": best.__dict__ if best else None,
+            "trials": result.finished,
+            "folder": str(folder.resolve()),
+        }
         print(dumps({**data, "failed": failed}, default=str))
     elif best is not None:
         console.print(

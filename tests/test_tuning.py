@@ -177,6 +177,18 @@ def test_search_keeps_its_study_and_continues(tmp_path):
     assert tune_search(cfg, grid, 2, out_dir=tmp_path / "out", jobs=1).finished == 5
 
 
+def test_search_json_names_its_folder_absolute(tmp_path, monkeypatch):
+    """Before: ``folder`` was the --out given (``out/tune-short``), unlike compare --json's absolute one."""
+    pytest.importorskip("optuna")
+    write_yaml(tmp_path / "t.yaml", TUNE)
+    monkeypatch.chdir(tmp_path)
+    args = ["tune-kf", "t.yaml", "--q-bias", "1e-9:1e-7:3", "--search", "1", "--jobs", "1", "--out", "out"]
+    r = runner.invoke(app, [*args, "--json", "--quiet"])
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.stdout)
+    assert data["folder"] == str(tmp_path / "out" / "tune-short") and data["trials"] == 1
+
+
 def test_measure_r_matches_the_sensor_models(tmp_path):
     cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))
     r = measure_r(cfg, duration_s=4.0)
