@@ -920,9 +920,9 @@ def kf_test(
         print(dumps(result.summary))
         return
     console.print(render.kf_test_table(result))
-    console.print(
-        f"after all readings arrived: RMS {result.rms_final:.4f}; "
-        f"the filter predicts {result.rms_predicted:.4f}",
+    console.print(  # the prediction is the live filter's (the fused row), not the after-arrival value's
+        f"the live filter's own covariance predicts RMS {result.rms_predicted:.4f}; "
+        f"after all readings arrived: RMS {result.rms_final:.4f}",
         highlight=False,
     )
     for line in result.warnings:

@@ -375,3 +375,17 @@ def test_summary_says_running_until_the_run_ends(tmp_path: Path, monkeypatch):
         run_kf_test(validate_kf_test(GOOD, "good"), out_dir=tmp_path)
     (summary,) = tmp_path.glob("*/summary.json")
     assert seen == ["running"] and json.loads(summary.read_text())["status"] == "interrupted"
+
+
+def test_the_printed_prediction_is_the_live_filters_not_the_after_arrival_ones(tmp_path: Path):
+    """Before: 'after all readings arrived: RMS 0.0675; the filter predicts 0.0786' on kf_delayed.yaml,
+    which read as a prediction of the after-arrival 0.0675; it is sqrt(mean diag P) of the live filter."""
+    r = run_cli("kf-test", str(CONFIGS / "kf_delayed.yaml"), "--out", str(tmp_path), timeout=120)
+    assert r.returncode == 0, r.stderr
+    (line,) = [line for line in r.stdout.splitlines() if "predicts" in line]
+    (run_dir,) = tmp_path.iterdir()
+    rms = json.loads((run_dir / "summary.json").read_text())["rms"]
+    assert line == (
+        f"the live filter's own covariance predicts RMS {rms['fused_predicted']:.4f}; "
+        f"after all readings arrived: RMS {rms['fused_final']:.4f}"
+    )
