@@ -104,12 +104,17 @@ def compare_table(result: CompareResult) -> Table:
         "target %",
         "run time (s)",
     ):
-        table.add_column(col, justify="left" if col == "strategy" else "right")
+        if col == "strategy":  # never cut: calibrated+none and calibrated+joint_traj must stay apart
+            width = max((len(row.strategy) for row in result.rows), default=0)
+            table.add_column(col, justify="left", no_wrap=True, min_width=max(width, len(col)))
+        else:
+            table.add_column(col, justify="right")
     for row in result.rows:
+        failed = row.runs == 0  # no run finished: its path cells say so, as tune-kf's do, not "nan"
         table.add_row(
             row.strategy,
-            _pm(row.path_max_mm, n),
-            _pm(row.path_rms_mm, n),
+            "failed" if failed else _pm(row.path_max_mm, n),
+            "failed" if failed else _pm(row.path_rms_mm, n),
             _pm(row.rms_percent_of_baseline, n, ".1f"),
             _pm(row.sensor_path_max_mm, n),
             _pm(row.sensor_path_rms_mm, n),

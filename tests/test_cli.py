@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import re
 from pathlib import Path
@@ -299,3 +300,37 @@ def test_compare_cuts_a_bugs_traceback_but_prints_a_users_errors_whole():
     assert _run_error(f"{head}\nTraceback (most recent call last):\n  ...\n") == head
     problems = "s.yaml: sensors.igps.rate_hz: must be > 0\ns.yaml: controller.rate_hz: must be > 0\n"
     assert _run_error(problems) == problems.strip()
+
+
+def _compare_row(strategy: str, runs: int = 1):
+    from igps_cli.experiments.comparison import StrategyStats
+
+    value = (1.0, 0.0) if runs else (float("nan"), float("nan"))
+    return StrategyStats(strategy, runs, value, value, None, None, None, 0.5, ())
+
+
+def _printed(table) -> list[str]:
+    from rich.console import Console
+
+    console = Console(width=120, record=True, file=io.StringIO())  # 120: what igps prints into a pipe
+    console.print(table)
+    return console.export_text().splitlines()
+
+
+def test_the_compare_table_keeps_calibrated_rows_apart_and_says_failed_at_120_columns(tmp_path):
+    """Before: at 120 columns (a pipe, CI) 'calibrated+none' and 'calibrated+joint_traj' both printed as
+    'calibrate…', and a strategy whose every run failed showed 'nan' for its path error."""
+    from igps_cli.experiments.comparison import CompareResult
+    from igps_cli.render import compare_table
+
+    rows = (
+        _compare_row("none"),
+        _compare_row("calibrated+none"),
+        _compare_row("calibrated+joint_traj"),
+        _compare_row("joint_loop", runs=0),
+    )
+    lines = _printed(compare_table(CompareResult("x", (1,), rows, (), tmp_path)))
+    cells = [line.split("│")[1:3] for line in lines if line.startswith("│")]
+    assert [name.strip() for name, _ in cells] == [r.strategy for r in rows], lines
+    assert [value.strip() for _, value in cells] == ["1.000", "1.000", "1.000", "failed"], lines
+    assert not any("nan" in line for line in lines)
