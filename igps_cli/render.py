@@ -90,13 +90,13 @@ def compare_table(result: CompareResult) -> Table:
     table.caption = (
         "true: the real tool against the user's path; sensor: the same as the external sensor saw it "
         "(its noise, latency, calibration and tool-offset errors included; the thesis's real-UR5 tables "
-        "were measured that way)"
+        "were measured that way); %: of the baseline's (none) value"
     )
     for col in (
         "strategy",
         "max (mm)",
         "RMS (mm)",
-        "RMS % of baseline",
+        "RMS %",
         "sensor max (mm)",
         "sensor RMS (mm)",
         "sensor %",
