@@ -341,7 +341,23 @@ def run(
 
         label = f"{cfg.name} ({cfg.strategy})"
         with _running(_show(quiet, json_), label, simulating=True) as tick:
-            result = run_scenario(cfg, out_dir=out, progress=tick, source=str(scenario))
+            try:
+                result = run_scenario(cfg, out_dir=out, progress=tick, source=str(scenario))
+            except BaseException as e:
+                # What ran before the error is kept: say where, on stdout as a finished run's folder is
+                # (the error itself stays the one line on stderr, the same text as summary.json's).
+                kept = getattr(e, "igps_run_dir", None)
+                if kept is not None and not (quiet or json_):
+                    from igps_cli.signals import Interrupted
+
+                    what = "was interrupted" if isinstance(e, Interrupted) else "failed"
+                    console.print(
+                        f"run folder: {kept} (the run {what}: its summary.json and log.mcap hold it up to "
+                        "where it stopped)",
+                        highlight=False,
+                        soft_wrap=True,
+                    )
+                raise
     summary = result.summary
     for w in () if quiet else summary.warnings or ():
         err_console.print(f"[yellow]warning:[/] {w}", highlight=False)

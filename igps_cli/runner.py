@@ -953,8 +953,10 @@ def run_scenario(
                 metrics = sim.run()
             finally:
                 sim.close()
-    except Interrupted:
+    except Interrupted as e:
         status = "interrupted"
+        if run_dir is not None:
+            e.igps_run_dir = str(run_dir)  # the CLI says where what ran is kept
         raise
     except OSError as e:
         # The disk filled up or the folder vanished under the run: say so, not a traceback.
@@ -967,8 +969,9 @@ def run_scenario(
         if source is not None and isinstance(e, IgpsError):
             name_source(e, source)  # before summary.json keeps the message: the same text as the user's
         error = str(e)
-        if run_dir is not None and not isinstance(e, IgpsError):
-            with contextlib.suppress(AttributeError):  # the CLI saves a bug's traceback in the run folder
+        if run_dir is not None:
+            # The CLI says where what ran is kept, and saves a bug's traceback there.
+            with contextlib.suppress(AttributeError):
                 e.igps_run_dir = str(run_dir)
         raise
     finally:

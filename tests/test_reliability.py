@@ -52,17 +52,18 @@ def _wait_for(predicate, timeout_s=60.0):
 def test_interrupted_run_finalizes_its_log_and_marks_the_folder(tmp_path, sig, code):
     path = write_yaml(tmp_path / "long.yaml", LONG)
     runs = tmp_path / "runs"
-    proc = _start(["run", str(path), "--out", str(runs), "--quiet"], tmp_path)
+    proc = _start(["run", str(path), "--out", str(runs)], tmp_path)
     try:
         # Wait until the simulation is well under way (the log has grown past its first chunk).
         assert _wait_for(lambda: any(p.stat().st_size > 300_000 for p in runs.glob("*/log.mcap")))
         proc.send_signal(sig)
-        _, err = proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
     assert proc.returncode == code, err
     assert "interrupted" in err and "Traceback" not in err
     (d,) = runs.iterdir()
+    assert f"run folder: {d} (the run was interrupted: " in " ".join(out.split())  # where what ran is kept
     summary = json.loads((d / "summary.json").read_text())
     assert summary["status"] == "interrupted"
     assert 0 < summary["sim_time_reached_s"] < 20

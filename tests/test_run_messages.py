@@ -35,6 +35,21 @@ def _error_line(r) -> str:
     return line
 
 
+def test_a_failed_run_says_where_what_ran_is_kept(tmp_path):
+    """A run that fails after its folder was made keeps its log and summary there: the user is told where,
+    on stdout as a finished run's folder is, while stderr keeps its one error line (not with --quiet)."""
+    path = write_yaml(tmp_path / "scenario.yaml", TOO_SHORT)
+    r = run_cli("run", str(path), "--out", str(tmp_path / "runs"), cwd=tmp_path)
+    line = _error_line(r)
+    (run_dir,) = (tmp_path / "runs").iterdir()
+    kept = "its summary.json and log.mcap hold it up to where it stopped"
+    assert " ".join(r.stdout.split()) == f"run folder: {run_dir} (the run failed: {kept})"
+    assert json.loads((run_dir / "summary.json").read_text())["error"] == line.removeprefix("error: ")
+    assert (run_dir / "log.mcap").stat().st_size > 0
+    quiet = run_cli("run", str(path), "--out", str(tmp_path / "quiet"), "--quiet", cwd=tmp_path)
+    assert quiet.returncode == 2 and quiet.stdout == ""
+
+
 @pytest.mark.parametrize(
     ("scenario", "message"),
     [
