@@ -63,7 +63,11 @@ def check_scenario(cfg: C.ScenarioConfig, source: str) -> Work:
     traj = cfg.trajectory
     # The controller's model (nominal, or robot.controller_urdf): what the run's planner and IK know.
     model_urdf = C.controller_urdf(cfg)
-    chain = load_chain(model_urdf)
+    try:
+        chain = load_chain(model_urdf)
+    except ConfigError as e:  # it names the URDF only; the scenario's field that chose it comes first
+        field = "robot.controller_urdf" if cfg.robot.controller_urdf is not None else "robot.urdf"
+        raise ConfigError(f"{source}: {field}: {e}") from None
     for field, q in _joint_targets(traj):
         _check_limits(chain, q, f"{source}: {field}")
     rows = C.target_pose_rows(traj)
