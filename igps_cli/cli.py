@@ -931,7 +931,7 @@ def kf_test(
     with _command("the run folder is marked incomplete"):
         cfg = load_kf_test(config, _overrides(set_, seed))
         with _SignalGuard(simulating=True):
-            result = run_kf_test(cfg, out_dir=out)
+            result = run_kf_test(cfg, out_dir=out, source=str(config))
     if json_:
         print(dumps(result.summary))
         return

@@ -50,7 +50,7 @@ from igps_cli.config import (
     read_yaml,
     validation_message,
 )
-from igps_cli.errors import ConfigError
+from igps_cli.errors import ConfigError, IgpsError, name_source
 from igps_cli.estimation.filter import (
     Estimator,
     KFModel,
@@ -573,13 +573,17 @@ def _truth(cfg: KfTestConfig, rng: np.random.Generator) -> np.ndarray:
 # the run
 
 
-def run_kf_test(cfg: KfTestConfig, *, out_dir: Path | None = None, write: bool = True) -> KfTestResult:
+def run_kf_test(
+    cfg: KfTestConfig, *, out_dir: Path | None = None, write: bool = True, source: str | None = None
+) -> KfTestResult:
     """Simulate truth and sensors, run the estimator on the readings in arrival order, measure, log, plot.
 
     Args:
         cfg: The validated config (:func:`load_kf_test`).
         out_dir: Parent folder of the run folder (default: the config's ``output.dir``).
         write: False keeps only the numbers (no run folder, log or plot), e.g. for tests and sweeps.
+        source: the kf-test file the run's errors name first, as validation's do (``configs/kf_x.yaml:
+            ...``); None names the test's ``name`` instead.
 
     Returns:
         The arrays, RMS errors and the summary (also written to ``summary.json`` in the run folder together
@@ -595,7 +599,8 @@ def run_kf_test(cfg: KfTestConfig, *, out_dir: Path | None = None, write: bool =
         from igps_cli import runner  # slow to import (toppra, pybullet): only when writing a run folder
 
     wall0 = time.perf_counter()
-    model = build_model(cfg, cfg.name)
+    where = cfg.name if source is None else source
+    model = build_model(cfg, where)
     run_dir = (
         create_unique_folder(
             Path(out_dir or cfg.output.dir), f"{cfg.name}-kf-test", min_free_bytes=runner.MIN_FREE_BYTES
@@ -614,6 +619,8 @@ def run_kf_test(cfg: KfTestConfig, *, out_dir: Path | None = None, write: bool =
     except BaseException as e:
         stopped = (KeyboardInterrupt, Interrupted)
         stop = isinstance(e, stopped)
+        if isinstance(e, IgpsError):
+            name_source(e, where)  # before summary.json keeps the message: the same text as the user's
         status, error = ("interrupted" if stop else "failed"), (f"interrupted ({e})" if stop else str(e))
         raise
     finally:
@@ -685,7 +692,8 @@ def _simulate(cfg: KfTestConfig, model: KFModel, run_dir: Path | None, runner: A
                 estimate_final[k] = final.output()[0]
                 rec.joint_state("/kf/estimate", ns[k], ns[k], joint_names, y)
     except np.linalg.LinAlgError as e:
-        raise ConfigError(f"{cfg.name}: {e}; make q, p0 or the sensors' r positive definite") from None
+        # named after the test's file (or name) by run_kf_test, as every error of the run is
+        raise ConfigError(f"{e}; make q, p0 or the sensors' r positive definite") from None
 
     counts = live.counts
     sensors = []
