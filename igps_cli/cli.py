@@ -850,6 +850,7 @@ def calibrate(
                 joints=q_given,
                 progress=(lambda m: err_console.print(m, highlight=False)) if show else None,
                 joints_source=joints,
+                source=str(scenario),
             )
         folder = create_unique_folder(parent, f"{cfg.name}-calibrate")
         K.write_outputs(result, folder)

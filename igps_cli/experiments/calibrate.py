@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -46,7 +47,7 @@ from igps_cli.calibration.model import (
     predict,
     write_calibrated_urdf,
 )
-from igps_cli.errors import ConfigError
+from igps_cli.errors import ConfigError, IgpsError, name_source
 from igps_cli.io.run_folder import write_json, write_text
 from igps_cli.kinematics import Chain, fk_batch, load_chain
 
@@ -504,25 +505,45 @@ def check_pose_count(n_poses: int, n_params: int, joints_source: Path | str | No
         )
 
 
+@contextmanager
+def _scenario_errors(source: str | None) -> Iterator[None]:
+    """An error of simulating the scenario names its file first, as a run's does (``name_source``).
+
+    Only around the simulation: calibrate's own checks (``--poses``, ``--joints``, ``--holdout``, ...) name
+    the option at fault, and the scenario file in front of them would send the user to the wrong place.
+    """
+    try:
+        yield
+    except IgpsError as e:
+        if source is not None:
+            name_source(e, source)
+        raise
+
+
 def calibrate(
     cfg: C.ScenarioConfig,
     opts: CalibrationOptions,
     joints: np.ndarray | None = None,
     progress: Callable[[str], None] | None = None,
     joints_source: Path | str | None = None,
+    source: str | None = None,
 ) -> CalibrationResult:
     """Calibrate the controller's model of the scenario's true robot; see the module docstring.
 
     ``joints`` (N, 6) replaces the generated calibration poses (they must be within the limits and free);
-    ``joints_source`` (the file they came from) is what messages about them name.
+    ``joints_source`` (the file they came from) is what messages about them name. ``source``: the scenario
+    file, which what only simulating the scenario finds names first (a hold that diverges, too few free
+    poses in its joint range), as ``run_scenario``'s ``source``; None names the scenario's name where a
+    message needs one, and leaves the simulation's errors as raised.
     """
     # what messages about given poses name: their file, as the CLI's --joints gave it
-    source = None if joints is None else (joints_source or "(poses given)")
+    given = None if joints is None else (joints_source or "(poses given)")
+    scenario = source or cfg.name  # what messages about the scenario's own poses name
     if joints is not None and len(joints) != opts.poses:
         opts = replace(opts, poses=len(joints))  # the bounds and the pool count the poses measured
-    check_options(opts, source)  # every bound first, before the simulation's imports: bad input is told fast
+    check_options(opts, given)  # every bound first, before the simulation's imports: bad input is told fast
     n_robot = identifiable_count(cfg, opts)  # a gravity model only: still fast
-    check_pose_count(opts.poses, n_robot, source)
+    check_pose_count(opts.poses, n_robot, given)
 
     from igps_cli.io.recorder import NullRecorder
     from igps_cli.runner import Simulation
@@ -546,7 +567,8 @@ def calibrate(
         f"{cfg.name} (calibration)",
     )
     w = _weights(cfg, opts)
-    sim = Simulation(sim_cfg, NullRecorder(), strategy_factory=_recorder_strategy())
+    with _scenario_errors(source):
+        sim = Simulation(sim_cfg, NullRecorder(), strategy_factory=_recorder_strategy())
     payload_text = nominal_with_payload_urdf(model_urdf, cfg.robot)
     gravity = NominalDynamics(model_urdf, payload_text)
     try:
@@ -555,20 +577,21 @@ def calibrate(
             return _gravity_torques(gravity, Q)
 
         rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 15]))
-        box = scenario_joint_range(cfg, sim.ik)
+        with _scenario_errors(source):
+            box = scenario_joint_range(cfg, sim.ik)
         box = box + np.array([-opts.spread_rad, opts.spread_rad])
         if joints is not None:
-            _check_joints(joints, chain, sim.scene, f"--joints {source}")
+            _check_joints(joints, chain, sim.scene, f"--joints {given}")
         pool = candidate_poses(rng, box, chain, sim.scene.is_valid, opts.pool_size())
         need = (0 if joints is not None else opts.poses) + opts.holdout + opts.check_poses
         if len(pool) < need:
             raise ConfigError(
-                f"{cfg.name}: only {len(pool)} reachable, collision-free poses found in the scenario's "
+                f"{scenario}: only {len(pool)} reachable, collision-free poses found in the scenario's "
                 f"joint range widened by {opts.spread_rad} rad (need {need}): widen --spread-rad"
             )
         theta0 = np.zeros(N_PARAMS)
         kept, J_kept = identifiable_parameters(chain, pool, tau_of(pool), w, opts.compliance)
-        check_pose_count(opts.poses, len(kept), source)
+        check_pose_count(opts.poses, len(kept), given)
         blocks = J_kept.reshape(len(pool), 6, len(kept))
         if joints is None:
             chosen = greedy_d_optimal(blocks, opts.poses)
@@ -584,7 +607,7 @@ def calibrate(
         obs = observability(J_cal)
         if not obs.condition_number <= MAX_CONDITION_NUMBER:
             raise ConfigError(
-                f"{'--joints ' + str(source) if source else cfg.name}: these {len(Q_cal)} poses cannot "
+                f"{'--joints ' + str(given) if given else scenario}: these {len(Q_cal)} poses cannot "
                 f"tell the {len(kept)} parameters apart (condition number {obs.condition_number:.3g}, "
                 f"at most {MAX_CONDITION_NUMBER:.2g}): repeated or too similar poses; spread them out"
             )
@@ -592,9 +615,10 @@ def calibrate(
             f"{len(Q_cal)} poses, {len(kept)} identifiable parameters, "
             f"condition number {obs.condition_number:.1f}"
         )
-        m_cal = measure(sim, Q_cal, opts)
-        m_hold = measure(sim, Q_hold, opts)
-        check_measured_count(len(m_cal.kept), len(Q_cal), len(kept), source)
+        with _scenario_errors(source):  # a hold that diverges, a drive the controller cannot follow
+            m_cal = measure(sim, Q_cal, opts)
+            m_hold = measure(sim, Q_hold, opts)
+        check_measured_count(len(m_cal.kept), len(Q_cal), len(kept), given)
         data = Data(np.array(m_cal.q_motor), tau_of(np.array(m_cal.q_motor)), np.array(m_cal.T_meas))
         hold = Data(
             np.array(m_hold.q_motor).reshape(-1, 6),
