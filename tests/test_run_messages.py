@@ -5,6 +5,10 @@ Covers:
     simulation) is one ``error: <file>: ...`` line, exit 2, and summary.json keeps the same text;
   * ``compare``, ``batch``, ``tune-kf`` (its sweep and ``--measure-r``): each failed run's message names
     its file, once;
+  * ``kf-test`` and ``calibrate``: a run-time error names the kf-test or scenario file, once; calibrate's
+    own options are still named alone;
+  * a scenario's URDF the kinematics cannot use (no chain to tool0, a joint type igps cannot drive) is
+    named with the scenario file and the field, by ``run``, ``validate``, ``compare`` and ``batch``;
   * the zero-length-path warning in every trajectory mode, and not for a path that travels.
 
 Every run goes through the real CLI in a subprocess, on the short scenario of ``conftest``.
@@ -15,7 +19,8 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import SHORT, diverging_scenario, run_cli, write_yaml
+import yaml
+from conftest import CONFIGS, SHORT, URDF, diverging_scenario, run_cli, write_yaml
 
 from igps_cli.config import HOME
 from igps_cli.errors import OutputError, PlanningError, name_source, named
@@ -129,6 +134,123 @@ def test_an_error_is_named_once_and_a_run_folder_error_not_at_all():
     output = OutputError("cannot write the run folder runs/x")
     name_source(output, "a.yaml")  # the folder is --out's, not the scenario's
     assert str(output) == "cannot write the run folder runs/x"
+
+
+# ------------------------------------------------------------------------------------- kf-test, calibrate
+SINGULAR = (
+    "sensor 'sensor_0': innovation covariance S = H P H' + R is singular (R and P both degenerate); "
+    "make q, p0 or the sensors' r positive definite"
+)
+
+
+def test_a_run_time_error_of_kf_test_names_its_file_not_its_name(tmp_path):
+    # valid up front (every variance may be 0), singular once the filter meets its first reading
+    single = yaml.safe_load((CONFIGS / "kf_single.yaml").read_text())
+    degenerate = {
+        **single,
+        "name": "degenerate",
+        "q": 0.0,
+        "p0": 0.0,
+        "sensors": [{"rate_hz": 100, "r": 0.0}],
+    }
+    path = write_yaml(tmp_path / "kf_degenerate.yaml", degenerate)
+    r = run_cli("kf-test", str(path), "--out", str(tmp_path / "runs"), cwd=tmp_path)
+    line = _error_line(r)
+    assert line == f"error: {path}: {SINGULAR}" and "Traceback" not in r.stderr, r.stderr
+    assert "degenerate:" not in line  # the test's name no longer stands in for its file
+    (run_dir,) = (tmp_path / "runs").iterdir()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "failed" and f"error: {summary['error']}" == line
+
+
+#: the smallest calibration the options allow on the UR5 (7 poses for its 34 parameters), briefly held
+SMALL_CALIBRATION = ["--poses", "7", "--holdout", "0", "--check-poses", "1", "--settle-s", "0.1"]
+SMALL_CALIBRATION += ["--average-window-s", "0.1", "--quiet"]  # quiet: the progress line is on stderr too
+#: the arm straight up (q3 = 0, the elbow singularity) on both targets: with --spread-rad 0 no pose of
+#: its joint range is clear of the singularity, which only the pool drawn from that range finds
+STRAIGHT_UP = [0.0, -1.57, 0.0, -1.57, -1.57, 0.0]
+_JOINT_MOVE = {k: v for k, v in SHORT["trajectory"].items() if k != "waypoints"}
+ELBOW_STRAIGHT = {
+    **SHORT,
+    "trajectory": {
+        **_JOINT_MOVE,
+        "mode": "joints",
+        "start_joints": STRAIGHT_UP,
+        "joints": [[0.3, *STRAIGHT_UP[1:]]],
+    },
+}
+
+
+@pytest.mark.parametrize(
+    ("scenario", "args", "message"),
+    [
+        (diverging_scenario(), [], "the simulation diverged at t = 0.008 s: wrist_3_joint turns at "),
+        (
+            ELBOW_STRAIGHT,
+            ["--spread-rad", "0"],
+            "only 0 reachable, collision-free poses found in the scenario's joint range widened by 0.0 rad "
+            "(need 8): widen --spread-rad",
+        ),
+    ],
+    ids=["diverged-while-measuring", "no-free-pose-in-its-range"],
+)
+def test_a_run_time_error_of_calibrate_names_the_scenario_file(tmp_path, scenario, args, message):
+    path = write_yaml(tmp_path / "scenario.yaml", scenario)
+    r = run_cli(
+        "calibrate", str(path), *SMALL_CALIBRATION, *args, "--out", str(tmp_path / "out"), cwd=tmp_path
+    )
+    line = _error_line(r)
+    assert line.startswith(f"error: {path}: {message}") and line.count(str(path)) == 1, line
+    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+
+
+def test_calibrate_still_names_a_joints_file_alone(tmp_path):
+    # found with the simulation built (its scene checks the pose), yet the --joints file is at fault
+    path = write_yaml(tmp_path / "scenario.yaml", SHORT)
+    joints = tmp_path / "joints.yaml"
+    joints.write_text("- [0, -1.57, 1.57, -1.57, -1.57, 0]\n" * 7 + "- [0, 0, 0, 0, 0, 4.0]\n")
+    r = run_cli("calibrate", str(path), "--joints", str(joints), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    line = _error_line(r)
+    assert line.startswith(
+        f"error: --joints {joints}: pose 8 [0.0, 0.0, 0.0, 0.0, 0.0, 4.0] cannot be reached"
+    ), line
+    assert str(path) not in line
+
+
+# ------------------------------------------------------------------------------------- the scenario's URDF
+def _urdf_without_tool0(path) -> str:
+    """The UR5 with its last fixed joint (flange -> tool0) removed: a URDF, but no chain to tool0."""
+    kept = [x for x in URDF.read_text().splitlines(keepends=True) if 'name="flange-tool0"' not in x]
+    path.write_text("".join(kept))
+    return "no joint chain from 'base_link' to 'tool0' (stuck at 'tool0')"
+
+
+def _urdf_with_a_prismatic_elbow(path) -> str:
+    text = URDF.read_text().replace(
+        'name="elbow_joint" type="revolute"', 'name="elbow_joint" type="prismatic"'
+    )
+    path.write_text(text)
+    return "joint 'elbow_joint' of type prismatic is not supported"
+
+
+@pytest.mark.parametrize(
+    "broken", [_urdf_without_tool0, _urdf_with_a_prismatic_elbow], ids=["no-tool0", "prismatic"]
+)
+def test_a_scenario_urdf_the_kinematics_refuse_names_the_scenario_and_field(tmp_path, broken):
+    urdf = tmp_path / "arm.urdf"
+    what = broken(urdf)
+    path = write_yaml(tmp_path / "scenario.yaml", {**SHORT, "robot": {**SHORT["robot"], "urdf": "arm.urdf"}})
+    expected = f"{path}: robot.urdf: {urdf}: {what}"
+    for command in (["validate", str(path)], ["run", str(path), "--out", str(tmp_path / "runs")]):
+        r = run_cli(*command, cwd=tmp_path)
+        assert _error_line(r) == f"error: {expected}" and "Traceback" not in r.stderr, (command, r.stderr)
+    # a sweep refuses it the same way, before any run: compare on the file given, batch on its display name
+    r = run_cli("compare", str(path), "--jobs", "1", "--out", str(tmp_path / "cmp"), cwd=tmp_path)
+    assert _error_line(r) == f"error: {expected}", r.stderr
+    r = run_cli("batch", "scenario.yaml", "--jobs", "1", "--out", str(tmp_path / "batch"), cwd=tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert f"invalid: scenario.yaml: robot.urdf: {urdf}: {what}" in r.stderr.splitlines(), r.stderr
+    assert not any((tmp_path / d).exists() for d in ("runs", "cmp", "batch"))
 
 
 # ------------------------------------------------------------------------------------- zero-length path
