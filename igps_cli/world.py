@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from igps_cli.config import ErrorModelConfig, RobotConfig
-from igps_cli.errors import SimulationError
+from igps_cli.errors import ConfigError, SimulationError, first_line
 from igps_cli.kinematics import JOINT_NAMES, rot_rpy, rpy_from_matrix, transform, urdf_numbers
 
 ARM_JOINTS = JOINT_NAMES
@@ -194,7 +194,13 @@ def _add_payload(root: ET.Element, robot: RobotConfig) -> None:
         ET.SubElement(fixed, "origin", xyz="0 0 0", rpy="0 0 0")
 
 
-def _load(p, client: int, urdf_text: str, flags: int) -> int:
+def _load(p, client: int, urdf_text: str, flags: int, what: str) -> int:
+    """Load URDF text into ``client``; ``what`` names where it came from, for the user.
+
+    Raises:
+        ConfigError: PyBullet's parser refuses it (two links of one name, say), which ``load_chain`` and
+            the scenario's checks let pass: bad input, not a bug.
+    """
     # pybullet caches URDFs by path within a connection: always load from a fresh, unique file.
     fd, path = tempfile.mkstemp(prefix="igps-", suffix=".urdf")
     try:
@@ -202,6 +208,8 @@ def _load(p, client: int, urdf_text: str, flags: int) -> int:
             f.write(urdf_text)
         with bullet_stdout_silenced():
             return p.loadURDF(path, useFixedBase=True, flags=flags, physicsClientId=client)
+    except p.error as e:
+        raise ConfigError(f"{what}: PyBullet cannot load this URDF ({first_line(str(e))})") from None
     finally:
         os.unlink(path)
 
@@ -230,7 +238,9 @@ class World:
             physicsClientId=self.client,
         )
         self.urdf_text = build_true_urdf(nominal_urdf, robot, errors)
-        self.body = _load(p, self.client, self.urdf_text, p.URDF_USE_INERTIA_FROM_FILE)
+        self.body = _load(
+            p, self.client, self.urdf_text, p.URDF_USE_INERTIA_FROM_FILE, f"robot.urdf: {nominal_urdf}"
+        )
         index = {}
         for j in range(p.getNumJoints(self.body, physicsClientId=self.client)):
             info = p.getJointInfo(self.body, j, physicsClientId=self.client)
@@ -416,7 +426,7 @@ class NominalDynamics:
         self.client = p.connect(p.DIRECT) if client is None else client
         p.setGravity(0, 0, -9.81, physicsClientId=self.client)
         text = nominal_urdf.read_text() if urdf_text is None else urdf_text
-        self.body = _load(p, self.client, text, p.URDF_USE_INERTIA_FROM_FILE)
+        self.body = _load(p, self.client, text, p.URDF_USE_INERTIA_FROM_FILE, str(nominal_urdf))
         if not self._owns_client:
             for link in range(-1, p.getNumJoints(self.body, physicsClientId=self.client)):
                 p.setCollisionFilterGroupMask(self.body, link, 0, 0, physicsClientId=self.client)

@@ -253,6 +253,20 @@ def test_a_scenario_urdf_the_kinematics_refuse_names_the_scenario_and_field(tmp_
     assert not any((tmp_path / d).exists() for d in ("runs", "cmp", "batch"))
 
 
+def test_a_scenario_urdf_pybullet_refuses_is_bad_input_at_the_run(tmp_path):
+    """Two links of one name pass the kinematics' own reading (and ``validate``) but not PyBullet's parser:
+    the run must say so as bad input (exit 2, the file and field), not as a bug of igps (exit 3)."""
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(URDF.read_text().replace("</robot>", '  <link name="wrist_1_link"/>\n</robot>'))
+    path = write_yaml(tmp_path / "scenario.yaml", {**SHORT, "robot": {**SHORT["robot"], "urdf": "arm.urdf"}})
+    r = run_cli("run", str(path), "--out", str(tmp_path / "runs"), "--quiet", cwd=tmp_path)
+    assert (
+        _error_line(r)
+        == f"error: {path}: robot.urdf: {urdf}: PyBullet cannot load this URDF (Cannot load URDF file.)"
+    )
+    assert "Traceback" not in r.stderr and not list((tmp_path / "runs").glob("*/traceback.txt"))
+
+
 # ------------------------------------------------------------------------------------- zero-length path
 SAME = SHORT["trajectory"]["waypoints"][0]
 JOINTS = {k: v for k, v in SHORT["trajectory"].items() if k != "waypoints"}
