@@ -247,10 +247,10 @@ def _load(path: Path, sets, seed=None, strategy=None) -> C.ScenarioConfig:
     check_file(path, "YAML file")  # a missing or absurd file answers before the scenario models load
     from igps_cli import config as C
 
-    cfg = C.load_config(path, _overrides(sets, seed, strategy))
+    cfg, layers = C.load_config_layers(path, _overrides(sets, seed, strategy))
     from igps_cli.preflight import check_scenario  # numpy and the kinematics: only for a valid scenario
 
-    check_scenario(cfg, str(path))
+    check_scenario(cfg, str(path), layers)  # a --set value's mistake is named as the command line's
     return cfg
 
 

@@ -1357,6 +1357,17 @@ def is_scenario_data(data: Mapping[str, Any]) -> bool:
 
 def load_config(path: Path | str, overrides: Mapping[str, Any] | None = None) -> ScenarioConfig:
     """Load, override and validate a scenario file; paths inside resolve against the file's folder."""
+    return load_config_layers(path, overrides)[0]
+
+
+def load_config_layers(
+    path: Path | str, overrides: Mapping[str, Any] | None = None
+) -> tuple[ScenarioConfig, list[tuple[str, dict[str, Any]]]]:
+    """``load_config``, and the layers it named fields by (the command line's, the file, its bases).
+
+    For the checks that follow validation (``preflight.check_scenario``): they name a field as the layer
+    that holds it, as validation does.
+    """
     path = Path(path)
     layers = read_scenario_layers(path)
     if is_kf_test_data(layers[0][1]):
@@ -1366,7 +1377,7 @@ def load_config(path: Path | str, overrides: Mapping[str, Any] | None = None) ->
         layers = [(COMMAND_LINE.format(path=path), apply_overrides({}, overrides)), *layers]
     cfg = validate_dict(data, str(path), layers)
     check_files(cfg, str(path), layers)
-    return cfg
+    return cfg, layers
 
 
 def check_files(

@@ -14,8 +14,10 @@ joint targets (self-collision), so ``igps validate`` of a waypoint scenario stay
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -54,12 +56,18 @@ class Work:
     moves: int = 1
 
 
-def check_scenario(cfg: C.ScenarioConfig, source: str) -> Work:
+def check_scenario(
+    cfg: C.ScenarioConfig, source: str, layers: list[tuple[str, dict[str, Any]]] | None = None
+) -> Work:
     """Geometry and work of a validated scenario; ConfigError naming ``source`` and the field.
+
+    ``layers`` (as ``config.validate_dict`` takes them): a field whose value came from ``--set`` is named
+    as the command line's, one from an ``extends`` base as that file's, as a wrong value is.
 
     Returns:
         The work estimate (for reports and tests).
     """
+    where = _namer(source, layers)
     traj = cfg.trajectory
     # The controller's model (nominal, or robot.controller_urdf): what the run's planner and IK know.
     model_urdf = C.controller_urdf(cfg)
@@ -67,26 +75,26 @@ def check_scenario(cfg: C.ScenarioConfig, source: str) -> Work:
         chain = load_chain(model_urdf)
     except ConfigError as e:  # it names the URDF only; the scenario's field that chose it comes first
         field = "robot.controller_urdf" if cfg.robot.controller_urdf is not None else "robot.urdf"
-        raise ConfigError(f"{source}: {field}: {e}") from None
+        raise ConfigError(f"{where(field)}: {e}") from None
     for field, q in _joint_targets(traj):
-        _check_limits(chain, q, f"{source}: {field}")
+        _check_limits(chain, q, where(field))
     rows = C.target_pose_rows(traj)
     names = [f"trajectory.waypoints[{i}]" for i in range(len(traj.waypoints))]
     names += [f"trajectory.poses_file pose {i}" for i in range(len(rows) - len(names))]
     poses = [pose_from_list(r) for r in rows] if traj.mode != "joints" else []
     if traj.mode != "joints" and traj.start_joints is None and len(poses) < 2:
         raise ConfigError(
-            f"{source}: trajectory: {len(poses)} pose(s) and no start_joints is no motion (the run starts "
+            f"{where('trajectory')}: {len(poses)} pose(s) and no start_joints is no motion (the run starts "
             "at the first pose): give a second pose or start_joints"
         )
     try:
         ik = IkSolver(chain, model_urdf, traj.ik, cfg.robot.model)
     except ConfigError as e:  # it names the URDF; the fix is in the scenario, so that file comes first
         raise ConfigError(f"{source}: {e}") from None
-    q0, path, tool_m, labels = _joint_path(cfg, chain, ik, poses, names, source)
-    _check_collisions(cfg, chain, path, labels, source)
+    q0, path, tool_m, labels = _joint_path(cfg, chain, ik, poses, names, where)
+    _check_collisions(cfg, chain, path, labels, where)
     work = estimate_work(cfg, path, tool_m)
-    _check_work(cfg, work, source)
+    _check_work(cfg, work, where)
     return work
 
 
@@ -95,6 +103,28 @@ def _joint_targets(traj: C.TrajectoryConfig) -> list[tuple[str, list[float]]]:
     if traj.mode == "joints":
         out += [(f"trajectory.joints[{i}]", list(q)) for i, q in enumerate(traj.joints)]
     return out
+
+
+def _namer(source: str, layers: list[tuple[str, dict[str, Any]]] | None) -> Callable[[str], str]:
+    """``field`` -> ``"<who>: field"``, who being the file (or the command line) that holds the field.
+
+    A field is named as the messages name it, ``trajectory.waypoints[1]`` or ``trajectory.poses_file pose
+    3`` (the poses file is the scenario's field); its location for ``config.field_blamer`` is the dotted
+    part with its indexes.
+    """
+    blame = C.field_blamer(source, layers)
+    if blame is None:
+        return lambda field: f"{source}: {field}"
+
+    def where(field: str) -> str:
+        dotted = field.split(" ", 1)[0]
+        loc: list[Any] = []
+        for part in dotted.split("."):
+            name, *indexes = re.split(r"\[(\d+)\]", part)
+            loc += [name, *(int(i) for i in indexes if i)]
+        return f"{blame(tuple(loc), '')}: {field}"
+
+    return where
 
 
 def _check_limits(chain: Chain, q: list[float], where: str) -> None:
@@ -112,7 +142,7 @@ def _joint_path(
     ik: IkSolver,
     poses: list[np.ndarray],
     names: list[str],
-    source: str,
+    where: Callable[[str], str],
 ) -> tuple[np.ndarray, np.ndarray, float, list[str]]:
     """The start, a joint path through every target, the tool's path length and each row's field.
 
@@ -131,7 +161,7 @@ def _joint_path(
     elif traj.mode == "joints":
         q0 = home
     else:
-        q0 = _solve(ik, poses[0], home, f"{source}: {names[0]}")
+        q0 = _solve(ik, poses[0], home, where(names[0]))
     # The run starts at pose 0 without start_joints: messages still count from the file's first pose.
     skipped = 1 if traj.start_joints is None and traj.mode != "joints" else 0
     start_label = names[0] if skipped else "trajectory.start_joints"
@@ -143,7 +173,7 @@ def _joint_path(
         targets = []
         seed = q0
         for T, name in zip(poses, names, strict=True):
-            seed = _solve(ik, T, seed, f"{source}: {name}")
+            seed = _solve(ik, T, seed, where(name))
             targets.append(seed)
     else:
         try:
@@ -157,7 +187,7 @@ def _joint_path(
                 first_index=skipped,
             )
         except CartesianPathError as e:  # its waypoint counts from the file's first pose, as names do
-            raise ConfigError(f"{source}: {all_names[e.waypoint]}: {e}") from None
+            raise ConfigError(f"{where(all_names[e.waypoint])}: {e}") from None
         labels = [start_label]
         for name, a, b in zip(names, (0, *cpath.ends[:-1]), cpath.ends, strict=True):
             labels += [name] * (b - a)
@@ -180,12 +210,13 @@ def _solve(ik: IkSolver, T: np.ndarray, seed: np.ndarray, where: str) -> np.ndar
 
 
 def _check_collisions(
-    cfg: C.ScenarioConfig, chain: Chain, path: np.ndarray, labels: list[str], source: str
+    cfg: C.ScenarioConfig, chain: Chain, path: np.ndarray, labels: list[str], where: Callable[[str], str]
 ) -> None:
     """Targets free of the obstacles and of the robot itself, as the run's planner checks them.
 
-    For waypoints every point of the Cartesian path is checked, but only with obstacles (the run checks
-    nothing else there) or a given ``start_joints``, which the run refuses when it is not free; for joints
+    For waypoints every point of the Cartesian path is checked, but only with obstacles or a given
+    ``start_joints``, which the run refuses when it is not free (the run checks the line for self-collision
+    itself, at its planning: here it would put a PyBullet scene into every validation); for joints
     and poses the start and every target (the planner goes around obstacles between them, or says it
     cannot). ``labels`` names the field of each row of ``path``.
     """
@@ -205,9 +236,9 @@ def _check_collisions(
             if bad is not None:
                 p = fk(chain, path[bad])[:3, 3]
                 what = "; ".join(scene.collisions(path[bad])) or "joint limits"
-                where = "" if bad == 0 else " on the line to it"
+                on_line = "" if bad == 0 else " on the line to it"
                 raise ConfigError(
-                    f"{source}: {labels[bad]}: the tool path collides{where} at ({p[0]:.3f}, {p[1]:.3f}, "
+                    f"{where(labels[bad])}: the tool path collides{on_line} at ({p[0]:.3f}, {p[1]:.3f}, "
                     f"{p[2]:.3f}) m ({what}){_obstacle_hint(scene, path[bad])}"
                 )
             return
@@ -215,7 +246,7 @@ def _check_collisions(
             what = scene.collisions(q)
             if what:
                 hint = _obstacle_hint(scene, q)
-                raise ConfigError(f"{source}: {label}: the robot collides there ({'; '.join(what)}){hint}")
+                raise ConfigError(f"{where(label)}: the robot collides there ({'; '.join(what)}){hint}")
 
 
 def _obstacle_hint(scene: PlanningScene, q: np.ndarray) -> str:
@@ -277,19 +308,19 @@ def estimate_work(cfg: C.ScenarioConfig, path: np.ndarray, tool_m: float) -> Wor
     return Work(sim_s=sim_s, motion_s=motion_s, memory_bytes=memory, binding=binding, moves=moves)
 
 
-def _check_work(cfg: C.ScenarioConfig, work: Work, source: str) -> None:
+def _check_work(cfg: C.ScenarioConfig, work: Work, where: Callable[[str], str]) -> None:
     limit = cfg.sim.max_duration_s
     if work.sim_s > limit:
         settle = f" ({cfg.trajectory.settle_s:g} s after each of {work.moves} moves)"
         held = settle if work.binding == "trajectory.settle_s" else ""
         raise ConfigError(
-            f"{source}: {work.binding}{held}: the motion takes at least {_seconds(work.motion_s)} "
+            f"{where(work.binding)}{held}: the motion takes at least {_seconds(work.motion_s)} "
             f"(with the holds {_seconds(work.sim_s)} of simulated time), more than sim.max_duration_s = "
             f"{limit:g} s: faster limits, a shorter path or a longer sim.max_duration_s (at most 3600 s)"
         )
     if work.memory_bytes > MAX_RUN_BYTES:
         raise ConfigError(
-            f"{source}: sim.max_duration_s: {limit:g} s at controller.rate_hz = {cfg.controller.rate_hz:g} "
+            f"{where('sim.max_duration_s')}: {limit:g} s at controller.rate_hz = {cfg.controller.rate_hz:g} "
             f"and sensors.igps.rate_hz = {cfg.sensors.igps.rate_hz:g} would need about "
             f"{work.memory_bytes / 1e9:.1f} GB, more than {MAX_RUN_BYTES / 1e9:.0f} GB: a shorter "
             "sim.max_duration_s or slower rates"

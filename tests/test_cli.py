@@ -111,6 +111,39 @@ def test_set_overrides_and_shortcuts(short_yaml):
     assert r.exit_code == 2 and "expected KEY=VALUE" in r.output
 
 
+def test_a_geometry_error_names_the_layer_that_holds_the_field(tmp_path):
+    """The checks against the robot (reach, limits, the work) name a field as validation does: a value
+    given with --set as the command line's, one from an extends base as that base's, else the file's."""
+    far = [[0.45, -0.10, 0.25, 1, 0, 0, 0], [1.5, 0.0, 0.25, 1, 0, 0, 0]]
+    base = write_yaml(
+        tmp_path / "base.yaml", {**SHORT, "trajectory": {**SHORT["trajectory"], "waypoints": far}}
+    )
+    child = write_yaml(tmp_path / "child.yaml", {"extends": "base.yaml", "seed": 4})
+    good = write_yaml(tmp_path / "good.yaml", SHORT)
+    unreachable = (
+        "trajectory.waypoints[1]: Cartesian path: waypoint 1 cannot be reached along a straight line"
+    )
+    for path, sets, who in (
+        (
+            good,
+            ["--set", f"trajectory.waypoints={json.dumps(far)}"],
+            f"{good} (the value set on the command line)",
+        ),
+        (child, [], str(base)),
+        (base, [], str(base)),
+    ):
+        r = _invoke("validate", str(path), *sets)
+        assert r.exit_code == 2 and r.output.startswith(f"error: {who}: {unreachable}"), (path, r.output)
+    slow = ["--set", "trajectory.max_tool_speed_m_s=0.001"]
+    r = _invoke("validate", str(good), *slow)
+    given = (
+        f"error: {good} (the value set on the command line): trajectory.max_tool_speed_m_s: the motion takes"
+    )
+    assert r.exit_code == 2 and r.output.startswith(given), r.output
+    r = _invoke("validate", str(good), "--set", "seed=5")
+    assert r.exit_code == 0, r.output  # an unrelated --set blames nothing
+
+
 @pytest.mark.parametrize("command", ["run", "validate"])
 def test_a_cross_field_error_from_set_names_the_command_line(tmp_path, command):
     """controller.rate_hz given by --set broke a rule between fields, and the scenario file was blamed."""

@@ -383,7 +383,7 @@ def plan_batch(
                 blamed = [*named, (where, layers[0][1]), *layers[1:]]
                 cfg = C.validate_dict(merged, where, blamed)
                 C.check_files(cfg, where, blamed)
-                preflight.check_scenario(cfg, where)
+                preflight.check_scenario(cfg, where, blamed)
             except ConfigError as e:
                 problems.append(str(e))
                 continue
