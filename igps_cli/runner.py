@@ -55,7 +55,7 @@ from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_se
 from igps_cli.signals import Interrupted, check_stop
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
 from igps_cli.summary import Expectation, ScoringFacts, SensorCounts, Summary, TrajectoryFacts
-from igps_cli.trajectory import CartesianPath, JointTrajectory, cartesian_path, retime
+from igps_cli.trajectory import CartesianPath, JointTrajectory, cartesian_path, import_toppra, retime
 
 PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
 
@@ -304,8 +304,16 @@ class Simulation:
             ) = stats
 
     def plan_move(self, q_from: np.ndarray, move: Move) -> JointTrajectory:
-        """Joint path and trajectory for one move, timed into planning and parametrization."""
+        """Joint path and trajectory for one move, timed into planning and parametrization.
+
+        The libraries are imported before the clocks start: a process's first move would otherwise count
+        toppra's import (0.4 s, with scipy.interpolate) and OMPL's as planning, ten times the work itself,
+        and the summary's times would depend on what the process had run before.
+        """
         tcfg = self.cfg.trajectory
+        import_toppra()
+        if move.kind != "cartesian":
+            import igps_cli.planning  # noqa: F401 - OMPL, imported here, not timed
         t0 = time.perf_counter()
         if move.kind == "cartesian":
             path = cartesian_path(
