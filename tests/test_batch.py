@@ -255,6 +255,13 @@ def test_statuses_exit_code_and_batch_json(local_batch):
         assert stored["id"] == entry["id"] and stored["status"] == entry["status"]
     assert Path(result.records[0].run_dir).parent == out
     assert (Path(result.records[0].run_dir) / "summary.json").is_file()
+    # The run that diverged made its folder before it did: the record points to what ran, as a CI job
+    # that keeps the failed runs' logs needs (a finished run is one with a summary, not one with a folder).
+    error = result.records[2]
+    assert error.summary is None and Path(error.run_dir).parent == out
+    kept = json.loads((Path(error.run_dir) / "summary.json").read_text())
+    assert kept["status"] == "failed" and "diverged at t =" in kept["error"]
+    assert data["runs"][2]["run_dir"] == error.run_dir
 
 
 def test_only_passing_runs_exit_0(local_batch):
@@ -288,6 +295,7 @@ def test_junit_report(local_batch, tmp_path):
     assert f"measured {measured!r}" in failure.text and "bound >= 0 and <= 0.001" in failure.text
     error = cases[2].find("error")
     assert "diverged at t =" in error.get("message")
+    assert f"run folder: {result.records[2].run_dir}" in cases[2].find("system-out").text
     # Written where asked, folders made.
     B.write_report(tmp_path / "reports" / "junit.xml", text)
     assert ET.parse(tmp_path / "reports" / "junit.xml").getroot().tag == "testsuites"

@@ -254,7 +254,11 @@ def test_compare_json_fails_like_compare_when_every_run_failed(tmp_path):
     assert "failed" in as_json.stderr and "Traceback" not in as_json.stderr + plain.stderr
     assert "UserWarning" not in as_json.stderr + plain.stderr  # no matplotlib noise before the messages
     for compare_json in (tmp_path / "out").glob("*/compare.json"):
-        _strict_json(compare_json.read_text())
+        runs = _strict_json(compare_json.read_text())["runs"]
+        # each failed run points to the folder that keeps what ran before it diverged
+        assert runs and all(
+            r["summary"] is None and (Path(r["run_dir"]) / "summary.json").is_file() for r in runs.values()
+        ), runs
 
 
 def test_tune_kf_fails_when_every_point_failed(tmp_path):

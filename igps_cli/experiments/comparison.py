@@ -262,7 +262,7 @@ def plot_compare(res: CompareResult, path: Path) -> None:
     drawn_desired = False
     for r in res.results:
         strategy, s = r.key.split("/")
-        if s != f"s{seed}" or not r.run_dir:
+        if s != f"s{seed}" or not r.run_dir or r.summary is None:  # a failed run's log stops short
             continue
         _, a = metrics_from_log(Path(r.run_dir) / LOG_NAME)
         t, p_true = a["t"], a["p_true"]

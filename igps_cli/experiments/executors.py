@@ -59,7 +59,11 @@ class Job:
 
 @dataclass(frozen=True)
 class JobResult:
-    """The summary of a finished run, or the error that stopped it."""
+    """The summary of a finished run, or the error that stopped it.
+
+    ``run_dir`` is the run's folder whenever one was made, a failed run's too (its log and summary.json
+    keep what ran up to the error): a finished run is one with a ``summary``, not one with a folder.
+    """
 
     key: str
     summary: Summary | None
@@ -97,7 +101,9 @@ def run_job(job: Job) -> JobResult:
             job.key, r.summary, None, str(r.run_dir) if r.run_dir else None, time.perf_counter() - t0
         )
     except IgpsError as e:
-        return JobResult(job.key, None, str(e), None, time.perf_counter() - t0)
+        # A run that failed once its folder existed keeps what ran there: its folder goes with the error.
+        kept = getattr(e, "igps_run_dir", None)
+        return JobResult(job.key, None, str(e), kept, time.perf_counter() - t0)
 
 
 def _worker_init(parent_pid: int) -> None:
@@ -246,7 +252,7 @@ def run_job_guarded(job: Job) -> JobResult:
             job.key,
             None,
             f"{INTERNAL_ERROR} {bug_line(e, culprit(e), where)}\n{tb}",
-            None,  # no result to read back: the commands plot and score only finished runs
+            getattr(e, "igps_run_dir", None),  # what ran, and the traceback, are kept there
             time.perf_counter() - t0,
         )
 
