@@ -204,6 +204,27 @@ def test_a_run_time_error_of_calibrate_names_the_scenario_file(tmp_path, scenari
     assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
 
 
+def test_calibrate_refuses_a_model_without_a_fixed_tip_joint_before_measuring(tmp_path):
+    """The calibrated tool offset is written into the fixed joint that holds tool0: a controller model
+    whose tool0 is the wrist link itself cannot take it, and must be refused before minutes of measuring."""
+    dropped = ('name="flange"', "wrist_3-flange", "flange-tool0", '<link name="tool0"')
+    kept = [
+        line for line in URDF.read_text().splitlines(keepends=True) if not any(d in line for d in dropped)
+    ]
+    model = tmp_path / "model.urdf"
+    model.write_text("".join(kept).replace("wrist_3_link", "tool0"))
+    robot = {**SHORT["robot"], "controller_urdf": "model.urdf"}
+    path = write_yaml(tmp_path / "scenario.yaml", {**SHORT, "robot": robot})
+    args = ["--poses", "7", "--holdout", "1", "--settle-s", "0.1", "--out", str(tmp_path / "cal")]
+    r = run_cli("calibrate", str(path), *args, cwd=tmp_path)
+    line = _error_line(r)
+    assert line == (
+        f"error: {path}: robot.controller_urdf: {model}: the controller model's tip link 'tool0' is not "
+        "behind a fixed joint"
+    )
+    assert "poses" not in r.stderr.replace(line, "") and not (tmp_path / "cal").exists()  # nothing measured
+
+
 def test_calibrate_still_names_a_joints_file_alone(tmp_path):
     # found with the simulation built (its scene checks the pose), yet the --joints file is at fault
     path = write_yaml(tmp_path / "scenario.yaml", SHORT)

@@ -110,6 +110,27 @@ def _write_origin(origin: ET.Element, T: np.ndarray) -> None:
     origin.set("rpy", urdf_numbers(rpy_from_matrix(T[:3, :3])))
 
 
+def check_tip_joint(urdf_text: str, chain: Chain) -> None:
+    """The model's tip link must hang on a fixed joint: the calibrated tool offset Y is written there.
+
+    Checked before any pose is measured (``igps calibrate``), so a model that cannot take the result is
+    refused at once, not after minutes of measuring; ``write_calibrated_urdf`` relies on it.
+
+    Raises:
+        ConfigError: the tip joint is an arm joint, or not fixed.
+    """
+    root = ET.fromstring(urdf_text)
+    _tip_joint({j.find("child").get("link"): j for j in root.findall("joint")}, chain)  # type: ignore[union-attr]
+
+
+def _tip_joint(by_child: dict, chain: Chain) -> ET.Element:
+    tip = by_child[chain.tip_link]
+    if tip.get("type") != "fixed" or tip.get("name") in JOINT_NAMES:
+        # No fixed frame before the tip: a fixed tip joint would change the link tree; refuse instead.
+        raise ConfigError(f"the controller model's tip link '{chain.tip_link}' is not behind a fixed joint")
+    return tip
+
+
 def write_calibrated_urdf(
     base_text: str, chain: Chain, theta: np.ndarray, note: str, *, compliance: bool
 ) -> str:
@@ -146,10 +167,7 @@ def write_calibrated_urdf(
         if compliance:
             c = float(theta[COMPLIANCE][i])
             ET.SubElement(joints[name], "compliance", rad_per_nm=f"{c:.17g}")
-    tip = by_child[chain.tip_link]
-    if tip.get("type") != "fixed" or tip.get("name") in JOINT_NAMES:
-        # No fixed frame before the tip: a fixed tip joint would change the link tree; refuse instead.
-        raise ConfigError(f"the controller model's tip link '{chain.tip_link}' is not behind a fixed joint")
+    tip = _tip_joint(by_child, chain)
     origin = _origin_of(tip)
     _write_origin(origin, _read_origin(origin) @ _six(theta[TOOL]))
     root.insert(0, ET.Comment(f" {note} "))

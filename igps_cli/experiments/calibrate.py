@@ -42,6 +42,7 @@ from igps_cli.calibration.model import (
     N_PARAMS,
     PARAMETER_NAMES,
     PREFERENCE,
+    check_tip_joint,
     perturbed_chain,
     pose_residuals,
     predict,
@@ -552,6 +553,11 @@ def calibrate(
     say = progress or (lambda _m: None)
     model_urdf = C.controller_urdf(cfg)
     chain = load_chain(model_urdf)
+    try:  # before any pose is measured: a model that cannot take the result is refused at once
+        check_tip_joint(model_urdf.read_text(), chain)
+    except ConfigError as e:
+        field = "robot.controller_urdf" if cfg.robot.controller_urdf is not None else "robot.urdf"
+        raise ConfigError(f"{scenario}: {field}: {model_urdf}: {e}") from None
     n_total = opts.poses + opts.holdout
     per_pose = opts.settle_s + opts.average_window_s
     if opts.drive_rad_s > 0.0:
