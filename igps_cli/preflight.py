@@ -76,6 +76,7 @@ def check_scenario(
     except ConfigError as e:  # it names the URDF only; the scenario's field that chose it comes first
         field = "robot.controller_urdf" if cfg.robot.controller_urdf is not None else "robot.urdf"
         raise ConfigError(f"{where(field)}: {e}") from None
+    _check_arm_joints(cfg, chain, where)
     for field, q in _joint_targets(traj):
         _check_limits(chain, q, where(field))
     rows = C.target_pose_rows(traj)
@@ -103,6 +104,27 @@ def _joint_targets(traj: C.TrajectoryConfig) -> list[tuple[str, list[float]]]:
     if traj.mode == "joints":
         out += [(f"trajectory.joints[{i}]", list(q)) for i, q in enumerate(traj.joints)]
     return out
+
+
+def _check_arm_joints(cfg: C.ScenarioConfig, model: Chain, where: Callable[[str], str]) -> None:
+    """The true robot's URDF must have the UR arm's six joints by name, as a controller model must.
+
+    The simulated world drives them by name (``world.ARM_JOINTS``); a URDF whose joints are named otherwise
+    would otherwise pass every check and stop the run at its set-up. ``model`` is the controller's chain,
+    the true robot's own when there is no ``robot.controller_urdf`` (checked by ``config.check_files``).
+    """
+    from igps_cli.kinematics import JOINT_NAMES
+
+    urdf = cfg.robot.urdf
+    try:
+        chain = model if cfg.robot.controller_urdf is None else load_chain(urdf)
+    except ConfigError as e:
+        raise ConfigError(f"{where('robot.urdf')}: {e}") from None
+    if chain.joint_names != JOINT_NAMES:
+        raise ConfigError(
+            f"{where('robot.urdf')}: {urdf}: the chain base_link -> tool0 has joints "
+            f"{list(chain.joint_names)}, expected {list(JOINT_NAMES)}"
+        )
 
 
 def _namer(source: str, layers: list[tuple[str, dict[str, Any]]] | None) -> Callable[[str], str]:

@@ -274,6 +274,21 @@ def test_a_scenario_urdf_the_kinematics_refuse_names_the_scenario_and_field(tmp_
     assert not any((tmp_path / d).exists() for d in ("runs", "cmp", "batch"))
 
 
+@pytest.mark.parametrize("controller", [None, str(URDF)], ids=["alone", "beside-a-controller-model"])
+def test_a_true_robot_urdf_with_renamed_arm_joints_is_refused_up_front(tmp_path, controller):
+    """The world drives the arm's joints by name: a robot.urdf naming one otherwise is bad input before the
+    run, also when the controller has a model of its own (before, the run stopped at its set-up)."""
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(URDF.read_text().replace("elbow_joint", "elbow"))
+    robot = {**SHORT["robot"], "urdf": "arm.urdf", **({"controller_urdf": controller} if controller else {})}
+    path = write_yaml(tmp_path / "scenario.yaml", {**SHORT, "robot": robot})
+    for command in (["validate", str(path)], ["run", str(path), "--out", str(tmp_path / "runs")]):
+        line = _error_line(run_cli(*command, cwd=tmp_path))
+        assert line.startswith(f"error: {path}: robot.urdf: {urdf}: the chain base_link -> tool0 has joints ")
+        assert "'elbow'" in line and "expected [" in line
+    assert not (tmp_path / "runs").exists()
+
+
 def test_a_scenario_urdf_pybullet_refuses_is_bad_input_at_the_run(tmp_path):
     """Two links of one name pass the kinematics' own reading (and ``validate``) but not PyBullet's parser:
     the run must say so as bad input (exit 2, the file and field), not as a bug of igps (exit 3)."""
