@@ -1464,7 +1464,7 @@ def _check_urdf_document(path: Path, where: str) -> None:
 
 def check_controller_urdf(path: Path, where: str) -> None:
     """A controller model must be a readable URDF with the UR5's six arm joints from base_link to tool0."""
-    from igps_cli.kinematics import JOINT_NAMES, load_chain
+    from igps_cli.kinematics import load_chain
 
     if not path.is_file():
         raise ConfigError(f"{where}: no such file: {path}")
@@ -1472,9 +1472,16 @@ def check_controller_urdf(path: Path, where: str) -> None:
         chain = load_chain(path)
     except ConfigError as e:
         raise ConfigError(f"{where}: not a usable URDF: {e}") from None
-    if chain.joint_names != JOINT_NAMES:
+    check_arm_joint_names(chain.joint_names, path, where)
+
+
+def check_arm_joint_names(names: tuple[str, ...], path: Path, where: str) -> None:
+    """The chain base_link -> tool0 of ``path`` must be the UR arm's six joints, by name, in order."""
+    from igps_cli.kinematics import JOINT_NAMES
+
+    if names != JOINT_NAMES:
         raise ConfigError(
-            f"{where}: {path}: the chain base_link -> tool0 has joints {list(chain.joint_names)}, "
+            f"{where}: {path}: the chain base_link -> tool0 has joints {list(names)}, "
             f"expected {list(JOINT_NAMES)}"
         )
 

@@ -113,18 +113,12 @@ def _check_arm_joints(cfg: C.ScenarioConfig, model: Chain, where: Callable[[str]
     would otherwise pass every check and stop the run at its set-up. ``model`` is the controller's chain,
     the true robot's own when there is no ``robot.controller_urdf`` (checked by ``config.check_files``).
     """
-    from igps_cli.kinematics import JOINT_NAMES
-
     urdf = cfg.robot.urdf
     try:
         chain = model if cfg.robot.controller_urdf is None else load_chain(urdf)
     except ConfigError as e:
         raise ConfigError(f"{where('robot.urdf')}: {e}") from None
-    if chain.joint_names != JOINT_NAMES:
-        raise ConfigError(
-            f"{where('robot.urdf')}: {urdf}: the chain base_link -> tool0 has joints "
-            f"{list(chain.joint_names)}, expected {list(JOINT_NAMES)}"
-        )
+    C.check_arm_joint_names(chain.joint_names, urdf, where("robot.urdf"))
 
 
 def _namer(source: str, layers: list[tuple[str, dict[str, Any]]] | None) -> Callable[[str], str]:
