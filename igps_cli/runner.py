@@ -23,7 +23,6 @@ import numpy as np
 from igps_cli import config as C
 from igps_cli.control import IntegralAction, JointControlLaw
 from igps_cli.errors import (
-    CartesianPathError,
     IgpsError,
     OutputError,
     PlanningError,
@@ -55,7 +54,14 @@ from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_se
 from igps_cli.signals import Interrupted, check_stop
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
 from igps_cli.summary import Expectation, ScoringFacts, SensorCounts, Summary, TrajectoryFacts
-from igps_cli.trajectory import CartesianPath, JointTrajectory, cartesian_path, import_toppra, retime
+from igps_cli.trajectory import (
+    CartesianPath,
+    JointTrajectory,
+    cartesian_path,
+    import_toppra,
+    retime,
+    unreachable_line,
+)
 
 PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
 
@@ -390,13 +396,9 @@ class Simulation:
         q = path.q[row]
         what = "; ".join(self.scene.collisions(q)) or "joint limits"
         w = next(k for k, end in enumerate(path.ends) if end >= row)
-        p = fk(self.chain, q)[:3, 3]
-        frac = max(row - 1, 0) / max(len(path.q) - 1, 1)
-        raise CartesianPathError(
-            f"Cartesian path: waypoint {first_index + w} cannot be reached along a straight line: the robot "
-            f"collides ({what}) at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m; {100 * frac:.1f} % of the path "
-            "achieved",
-            first_index + w,
+        achieved = max(row - 1, 0) / max(len(path.q) - 1, 1)
+        raise unreachable_line(
+            first_index + w, f"the robot collides ({what})", fk(self.chain, q)[:3, 3], achieved
         )
 
     def check_trajectory(self, traj: JointTrajectory, index: int) -> None:

@@ -115,6 +115,19 @@ def interpolate_poses(
     return out
 
 
+def unreachable_line(waypoint: int, reason: str, p: np.ndarray, achieved: float) -> CartesianPathError:
+    """The error of a Cartesian path stopped on the line to ``waypoint``: why, where (m), how far it got.
+
+    One wording for every reason a line cannot be followed, found by the IK here or by the run's collision
+    check (``runner.Simulation.check_cartesian_path``).
+    """
+    return CartesianPathError(
+        f"Cartesian path: waypoint {waypoint} cannot be reached along a straight line: {reason} at "
+        f"({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m; {100 * achieved:.1f} % of the path achieved",
+        waypoint,
+    )
+
+
 def cartesian_path(
     ik: IkSolver,
     q_start: np.ndarray,
@@ -155,14 +168,7 @@ def cartesian_path(
                 if np.linalg.norm(q_next - q) > jump_threshold * max(float(steps.mean()), 1e-12):
                     reason = f"joint step over trajectory.jump_threshold = {jump_threshold:g} x the mean step"
             if reason is not None:
-                frac = (len(rows) - 1) / total
-                p = T[:3, 3]
-                raise CartesianPathError(
-                    f"Cartesian path: waypoint {first_index + w} cannot be reached along a straight line: "
-                    f"{reason} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m; "
-                    f"{100 * frac:.1f} % of the path achieved",
-                    first_index + w,
-                )
+                raise unreachable_line(first_index + w, reason, T[:3, 3], (len(rows) - 1) / total)
             q = q_next
             rows.append(q)
         ends.append(len(rows) - 1)
