@@ -383,8 +383,9 @@ class Simulation:
         """A Cartesian path's IK rows must be free of self-collision and obstacles, as a planned path is.
 
         OMPL's joint moves are planned around the robot's own links; a straight line of the tool was not,
-        and without this a line through the arm's own base would be simulated as if the links were not
-        there (the true robot's links do not collide with each other). Checked on the rows, before the
+        and in a scenario without obstacles (where neither the preflight nor ``check_trajectory`` looks at
+        the line) one through the arm's own base would be simulated as if the links were not there (the
+        true robot's links do not collide with each other). Checked on the rows, before the
         retiming, so the error can name the waypoint whose line collides, as an unreachable one is named.
 
         Raises:
