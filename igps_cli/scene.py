@@ -50,8 +50,7 @@ from typing import Literal
 
 import numpy as np
 
-from igps_cli.errors import ConfigError, first_line
-from igps_cli.world import bullet_stdout_silenced, import_pybullet
+from igps_cli.world import bullet_stdout_silenced, import_pybullet, urdf_refused
 
 p = import_pybullet()
 
@@ -174,8 +173,8 @@ class PlanningScene:
                 self._robot = p.loadURDF(
                     str(urdf_path), useFixedBase=True, flags=p.URDF_USE_SELF_COLLISION, physicsClientId=cid
                 )
-        except p.error as e:  # bad input (see world._load), not a bug
-            raise ConfigError(f"{urdf_path}: PyBullet cannot load this URDF ({first_line(str(e))})") from None
+        except p.error as e:  # bad input, not a bug
+            raise urdf_refused(str(urdf_path), e) from None
         robot = self._robot
         n = p.getNumJoints(robot, physicsClientId=cid)
         infos = [p.getJointInfo(robot, j, physicsClientId=cid) for j in range(n)]

@@ -209,9 +209,14 @@ def _load(p, client: int, urdf_text: str, flags: int, what: str) -> int:
         with bullet_stdout_silenced():
             return p.loadURDF(path, useFixedBase=True, flags=flags, physicsClientId=client)
     except p.error as e:
-        raise ConfigError(f"{what}: PyBullet cannot load this URDF ({first_line(str(e))})") from None
+        raise urdf_refused(what, e) from None
     finally:
         os.unlink(path)
+
+
+def urdf_refused(what: str, e: Exception) -> ConfigError:
+    """PyBullet's parser refused a URDF that ``load_chain`` and the scenario's checks let pass: bad input."""
+    return ConfigError(f"{what}: PyBullet cannot load this URDF ({first_line(str(e))})")
 
 
 class World:
