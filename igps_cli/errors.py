@@ -4,6 +4,9 @@ The CLI catches only these and turns them into one message and exit code 2; anyt
 its traceback.
 """
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 
 def first_line(text: str | None) -> str:
     """What a one-line report of an error shows: its first non-blank line ("" for none).
@@ -72,6 +75,21 @@ def name_source(e: IgpsError, source: str) -> None:
     """
     if not isinstance(e, OutputError):
         e.args = (named(str(e), source),)
+
+
+@contextmanager
+def naming_errors(source: str | None) -> Iterator[None]:
+    """Within it, an ``IgpsError`` names ``source`` first (``name_source``); None leaves errors as raised.
+
+    For what simulates a scenario outside ``run_scenario`` (calibrate's measuring, tune-kf's
+    ``--measure-r``): its errors name the file as a run's do.
+    """
+    try:
+        yield
+    except IgpsError as e:
+        if source is not None:
+            name_source(e, source)
+        raise
 
 
 class CartesianPathError(PlanningError):

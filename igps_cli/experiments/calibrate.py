@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -48,7 +47,7 @@ from igps_cli.calibration.model import (
     predict,
     write_calibrated_urdf,
 )
-from igps_cli.errors import ConfigError, IgpsError, name_source
+from igps_cli.errors import ConfigError, naming_errors
 from igps_cli.io.run_folder import write_json, write_text
 from igps_cli.kinematics import Chain, fk_batch, load_chain
 
@@ -506,21 +505,6 @@ def check_pose_count(n_poses: int, n_params: int, joints_source: Path | str | No
         )
 
 
-@contextmanager
-def _scenario_errors(source: str | None) -> Iterator[None]:
-    """An error of simulating the scenario names its file first, as a run's does (``name_source``).
-
-    Only around the simulation: calibrate's own checks (``--poses``, ``--joints``, ``--holdout``, ...) name
-    the option at fault, and the scenario file in front of them would send the user to the wrong place.
-    """
-    try:
-        yield
-    except IgpsError as e:
-        if source is not None:
-            name_source(e, source)
-        raise
-
-
 def calibrate(
     cfg: C.ScenarioConfig,
     opts: CalibrationOptions,
@@ -556,8 +540,7 @@ def calibrate(
     try:  # before any pose is measured: a model that cannot take the result is refused at once
         check_tip_joint(model_urdf.read_text(), chain)
     except ConfigError as e:
-        field = "robot.controller_urdf" if cfg.robot.controller_urdf is not None else "robot.urdf"
-        raise ConfigError(f"{scenario}: {field}: {model_urdf}: {e}") from None
+        raise ConfigError(f"{scenario}: {C.controller_urdf_field(cfg)}: {model_urdf}: {e}") from None
     n_total = opts.poses + opts.holdout
     per_pose = opts.settle_s + opts.average_window_s
     if opts.drive_rad_s > 0.0:
@@ -573,7 +556,7 @@ def calibrate(
         f"{cfg.name} (calibration)",
     )
     w = _weights(cfg, opts)
-    with _scenario_errors(source):
+    with naming_errors(source):
         sim = Simulation(sim_cfg, NullRecorder(), strategy_factory=_recorder_strategy())
     payload_text = nominal_with_payload_urdf(model_urdf, cfg.robot)
     gravity = NominalDynamics(model_urdf, payload_text)
@@ -583,7 +566,7 @@ def calibrate(
             return _gravity_torques(gravity, Q)
 
         rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 15]))
-        with _scenario_errors(source):
+        with naming_errors(source):
             box = scenario_joint_range(cfg, sim.ik)
         box = box + np.array([-opts.spread_rad, opts.spread_rad])
         if joints is not None:
@@ -621,7 +604,7 @@ def calibrate(
             f"{len(Q_cal)} poses, {len(kept)} identifiable parameters, "
             f"condition number {obs.condition_number:.1f}"
         )
-        with _scenario_errors(source):  # a hold that diverges, a drive the controller cannot follow
+        with naming_errors(source):  # a hold that diverges, a drive the controller cannot follow
             m_cal = measure(sim, Q_cal, opts)
             m_hold = measure(sim, Q_hold, opts)
         check_measured_count(len(m_cal.kept), len(Q_cal), len(kept), given)

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from igps_cli import config as C
-from igps_cli.errors import ConfigError, IgpsError, name_source
+from igps_cli.errors import ConfigError, naming_errors
 from igps_cli.estimation.models import FILTER_MODELS
 from igps_cli.estimation.properties import filter_properties
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
@@ -596,7 +596,7 @@ def measure_r(
                     self.ik_q.append(q)
 
     static = C.with_overrides(cfg, {"strategy": "none"}, "measure-r")
-    try:
+    with naming_errors(source):  # the hold is a run of the scenario: its errors name the file as a run's
         sim = Simulation(static, NullRecorder(), strategy_factory=_Recording)
         rec = sim.strategy
         try:
@@ -608,10 +608,6 @@ def measure_r(
             sim.hold(q0, duration_s, scored=None)
         finally:
             sim.close()
-    except IgpsError as e:
-        if source is not None:
-            name_source(e, source)  # the hold is a run of the scenario: its errors name the file as a run's
-        raise
     enc, ik = np.array(rec.enc), np.array(rec.ik_q)
     return {
         "encoder_var_rad2": enc.var(axis=0, ddof=1).tolist(),
