@@ -1491,6 +1491,11 @@ def controller_urdf(cfg: ScenarioConfig) -> Path:
     return cfg.robot.controller_urdf or cfg.robot.urdf
 
 
+def controller_urdf_field(cfg: ScenarioConfig) -> str:
+    """The scenario field that chose ``controller_urdf(cfg)``, for the messages about that URDF."""
+    return "robot.controller_urdf" if cfg.robot.controller_urdf is not None else "robot.urdf"
+
+
 def with_overrides(
     cfg: ScenarioConfig, overrides: Mapping[str, Any], source: str = "override"
 ) -> ScenarioConfig:

@@ -74,8 +74,7 @@ def check_scenario(
     try:
         chain = load_chain(model_urdf)
     except ConfigError as e:  # it names the URDF only; the scenario's field that chose it comes first
-        field = "robot.controller_urdf" if cfg.robot.controller_urdf is not None else "robot.urdf"
-        raise ConfigError(f"{where(field)}: {e}") from None
+        raise ConfigError(f"{where(C.controller_urdf_field(cfg))}: {e}") from None
     _check_arm_joints(cfg, chain, where)
     for field, q in _joint_targets(traj):
         _check_limits(chain, q, where(field))
