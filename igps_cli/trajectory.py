@@ -269,13 +269,15 @@ class _Limits:
             if ratio[j] > 1.0 + 1e-9 and (worst is None or ratio[j] > worst[1]):
                 worst = (f"{JOINT_NAMES[j]}'s {name} limit", float(ratio[j]))
         if self.tool_speed_m_s is not None and chain is not None:
-            v_tool = np.linalg.norm(
-                np.einsum("nij,nj->ni", jacobian_batch(chain, traj.q)[:, :3], traj.qd), axis=1
-            )
-            ratio_tool = float(v_tool.max()) / self.tool_speed_m_s
+            ratio_tool = float(_tool_speeds(chain, traj.q, traj.qd).max()) / self.tool_speed_m_s
             if ratio_tool > 1.0 + 1e-9 and (worst is None or ratio_tool > worst[1]):
                 worst = ("the tool-speed limit (trajectory.max_tool_speed_m_s)", ratio_tool)
         return worst
+
+
+def _tool_speeds(chain: Chain, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """The tool's linear speed |J_v(q) dq| at each row of ``q`` (N, 6), for joint velocities ``dq``."""
+    return np.linalg.norm(np.einsum("nij,nj->ni", jacobian_batch(chain, q)[:, :3], dq), axis=1)
 
 
 def _parametrize(
@@ -304,9 +306,7 @@ def _parametrize(
         v_tool = limits.tool_speed_m_s * 0.95
         # Tool speed per unit path speed at every gridpoint, in one batch (toppra asks point by point).
         dq_grid = spline(grid, 1)
-        speed_per_s = np.linalg.norm(
-            np.einsum("nij,nj->ni", jacobian_batch(chain, spline(grid))[:, :3], dq_grid), axis=1
-        )
+        speed_per_s = _tool_speeds(chain, spline(grid), dq_grid)
         lim_grid = np.minimum(
             np.abs(dq_grid) * (v_tool / np.maximum(speed_per_s, 1e-12))[:, None] + 1e-9, vlim
         )
