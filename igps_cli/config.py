@@ -1316,6 +1316,28 @@ def field_blamer(
     return blame
 
 
+def field_namer(source: str, layers: list[tuple[str, dict[str, Any]]] | None) -> Callable[[str], str]:
+    """``field`` -> ``"<who>: field"``, who being the file (or the command line) that holds the field.
+
+    A field is named as the messages name it, ``trajectory.waypoints[1]`` or ``trajectory.poses_file pose
+    3`` (the poses file is the scenario's field); its location for ``field_blamer`` is the dotted
+    part with its indexes.
+    """
+    blame = field_blamer(source, layers)
+    if blame is None:
+        return lambda field: f"{source}: {field}"
+
+    def where(field: str) -> str:
+        dotted = field.split(" ", 1)[0]
+        loc: list[Any] = []
+        for part in dotted.split("."):
+            name, *indexes = re.split(r"\[(\d+)\]", part)
+            loc += [name, *(int(i) for i in indexes if i)]
+        return f"{blame(tuple(loc), '')}: {field}"
+
+    return where
+
+
 #: ``kind:`` of the thesis's filter-test files (``igps kf-test``), which are not scenarios
 KF_TEST_KIND = "kf_test"
 
@@ -1388,24 +1410,20 @@ def check_files(
     ``layers`` (as ``validate_dict`` takes them): a path given with ``--set`` is named as the command
     line's, one from an ``extends`` base as that file's, like a wrong value.
     """
-    blame = field_blamer(source, layers)
-
-    def where(*loc: str) -> str:
-        return f"{blame(loc, '') if blame is not None else source}: {'.'.join(loc)}"
-
+    where = field_namer(source, layers)
     if not cfg.robot.urdf.is_file():
-        raise ConfigError(f"{where('robot', 'urdf')}: no such file: {cfg.robot.urdf}")
-    _check_urdf_document(cfg.robot.urdf, where("robot", "urdf"))
+        raise ConfigError(f"{where('robot.urdf')}: no such file: {cfg.robot.urdf}")
+    _check_urdf_document(cfg.robot.urdf, where("robot.urdf"))
     if cfg.robot.controller_urdf is not None:
-        check_controller_urdf(cfg.robot.controller_urdf, where("robot", "controller_urdf"))
+        check_controller_urdf(cfg.robot.controller_urdf, where("robot.controller_urdf"))
     pf = cfg.trajectory.poses_file
     if pf is not None:
         if not pf.is_file():
-            raise ConfigError(f"{where('trajectory', 'poses_file')}: no such file: {pf}")
+            raise ConfigError(f"{where('trajectory.poses_file')}: no such file: {pf}")
         try:
             read_poses_file(pf)
         except ConfigError as e:
-            raise ConfigError(f"{where('trajectory', 'poses_file')}: {e}") from None
+            raise ConfigError(f"{where('trajectory.poses_file')}: {e}") from None
 
 
 def target_pose_rows(traj: TrajectoryConfig) -> list[list[float]]:

@@ -14,7 +14,6 @@ joint targets (self-collision), so ``igps validate`` of a waypoint scenario stay
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -67,7 +66,7 @@ def check_scenario(
     Returns:
         The work estimate (for reports and tests).
     """
-    where = _namer(source, layers)
+    where = C.field_namer(source, layers)
     traj = cfg.trajectory
     # The controller's model (nominal, or robot.controller_urdf): what the run's planner and IK know.
     model_urdf = C.controller_urdf(cfg)
@@ -118,28 +117,6 @@ def _check_arm_joints(cfg: C.ScenarioConfig, model: Chain, where: Callable[[str]
     except ConfigError as e:
         raise ConfigError(f"{where('robot.urdf')}: {e}") from None
     C.check_arm_joint_names(chain.joint_names, urdf, where("robot.urdf"))
-
-
-def _namer(source: str, layers: list[tuple[str, dict[str, Any]]] | None) -> Callable[[str], str]:
-    """``field`` -> ``"<who>: field"``, who being the file (or the command line) that holds the field.
-
-    A field is named as the messages name it, ``trajectory.waypoints[1]`` or ``trajectory.poses_file pose
-    3`` (the poses file is the scenario's field); its location for ``config.field_blamer`` is the dotted
-    part with its indexes.
-    """
-    blame = C.field_blamer(source, layers)
-    if blame is None:
-        return lambda field: f"{source}: {field}"
-
-    def where(field: str) -> str:
-        dotted = field.split(" ", 1)[0]
-        loc: list[Any] = []
-        for part in dotted.split("."):
-            name, *indexes = re.split(r"\[(\d+)\]", part)
-            loc += [name, *(int(i) for i in indexes if i)]
-        return f"{blame(tuple(loc), '')}: {field}"
-
-    return where
 
 
 def _check_limits(chain: Chain, q: list[float], where: str) -> None:
