@@ -495,21 +495,16 @@ def compare(
 
 
 def _say_run_errors(row: str, errors: Iterable[str]) -> None:
-    """A compare row's failed runs, one message each (``_run_error``), on stderr."""
-    for e in errors:
-        message = escape(_run_error(e))
-        err_console.print(f"[bold red]{row} failed:[/] {message}", highlight=False, soft_wrap=True)
+    """A compare row's failed runs, one message each, on stderr (``executors.error_text``).
 
-
-def _run_error(error: str) -> str:
-    """A compare run's error as printed: a bug's first line, any other error whole.
-
-    A bug's traceback is in compare.json and the run folder's traceback.txt, and on the terminal it is no
-    message; a worker's validation can list several problems, one a line, and each is the user's to read.
+    A bug's traceback is in compare.json and the run folder's traceback.txt: on the terminal it is its
+    first line; any other error is printed whole.
     """
-    from igps_cli.experiments.executors import INTERNAL_ERROR
+    from igps_cli.experiments.executors import error_text
 
-    return first_line(error) if error.startswith(INTERNAL_ERROR) else error.strip()
+    for e in errors:
+        message = escape(error_text(e))
+        err_console.print(f"[bold red]{row} failed:[/] {message}", highlight=False, soft_wrap=True)
 
 
 def _compare_sensors(

@@ -326,13 +326,13 @@ def test_compare_json_names_its_folder(short_yaml, tmp_path):
 def test_compare_cuts_a_bugs_traceback_but_prints_a_users_errors_whole():
     """Its failed-run lines were cut to their first line whatever the error: a worker's validation lists its
     problems one a line, and only the first was shown."""
-    from igps_cli.cli import _run_error
-    from igps_cli.experiments.executors import INTERNAL_ERROR
+    from igps_cli.experiments.executors import INTERNAL_ERROR, error_text, is_bug
 
     head = f"{INTERNAL_ERROR} KeyError: 'x' (traceback saved to /r/traceback.txt)"
-    assert _run_error(f"{head}\nTraceback (most recent call last):\n  ...\n") == head
+    assert error_text(f"{head}\nTraceback (most recent call last):\n  ...\n") == head
     problems = "s.yaml: sensors.igps.rate_hz: must be > 0\ns.yaml: controller.rate_hz: must be > 0\n"
-    assert _run_error(problems) == problems.strip()
+    assert error_text(problems) == problems.strip()
+    assert is_bug(head) and not is_bug(problems) and not is_bug(None) and error_text(None) == ""
 
 
 def _compare_row(strategy: str, runs: int = 1):

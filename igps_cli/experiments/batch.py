@@ -42,10 +42,10 @@ from igps_cli import config as C
 from igps_cli import preflight
 from igps_cli.errors import ConfigError, InvalidBatch, OutputError, first_line
 from igps_cli.experiments.executors import (
-    INTERNAL_ERROR,
     Execute,
     Job,
     JobResult,
+    is_bug,
     make_executor,
 )
 from igps_cli.experiments.pool_server import default_jobs
@@ -471,7 +471,7 @@ class BatchResult:
 
         (2 is ``InvalidBatch``.) A bug is what ``run_job_guarded`` reports as an internal error.
         """
-        if any((r.error or "").startswith(INTERNAL_ERROR) for r in self.records):
+        if any(is_bug(r.error) for r in self.records):
             return 3
         return 0 if self.failed == 0 and self.errors == 0 else 1
 

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from igps_cli import config as C
-from igps_cli.errors import ConfigError, IgpsError, first_line
-from igps_cli.experiments.executors import INTERNAL_ERROR, LOCAL, Job, JobResult
+from igps_cli.errors import ConfigError, IgpsError
+from igps_cli.experiments.executors import LOCAL, Job, JobResult, error_text, is_bug
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import (
@@ -361,10 +361,8 @@ def run_budget(
             write_json(folder / "runs" / f"{r.key}.json", r.summary.to_dict())
             done[r.key] = r.summary
         else:
-            # a bug's error carries its traceback after its first line: the line alone here, the file has it
-            is_bug = (r.error or "").startswith(INTERNAL_ERROR)
-            bug = bug or is_bug
-            errors.append(f"{r.key}: {first_line(r.error) if is_bug else (r.error or '').strip()}")
+            bug = bug or is_bug(r.error)
+            errors.append(f"{r.key}: {error_text(r.error)}")  # a bug's line alone: its file has the traceback
         if on_result is not None:
             on_result(r)
     if errors:

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Literal
 
 from igps_cli import config as C
-from igps_cli.errors import IgpsError, bug_line
+from igps_cli.errors import IgpsError, bug_line, first_line
 from igps_cli.experiments.pool_server import default_jobs, pool_context
 from igps_cli.io.run_folder import save_run_traceback, save_traceback
 from igps_cli.signals import check_stop
@@ -222,6 +222,19 @@ class ExecutorError(IgpsError):
 
 #: how a bug in a run starts its error text (``batch`` exits 3 on one)
 INTERNAL_ERROR = "internal error:"
+
+
+def is_bug(error: str | None) -> bool:
+    """Whether a run's error text is a bug's (``run_job_guarded``'s), not one of the scenario's."""
+    return (error or "").startswith(INTERNAL_ERROR)
+
+
+def error_text(error: str | None) -> str:
+    """A failed run's error as printed: a bug's first line (its traceback is saved), any other error whole.
+
+    A worker's validation can list several problems, one a line, and each is the user's to read.
+    """
+    return first_line(error) if is_bug(error) else (error or "").strip()
 
 
 def run_job_guarded(job: Job) -> JobResult:
