@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
 
-from igps_cli.errors import ConfigError, IgpsError, bug_line, first_line
+from igps_cli.errors import ConfigError, IgpsError, bug_line, first_line, runs_text
 from igps_cli.io.run_folder import dumps
 
 if TYPE_CHECKING:
@@ -708,7 +708,7 @@ def tune_kf(
         console.print(render.tune_table(cfg.name, cfg.strategy, result, grid))
         resumed = result.total - result.computed
         console.print(
-            f"{result.computed} runs computed"
+            f"{runs_text(result.computed)} computed"
             + (f", {resumed} resumed" if resumed > 0 else "")
             + f"; sweep folder {result.out_dir} (tune.json, tune.csv, tune.png)",
             highlight=False,

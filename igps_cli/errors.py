@@ -17,6 +17,11 @@ def first_line(text: str | None) -> str:
     return (text or "").strip().partition("\n")[0].rstrip()
 
 
+def runs_text(n: int) -> str:
+    """``"1 run"``, ``"8 runs"``: a count of runs as the batch and tune-kf summaries print it."""
+    return f"{n} run" if n == 1 else f"{n} runs"
+
+
 def bug_line(e: BaseException, whose: str, where: str | None) -> str:
     """A bug's report after ``internal error:``: its type, first line, whose bug, where its traceback is.
 

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING
 from rich.markup import escape
 from rich.table import Table
 
+from igps_cli.errors import runs_text
+
 if TYPE_CHECKING:
     from igps_cli.experiments.batch import BatchResult, TableRow
     from igps_cli.experiments.budget import BudgetResult
@@ -210,7 +212,7 @@ def tune_table(name: str, strategy: str, result: TuneResult, grid: Grid) -> Tabl
 def batch_table(result: BatchResult, rows: list[TableRow]) -> Table:
     """``igps batch``'s table, one row per run in plan order."""
     table = Table(
-        title=f"igps batch: {len(rows)} runs, {result.passed} passed, {result.failed} failed, "
+        title=f"igps batch: {runs_text(len(rows))}, {result.passed} passed, {result.failed} failed, "
         f"{result.errors} errors ({result.computed} computed, {result.reused} reused)",
         title_justify="left",
     )

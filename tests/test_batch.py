@@ -305,6 +305,7 @@ def test_markdown_summary_has_the_table(local_batch):
     _, _, result, _ = local_batch
     md = B.markdown_summary(result)
     lines = md.splitlines()
+    assert lines[2].startswith("3 runs: 1 passed, 1 failed, 1 errors (3 computed, 0 reused; ")
     header = next(i for i, line in enumerate(lines) if line.startswith("| ") and "scenario" in line)
     assert "path RMS (mm)" in lines[header] and "expectations" in lines[header]
     assert set(lines[header + 1]) <= set("|:-")
@@ -796,6 +797,7 @@ def test_cli_refuses_a_report_over_the_batch_records(tmp_path):
     out = tmp_path / "out"
     r = run_cli("batch", str(f), "--out", str(out), "--quiet")
     assert r.returncode == 0, r.stderr
+    assert "igps batch: 1 run, 1 passed" in r.stdout  # one run, not "1 runs"
     (result,) = (out / "results").glob("*.json")
     records = {p: p.read_bytes() for p in (out / "batch.json", result)}
     runs = sorted(p.name for p in out.iterdir())

@@ -40,7 +40,7 @@ from xml.etree import ElementTree as ET
 
 from igps_cli import config as C
 from igps_cli import preflight
-from igps_cli.errors import ConfigError, InvalidBatch, OutputError, first_line
+from igps_cli.errors import ConfigError, InvalidBatch, OutputError, first_line, runs_text
 from igps_cli.experiments.executors import (
     Execute,
     Job,
@@ -907,8 +907,9 @@ def markdown_summary(result: BatchResult, title: str = "igps batch") -> str:
     icon = {"passed": "✅", "failed": "❌", "error": "💥"}
     head = (
         f"## {title}: {'✅ all passed' if result.exit_code == 0 else '❌ failures'}\n\n"
-        f"{len(result.records)} runs: {result.passed} passed, {result.failed} failed, {result.errors} errors"
-        f" ({result.computed} computed, {result.reused} reused; {result.wall_s:.1f} s)\n"
+        f"{runs_text(len(result.records))}: {result.passed} passed, {result.failed} failed, "
+        f"{result.errors} errors ({result.computed} computed, {result.reused} reused; "
+        f"{result.wall_s:.1f} s)\n"
     )
     cols = [
         "",
