@@ -786,7 +786,7 @@ class Simulation:
         out: dict[str, int] = {}
         for sensor in self.sensors.values():
             out.update(sensor.counts())
-        out["corrections"] = self.strategy.corrections
+        out.update(self.strategy.counts())
         out.update(self.estimation.counts() if self.estimation is not None else {"ik_failures": 0})
         return out
 

@@ -229,3 +229,18 @@ def write_yaml_tmp(data: dict):
     from pathlib import Path
 
     return write_yaml(Path(tempfile.mkdtemp()) / "s.yaml", data)
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.25])
+def test_joint_traj_counts_match_its_logged_corrections(tmp_path, delay_s):
+    """Computed corrections = those logged on /strategy/correction + those still inside delay_s at the end."""
+    from igps_cli.io.readers import topic_counts
+
+    data = {**SHORT, "strategy": "joint_traj", "joint_traj": {"setpoint_hz": 10.0, "delay_s": delay_s}}
+    r = run_scenario(load_config(write_yaml(tmp_path / "j.yaml", data)), out_dir=tmp_path / "runs")
+    counts = r.summary.sensors.extra
+    logged = topic_counts(r.run_dir / "log.mcap")["/strategy/correction"]
+    pending = counts["corrections_pending_at_end"]
+    assert counts["corrections"] == logged + pending
+    # at 10 Hz, 0.25 s of delay holds two or three computed corrections back; without one, none
+    assert pending in ((2, 3) if delay_s else (0,))

@@ -163,6 +163,14 @@ class Strategy:
     def after_move(self, move: Move, k: int) -> None:
         """Hook after a move has settled, at physics tick ``k``."""
 
+    def counts(self) -> dict[str, int]:
+        """The strategy's counters for summary.json's ``sensors``: ``corrections`` it computed.
+
+        A strategy whose corrections take effect later (joint_traj's ``delay_s``) adds how many had not yet
+        when the run ended, so the count can be matched with ``/strategy/correction``'s messages.
+        """
+        return {"corrections": self.corrections}
+
     def control_law(self) -> JointControlLaw | None:
         """The joint controller's law this structure brings, or None for the ``controller:`` section's.
 

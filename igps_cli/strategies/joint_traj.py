@@ -63,6 +63,13 @@ class JointTraj(Strategy):
         self.applied = np.zeros(6)  # the correction in effect now
         self._pending: list[tuple[int, np.ndarray]] = []  # (tick it takes effect, correction)
 
+    def counts(self) -> dict[str, int]:
+        """``corrections`` computed, and of them ``corrections_pending_at_end``: still inside ``delay_s``.
+
+        Only the ones that took effect are logged on ``/strategy/correction``: computed = logged + pending.
+        """
+        return super().counts() | {"corrections_pending_at_end": len(self._pending)}
+
     def setpoint(self, tick: Tick, q_d: np.ndarray, qd_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Correct the set-point by the joint error, updated at the set-point rate, after the delay."""
         if tick.index % self.every == 0:
