@@ -795,10 +795,11 @@ class Simulation:
         if self.correction_start_k is None or self.scoring_start_k is None:
             return None
         first = self._log.first_correction_ns
+        # first / 1e9 is the stamp's nearest double, as k / physics_hz is: 1.2 s, not 1.2000000000000002
         return ScoringFacts(
             correction_start_s=self.correction_start_k / self.physics_hz,
             scoring_start_s=self.scoring_start_k / self.physics_hz,
-            first_correction_s=None if first is None else first * 1e-9,
+            first_correction_s=None if first is None else first / 1e9,
             scored_s=len(self.trace.ns) * self.dt_c,
         )
 

@@ -73,6 +73,8 @@ def test_no_correction_acts_before_scoring_starts(unseen_runs, strategy):
     r = unseen_runs[strategy]
     sc = r.summary.scoring
     assert sc.first_correction_s is not None and sc.scoring_start_s <= sc.first_correction_s
+    # a control tick is a whole number of ms: summary.json says 1.2, not 1.2000000000000002
+    assert sc.first_correction_s == round(sc.first_correction_s, 3)
     assert sc.correction_start_s == sc.scoring_start_s  # the hold before is neither corrected nor scored
     assert sc.scoring_start_s == pytest.approx(SHORT["trajectory"]["start_settle_s"], abs=0.008)
     log = r.run_dir / "log.mcap"
