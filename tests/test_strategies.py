@@ -8,7 +8,7 @@ from conftest import IDEAL_IGPS, SHORT, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.experiments.comparison import compare
-from igps_cli.io.readers import read_joint_states, read_poses
+from igps_cli.io.readers import read_joint_states, read_poses, topic_counts
 from igps_cli.kinematics import matrix_from_rotvec, pose_from_list, transform
 from igps_cli.metrics import nearest_on_polyline
 from igps_cli.runner import run_scenario
@@ -234,8 +234,6 @@ def write_yaml_tmp(data: dict):
 @pytest.mark.parametrize("delay_s", [0.0, 0.25])
 def test_joint_traj_counts_match_its_logged_corrections(tmp_path, delay_s):
     """Computed corrections = those logged on /strategy/correction + those still inside delay_s at the end."""
-    from igps_cli.io.readers import topic_counts
-
     data = {**SHORT, "strategy": "joint_traj", "joint_traj": {"setpoint_hz": 10.0, "delay_s": delay_s}}
     r = run_scenario(load_config(write_yaml(tmp_path / "j.yaml", data)), out_dir=tmp_path / "runs")
     counts = r.summary.sensors.extra
