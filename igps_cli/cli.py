@@ -123,14 +123,23 @@ class _Console:
         self._stderr = stderr
         self._console: Console | None = None
 
-    def __getattr__(self, name: str) -> Any:
+    def real(self) -> Console:
+        """The rich Console itself, for what needs the object and not a proxy of it.
+
+        A progress bar's ``Live`` enters the console as a context manager (``with console:``), and Python
+        looks ``__enter__`` up on the type, never through ``__getattr__``: handed this proxy, every command
+        with a progress bar failed at a terminal. rich reads ``NO_COLOR`` and ``TERM=dumb`` itself.
+        """
         if self._console is None:
             from rich.console import Console
 
             stream = sys.stderr if self._stderr else sys.stdout
             # Piped output (CI logs, files) gets a wide table instead of rich's 80-column default.
             self._console = Console(stderr=self._stderr, width=None if stream.isatty() else 120)
-        return getattr(self._console, name)
+        return self._console
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.real(), name)
 
 
 console = _Console(stderr=False)
@@ -404,7 +413,7 @@ def _progress(show: bool, label: str, total: int | None = None):
         )
     else:
         columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=err_console, transient=True) as bar:
+    with Progress(*columns, console=err_console.real(), transient=True) as bar:
         task = bar.add_task(label, total=total)
         if total is None:
             yield lambda t: bar.update(task, completed=t)
