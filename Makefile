@@ -16,6 +16,7 @@ setup: $(BIN)/igps
 # CPU index: make setup TORCH_INDEX=https://download.pytorch.org/whl/cpu
 TORCH_INDEX ?=
 $(BIN)/igps: pyproject.toml
+	@command -v $(PY) >/dev/null || { echo "make setup needs Python 3.11 as $(PY) (pybullet 3.2.7 and ur-analytic-ik publish wheels for 3.11, not 3.12); name another with make setup PY=/path/to/python3.11" >&2; exit 2; }
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
