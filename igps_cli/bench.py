@@ -262,8 +262,8 @@ def _timer_cost(n: int = 20000) -> float:
     return max(0.0, min(costs))
 
 
-#: (what is varied, its --set key, three values, the unit the cost is counted in): README "How a run's
-#: cost grows"
+#: (what is varied, its --set key, three values, the unit the cost is counted in): docs/performance.md
+#: "How a run's cost grows"
 GROWTH = (
     ("trajectory.start_settle_s", (1.0, 4.0, 7.0), "simulated s"),
     ("sim.physics_hz", (500, 1000, 2000), "physics step"),

@@ -36,7 +36,7 @@ def _bounded(lo: float, hi: float, *, lo_open: bool = False) -> Any:
     """A finite float in [lo, hi] (or (lo, hi]): every number a user writes has a sane range.
 
     Without one, a value a million times too big or too small is accepted and then hangs the run, fills the
-    memory or ends in a traceback deep in the simulation (issue 16). Each use says why its range.
+    memory or ends in a traceback deep in the simulation. Each use says why its range.
     """
     low = {"gt": lo} if lo_open else {"ge": lo}
     return Annotated[float, Field(le=hi, allow_inf_nan=False, **low)]
@@ -479,7 +479,7 @@ IGPS_PRESETS: dict[str, dict[str, Any]] = {
         **_probed_with(0.15),
     },
 }
-#: The sensor names ``preset`` takes, in the order the README's trade-off lists them.
+#: The sensor names ``preset`` takes, in the order the sensor trade-off (docs/results.md) lists them.
 SENSOR_PRESETS = tuple(IGPS_PRESETS)
 
 

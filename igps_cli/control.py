@@ -8,8 +8,8 @@ computed-torque feed-forward of the nominal model, which stay in the runner).
 - :class:`IntegralAction`: the controller of every strategy but ``joint_loop``: integral (and optional
   proportional) action on ``q_cmd - q_fb``. It removes what the drives' PD leaves (a payload's gravity
   torque the nominal model does not know) when the feedback is the encoders.
-- :class:`OffsetFeedForwardPI`: ``joint_loop``'s controller (issue 14; the design note is in its
-  docstring and README "The joint-loop controller").
+- :class:`OffsetFeedForwardPI`: ``joint_loop``'s controller (the design note is in its docstring and
+  docs/joint-loop.md).
 """
 
 from __future__ import annotations
@@ -43,8 +43,8 @@ class JointControlLaw(Protocol):
 class IntegralAction:
     """``theta = q_cmd + Kp e + (1 / Ti) sum(e dt)``, ``e = q_cmd - q_fb``, the integral clipped at 0.05 rad.
 
-    The controller all strategies had before issue 14 (``controller.integral_time_s``/``feedback_gain``);
-    kept operation for operation, so their numbers stay byte-identical.
+    The controller of every strategy but ``joint_loop`` (``controller.integral_time_s``/``feedback_gain``),
+    operation for operation, so their numbers stay byte-identical.
     """
 
     #: the integral's clip, rad: far above any offset of the modelled robot (1-3 mrad), so it only stops a
@@ -78,7 +78,7 @@ class OffsetFeedForwardPI:
 
     Why this structure (numbers for the thesis's set-up at the start of its line, from
     ``igps_cli.loop_model``: the coupled flexible arm, its drives, the filter's offset path, the latency;
-    README "The joint-loop controller"):
+    docs/joint-loop.md):
 
     - The offset is a disturbance the filter already estimates. Subtracting it from the motor set-point
       cancels it at once, instead of integrating toward it: a pure integrator on the estimate sits in
@@ -104,7 +104,7 @@ class OffsetFeedForwardPI:
       iGPS outage or a saturated drive cannot wind it up.
     - It needs a filter whose motor-side angle follows the encoders (``kf.q`` well above ``r_encoder``):
       with ``q`` 1e-10 against ``r_encoder`` 1e-9 that angle lags them, the lag is fed forward as if it
-      were an offset, and the loop through the drives goes unstable (README ``tune-kf`` table).
+      were an offset, and the loop through the drives goes unstable (docs/commands/tune-kf.md's table).
     - Optionally the fed-forward offset is slew-rate limited (``offset_rate_limit_rad_s``); what it has
       still to apply is then kept out of the integral, or the integral would take it up as well and
       overshoot once the feed-forward has caught up.

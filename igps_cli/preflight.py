@@ -1,4 +1,4 @@
-"""What a scenario asks of the robot, checked before anything runs or is written (issue 16).
+"""What a scenario asks of the robot, checked before anything runs or is written.
 
 The schema (``config.py``) checks each value alone; this checks the scenario against the nominal robot:
 every joint target within the URDF's limits, every pose reachable (the straight lines between waypoints

@@ -1,4 +1,4 @@
-"""The README's calibration study as one figure: path RMS of each case, from ``igps compare --json`` files.
+"""The calibration study of docs/results.md as one figure: path RMS of each case, from ``igps compare`` JSON.
 
     python scripts/plot_calibration_study.py docs/calibration_study.png LABEL=compare.json [LABEL=...]
 

@@ -2,8 +2,8 @@
 # (thesis_ur5.yaml: arrival-stamped iGPS, calibration and tool-offset errors, 0.138 s driver delay), on the
 # 0.2 m line. Measured, seeds 1-6: path RMS 1.77-2.02 mm = 0.317-0.362 of the baseline, path max 4.29 mm
 # (the start: the correction starts with the motion); sensor-measured RMS 1.76-1.95 mm. On this short
-# line the start transient weighs more than on the 0.5 m line (24 % there). Until this round the bound
-# was 0.1: the start hold had hidden the transient and the filter had been told exact sampling times.
+# line the start transient weighs more than on the 0.5 m line (24 % there). The bound is not 0.1: no
+# start hold hides the transient, and the filter is not told the readings' exact sampling times.
 extends: ../thesis_ur5.yaml
 name: ci_joint_traj
 strategy: joint_traj

@@ -1,6 +1,6 @@
-# A line nobody tuned on (issue 14's check of the joint-loop tuning): the thesis's set-up
-# (thesis_ur5.yaml, every value sourced there), a 0.47 m diagonal rising through the workspace.
-#   igps compare configs/lines/diagonal.yaml --seeds 1,2,3
+# A line nobody tuned on (a check of the joint-loop tuning): the thesis's set-up
+# (thesis_ur5.yaml, which says where each value comes from), a 0.47 m diagonal rising through the workspace.
+#   igps compare configs/lines/diagonal.yaml --seeds 3
 extends: ../thesis_ur5.yaml
 name: line_diagonal
 strategy: joint_loop

@@ -1,6 +1,6 @@
-# A line nobody tuned on (issue 14): the thesis's set-up (thesis_ur5.yaml), 0.3 m straight down at up to
+# A line nobody tuned on: the thesis's set-up (thesis_ur5.yaml), 0.3 m straight down at up to
 # 0.25 m/s (the other lines run at 0.1 m/s), where the error changes fastest along the path.
-#   igps compare configs/lines/vertical_fast.yaml --seeds 1,2,3
+#   igps compare configs/lines/vertical_fast.yaml --seeds 3
 extends: ../thesis_ur5.yaml
 name: line_vertical_fast
 strategy: joint_loop

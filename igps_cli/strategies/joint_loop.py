@@ -24,7 +24,7 @@ class JointLoopOptions(InputModel):
 
     ``law: offset_pi`` (default) subtracts the filter's offset estimate from the motor set-point and adds
     PI action on the estimate with anti-windup (``igps_cli.control.OffsetFeedForwardPI``). ``law:
-    integral`` is the controller before issue 14: the ``controller:`` section's integral action, fed
+    integral`` is the other strategies' controller: the ``controller:`` section's integral action, fed
     with the estimate instead of the encoders.
 
     ``kf`` overrides keys of the scenario's ``kf:`` section for this strategy only (the comparison is
@@ -43,7 +43,7 @@ class JointLoopOptions(InputModel):
     integral_limit_rad: Annotated[float, Field(gt=0.0, le=1.0)] = 0.02  # 1 rad is no fine correction
     #: a slew-rate limit on the fed-forward offset, rad/s (null: none). It shapes the step when the
     #: correction starts (the flexible mode overshoots a step by ~65 %; 0.02 rad/s: 6 %), but costs path
-    #: error where the offset must be taken up quickly (README "The joint-loop controller")
+    #: error where the offset must be taken up quickly (docs/joint-loop.md)
     offset_rate_limit_rad_s: Annotated[float, Field(ge=1e-6, le=100.0)] | None = None  # 1 mrad in 17 min
     kf: dict[str, Any] | None = None
 
