@@ -3,7 +3,7 @@ PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test lint bench smoke clean same
+.PHONY: setup test lint bench smoke clean same docs
 
 # Bytecode compiled once here: where PYTHONDONTWRITEBYTECODE is set (Docker images, this machine) Python
 # never caches it itself, and every command would compile igps's modules again (0.1 s of its start-up).
@@ -39,6 +39,11 @@ bench: setup
 REF ?= HEAD
 same: setup
 	$(BIN)/python scripts/same.py --ref $(REF)
+
+# docs/scenario.md, the scenario reference, written from what `igps schema` prints (tests/test_docs.py
+# fails when it is not current).
+docs: setup
+	$(BIN)/python scripts/scenario_reference.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache
