@@ -8,7 +8,7 @@ extends: thesis_ur5.yaml
 name: joint_traj
 strategy: joint_traj
 kf:
-  model: bias               # encoder angles + a slowly varying offset only the iGPS sees (see README)
+  model: bias               # encoder angles + a slowly varying offset only the iGPS sees (docs/thesis.md)
 joint_traj:
   setpoint_hz: 10.0         # MoveIt's trajectory point spacing (thesis 4.2.2)
   gain: 1.0

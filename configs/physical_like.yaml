@@ -1,4 +1,8 @@
 # Physical-UR5-like preset: the thesis's real robot (Table 5.10: no correction 8.69 mm max / 4.90 mm RMS).
+# Its sizes follow from that outcome, not from a measurement of the thesis's robot: the stiffness,
+# payload and kinematic errors below are plausible values, picked so that the uncorrected baseline is the
+# order of Table 5.10's 4.90 mm RMS (docs/DESIGN.md: "A baseline of about 4.9 mm RMS is reachable with
+# such values"); it comes out at 5.37 mm.
 # On top of the flexible joints (see sim_like.yaml):
 #   payload 2 kg at the tool: a gripper carrying the two i5 probes of the thesis's set-up (Fig. 4.2);
 #   kinematic errors of an arm used without its factory calibration: joint-origin offsets of 1-2 mm and
@@ -39,7 +43,8 @@ sensors:
     # Idealised integration (the question this preset answers: what can a correction structure do when
     # the sensor is only noisy?): the filter is told each reading's true sampling time, the sensor
     # frame and the probe-to-tool0 offset are exact, a moving probe has no dynamic lag. The iGPS's
-    # rate, noise and latency stay the preset's. configs/thesis_ur5.yaml has the chain as it was.
+    # rate, noise and latency stay the preset's (the 30 ms latency is an argument: docs/thesis.md).
+    # configs/thesis_ur5.yaml has the chain as it was.
     stamp: sampled
     dynamic_lag_s: 0.0
     calibration_sigma_mm: 0.0

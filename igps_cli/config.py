@@ -387,10 +387,11 @@ IGPS_PRESETS: dict[str, dict[str, Any]] = {
         # two i5 probes about 0.1 m apart, each 0.2 mm: about 0.2 / 100 rad ~ 0.1 deg between them, averaged
         # over the frame-of-frames fit; 0.01 deg is the order the i5 frame-of-frames reports statically
         "orientation_noise_deg": 0.01,
-        # Sampling to use: a position needs both fan beams of every transmitter, i.e. one rotation (25 ms
-        # at 40 Hz), then the position engine, the server, the network and a ROS tf broadcaster (a few ms).
-        # The thesis's "0.3 ms" is Depenthal's space-time deviation with hardware time-referencing
-        # (Depenthal & Schwendemann 2009, ref [25]), not a latency (docs/DESIGN.md).
+        # Sampling to use, an argument (no source measures it): a position needs both fan beams of every
+        # transmitter, i.e. one rotation (25 ms at 40 Hz), then the position engine, the server, the network
+        # and a ROS tf broadcaster (a few ms). The thesis's only figure, "a delay of 0.3 ms" (2.1.3, from
+        # Depenthal & Schwendemann 2009, ref [25]), is the time offset of the iGPS's time-referenced 4-D
+        # positions against a time-referenced test rig, not a latency to arrival (docs/thesis.md).
         "latency_s": 0.030,
         # thesis Table 5.6 sets delta_igps = 0 and tf stamps readings when they arrive: the filter is told
         # the arrival time, not the sampling time
