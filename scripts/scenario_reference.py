@@ -279,6 +279,14 @@ class Writer:
             return f"{literal(value)} *(resolved)*"
         return ""
 
+    def summary_of(self, node: dict[str, Any]) -> str:
+        """For a key that holds a section: the summary line (first paragraph) of that section's docstring."""
+        for alt in alternatives(node):
+            name = ref_name(alt)
+            if name and self.defs[name].get("description"):
+                return prose(self.defs[name]["description"]).split("\n\n", 1)[0]
+        return ""
+
     def lookup(self, path: str) -> Any:
         """The value at a dotted path of the resolved empty scenario, or ``_MISSING``."""
         node = self.resolved
@@ -306,7 +314,7 @@ class Writer:
         rows = ["| key | type | default | range | description |", "| --- | --- | --- | --- | --- |"]
         for key, node in model.get("properties", {}).items():
             key_path = f"{path}.{key}" if path else key
-            description = node.get("description") or comments.get(key, "")
+            description = node.get("description") or comments.get(key, "") or self.summary_of(node)
             rows.append(
                 "| "
                 + " | ".join(

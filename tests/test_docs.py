@@ -40,6 +40,8 @@ def test_the_scenario_reference_is_current():
 
 #: ``[text](target)`` and ``![alt](target)``; the target up to a space (a title) or the closing parenthesis
 LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
+#: a reference-style link's definition, ``[label]: target``
+DEFINITION = re.compile(r"^\s{0,3}\[[^\]]+\]:\s*<?([^\s>`]+)>?(?:\s+\"[^\"]*\")?\s*$")
 
 
 def links(path: Path) -> list[tuple[int, str]]:
@@ -51,6 +53,7 @@ def links(path: Path) -> list[tuple[int, str]]:
             continue
         if not fenced:
             out += [(n, m.group(1)) for m in LINK.finditer(line)]
+            out += [(n, m.group(1)) for m in DEFINITION.finditer(line)]
     return out
 
 
@@ -76,8 +79,10 @@ def test_the_readme_stays_short():
 #: an issue number: "issue 12", "issues 15 and 18", "#12" (not a heading, not an anchor like "#exit-codes")
 ISSUE = re.compile(r"\bissues?\s+#?\d+|(?<![\w&/#])#\d+\b", re.IGNORECASE)
 #: "round(s)" as in "this round", "until this round", "two rounds": a stretch of work, i.e. history.
-#: "round trip", "round-robin" and "round to/up/down/off" (arithmetic) are not.
-ROUND = re.compile(r"\brounds?\b(?![- ](?:trips?|robin)\b)(?!\s+(?:to|up|down|off)\b)", re.IGNORECASE)
+#: "round trip", "round-robin", "round to/up/down/off" (arithmetic) and "the other way round" are not.
+ROUND = re.compile(
+    r"(?<!way )\brounds?\b(?![- ](?:trips?|robin)\b)(?!\s+(?:to|up|down|off)\b)", re.IGNORECASE
+)
 #: an abbreviated or full commit hash: 7-40 lower-case hex digits with at least one letter and one digit
 HASH = re.compile(r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*[0-9])[0-9a-f]{7,40}\b")
 
@@ -98,6 +103,7 @@ def test_the_history_patterns_catch_what_they_are_for():
     assert not ISSUE.search("see [Exit codes](#exit-codes)") and not ISSUE.search("# Heading 1")
     assert ROUND.search("until this round") and ROUND.search("on two rounds of make bench")
     assert not ROUND.search("a URDF round trip") and not ROUND.search("round to 3 digits")
+    assert not ROUND.search("the other way round")
     assert HASH.search("against 8f2d2eb") and HASH.search("REF=3128b60")
     assert (
         not HASH.search("seed 4294967295") and not HASH.search("a decade below") and not HASH.search("1e-9")
