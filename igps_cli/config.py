@@ -122,6 +122,7 @@ class ErrorModelConfig(_Model):
     damping_nms_per_rad: _per_joint(_bounded(0.0, 1e5)) = Field(
         default_factory=lambda: [60.0, 60.0, 30.0, 4.0, 4.0, 4.0]
     )
+    #: the rotor's reflected inertia behind each joint's spring, kg m^2 per joint
     rotor_inertia_kgm2: _per_joint(_bounded(1e-6, 100.0)) = Field(
         default_factory=lambda: [0.2, 0.2, 0.1, 0.02, 0.02, 0.02]
     )
@@ -129,8 +130,11 @@ class ErrorModelConfig(_Model):
     backlash_rad: _per_joint(_bounded(0.0, 0.1)) = Field(default_factory=lambda: [0.0] * N_JOINTS)
     #: 100 mm and 10 deg: a joint origin further off than that is a different robot, not a calibration error
     origin_offset_mm: _per_joint(_bounded_vec3(100.0)) | None = None
+    #: the joint-origin rotation errors, deg per joint ([rx, ry, rz]); null: none
     origin_offset_deg: _per_joint(_bounded_vec3(10.0)) | None = None
+    #: instead of origin_offset_mm: each joint origin's offset drawn from the seed with this sigma, mm
     origin_sigma_mm: _bounded(0.0, 100.0) = 0.0
+    #: the same for the rotation errors, deg
     origin_sigma_deg: _bounded(0.0, 10.0) = 0.0
     #: the arm the stiffness, damping and rotor inertias above are stated for (the shipped scenarios state
     #: the thesis's UR5). On another ``robot.model`` they are scaled joint by joint by the ratio of the
@@ -171,11 +175,14 @@ class RobotConfig(_Model):
     analytic IK, its joint speed limits, and the scale of the drive-train error model.
     """
 
+    #: the UR arm: its URDF, analytic IK, joint speed limits and drive-train scale (docs/simulation.md)
     model: UrModelName = "ur5"
+    #: the nominal model (unset: the model's robots/<model>.urdf); relative to the config's folder
     urdf: Path = DEFAULT_URDF
     #: the model the controller, IK, planner and strategies use (e.g. ``igps calibrate``'s
     #: calibrated.urdf); unset: the nominal ``urdf``. The true robot is always ``urdf`` plus ``errors``.
     controller_urdf: Path | None = None
+    #: mass at the tool, at payload_com_m from the flange (a run warns above the arm's rated payload)
     payload_kg: Annotated[float, Field(ge=0.0, le=20.0, allow_inf_nan=False)] = 0.0
     #: 1 m from the flange: the UR5's whole reach (0.85 m, data sheet)
     payload_com_m: _bounded_vec3(1.0) = Field(default_factory=lambda: [0.0, 0.0, 0.05])
@@ -220,13 +227,17 @@ class RobotConfig(_Model):
 class ObstacleConfig(_Model):
     """A static obstacle in the world and in the planning scene (robot base frame)."""
 
+    #: box (size_m: 3 edge lengths), sphere (1: radius) or cylinder (2: radius, length)
     kind: Literal["box", "sphere", "cylinder"]
+    #: the centre, robot base frame, m
     position_m: CellPosition
+    #: the orientation, a unit quaternion (default [0, 0, 0, 1]: the base frame's)
     quat_xyzw: Annotated[list[_bounded(-1.1, 1.1)], Field(min_length=4, max_length=4)] = Field(
         default_factory=lambda: [0.0, 0.0, 0.0, 1.0]
     )
     #: 1e-4 m (0.1 mm, below the iGPS's noise) to 100 m (the cell, see CellPosition)
     size_m: Annotated[list[_bounded(1e-4, 100.0)], Field(min_length=1, max_length=3)]
+    #: a label for messages (unset: its kind and number)
     name: str = ""
 
     @field_validator("quat_xyzw")
@@ -246,8 +257,11 @@ class ObstacleConfig(_Model):
 class PlannerConfig(_Model):
     """OMPL joint-space planning for `joints` and `poses` moves."""
 
+    #: the OMPL planner (RRTConnect, RRTstar, PRM, BITstar and more); a misspelt name is refused
     name: str = "RRTConnect"
+    #: how long one joint move may be planned, s
     time_limit_s: Annotated[float, Field(gt=0.0, le=600.0)] = 2.0
+    #: simplify the found path (OMPL's path simplification)
     simplify: bool = True
     #: Collision-check spacing along a path. 1e-4 rad moves the tool by 0.1 mm at the UR5's 0.85 m reach,
     #: below the iGPS's noise; finer only multiplies the checks (1e-9 rad: 1e9 checks a radian, a hang).
@@ -280,15 +294,20 @@ class TrajectoryConfig(_Model):
     ``base_link``) or ``[x, y, z, roll, pitch, yaw]`` (radians, fixed-axis XYZ).
     """
 
+    #: the targets: joint targets, tool poses (each reached by IK and a joint plan) or a Cartesian path
     mode: Literal["joints", "poses", "waypoints"] = "waypoints"
     #: rad; null in a pose mode starts at the first pose (IK nearest to ``HOME``)
     start_joints: JointAngles | None = None
+    #: the joint targets (rad) of mode joints
     joints: Annotated[list[JointAngles], Field(max_length=MAX_LIST)] = Field(default_factory=list)
+    #: the poses: mode poses' targets, or the corners of mode waypoints' straight lines
     waypoints: Annotated[list[Pose], Field(max_length=MAX_LIST)] = Field(default_factory=list)
+    #: the poses from a file in the thesis's text format (one 'x y z rx ry rz w' a line) instead
     poses_file: Path | None = None
     #: 1e-4 m (0.1 mm, below the iGPS's 0.2 mm noise) up: finer only multiplies the IK solves (MoveIt's
     #: computeCartesianPath is typically called with 1-10 mm)
     eef_step_m: Annotated[float, Field(ge=1e-4, le=0.1)] = 0.002
+    #: refuse a Cartesian path's joint step larger than this many times the mean step (0: off)
     jump_threshold: _bounded(0.0, 1000.0) = 0.0
     #: above pi a "jump" check accepts any branch flip
     max_joint_step_rad: _bounded(0.0, math.pi, lo_open=True) = 0.2
@@ -299,16 +318,19 @@ class TrajectoryConfig(_Model):
     velocity_limits_rad_s: _per_joint(_bounded(0.0, 20.0, lo_open=True)) = Field(
         default_factory=lambda: list(UR5_VELOCITY_LIMITS)
     )
+    #: rad/s^2 per joint; the default is conservative (of the order of UR's own planner's)
     acceleration_limits_rad_s2: _per_joint(_bounded(0.0, 1000.0, lo_open=True)) = Field(
         default_factory=lambda: list(UR5_ACCELERATION_LIMITS)
     )
     #: up to 10 m/s (the UR5's tool moves at most about 1 m/s, UR data sheet); too slow: the work estimate
     max_tool_speed_m_s: _bounded(0.0, 10.0, lo_open=True) | None = None
+    #: at rest after each move, s (scored: the settling after a move counts)
     settle_s: Annotated[float, Field(ge=0.0, le=60.0)] = 0.5
     #: at rest before the motion, neither corrected nor scored (the robot settles on its drives)
     start_settle_s: Annotated[float, Field(ge=0.0, le=60.0)] = 1.0
     #: opt-in: a corrected hold at the start before the motion, scored on its own (``hold_metrics``)
     correction_hold_s: Annotated[float, Field(ge=0.0, le=60.0)] = 0.0
+    #: analytic: ur-analytic-ik, the UR arm's closed form; numeric: pytorch-kinematics on any URDF
     ik: Literal["analytic", "numeric"] = "analytic"
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
     obstacles: Annotated[list[ObstacleConfig], Field(max_length=100)] = Field(default_factory=list)
@@ -342,7 +364,9 @@ class EncoderConfig(_Model):
     rate_hz: _bounded(1.0, 20000.0) = 125.0
     #: 0.1 rad (6 deg) of encoder noise or quantization is a broken encoder (UR5: about 2e-5 rad)
     noise_rad: _bounded(0.0, 0.1) = 2.0e-5
+    #: RMS noise of the joint velocity reading, rad/s
     velocity_noise_rad_s: _bounded(0.0, 10.0) = 1.0e-3
+    #: the encoders' resolution, rad (0: none)
     quantization_rad: _bounded(0.0, 0.1) = 0.0
     #: 1 s: UR's real-time interface delivers within milliseconds; a loop fed a second late is not a robot
     latency_s: _bounded(0.0, 1.0) = 0.0
@@ -489,6 +513,7 @@ class DropoutConfig(_Model):
 
     #: within sim.max_duration_s's own bound (3600 s)
     start_s: _bounded(0.0, 3600.0)
+    #: the end of the window, s after the run's start (after start_s)
     end_s: _bounded(0.0, 3600.0)
 
     @model_validator(mode="after")
@@ -523,12 +548,14 @@ class IgpsConfig(_Model):
     A preset fills every value it names unless the file sets it.
     """
 
+    #: which instrument the values below default to (docs/simulation.md); a value the file sets wins
     preset: Literal["igps", "kinect", "laser_tracker", "optical_cmm", "mocap"] = "igps"
     #: 0.1 Hz up: the slowest sensor of thesis Table 5.1 (Kinect) reads at 10 Hz; slower than 0.1 Hz gives
     #: no reading in most motions (at most the physics rate, checked below)
     rate_hz: _bounded(0.1, 20000.0) = 40.0
     #: 1 m and 90 deg of noise: readings that no longer tell where the tool is (iGPS: 0.2 mm, Kinect 7.9 mm)
     position_noise_mm: _bounded(0.0, 1000.0) = 0.2
+    #: RMS of the orientation noise, deg
     orientation_noise_deg: _bounded(0.0, 90.0) = 0.01
     #: the true age of a reading when it arrives at the controller (sampling -> available), s
     latency_s: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.030
@@ -544,12 +571,16 @@ class IgpsConfig(_Model):
     ik_delay_s: _bounded(0.0, 10.0) = 0.002
     #: pose of the iGPS world frame in the robot base frame: [x, y, z] m and [roll, pitch, yaw] deg.
     frame_position_m: CellPosition = Field(default_factory=lambda: [2.0, -1.0, -0.5])
+    #: (with frame_position_m) the iGPS frame's orientation in the robot base frame, deg
     frame_rpy_deg: AngleDeg = Field(default_factory=lambda: [0.0, 0.0, 30.0])
     #: error of the calibrated iGPS->robot transform the controller uses (the truth is exact): a fixed
     #: part, plus a part drawn per seed with these sigmas (per axis)
     calibration_error_mm: ErrorMm = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    #: the same, its rotation part, deg
     calibration_error_deg: AngleDeg = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    #: sigma of the calibration error drawn per seed, per axis, mm
     calibration_sigma_mm: _bounded(0.0, 1000.0) = 0.2
+    #: the same for its rotation, deg
     calibration_sigma_deg: _bounded(0.0, 360.0) = 0.02
     #: where the calibration's rotation error pivots: the robot base (a frame set up by probing at the
     #: robot, as the thesis did) or the sensor frame's origin (a transform estimated there: its lever arm
@@ -557,12 +588,17 @@ class IgpsConfig(_Model):
     calibration_pivot: Literal["robot_base", "sensor_origin"] = "robot_base"
     #: error of the believed probe -> tool0 offset, in the tool frame: fixed, plus drawn per seed
     tool_offset_error_mm: ErrorMm = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    #: the same, its rotation part, deg
     tool_offset_error_deg: AngleDeg = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    #: sigma of the tool-offset error drawn per seed, per axis, mm
     tool_offset_sigma_mm: _bounded(0.0, 1000.0) = 0.2
+    #: the same for its rotation, deg
     tool_offset_sigma_deg: _bounded(0.0, 360.0) = 0.02
+    #: line-of-sight losses at given times: no readings taken in each [start_s, end_s)
     dropouts: Annotated[list[DropoutConfig], Field(max_length=1000)] = Field(default_factory=list)
     #: random line-of-sight losses: on average this many per second, each ``dropout_duration_s`` long
     dropout_rate_hz: Annotated[float, Field(ge=0.0, le=100.0)] = 0.0
+    #: how long each random loss lasts, s
     dropout_duration_s: Annotated[float, Field(gt=0.0, le=60.0)] = 0.2
     faults: SensorFaultsConfig = Field(default_factory=SensorFaultsConfig)
 
@@ -599,13 +635,20 @@ class KfConfig(_Model):
 
     #: a name in the filter-model registry (igps_cli.estimation.models)
     model: str = "thesis"
+    #: process noise Q of the joint angles per filter step, rad^2 (one value or one per joint; thesis: 1e-6)
     q: Variance | _per_joint(Variance) = 1.0e-6
+    #: the offset state's random walk per step, rad^2 (bias and bias_rate models; igps's own: the thesis's
+    #: filter has none)
     q_bias: Variance = 1.0e-9
     #: the bias_rate model's random walk of the offset's rate per step, (rad/s)^2
     q_bias_rate: Variance = 1.0e-9
+    #: measurement noise R of the encoders, rad^2 (thesis Table 5.6: 1e-9)
     r_encoder: Variance | _per_joint(Variance) = 1.0e-9
+    #: measurement noise R of the iGPS readings' IK angles, rad^2 (thesis Table 5.6: 1e-6)
     r_igps: Variance | _per_joint(Variance) = 1.0e-6
+    #: initial covariance of every state
     p0: Variance = 1.0e-4
+    #: how far back the filter keeps its steps to apply a delayed reading; older ones are rejected and counted
     history_s: Annotated[float, Field(gt=0.0, le=10.0)] = 0.5
     #: a chi-square gate on the innovation; 1e6 lets every reading through
     gate_igps: _bounded(0.0, 1e6, lo_open=True) | None = None
@@ -628,10 +671,13 @@ class ControllerConfig(_Model):
 
     #: 1 Hz up (and a divisor of the physics rate, checked below): UR's interface runs at 125 Hz (CB3)
     rate_hz: _bounded(1.0, 20000.0) = 125.0
+    #: bandwidth of the drives' motor-side PD loop, Hz
     servo_bandwidth_hz: Annotated[float, Field(gt=0.0, le=100.0)] = 15.0
+    #: damping ratio of that loop
     servo_damping_ratio: Annotated[float, Field(gt=0.0, le=5.0)] = 0.7
     #: 1 ms (a fraction of the 8 ms control period) to 1e4 s (no integral action to speak of: use null)
     integral_time_s: _bounded(1e-3, 1e4) | None = 0.3
+    #: proportional gain on set-point minus feedback, rad/rad (0: integral action only)
     feedback_gain: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.0
 
 
@@ -641,7 +687,10 @@ class SimConfig(_Model):
     #: 100 Hz up: Bullet's default is 240 Hz; the drives' servo (up to 100 Hz bandwidth) and the joint
     #: springs need a rate well above their own
     physics_hz: Annotated[float, Field(ge=100.0, le=20000.0)] = 1000.0
+    #: PyBullet's constraint-solver iterations per step
     solver_iterations: Annotated[int, Field(ge=1, le=1000)] = 50
+    #: the longest a run may simulate, s: a scenario whose least duration exceeds it is refused before it
+    #: runs, and a run that reaches it fails
     max_duration_s: Annotated[float, Field(gt=0.0, le=3600.0)] = 120.0
 
 
@@ -651,6 +700,7 @@ class OutputConfig(_Model):
     #: relative to the working folder, as ``--out`` (what a config reads -- urdf, poses_file, extends --
     #: resolves against the config's folder; what a run writes goes where the user is)
     dir: Path = Path("runs")
+    #: write log.mcap (and the bag's metadata.yaml); false keeps only scenario.yaml and summary.json
     log: bool = True
 
     @field_validator("dir", mode="before")
@@ -664,7 +714,9 @@ class OutputConfig(_Model):
 class Bound(_Model):
     """An expectation on one metric."""
 
+    #: the metric must not exceed this
     max: Finite | None = None
+    #: the metric must not fall below this
     min: Finite | None = None
 
     @model_validator(mode="after")
@@ -682,12 +734,19 @@ class ExpectConfig(_Model):
     bounds are on the path error as the external sensor measured it.
     """
 
+    #: bounds on the path error's RMS, mm
     path_rms_mm: Bound | None = None
+    #: bounds on the path error's maximum, mm
     path_max_mm: Bound | None = None
+    #: bounds on the path error's RMS as the external sensor measured it, mm
     sensor_path_rms_mm: Bound | None = None
+    #: bounds on its maximum as the sensor measured it, mm
     sensor_path_max_mm: Bound | None = None
+    #: bounds on the tracking error's RMS, mm
     tracking_rms_mm: Bound | None = None
+    #: bounds on the largest target error, mm
     target_error_mm: Bound | None = None
+    #: bounds on path RMS / the baseline's path RMS (strategy none, same seed, run as well)
     rms_ratio_to_baseline: Bound | None = None
 
 
@@ -697,12 +756,19 @@ Sweep = Annotated[list[Variance], Field(min_length=1, max_length=1000)] | str
 class TuneConfig(_Model):
     """What ``igps tune-kf`` sweeps when the command line does not say: lists or ``"lo:hi:n"`` log ranges."""
 
+    #: the values of kf.q to sweep: a list, or a 'lo:hi:n' log range
     q: Sweep | None = None
+    #: the same for kf.q_bias
     q_bias: Sweep | None = None
+    #: the same for kf.q_bias_rate
     q_bias_rate: Sweep | None = None
+    #: the same for kf.r_encoder
     r_encoder: Sweep | None = None
+    #: the same for kf.r_igps
     r_igps: Sweep | None = None
+    #: the filter models to sweep (kf.model names)
     model: Annotated[list[str], Field(min_length=1)] | None = None
+    #: runs per point, over the scenario's seed and the next ones (mean)
     seeds: Annotated[int, Field(ge=1, le=100)] = 1
 
     @field_validator("q", "q_bias", "q_bias_rate", "r_encoder", "r_igps")
@@ -734,7 +800,10 @@ def _check_filter_model(name: str) -> str:
 class _ScenarioHead(_Model):
     """The sections before the strategies' own (see :data:`ScenarioConfig`)."""
 
+    #: the scenario's name, the start of its run folders' names (letters, digits, '_', '-', '.')
     name: Annotated[str, Field(min_length=1, max_length=100)] = "scenario"
+    #: the one seed every random part derives from: sensor noise, faults, drawn calibration and kinematic
+    #: errors, planning
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
     #: a name in the strategy registry (igps_cli.strategies: built-in or an installed entry point)
     strategy: str = "none"

@@ -164,6 +164,7 @@ class RandomWalkSignal(_Model):
     RMS it predicts (``sqrt(mean trace P / dim)``); the summary reports both.
     """
 
+    #: random_walk
     kind: Literal["random_walk"] = "random_walk"
     #: process noise per step; null = the filter's ``q`` (a well-tuned filter)
     q: Covariance | None = None
@@ -183,10 +184,15 @@ class SineSignal(_Model):
     lag against noise (thesis 5.2.4) rather than a known quantity.
     """
 
+    #: sine
     kind: Literal["sine"]
+    #: amplitude of every component
     amplitude: Finite = 1.0
+    #: its frequency, Hz
     frequency_hz: NonNeg = 0.5
+    #: its phase, rad
     phase_rad: Finite = 0.0
+    #: the value it oscillates about
     offset: Finite = 0.0
 
 
@@ -201,11 +207,17 @@ class KfSensorConfig(_Model):
     numbers of output steps: the schedule is integer arithmetic, never accumulated floating-point time.
     """
 
+    #: its name in the filter, the tables and messages (unset: sensor_<i>); its log topic is /kf/sensor_<i>
     name: Annotated[str, Field(min_length=1, max_length=64)] | None = None
+    #: its rate, Hz (or rate_divisor)
     rate_hz: Positive | None = None
+    #: one reading every this many output steps (or rate_hz)
     rate_divisor: Annotated[int, Field(ge=1)] | None = None
+    #: its noise covariance R (a number, a diagonal or a dim x dim matrix)
     r: Covariance
+    #: each reading arrives this many output steps after it was taken (or delay_s)
     delay_steps: Annotated[int, Field(ge=0)] | None = None
+    #: the same in seconds, a whole number of output steps
     delay_s: NonNeg | None = None
 
     @field_validator("r", mode="before")
@@ -227,18 +239,23 @@ class KfTestConfig(_Model):
 
     #: tells a kf-test file from a scenario (``igps validate`` and ``batch`` recognise it by this)
     kind: Literal["kf_test"] = "kf_test"
+    #: the test's name, the start of its run folder's name
     name: Annotated[str, Field(min_length=1, max_length=100)] = "kf_test"
+    #: the seed of the true signal and of every sensor's noise
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
     #: f_o, the filter's output rate; a whole number of Hz so that step times are exact nanoseconds
     output_rate_hz: Annotated[int, Field(ge=1, le=1_000_000)] = 100
+    #: simulated time, s
     duration_s: Positive = 30.0
     #: state dimension (every matrix is dim x dim; H = I)
     dim: Annotated[int, Field(ge=1, le=MAX_DIM)] = 1
+    #: what the sensors measure: a random walk (default, with the filter's q) or a sine
     true_signal: TrueSignal = Field(default_factory=RandomWalkSignal)
     #: process noise Q of the filter per step (thesis Table 5.2: 1e-2 I)
     q: Covariance = 1e-2
     #: initial covariance P0 of the filter (prior mean 0)
     p0: Covariance = 1.0
+    #: the sensors fused, 1 to 32
     sensors: Annotated[list[KfSensorConfig], Field(min_length=1, max_length=32)]
     #: how far back the estimator keeps steps for delayed readings; null = the longest delay plus one step
     history_s: NonNeg | None = None

@@ -31,6 +31,7 @@ class JointLoopOptions(InputModel):
     structure against structure, each at its own tuning); unset keys keep the scenario's.
     """
 
+    #: offset_pi: the offset fed forward plus PI on the estimate; integral: the controller section's integral
     law: Literal["offset_pi", "integral"] = "offset_pi"
     #: 1 / (integral gain) of the PI on q_cmd - estimate, s; null: no integral action
     integral_time_s: Annotated[float, Field(ge=1e-3, le=1e4)] | None = 0.3  # as controller.integral_time_s
@@ -45,6 +46,7 @@ class JointLoopOptions(InputModel):
     #: correction starts (the flexible mode overshoots a step by ~65 %; 0.02 rad/s: 6 %), but costs path
     #: error where the offset must be taken up quickly (docs/joint-loop.md)
     offset_rate_limit_rad_s: Annotated[float, Field(ge=1e-6, le=100.0)] | None = None  # 1 mrad in 17 min
+    #: keys of the kf section for this strategy only (validated as kf is); unset keys keep the scenario's
     kf: dict[str, Any] | None = None
 
     @field_validator("kf")

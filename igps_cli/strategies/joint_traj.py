@@ -29,8 +29,12 @@ class JointTrajOptions(InputModel):
 
     #: 0.1 Hz (one set-point per 10 s) to 1 kHz (above any controller's rate: UR's is 125 or 500 Hz)
     setpoint_hz: float = Field(default=10.0, ge=0.1, le=1000.0)
+    #: k of the accumulating form, c <- c + k err (1 cancels a constant error in one step)
     gain: float = Field(default=1.0, gt=0.0, le=1.0)
+    #: the error measured: fused arm angles - encoder angles (what the encoders cannot see), or thesis Eq.
+    #: 3.4's desired - measured
     reference: Literal["sensor_offset", "desired_minus_measured"] = "sensor_offset"
+    #: accumulate (converges) or as_printed (thesis Eq. 3.4-3.5 as printed: c = err)
     form: Literal["accumulate", "as_printed"] = "accumulate"
     #: a correction takes effect this long after it is computed (the robot driver's and the trajectory
     #: interface's delay); 0 applies it at the set-point it was computed for

@@ -30,9 +30,11 @@ class PrePlanOptions(InputModel):
 
     #: time at rest at each target before the iGPS is averaged (the window is the end of it)
     settle_s: Annotated[float, Field(ge=0.0, le=30.0)] = 0.5
+    #: the iGPS readings averaged at each target, s (the end of settle_s)
     average_window_s: Annotated[float, Field(gt=0.0, le=30.0)] = 0.25
+    #: compose the measured pose error in the world frame (left) or the tool frame (right)
     error_frame: Literal["world", "tool"] = "world"
-    #: a Cartesian path is executed as targets this far apart (the thesis moved through poses on a line)
+    #: a Cartesian path is executed as targets this far apart (the thesis moved through poses on a line);
     #: at least 1 mm (below it the targets, each with its settle, only multiply the run's length)
     target_spacing_m: Annotated[float, Field(ge=1e-3, le=10.0)] = 0.05
     #: how the arm moves from target to target on a Cartesian path: on the straight line, or as a joint
