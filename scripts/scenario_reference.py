@@ -89,7 +89,10 @@ def empty_scenario() -> dict[str, Any]:
 
 
 def field_comments() -> dict[str, dict[str, str]]:
-    """``{class name: {field: text}}``: the ``#:`` comment lines above each annotated field in igps_cli."""
+    """``{class name: {field: text}}``: the ``#:`` comment lines above each annotated field in igps_cli.
+
+    Every annotated field is listed, ``""`` when it has no such comment.
+    """
     found: dict[str, dict[str, str]] = {}
     for path in sorted(PKG.rglob("*.py")):
         text = path.read_text()
@@ -106,8 +109,8 @@ def field_comments() -> dict[str, dict[str, str]]:
                 while i >= 0 and lines[i].strip().startswith("#:"):
                     comment.insert(0, lines[i].strip()[2:].strip())
                     i -= 1
-                if comment:
-                    fields.setdefault(item.target.id, " ".join(comment))
+                if comment or item.target.id not in fields:
+                    fields[item.target.id] = " ".join(comment)
     return found
 
 
@@ -236,6 +239,8 @@ class Writer:
                 size = ""
             items = node.get("items")
             inner = self.type_of(items, path + "[]") if items else "any"
+            if " or " in inner and not inner.startswith("section"):
+                inner = f"({inner})"  # list of (number or null), not (list of number) or null
             return f"list{size} of {inner}"
         if kind == "object":
             return "mapping"
@@ -279,10 +284,22 @@ class Writer:
             return f"{literal(value)} *(resolved)*"
         return ""
 
+    def comments_by_fields(self, model: dict[str, Any]) -> dict[str, str]:
+        """For a model built at run time (the scenario's, on ``_ScenarioHead``): its classes' comments.
+
+        Every class whose fields all are keys of the model counts as one of its parts.
+        """
+        keys = set(model.get("properties", {}))
+        merged: dict[str, str] = {}
+        for fields in self.comments.values():
+            if fields and set(fields) <= keys:
+                merged.update(fields)
+        return merged
+
     def summary_of(self, node: dict[str, Any]) -> str:
         """For a key that holds a section: the summary line (first paragraph) of that section's docstring."""
         for alt in alternatives(node):
-            name = ref_name(alt)
+            name = ref_name(alt) or ref_name(alt.get("items") or {})  # a section, or a list of them
             if name and self.defs[name].get("description"):
                 return prose(self.defs[name]["description"]).split("\n\n", 1)[0]
         return ""
@@ -299,7 +316,7 @@ class Writer:
     # -- sections
     def table(self, path: str, name: str, model: dict[str, Any]) -> list[str]:
         """One row per key of model ``name`` (the section at ``path``)."""
-        comments = self.comments.get(name, {})
+        comments = self.comments.get(name) or self.comments_by_fields(model)
         required = set(model.get("required", []))
         # a model that several keys of this section share (expect's Bound) is named for all of them
         shared: dict[str, int] = {}
