@@ -647,10 +647,8 @@ def validate(scenario: ConfigArg, set_: SetOpt = None) -> None:
             load_kf_test(scenario, _overrides(set_))
             console.print(f"{scenario}: valid kf-test file (run it with `igps kf-test`)", highlight=False)
             return
-    console.print(
-        f"{scenario}: valid ({cfg.trajectory.mode}, strategy {cfg.strategy}, seed {cfg.seed})",
-        highlight=False,
-    )
+    for line in render.scenario_lines(cfg, str(scenario)):
+        console.print(line, highlight=False, markup=False, soft_wrap=True)
 
 
 SweepOpt = Annotated[str | None, typer.Option(help="List a,b,c or log range lo:hi:n, e.g. 1e-9:1e-3:13.")]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rich.markup import escape
@@ -16,6 +17,7 @@ from rich.table import Table
 from igps_cli.errors import runs_text
 
 if TYPE_CHECKING:
+    from igps_cli.config import ScenarioConfig
     from igps_cli.experiments.batch import BatchResult, TableRow
     from igps_cli.experiments.budget import BudgetResult
     from igps_cli.experiments.comparison import CompareResult, SensorCompareResult
@@ -23,6 +25,147 @@ if TYPE_CHECKING:
     from igps_cli.experiments.tuning import Grid, TunePoint, TuneResult
     from igps_cli.report import Report
     from igps_cli.summary import Summary
+
+
+def _shown_path(path: Path) -> str:
+    """A path as a user would type it from here: relative to the working folder when under it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def _joints_text(values: list | None) -> str:
+    """``1-4`` or ``1,3``: the joints (numbered from 1, base first) that a per-joint list gives a value."""
+    picked = [i + 1 for i, v in enumerate(values or []) if v]
+    if len(picked) > 2 and picked == list(range(picked[0], picked[-1] + 1)):
+        return f"{picked[0]}-{picked[-1]}"
+    return ",".join(str(i) for i in picked)
+
+
+def _value_text(v: object) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _robot_text(cfg: ScenarioConfig) -> str:
+    """The arm model, its URDF and how the simulated (true) robot differs from it."""
+    r, errors = cfg.robot, cfg.robot.errors
+    flexible = _joints_text(errors.stiffness_nm_per_rad)
+    true_robot = [
+        f"flexible joints {flexible}" if flexible else "rigid joints",
+        f"payload {r.payload_kg:g} kg",
+    ]
+    if (
+        errors.origin_offset_mm
+        or errors.origin_offset_deg
+        or errors.origin_sigma_mm
+        or errors.origin_sigma_deg
+    ):
+        true_robot.append("joint-origin errors")
+    text = f"{r.model}, {_shown_path(r.urdf)} (true robot: {', '.join(true_robot)})"
+    if r.controller_urdf is not None:
+        text += f"; the controller uses {_shown_path(r.controller_urdf)}"
+    return text
+
+
+def _trajectory_text(cfg: ScenarioConfig) -> str:
+    """The mode, how many targets it holds, where it starts and how fast it goes."""
+    from igps_cli.config import read_poses_file
+
+    t = cfg.trajectory
+    if t.mode == "joints":
+        targets = f"{len(t.joints)} joint target{'s' if len(t.joints) != 1 else ''}"
+    else:
+        from_file = len(read_poses_file(t.poses_file)) if t.poses_file is not None else 0
+        n = len(t.waypoints) + from_file
+        targets = f"{n} tool pose{'s' if n != 1 else ''}"
+        if t.poses_file is not None:
+            targets += f" ({from_file} from {_shown_path(t.poses_file)})"
+    if t.start_joints is not None:
+        start = "start_joints"
+    else:  # the runner's rule: a pose mode starts on its first pose, a joints mode at HOME
+        start = "the home configuration" if t.mode == "joints" else "the first pose"
+    speed = (
+        f"tool at most {t.max_tool_speed_m_s:g} m/s"
+        if t.max_tool_speed_m_s
+        else f"speed_scale {t.speed_scale:g}"
+    )
+    obstacles = f", {len(t.obstacles)} obstacle(s)" if t.obstacles else ""
+    return f"{t.mode}: {targets}, starting at {start}, {speed}{obstacles}"
+
+
+def _strategy_text(cfg: ScenarioConfig) -> str:
+    """The strategy and the options its section sets (the others are its defaults; kf is the filter's)."""
+    options = cfg.strategy_options()
+    keys = sorted(options.model_fields_set - {"kf"}) if options is not None else []
+    if not keys:
+        return cfg.strategy
+    return f"{cfg.strategy} ({', '.join(f'{k} {_value_text(getattr(options, k))}' for k in keys)})"
+
+
+def _sensors_text(cfg: ScenarioConfig) -> str:
+    """Each sensor's rate, and the external one's preset, noise, latency and stamp."""
+    enc, ig = cfg.sensors.encoder, cfg.sensors.igps
+    stamp = "on arrival" if ig.stamp == "arrival" else "at sampling"
+    dropouts = f", {len(ig.dropouts)} dropout(s)" if ig.dropouts else ""
+    return (
+        f"encoder {enc.rate_hz:g} Hz; igps {ig.rate_hz:g} Hz (preset {ig.preset}: "
+        f"{ig.position_noise_mm:g} mm noise, {ig.latency_s * 1e3:g} ms latency, stamped {stamp}{dropouts})"
+    )
+
+
+def _filter_text(cfg: ScenarioConfig) -> str:
+    """The filter the run uses: ``kf:`` under the strategy's own ``kf`` keys (joint_loop has some)."""
+    from igps_cli.config import strategy_kf_override, with_strategy_kf
+
+    def variance(v: float | list[float]) -> str:
+        return f"{v:g}" if isinstance(v, int | float) else "per joint"
+
+    kf = with_strategy_kf(cfg).kf
+    text = f"model {kf.model}, q {variance(kf.q)}, r_encoder {variance(kf.r_encoder)}"
+    text += f", r_igps {variance(kf.r_igps)}"
+    if kf.model != "thesis":
+        text += f", q_bias {kf.q_bias:g}"
+    override = strategy_kf_override(cfg)
+    if override:
+        text += f" ({', '.join(sorted(override))} from {cfg.strategy}.kf)"
+    return text
+
+
+def _expect_text(cfg: ScenarioConfig) -> str:
+    """The bounds of ``expect:``, ``path_rms_mm <= 2``."""
+    bounds = []
+    for key in type(cfg.expect).model_fields:
+        b = getattr(cfg.expect, key)
+        if b is not None:
+            sides = [f">= {b.min:g}"] if b.min is not None else []
+            sides += [f"<= {b.max:g}"] if b.max is not None else []
+            bounds.append(f"{key} {' and '.join(sides)}")
+    return ", ".join(bounds) or "no bounds"
+
+
+def scenario_lines(cfg: ScenarioConfig, source: str) -> list[str]:
+    """``igps validate``: what the scenario holds, a line per section, every default filled in.
+
+    An empty file is the default scenario; without this a user could not tell what it would run.
+    """
+    empty = " (empty: every value below is the default)" if not cfg.model_fields_set else ""
+    rows = [
+        ("robot", _robot_text(cfg)),
+        ("trajectory", _trajectory_text(cfg)),
+        ("strategy", _strategy_text(cfg)),
+        ("sensors", _sensors_text(cfg)),
+        ("filter", _filter_text(cfg)),
+        (
+            "run",
+            f"seed {cfg.seed}; controller {cfg.controller.rate_hz:g} Hz, physics {cfg.sim.physics_hz:g} Hz; "
+            f"runs written to {cfg.output.dir}/",
+        ),
+    ]
+    if cfg.expect is not None:
+        rows.append(("expect", _expect_text(cfg)))
+    width = max(len(name) for name, _ in rows)
+    return [f"{source}: valid scenario '{cfg.name}'{empty}"] + [f"  {n:<{width}}  {text}" for n, text in rows]
 
 
 def metrics_table(title: str, rows: list[tuple[str, str]]) -> Table:

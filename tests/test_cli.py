@@ -367,3 +367,43 @@ def test_the_compare_table_keeps_calibrated_rows_apart_and_says_failed_at_120_co
     assert [name.strip() for name, _ in cells] == [r.strategy for r in rows], lines
     assert [value.strip() for _, value in cells] == ["1.000", "1.000", "1.000", "failed"], lines
     assert not any("nan" in line for line in lines)
+
+
+def test_validate_says_what_an_empty_file_holds(tmp_path):
+    """It printed only "valid (waypoints, strategy none, seed 0)" though an empty file is a whole scenario."""
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    r = _invoke("validate", str(empty))
+    assert r.exit_code == 0, r.output
+    text = " ".join(r.output.split())
+    assert "every value below is the default" in text
+    for held in (
+        "ur5, ",  # the arm model, then its URDF
+        "ur5.urdf",
+        "waypoints: 2 tool poses",
+        "strategy none",
+        "encoder 125 Hz",
+        "igps 40 Hz",
+        "model thesis, q 1e-06, r_encoder 1e-09, r_igps 1e-06",
+        "seed 0",
+        "controller 125 Hz",
+    ):
+        assert held in text, (held, r.output)
+    assert len(r.output.splitlines()) <= 8  # a few lines, not a dump of every field
+
+
+def test_validate_names_another_arm_the_targets_and_the_strategys_filter_keys(tmp_path):
+    """What a file sets shows: the model's own URDF, a joints mode's targets, joint_loop's kf over kf:."""
+    data = {
+        "robot": {"model": "ur10e"},
+        "trajectory": {"mode": "joints", "joints": [[0.1, -1.2, 1.4, -1.7, -1.57, 0.0]]},
+        "strategy": "joint_loop",
+        "joint_loop": {"kf": {"q_bias": 3e-8}},
+        "kf": {"model": "bias"},
+    }
+    r = _invoke("validate", str(write_yaml(tmp_path / "s.yaml", data)))
+    assert r.exit_code == 0, r.output
+    text = " ".join(r.output.split())
+    assert "ur10e, " in text and "ur10e.urdf" in text and "every value" not in text, r.output
+    assert "joints: 1 joint target, starting at the home configuration" in text, r.output
+    assert "q_bias 3e-08 (q_bias from joint_loop.kf)" in text, r.output
