@@ -61,6 +61,14 @@ class _Command(TyperCommand):
         """Every parameter, the help option included."""
         return _readable(super().get_params(ctx))
 
+    def get_short_help_str(self, limit: int = 45) -> str:
+        """The description's first sentence whole, for ``igps --help``'s list of commands.
+
+        click cuts it to the width left beside the command's name ("...; one table..."), which drops the
+        half that says what the command is for; the list wraps it onto a second line instead.
+        """
+        return super().get_short_help_str(limit=sys.maxsize)
+
     def collect_usage_pieces(self, ctx) -> list[str]:
         """``[OPTIONS]`` and the arguments by name, optional ones in brackets."""
         pieces = [self.options_metavar] if self.options_metavar else []

@@ -407,3 +407,25 @@ def test_validate_names_another_arm_the_targets_and_the_strategys_filter_keys(tm
     assert "ur10e, " in text and "ur10e.urdf" in text and "every value" not in text, r.output
     assert "joints: 1 joint target, starting at the home configuration" in text, r.output
     assert "q_bias 3e-08 (q_bias from joint_loop.kf)" in text, r.output
+
+
+def test_the_command_list_gives_every_description_whole():
+    """click cut each description at the width beside the names: "...seed; one table...", "...closed..."."""
+    import typer.main
+
+    text = _invoke("--help").output
+    listing = text.split("Commands:", 1)[1]
+    described: dict[str, str] = {}
+    name = ""
+    for line in listing.splitlines():
+        if line.startswith("  ") and not line.startswith("   "):  # a command's first line
+            name, _, rest = line.strip().partition(" ")
+            described[name] = rest.strip()
+        elif line.strip() and name:  # the description wrapped onto the next line
+            described[name] += " " + line.strip()
+    group = typer.main.get_group(app)
+    assert set(described) == set(group.commands), described
+    for name, shown in described.items():
+        first = group.commands[name].help.partition("\n\n")[0]
+        assert shown == " ".join(first.split()), (name, shown)
+        assert not shown.endswith("..."), shown
