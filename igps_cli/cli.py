@@ -61,6 +61,17 @@ class _Command(TyperCommand):
         """Every parameter, the help option included."""
         return _readable(super().get_params(ctx))
 
+    def format_help(self, ctx, formatter) -> None:
+        """The help page, with the strategies ``--strategy`` takes (built-in and installed) listed in it.
+
+        Filled in here, when help is asked for, not when the command is defined: finding installed
+        plug-ins reads every package's metadata, which a command that only runs should not pay for.
+        """
+        for param in self.params:
+            if isinstance(param, TyperOption) and param.name == "strategy":
+                param.help = _strategy_help(fusing_only=self.name == "tune-kf")
+        super().format_help(ctx, formatter)
+
     def get_short_help_str(self, limit: int = 45) -> str:
         """The description's first sentence whole, for ``igps --help``'s list of commands.
 
@@ -77,6 +88,22 @@ class _Command(TyperCommand):
                 name = param.metavar or (param.name or "arg").upper()
                 pieces.append(name if param.required else f"[{name}]")
         return pieces
+
+
+def _strategy_help(fusing_only: bool = False) -> str:
+    """``--strategy``'s help: the names it takes, the built-in ones and those of installed plug-ins.
+
+    ``fusing_only``: tune-kf's, which takes only a strategy that runs the Kalman filter.
+    """
+    from igps_cli.strategy_names import BUILTIN_NAMES, ENTRY_POINT_GROUP, FUSING_NAMES, plugin_names
+
+    plugins = plugin_names()
+    names = FUSING_NAMES if fusing_only else BUILTIN_NAMES
+    text = "Shortcut for --set strategy=S. S" + (", one that runs the filter" if fusing_only else "")
+    text += f": {', '.join(names)}"
+    if plugins:  # not loaded here, so whether one reads the estimate is said when it is used
+        text += f"; installed plug-ins ({ENTRY_POINT_GROUP}): {', '.join(plugins)}"
+    return text + "."
 
 
 class _App(typer.Typer):

@@ -429,3 +429,16 @@ def test_the_command_list_gives_every_description_whole():
         first = group.commands[name].help.partition("\n\n")[0]
         assert shown == " ".join(first.split()), (name, shown)
         assert not shown.endswith("..."), shown
+
+
+def test_strategy_help_lists_the_strategies_each_command_takes():
+    """--strategy S said only "Shortcut for --set strategy=S": a user had to read the README for S."""
+    from igps_cli.strategies import BUILTIN
+    from igps_cli.strategy_names import FUSING_NAMES
+
+    for command in ("run", "budget"):
+        text = " ".join(_invoke(command, "--help").output.split())
+        assert "S: none, pre_plan, joint_traj, joint_loop." in text, text
+    text = " ".join(_invoke("tune-kf", "--help").output.split())
+    assert "one that runs the filter: joint_traj, joint_loop." in text, text
+    assert FUSING_NAMES == tuple(name for name, cls in BUILTIN.items() if cls.uses_estimate)

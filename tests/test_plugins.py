@@ -432,3 +432,22 @@ def test_a_plugin_bug_in_budget_exits_3_with_one_line_a_run_and_its_traceback_sa
         path = Path(said.partition(bug)[2].removesuffix(")"))
         assert path == runs / f"{key}.traceback.txt", path
         assert "igps_crashing" in path.read_text()
+
+
+def test_strategy_help_lists_installed_plugins_without_importing_them(plugin_path, tmp_path):
+    """--strategy's help named no strategy; the plug-ins' names come from their metadata, nothing loaded."""
+    code = (
+        "import sys\n"
+        "sys.argv = ['igps', 'run', '--help']\n"
+        "from igps_cli.cli import app\n"
+        "try:\n    app()\nexcept SystemExit:\n    pass\n"
+        "heavy = ('igps_plugin_demo', 'igps_cli.strategies', 'igps_cli.config', 'rich', 'numpy')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_path), *sys.path])}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 0, r.stderr
+    text = " ".join(r.stdout.split())
+    listed = "installed plug-ins (igps.strategies): loop_clone, nudge, null_sub."
+    assert f"S: none, pre_plan, joint_traj, joint_loop; {listed}" in text, text
+    assert text.endswith("[]"), text  # help stays quick: no plug-in, registry, scenario model, rich or numpy

@@ -21,14 +21,11 @@ from igps_cli.strategies.base import LogSink, Move, Strategy, StrategyContext, T
 from igps_cli.strategies.joint_loop import JointLoop
 from igps_cli.strategies.joint_traj import JointTraj
 from igps_cli.strategies.pre_plan import PrePlan
+from igps_cli.strategy_names import BUILTIN_NAMES, ENTRY_POINT_GROUP
 
-ENTRY_POINT_GROUP = "igps.strategies"
-BUILTIN: dict[str, type[Strategy]] = {
-    "none": Strategy,
-    "pre_plan": PrePlan,
-    "joint_traj": JointTraj,
-    "joint_loop": JointLoop,
-}
+BUILTIN: dict[str, type[Strategy]] = dict(
+    zip(BUILTIN_NAMES, (Strategy, PrePlan, JointTraj, JointLoop), strict=True)
+)
 #: names a strategy cannot take: they are the scenario's own sections
 RESERVED = frozenset(
     {"name", "seed", "strategy", "robot", "trajectory", "sensors", "kf", "controller", "sim", "output"}
