@@ -12,10 +12,11 @@ import math
 import re
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import yaml
 from pydantic import (
+    BaseModel,
     Field,
     ValidationError,
     create_model,
@@ -959,13 +960,52 @@ def _number(value: Any) -> float | None:
         return None
 
 
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    """The pydantic models a field's type holds: itself, a list's items, an optional's or a union's arms."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in get_args(annotation) for m in _models_in(arg)]
+
+
+def _keys_at(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
+    """The field names a mapping at ``loc`` may hold (the keys beside an unknown key), from the schema.
+
+    List indexes pass through: ``_models_in`` already looked inside the list.
+    """
+    models = [model]
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        models = [
+            m
+            for parent in models
+            if part in parent.model_fields
+            for m in _models_in(parent.model_fields[part].annotation)
+        ]
+    return sorted({name for m in models for name in m.model_fields})
+
+
+def _did_you_mean(model: type[BaseModel] | None, loc: tuple[Any, ...]) -> str:
+    """``; did you mean 'waypoints'?`` for a misspelt key, from the keys its mapping may hold; else ""."""
+    if model is None or not loc or not isinstance(loc[-1], str) or not _KEY_LIKE.fullmatch(loc[-1]):
+        return ""
+    import difflib  # only for a misspelt key: the bad-input path is timed (make bench)
+
+    close = difflib.get_close_matches(loc[-1], _keys_at(model, loc[:-1]), n=1, cutoff=0.6)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
 def validation_message(
-    source: str, err: ValidationError, blame: Callable[[tuple[Any, ...], str], str] | None = None
+    source: str,
+    err: ValidationError,
+    blame: Callable[[tuple[Any, ...], str], str] | None = None,
+    model: type[BaseModel] | None = None,
 ) -> str:
     """A pydantic error as the few lines a user reads: where (file and field), and what is wrong.
 
     ``blame`` names the file that holds a field (the base of an ``extends`` chain holds some), or the
-    command line, from the error's location and message; else ``source``.
+    command line, from the error's location and message; else ``source``. ``model``, the one validated:
+    an unknown key gets the nearest of the keys its place may hold ("did you mean").
     """
     lines = []
     errors = _useful_errors(err)
@@ -973,7 +1013,7 @@ def validation_message(
         loc = _format_loc(e["loc"])
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
-            msg = "unknown key"
+            msg = "unknown key" + _did_you_mean(model, e["loc"])
         elif e["type"] in _RANGE_OPS and _number(e.get("input")) is not None:
             op, bound = _RANGE_OPS[e["type"]], e["ctx"][_RANGE_OPS[e["type"]][0]]
             msg = f"{_number(e['input']):g} is out of range: must be {op[1]} {bound:g}"
@@ -1213,10 +1253,11 @@ def validate_dict(
     ``layers`` (from :func:`read_scenario_layers`, the child first) name the file of an ``extends`` chain
     that holds a wrong field, instead of the file the chain started from.
     """
+    model = scenario_model(data)
     try:
-        return scenario_model(data).model_validate(data)
+        return model.model_validate(data)
     except ValidationError as e:
-        raise ConfigError(validation_message(source, e, field_blamer(source, layers))) from None
+        raise ConfigError(validation_message(source, e, field_blamer(source, layers), model)) from None
     except RecursionError:
         raise ConfigError(f"{source}: document nested too deeply") from None
 

@@ -442,3 +442,38 @@ def test_strategy_help_lists_the_strategies_each_command_takes():
     text = " ".join(_invoke("tune-kf", "--help").output.split())
     assert "one that runs the filter: joint_traj, joint_loop." in text, text
     assert FUSING_NAMES == tuple(name for name, cls in BUILTIN.items() if cls.uses_estimate)
+
+
+@pytest.mark.parametrize(
+    ("where", "key", "meant"),
+    [
+        ("trajectory", "wayponts", "waypoints"),
+        ("", "sensor", "sensors"),  # a section's name
+        ("sensors.igps.faults", "outlier_rat", "outlier_rate"),  # deep
+        ("joint_traj", "setpoint_hx", "setpoint_hz"),  # a strategy's own section
+    ],
+)
+def test_a_misspelt_key_gets_a_did_you_mean_in_a_file_and_with_set(tmp_path, short_yaml, where, key, meant):
+    """ "trajectory.wayponts: unknown key" left the user to find the right spelling in the README."""
+    dotted = f"{where}.{key}" if where else key
+    data: dict = {**SHORT}
+    if where:
+        section = data
+        for part in where.split("."):
+            section[part] = dict(section.get(part, {}))
+            section = section[part]
+        section[key] = 1
+    else:
+        data[key] = 1
+    path = _bad(tmp_path, data)
+    r = _invoke("validate", str(path))
+    assert r.exit_code == 2
+    assert f"{path}: {dotted}: unknown key; did you mean '{meant}'?" in r.output, r.output
+    r = _invoke("validate", str(short_yaml), "--set", f"{dotted}=1")
+    expected = f"(the value set on the command line): {dotted}: unknown key; did you mean '{meant}'?"
+    assert r.exit_code == 2 and expected in r.output, r.output
+
+
+def test_an_unknown_key_like_nothing_gets_no_guess(tmp_path):
+    r = _invoke("validate", str(_bad(tmp_path, {**SHORT, "zzzz": 1})))
+    assert r.exit_code == 2 and "zzzz: unknown key\n" in r.output and "did you mean" not in r.output

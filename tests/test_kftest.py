@@ -389,3 +389,12 @@ def test_the_printed_prediction_is_the_live_filters_not_the_after_arrival_ones(t
         f"the live filter's own covariance predicts RMS {rms['fused_predicted']:.4f}; "
         f"after all readings arrived: RMS {rms['fused_final']:.4f}"
     )
+
+
+def test_a_misspelt_kf_test_key_gets_a_did_you_mean():
+    """kf-test files are checked by their own model: its keys are the ones suggested, a sensor's too."""
+    single = CONFIGS / "kf_single.yaml"
+    with pytest.raises(ConfigError, match=r"duraton_s: unknown key; did you mean 'duration_s'\?"):
+        load_kf_test(single, {"duraton_s": 2})
+    with pytest.raises(ConfigError, match=r"sensors\[0\]\.rate_hx: unknown key; did you mean 'rate_hz'\?"):
+        load_kf_test(single, {"sensors": [{"rate_hx": 100, "r": 0.01}]})

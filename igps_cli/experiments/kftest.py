@@ -396,7 +396,8 @@ def _memory_problem(cfg: KfTestConfig, steps: int) -> str | None:
 
 def _message(source: str, err: ValidationError, layers: list[tuple[str, dict[str, Any]]] | None) -> str:
     """The scenario loader's error text; cross-field problems name their field themselves."""
-    return validation_message(source, err, field_blamer(source, layers)).replace(": (top level): ", ": ")
+    message = validation_message(source, err, field_blamer(source, layers), KfTestConfig)
+    return message.replace(": (top level): ", ": ")
 
 
 def validate_kf_test(
