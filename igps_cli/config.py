@@ -106,6 +106,17 @@ def model_urdf(model: str) -> Path:
     return REPO_ROOT / "robots" / f"{model}.urdf"
 
 
+def arm_label(robot: RobotConfig) -> str:
+    """The arm as a title names it: ``UR10e``, and the URDF's file when it is not the model's shipped one.
+
+    A plot or table without it looks the same for a UR5 and a UR10e scenario.
+    """
+    name = robot.model[:2].upper() + robot.model[2:]
+    if robot.urdf.resolve() != model_urdf(robot.model).resolve():
+        name += f" ({robot.urdf.name})"
+    return name
+
+
 class ErrorModelConfig(_Model):
     """How the simulated ("true") UR5 differs from the nominal URDF the controller knows.
 

@@ -229,9 +229,13 @@ def _pm(v: tuple[float, float] | None, n: int, fmt: str = ".3f") -> str:
 
 def compare_table(result: CompareResult) -> Table:
     """``igps compare``'s table, one row per strategy (mean ± std over the seeds)."""
+    from igps_cli.experiments.comparison import seeds_text
+
     n = len(result.seeds)
-    seeds_txt = f"seed {result.seeds[0]}" if n == 1 else f"seeds {result.seeds[0]}..{result.seeds[-1]}"
-    table = Table(title=f"{result.name}: path error by strategy ({seeds_txt})", title_justify="left")
+    on = f" on a {result.arm}" if result.arm else ""
+    table = Table(
+        title=f"{result.name}{on}: path error by strategy ({seeds_text(result.seeds)})", title_justify="left"
+    )
     table.caption = (
         "true: the real tool against the user's path; sensor: the same as the external sensor saw it "
         "(its noise, latency, calibration and tool-offset errors included; the thesis's real-UR5 tables "
@@ -273,10 +277,13 @@ def compare_table(result: CompareResult) -> Table:
 
 def sensor_compare_table(result: SensorCompareResult) -> Table:
     """``igps compare --sensors``: one row per sensor and strategy (mean ± std over the seeds)."""
+    from igps_cli.experiments.comparison import seeds_text
+
     n = len(result.seeds)
-    seeds_txt = f"seed {result.seeds[0]}" if n == 1 else f"seeds {result.seeds[0]}..{result.seeds[-1]}"
+    on = f" on a {result.arm}" if result.arm else ""
     table = Table(
-        title=f"{result.name}: path error by sensor and strategy ({seeds_txt})", title_justify="left"
+        title=f"{result.name}{on}: path error by sensor and strategy ({seeds_text(result.seeds)})",
+        title_justify="left",
     )
     table.caption = "true: the real tool against the user's path; sensor: the same as that sensor saw it"
     for col in ("sensor", "strategy", "max (mm)", "RMS (mm)", "RMS % of baseline", "sensor RMS (mm)"):

@@ -477,3 +477,35 @@ def test_a_misspelt_key_gets_a_did_you_mean_in_a_file_and_with_set(tmp_path, sho
 def test_an_unknown_key_like_nothing_gets_no_guess(tmp_path):
     r = _invoke("validate", str(_bad(tmp_path, {**SHORT, "zzzz": 1})))
     assert r.exit_code == 2 and "zzzz: unknown key\n" in r.output and "did you mean" not in r.output
+
+
+def test_compare_png_names_the_seeds_it_spans_and_the_arm(tmp_path):
+    """Its title said "seed 1" over a table of 3 seeds, and a UR10e's plot looked like a UR5's."""
+    from igps_cli.config import arm_label, validate_dict
+    from igps_cli.experiments.comparison import CompareResult, compare_figure
+
+    ur10e = validate_dict({"robot": {"model": "ur10e"}}, "x.yaml")
+    assert arm_label(ur10e.robot) == "UR10e"
+    assert arm_label(validate_dict({}, "x.yaml").robot) == "UR5"
+    rows = (_compare_row("none"),)
+    title = compare_figure(CompareResult("jt", (1, 2, 3), rows, (), tmp_path, arm="UR10e")).get_suptitle()
+    assert title == "igps compare: jt on a UR10e, curves of seed 1; the table averages seeds 1..3", title
+    title = compare_figure(CompareResult("jt", (4,), rows, (), tmp_path, arm="UR5")).get_suptitle()
+    assert title == "igps compare: jt on a UR5, seed 4", title
+    from igps_cli.render import compare_table
+
+    table = compare_table(CompareResult("jt", (1, 2, 3), rows, (), tmp_path, arm="UR10e"))
+    assert table.title == "jt on a UR10e: path error by strategy (seeds 1..3)", table.title
+
+
+def test_another_arms_urdf_is_named_beside_its_model(tmp_path):
+    import shutil
+
+    from conftest import ROOT
+
+    from igps_cli.config import arm_label, validate_dict
+
+    arm = tmp_path / "cell_arm.urdf"
+    shutil.copy(ROOT / "robots" / "ur10.urdf", arm)
+    cfg = validate_dict({"robot": {"model": "ur10", "urdf": str(arm)}}, "x.yaml")
+    assert arm_label(cfg.robot) == "UR10 (cell_arm.urdf)"

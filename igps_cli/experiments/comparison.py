@@ -6,6 +6,7 @@ import math
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import LOG_NAME, MIN_FREE_BYTES, create_unique_folder, write_json
 from igps_cli.strategies import registry
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 # --------------------------------------------------------------------------------------- compare
 
@@ -47,6 +51,8 @@ class CompareResult:
     rows: tuple[StrategyStats, ...]
     results: tuple[JobResult, ...]
     out_dir: Path
+    #: the arm, as titles name it (``config.arm_label``: ``UR10e``); empty when not known
+    arm: str = ""
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
@@ -176,7 +182,8 @@ def compare(
             on_result(r)
     labels = [*strategies, *(CALIBRATED_PREFIX + s for s in calibrated_rows)]
     rows = tuple(_stats(s, seeds, results) for s in labels)
-    out = CompareResult(cfg.name, seeds, rows, tuple(results[k] for k in sorted(results)), folder)
+    runs = tuple(results[k] for k in sorted(results))
+    out = CompareResult(cfg.name, seeds, rows, runs, folder, arm=C.arm_label(cfg.robot))
     write_json(folder / "compare.json", compare_to_dict(out))
     plot_compare(out, folder / "compare.png")
     return out
@@ -243,8 +250,33 @@ def _runs_to_dict(results: Iterable[JobResult]) -> dict:
     }
 
 
+def seeds_text(seeds: tuple[int, ...]) -> str:
+    """``seed 1`` or ``seeds 1..3``: the seeds a table or plot spans."""
+    return f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}..{seeds[-1]}"
+
+
+def curves_text(seeds: tuple[int, ...]) -> str:
+    """What compare.png's curves are: one run per strategy, of the first seed, whatever the table averages.
+
+    A time series has no mean over seeds worth drawing (the runs' samples do not line up), so the title says
+    which seed it shows and which the table spans.
+    """
+    if len(seeds) == 1:
+        return f"seed {seeds[0]}"
+    return f"curves of seed {seeds[0]}; the table averages {seeds_text(seeds)}"
+
+
+def _named(name: str, arm: str) -> str:
+    return f"{name} on a {arm}" if arm else name
+
+
 def plot_compare(res: CompareResult, path: Path) -> None:
-    """Path error along the path and tool position along the axes for each strategy (first seed), as PNG.
+    """compare.png: :func:`compare_figure`."""
+    compare_figure(res).savefig(path, dpi=110)
+
+
+def compare_figure(res: CompareResult) -> Figure:
+    """Path error along the path and tool position along the axes for each strategy (first seed).
 
     Like thesis Figs. 5.10-5.13: read from each run's log, so the plot shows what the log records.
     """
@@ -279,9 +311,9 @@ def plot_compare(res: CompareResult, path: Path) -> None:
     if drawn_desired:  # a legend without a line would only print matplotlib's warning
         ax_err.legend(fontsize=8)
         ax_x.legend(fontsize=8)
-    fig.suptitle(f"igps compare: {res.name} (seed {seed})")
+    fig.suptitle(f"igps compare: {_named(res.name, res.arm)}, {curves_text(res.seeds)}")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    return fig
 
 
 # ------------------------------------------------------------------------------- sensor trade-off
@@ -297,6 +329,8 @@ class SensorCompareResult:
     rows: tuple[tuple[str, StrategyStats], ...]
     results: tuple[JobResult, ...]
     out_dir: Path
+    #: the arm, as titles name it (``config.arm_label``)
+    arm: str = ""
 
 
 def parse_sensors(text: str) -> list[str]:
@@ -353,9 +387,8 @@ def compare_sensors(
     for sensor in sensors:
         mine = {k.removeprefix(f"{sensor}/"): r for k, r in results.items() if k.startswith(f"{sensor}/")}
         rows.extend((sensor, _stats(s, seeds, mine)) for s in strategies)
-    out = SensorCompareResult(
-        cfg.name, seeds, tuple(rows), tuple(results[k] for k in sorted(results)), folder
-    )
+    runs = tuple(results[k] for k in sorted(results))
+    out = SensorCompareResult(cfg.name, seeds, tuple(rows), runs, folder, arm=C.arm_label(cfg.robot))
     write_json(folder / "compare.json", sensors_to_dict(out))
     plot_sensors(out, folder / "sensors.png")
     return out
@@ -397,9 +430,7 @@ def plot_sensors(res: SensorCompareResult, path: Path) -> None:
         ax.set(title=title, ylabel="mm")
     axes[0].legend(fontsize=8)
     n = len(res.seeds)
-    fig.suptitle(
-        f"igps compare --sensors: {res.name} ({'seed' if n == 1 else 'mean over seeds'} {res.seeds[0]}"
-        f"{'' if n == 1 else f'..{res.seeds[-1]}'})"
-    )
+    over = f"seed {res.seeds[0]}" if n == 1 else f"mean ± std over {n} seeds, {seeds_text(res.seeds)}"
+    fig.suptitle(f"igps compare --sensors: {_named(res.name, res.arm)} ({over})")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
