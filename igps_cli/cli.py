@@ -747,7 +747,7 @@ def tune_kf(
     if json_:
         print((result.out_dir / "tune.json").read_text())
     else:
-        console.print(render.tune_table(cfg.name, cfg.strategy, result, grid))
+        console.print(render.tune_table(cfg.name, cfg.strategy, result, grid, cfg.controller.rate_hz))
         resumed = result.total - result.computed
         console.print(
             f"{runs_text(result.computed)} computed"

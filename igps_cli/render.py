@@ -321,11 +321,37 @@ def params_text(p: dict) -> str:
     return f"{p.get('model', '')} {rest}".strip()
 
 
-def tune_table(name: str, strategy: str, result: TuneResult, grid: Grid) -> Table:
-    """``igps tune-kf``'s table: the points best first, then the scenario's own setting."""
+def tune_caption(points: list[TunePoint], control_hz: float) -> str:
+    """What the two response columns measure, and why a response of 0 is no missing value.
+
+    The encoders read a step of the joint angle in the filter step it happens in, and wherever r_encoder is
+    far below q (the defaults: 1e-9 against 1e-6) the filter takes their reading almost whole: its output is
+    within 5 % at once. The number is right, and without a word it reads as a column never filled in.
+    """
+    text = (
+        "response: after a unit step of the joint angles that both sensors see (noise-free), the time until "
+        "the filter's output stays within 5 % of it (slowest joint); offset response: the same for a step "
+        "only the iGPS sees (a deflection the encoders cannot see); never: not within 10 s."
+    )
+    if any(p.response_time_s == 0.0 for p in points):
+        text += (
+            f" A response of 0.000 is within the filter step the step arrives in (1/{control_hz:g} Hz = "
+            f"{1e3 / control_hz:g} ms): the encoders read it at once, and with r_encoder far below q the "
+            "output follows them."
+        )
+    return text
+
+
+def tune_table(name: str, strategy: str, result: TuneResult, grid: Grid, control_hz: float) -> Table:
+    """``igps tune-kf``'s table: the points best first, then the scenario's own setting.
+
+    ``control_hz``: the filter's rate (the controller's), which a response of 0 is said against.
+    """
     table = Table(
         title=f"{name}: {strategy}, {len(result.points)} points, seeds {list(grid.seeds)}",
         title_justify="left",
+        caption=tune_caption([*result.points, *([result.baseline] if result.baseline else [])], control_hz),
+        caption_justify="left",
     )
     for col in (
         "",
@@ -355,7 +381,8 @@ def tune_table(name: str, strategy: str, result: TuneResult, grid: Grid) -> Tabl
         label = "best" if p is result.best else (str(i + 1) if p.runs > 0 else "-")
         table.add_row(label, params_text(p.params), *cells(p))
     b = result.baseline
-    table.add_row("ref", params_text(b.params) + " (scenario)", *cells(b), style="dim")
+    if b is not None:  # a TuneResult may come without the scenario's own point
+        table.add_row("ref", params_text(b.params) + " (scenario)", *cells(b), style="dim")
     return table
 
 

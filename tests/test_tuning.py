@@ -200,3 +200,31 @@ def test_measure_r_matches_the_sensor_models(tmp_path):
     assert r["igps_readings"][0] >= 150
     assert np.all(ik > 10 * enc)  # the IK of a 0.2 mm sensor is far noisier than the encoders
     assert np.all(ik < 1e-4)
+
+
+def test_the_tune_table_says_what_a_response_of_0_means(tmp_path):
+    """Every point showed "response (s) 0.000" without a word: right (the encoders see the step at once and
+    r_encoder << q), but it read as a column never filled in."""
+    from igps_cli.config import validate_dict
+    from igps_cli.estimation.properties import filter_properties
+    from igps_cli.experiments.tuning import Grid, TunePoint, TuneResult
+    from igps_cli.render import tune_table
+
+    defaults = validate_dict({}, "x.yaml")
+    assert filter_properties(defaults)["response_time_s"] == 0.0  # the number is the filter's own
+    trusting_less = validate_dict({"kf": {"r_encoder": 1e-3}}, "x.yaml")
+    assert filter_properties(trusting_less)["response_time_s"] > 0.0  # and the column can say more
+    point = TunePoint("k", {"model": "bias", "q": 1e-6}, 0.25, 3.0, 2.9e-4, 0.0, 0.456, 1)
+    grid = Grid({"q": [1e-6]}, ["bias"], (1,))
+    caption = " ".join(
+        tune_table(
+            "t", "joint_traj", TuneResult((point,), tmp_path, 1, point, 1), grid, 125.0
+        ).caption.split()
+    )
+    assert (
+        "within 5 % of it" in caption and "offset response: the same for a step only the iGPS sees" in caption
+    )
+    assert "A response of 0.000 is within the filter step the step arrives in (1/125 Hz = 8 ms)" in caption
+    slower = TunePoint("k", {"model": "bias", "q": 1e-8}, 0.25, 3.0, 2.9e-4, 0.072, 0.456, 1)
+    caption = tune_table("t", "joint_traj", TuneResult((slower,), tmp_path, 1, None, 1), grid, 125.0).caption
+    assert "0.000" not in caption  # said only when a row shows it
