@@ -398,3 +398,21 @@ def test_a_misspelt_kf_test_key_gets_a_did_you_mean():
         load_kf_test(single, {"duraton_s": 2})
     with pytest.raises(ConfigError, match=r"sensors\[0\]\.rate_hx: unknown key; did you mean 'rate_hz'\?"):
         load_kf_test(single, {"sensors": [{"rate_hx": 100, "r": 0.01}]})
+
+
+def test_kf_png_says_which_window_it_shows_and_names_its_axis():
+    """kf.png showed the first 2 s of a 30 s test without saying so, its axis labelled "x0"."""
+    from dataclasses import fields
+
+    from igps_cli.experiments.kftest import kf_figure
+
+    r = run_kf_test(load_kf_test(CONFIGS / "kf_delayed.yaml", {"duration_s": 3}), write=False)
+    result = {f.name: getattr(r, f.name) for f in fields(r)}
+    ax = kf_figure(result, 2.0).axes[0]
+    assert ax.get_ylabel() == "x0, the state (unitless)"
+    assert "first 2 s of the 3 s test (plot_s; RMS values over the whole test)" in ax.get_title()
+    assert "the whole 3 s test" in kf_figure(result, None).axes[0].get_title()
+    assert "the whole 3 s test" in kf_figure(result, 5.0).axes[0].get_title()  # a window beyond the end
+    r = run_kf_test(load_kf_test(CONFIGS / "kf_delayed.yaml", {"duration_s": 1, "dim": 2}), write=False)
+    result = {f.name: getattr(r, f.name) for f in fields(r)}
+    assert kf_figure(result).axes[0].get_ylabel() == "x0, state component 1 of 2 (unitless)"

@@ -31,7 +31,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 import yaml
@@ -62,6 +62,9 @@ from igps_cli.estimation.filter import (
 from igps_cli.io.run_folder import LOG_NAME, create_unique_folder, write_json, write_text
 from igps_cli.metrics import rms
 from igps_cli.signals import Interrupted, check_stop
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
     "KfSensorConfig",
@@ -800,7 +803,29 @@ def _summary(
 
 
 def plot(result: Mapping[str, Any], path: Path, window_s: float | None = 2.0) -> None:
-    """Write a figure like thesis Figs. 5.3-5.5: sensor readings (markers), truth and KF output vs time.
+    """kf.png: :func:`kf_figure`."""
+    kf_figure(result, window_s).savefig(path)
+
+
+def state_label(dim: int) -> str:
+    """kf.png's axis: the state by its name in log.mcap (``x0``) and its unit, which the test has none of.
+
+    A kf-test's signal is a number with no physical meaning (thesis 5.2 gives none either); saying so keeps
+    a reader from looking for metres or radians.
+    """
+    which = "the state" if dim == 1 else f"state component 1 of {dim}"
+    return f"x0, {which} (unitless)"
+
+
+def window_text(duration_s: float, window_s: float | None) -> str:
+    """What part of the test kf.png shows, and over what its legend's RMS values are taken."""
+    if window_s is None or window_s >= duration_s:
+        return f"the whole {duration_s:g} s test"
+    return f"first {window_s:g} s of the {duration_s:g} s test (plot_s; RMS values over the whole test)"
+
+
+def kf_figure(result: Mapping[str, Any], window_s: float | None = 2.0) -> Figure:
+    """A figure like thesis Figs. 5.3-5.5: sensor readings (markers), truth and KF output vs time.
 
     First state component only; readings are drawn at the time they were taken. When some sensor is delayed
     the "final" output (after every reading arrived) is drawn dashed next to the live one, which is the
@@ -839,9 +864,13 @@ def plot(result: Mapping[str, Any], path: Path, window_s: float | None = 2.0) ->
             label=f"KF after all readings arrived, RMS {result['rms_final']:.4f}",
         )
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("x0")
-    ax.set_title(f"{cfg.name}: {len(result['sensors'])} sensor(s), f_o = {f_o} Hz, seed {cfg.seed}")
+    ax.set_ylabel(state_label(cfg.dim))
+    ax.set_title(
+        f"{cfg.name}: {len(result['sensors'])} sensor(s), f_o = {f_o} Hz, seed {cfg.seed}\n"
+        f"{window_text(cfg.duration_s, window_s)}",
+        fontsize=10,
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    fig.savefig(path)
+    return fig
