@@ -557,3 +557,31 @@ def test_a_pose_range_too_narrow_for_every_parameter_is_warned(tmp_path):
     assert f"only {len(narrow.fit.kept)} of the 34 parameters" in warning and "--spread-rad" in warning
     wide = calibrate(C.load_config(write_yaml(tmp_path / "s.yaml", SHORT)), opts)
     assert len(wide.fit.kept) == 34 and not any("identifies only" in w for w in wide.warnings)
+
+
+def test_the_plot_numbers_poses_from_1_and_its_legend_covers_no_bar():
+    """calibration.png numbered poses from 0 while --joints's messages count from 1, and each axes' legend
+    sat on its bars."""
+    from igps_cli.experiments.calibrate import calibration_figure, pose_ticks
+
+    rng = np.random.default_rng(1)
+    result = SimpleNamespace(
+        scenario="s",
+        seed=1,
+        residuals_per_pose_before=rng.uniform(2, 9, 30),
+        residuals_per_pose_after=rng.uniform(0.02, 0.2, 30),
+        holdout_per_pose_before=rng.uniform(2, 9, 20),
+        holdout_per_pose_after=rng.uniform(0.02, 0.3, 20),
+    )
+    fig = calibration_figure(result)
+    fig.canvas.draw()
+    for ax, n in zip(fig.axes, (30, 20), strict=True):
+        bars = [p.get_x() + p.get_width() / 2 for p in ax.patches]
+        assert round(min(bars) + 0.2) == 1 and round(max(bars) - 0.2) == n  # the pairs sit at 1..n
+        assert list(ax.get_xticks()) == pose_ticks(n) and pose_ticks(n)[0] == 1
+        assert ax.get_legend() is None
+    (legend,) = fig.legends
+    box = legend.get_window_extent()
+    for ax in fig.axes:
+        assert not box.overlaps(ax.get_window_extent()), "the legend sits on an axes"
+    assert pose_ticks(8) == [1, 2, 3, 4, 5, 6, 7, 8] and pose_ticks(30) == [1, 5, 10, 15, 20, 25, 30]

@@ -19,6 +19,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -50,6 +51,9 @@ from igps_cli.calibration.model import (
 from igps_cli.errors import ConfigError, naming_errors
 from igps_cli.io.run_folder import write_json, write_text
 from igps_cli.kinematics import Chain, fk_batch, load_chain
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: Keep poses this far from the elbow (q3 = 0) and wrist (q5 = 0) singularities, |sin q| >= 0.2: there
 #: the IK of a reading is ill-conditioned and a real cell would not stop.
@@ -747,11 +751,26 @@ def write_outputs(result: CalibrationResult, folder: Path) -> None:
 
 
 def plot(result: CalibrationResult, path: Path) -> None:
-    """Residual norms per pose before and after, calibration and held-out sets."""
+    """calibration.png: :func:`calibration_figure`."""
+    calibration_figure(result).savefig(path, dpi=100)
+
+
+def pose_ticks(n: int) -> list[int]:
+    """Pose numbers to label on an axis of ``n`` poses: 1, then every 1, 2, 5, 10, ... (about 8 labels)."""
+    step = next(s for s in (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 10**9) if n / s <= 8)
+    return [1, *(k for k in range(step, n + 1, step) if k > 1)]
+
+
+def calibration_figure(result: CalibrationResult) -> Figure:
+    """Residual norms per pose before and after, calibration and held-out sets.
+
+    Poses are numbered from 1, as ``--joints``'s messages count its rows; the one legend sits above the
+    axes, where no bar can be (a legend inside covered the bars of a log axis, whichever corner it took).
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(9, 4))
+    fig = Figure(figsize=(9, 4.4))
     FigureCanvasAgg(fig)
     for ax, (name, b, a) in zip(
         fig.subplots(1, 2),
@@ -761,20 +780,29 @@ def plot(result: CalibrationResult, path: Path) -> None:
         ),
         strict=True,
     ):
-        x = np.arange(len(b))
+        x = np.arange(1, len(b) + 1)
         ax.bar(x - 0.2, b, 0.4, label="nominal model")
         ax.bar(x + 0.2, a, 0.4, label="calibrated model")
         if (b > 0).any() or (a > 0).any():
             # log only with something positive to show: no held-out poses (--holdout 0) plot zeros, and
             # matplotlib warns that such data cannot be log-scaled
             ax.set_yscale("log")
-        ax.set_xlabel("pose")
+        if len(b):
+            ax.set_xticks(pose_ticks(len(b)))
+            ax.set_xlim(0.4, len(b) + 0.6)
+        else:  # --holdout 0: an empty axis would read as a plot that failed
+            ax.set_xticks([])
+            ax.text(0.5, 0.5, "no poses held out", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xlabel("pose (from 1)")
         ax.set_ylabel("position residual (mm)")
         ax.set_title(name)
-        ax.legend(loc="center right", fontsize=8)
+    handles, labels = fig.axes[0].get_legend_handles_labels()
     fig.suptitle(f"igps calibrate: {result.scenario}, seed {result.seed}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.legend(
+        handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.945), ncol=2, fontsize=8, frameon=False
+    )
+    fig.tight_layout(rect=(0, 0, 1, 0.93))  # the top strip: the title, then the legend
+    return fig
 
 
 def result_json(result: CalibrationResult, folder: Path | None = None) -> str:
