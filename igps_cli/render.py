@@ -393,6 +393,9 @@ def batch_table(result: BatchResult, rows: list[TableRow]) -> Table:
         f"{result.errors} errors ({result.computed} computed, {result.reused} reused)",
         title_justify="left",
     )
+    from igps_cli.experiments.batch import time_text
+
+    table.caption = f"{time_text(result)} (as the --junit and --markdown reports say)"
     with_overrides = any(r.overrides for r in rows)
     columns = ["scenario", "strategy", "seed", *(["overrides"] if with_overrides else [])]
     columns += ["path RMS (mm)", "path max (mm)", "expectations", "wall (s)"]

@@ -866,3 +866,22 @@ def test_a_batch_file_names_itself_for_what_it_lists_wrong(tmp_path):
     assert f"{missing}: scenarios: gone.yaml: no such file or folder" in r.stderr, r.stderr
     assert f"{missing}: scenarios: none*.yaml: no scenario file matches this pattern" in r.stderr
     assert not (tmp_path / "o1").exists() and not (tmp_path / "o2").exists()
+
+
+def test_the_reports_say_the_same_times_each_for_what_it_is(tmp_path):
+    """The Markdown summary said 6.1 s (the batch's wall time), the JUnit 9.03 s (the runs' times summed)."""
+    from igps_cli.render import batch_table
+
+    def record(i: int) -> B.RunRecord:
+        run = B.PlannedRun(f"r{i}", f"s{i}.yaml", "none s1", "s", "none", 1, {}, {})
+        return B.RunRecord(run, "passed", None, None, None, 4.5, "2026-01-01T00:00:00+00:00")
+
+    result = B.BatchResult(tmp_path, (record(1), record(2)), 2, 0, 6.1, "2026-01-01T00:00:00.000+00:00")
+    said = "6.1 s wall time; the runs' own times add up to 9.0 s"
+    assert said in B.markdown_summary(result)
+    assert said in batch_table(result, B.table_rows(result)).caption
+    (suite,) = ET.fromstring(B.junit_xml(result)).findall("testsuite")
+    assert suite.get("time") == "6.100"  # the suite's duration, as the summary's
+    props = {p.get("name"): p.get("value") for p in suite.iter("property")}
+    assert props["wall_time_s"] == "6.100" and props["runs_time_summed_s"] == "9.000"
+    assert [c.get("time") for c in suite.iter("testcase")] == ["4.500", "4.500"]

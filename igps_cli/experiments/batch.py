@@ -475,6 +475,19 @@ class BatchResult:
             return 3
         return 0 if self.failed == 0 and self.errors == 0 else 1
 
+    @property
+    def runs_s(self) -> float:
+        """Each run's own wall time, summed (a reused run's from when it ran).
+
+        Not how long the batch took (``wall_s``): runs in parallel add up to more, reused ones to less.
+        """
+        return sum(r.wall_s for r in self.records)
+
+
+def time_text(result: BatchResult) -> str:
+    """The batch's two times, each said for what it is: the reports gave one each, unlabelled."""
+    return f"{result.wall_s:.1f} s wall time; the runs' own times add up to {result.runs_s:.1f} s"
+
 
 def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds")
@@ -832,14 +845,15 @@ def junit_xml(result: BatchResult, suite_name: str = "igps batch") -> str:
     and bound); a run that raised is an ``<error>`` with its message. Read by GitHub Actions test reporters,
     GitLab's ``artifacts:reports:junit`` and Jenkins' junit step.
     """
-    total_time = sum(r.wall_s for r in result.records)
     attrs = {
         "name": suite_name,
         "tests": str(len(result.records)),
         "failures": str(result.failed),
         "errors": str(result.errors),
         "skipped": "0",
-        "time": f"{total_time:.3f}",
+        # how long the suite took, as the Markdown summary says: the runs' times summed exceed it when
+        # they ran in parallel, and that sum is the property below and each testcase's time
+        "time": f"{result.wall_s:.3f}",
     }
     root = ET.Element("testsuites", attrs)
     suite = ET.SubElement(
@@ -856,6 +870,8 @@ def junit_xml(result: BatchResult, suite_name: str = "igps batch") -> str:
         ("out_dir", str(result.out_dir)),
         ("computed", str(result.computed)),
         ("reused", str(result.reused)),
+        ("wall_time_s", f"{result.wall_s:.3f}"),
+        ("runs_time_summed_s", f"{result.runs_s:.3f}"),
     ):
         ET.SubElement(props, "property", {"name": k, "value": v})
     for rec in result.records:
@@ -909,7 +925,7 @@ def markdown_summary(result: BatchResult, title: str = "igps batch") -> str:
         f"## {title}: {'✅ all passed' if result.exit_code == 0 else '❌ failures'}\n\n"
         f"{runs_text(len(result.records))}: {result.passed} passed, {result.failed} failed, "
         f"{result.errors} errors ({result.computed} computed, {result.reused} reused; "
-        f"{result.wall_s:.1f} s)\n"
+        f"{time_text(result)})\n"
     )
     cols = [
         "",
