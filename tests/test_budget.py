@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 from conftest import IGPS, SHORT, run_cli, write_yaml
@@ -169,3 +170,26 @@ def test_with_every_source_removed_only_the_controllers_floor_is_left(scenario, 
     cfg = load_config(CONFIGS / scenario, {"strategy": strategy} if strategy else None)
     floor = run_scenario(plan(cfg, SOURCES)["all_removed"], write=False).metrics
     assert floor.path_rms_mm <= 0.05
+
+
+def test_the_budget_plot_uses_its_width():
+    """budget.png drew the full RMS as a line on the bars' axis: it stretched the axis to 1.3 mm for bars
+    of at most 0.53 mm, and half the plot was empty."""
+    from igps_cli.experiments.budget import BudgetResult, Measures, SourceResult, budget_figure
+
+    rows = [
+        ("sensor_latency", 0.778, 0.004),
+        ("kinematic_errors", 1.214, 0.519),
+        ("joint_flexibility", 1.411, 0.164),
+    ]
+    sources = tuple(SourceResult(n, n, True, Measures(r, 2 * r), Measures(a, 2 * a)) for n, r, a in rows)
+    result = BudgetResult(
+        "s", "joint_traj", (1,), Measures(1.305, 4.4), Measures(0.004, 0.01), sources, Path("."), 0
+    )
+    fig = budget_figure(result)
+    assert "full 1.305 mm RMS" in fig.get_suptitle() and "0.004 mm" in fig.get_suptitle()
+    for ax in fig.axes:
+        lo, hi = ax.get_xlim()
+        ends = [p.get_x() + p.get_width() for p in ax.patches] + [p.get_x() for p in ax.patches]
+        assert (max(ends) - min(0.0, min(ends))) / (hi - lo) > 0.7, (ax.get_title(), lo, hi, ends)
+        assert ax.get_legend() is None  # the panels' titles say what their bars are

@@ -19,7 +19,7 @@ import math
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,9 @@ from igps_cli.io.run_folder import (
     write_json,
 )
 from igps_cli.summary import Summary
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 ZERO3 = [0.0, 0.0, 0.0]
 ZERO6 = [0.0] * 6
@@ -399,33 +402,46 @@ def ranked(result: BudgetResult) -> list[SourceResult]:
 
 
 def plot_budget(result: BudgetResult, path: Path) -> None:
-    """Bars: what removing each source buys, and each source's residual alone, with the full and floor."""
+    """budget.png: :func:`budget_figure`."""
+    budget_figure(result).savefig(path, dpi=110)
+
+
+def budget_figure(result: BudgetResult) -> Figure:
+    """Two panels on the same sources: what removing each buys, and what each alone leaves.
+
+    Each panel is scaled to its own bars, and the full and the floor are said in the title: drawn as lines
+    on one axis with the bars, the full RMS stretched it to twice the longest bar and left half the plot
+    empty (the largest buy is about 40 % of the full on the shipped scenarios).
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     rows = ranked(result)
-    fig = Figure(figsize=(10, 1.2 + 0.45 * max(len(rows), 1)))
+    fig = Figure(figsize=(10, 1.4 + 0.42 * max(len(rows), 1)))
     FigureCanvasAgg(fig)  # its own canvas: the caller's pyplot backend is never switched
-    ax = fig.subplots()
+    ax_buys, ax_alone = fig.subplots(1, 2, sharey=True)
     y = np.arange(len(rows))
     buys = [result.full.path_rms_mm - s.removed.path_rms_mm for s in rows]
     alone = [s.alone.path_rms_mm for s in rows]
-    ax.barh(y - 0.2, buys, height=0.4, label="removing it buys (mm RMS)")
-    ax.barh(y + 0.2, alone, height=0.4, label="it alone leaves (mm RMS)")
-    ax.axvline(
-        result.full.path_rms_mm, color="k", lw=1, ls="--", label=f"full {result.full.path_rms_mm:.3f} mm"
+    for ax, values, color, title in (
+        (ax_buys, buys, "tab:blue", "removing it buys (mm RMS; < 0: worse without it)"),
+        (ax_alone, alone, "tab:orange", "it alone leaves (mm RMS)"),
+    ):
+        bars = ax.barh(y, values, height=0.6, color=color)
+        ax.bar_label(bars, fmt="%.3f", padding=3, fontsize=8)
+        ax.axvline(0.0, color="k", lw=0.6)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("path error RMS (mm)")
+        ax.margins(x=0.18)  # room for the value labels at the bars' ends
+    floor = result.all_removed.path_rms_mm
+    ax_alone.axvline(floor, color="grey", lw=1, ls=":")  # a source alone cannot do better than the floor
+    ax_buys.set_yticks(y, [s.name for s in rows])
+    ax_buys.invert_yaxis()
+    seeds = f"seed {result.seeds[0]}" if len(result.seeds) == 1 else f"mean of {len(result.seeds)} seeds"
+    fig.suptitle(
+        f"error budget: {result.scenario}, strategy {result.strategy} ({seeds}): full "
+        f"{result.full.path_rms_mm:.3f} mm RMS; every source removed (the floor, dotted) {floor:.3f} mm",
+        fontsize=10,
     )
-    ax.axvline(
-        result.all_removed.path_rms_mm,
-        color="grey",
-        lw=1,
-        ls=":",
-        label=f"floor {result.all_removed.path_rms_mm:.3f} mm",
-    )
-    ax.set_yticks(y, [s.name for s in rows])
-    ax.invert_yaxis()
-    ax.set_xlabel("path error RMS (mm)")
-    ax.set_title(f"error budget: {result.scenario}, strategy {result.strategy}")
-    ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    return fig
