@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rich.console import Group
 from rich.markup import escape
 from rich.table import Table
 
@@ -227,52 +228,84 @@ def _pm(v: tuple[float, float] | None, n: int, fmt: str = ".3f") -> str:
     return f"{v[0]:{fmt}}" if n <= 1 else f"{v[0]:{fmt}} ± {v[1]:{fmt}}"
 
 
-def compare_table(result: CompareResult) -> Table:
-    """``igps compare``'s table, one row per strategy (mean ± std over the seeds)."""
+def spread_text(seeds: tuple[int, ...]) -> str:
+    """What a table's ± spans: the seeds, and what a seed changes in a run."""
     from igps_cli.experiments.comparison import seeds_text
 
+    return (
+        f"±: standard deviation over the {len(seeds)} {seeds_text(seeds)}; each seed draws its own sensor "
+        "and encoder noise and, where the scenario gives a *_sigma_* value, its own joint-origin, frame "
+        "calibration and tool-offset errors (the same for every strategy of a seed)"
+    )
+
+
+#: compare's columns: header, the row's field, the format of its numbers; the first three are the true path
+#: error, the rest as the external sensor saw it and at the targets
+_COMPARE_COLUMNS = (
+    ("max (mm)", "path_max_mm", ".3f"),
+    ("RMS (mm)", "path_rms_mm", ".3f"),
+    ("RMS %", "rms_percent_of_baseline", ".1f"),
+    ("sensor max (mm)", "sensor_path_max_mm", ".3f"),
+    ("sensor RMS (mm)", "sensor_path_rms_mm", ".3f"),
+    ("sensor %", "sensor_rms_percent_of_baseline", ".1f"),
+    ("target RMS (mm)", "target_rms_mm", ".3f"),
+    ("target %", "target_percent_of_baseline", ".1f"),
+)
+_COMPARE_CAPTION = (
+    "true: the real tool against the user's path; sensor: the same as the external sensor saw it "
+    "(its noise, latency, calibration and tool-offset errors included; the thesis's real-UR5 tables "
+    "were measured that way); %: of the baseline's (none) value"
+)
+
+
+def _compare_part(result: CompareResult, title: str, columns: tuple, with_time: bool) -> Table:
+    """One compare table over ``columns``.
+
+    With several seeds every cell stays on one line (a wrapped "x ±" over "y" reads as two rows); with one,
+    the headers may wrap, as they must for all eight columns to fit.
+    """
     n = len(result.seeds)
-    on = f" on a {result.arm}" if result.arm else ""
-    table = Table(
-        title=f"{result.name}{on}: path error by strategy ({seeds_text(result.seeds)})", title_justify="left"
-    )
-    table.caption = (
-        "true: the real tool against the user's path; sensor: the same as the external sensor saw it "
-        "(its noise, latency, calibration and tool-offset errors included; the thesis's real-UR5 tables "
-        "were measured that way); %: of the baseline's (none) value"
-    )
-    for col in (
-        "strategy",
-        "max (mm)",
-        "RMS (mm)",
-        "RMS %",
-        "sensor max (mm)",
-        "sensor RMS (mm)",
-        "sensor %",
-        "target RMS (mm)",
-        "target %",
-        "run time (s)",
-    ):
-        if col == "strategy":  # never cut: calibrated+none and calibrated+joint_traj must stay apart
-            width = max((len(row.strategy) for row in result.rows), default=0)
-            table.add_column(col, justify="left", no_wrap=True, min_width=max(width, len(col)))
-        else:
-            table.add_column(col, justify="right")
+    table = Table(title=title, title_justify="left", caption_justify="left")
+    # never cut: calibrated+none and calibrated+joint_traj must stay apart
+    width = max((len(row.strategy) for row in result.rows), default=0)
+    table.add_column("strategy", justify="left", no_wrap=True, min_width=max(width, len("strategy")))
+    for header, _, _ in columns:
+        table.add_column(header, justify="right", no_wrap=n > 1)
+    if with_time:
+        table.add_column("run time (s)", justify="right")
     for row in result.rows:
         failed = row.runs == 0  # no run finished: its path cells say so, as tune-kf's do, not "nan"
-        table.add_row(
-            row.strategy,
-            "failed" if failed else _pm(row.path_max_mm, n),
-            "failed" if failed else _pm(row.path_rms_mm, n),
-            _pm(row.rms_percent_of_baseline, n, ".1f"),
-            _pm(row.sensor_path_max_mm, n),
-            _pm(row.sensor_path_rms_mm, n),
-            _pm(row.sensor_rms_percent_of_baseline, n, ".1f"),
-            _pm(row.target_rms_mm, n),
-            _pm(row.target_percent_of_baseline, n, ".1f"),
-            f"{row.wall_s:.1f}",
-        )
+        cells = [
+            "failed"
+            if failed and field in ("path_max_mm", "path_rms_mm")
+            else _pm(getattr(row, field), n, fmt)
+            for _, field, fmt in columns
+        ]
+        table.add_row(row.strategy, *cells, *([f"{row.wall_s:.1f}"] if with_time else []))
     return table
+
+
+def compare_table(result: CompareResult) -> Table | Group:
+    """``igps compare``'s table, one row per strategy (mean ± std over the seeds).
+
+    With several seeds each cell holds two numbers, and the eight columns no longer fit 120 columns (what
+    igps prints into a pipe): rich wrapped every "x ± y" onto two lines. The table is then two, the true path
+    error and what the sensor saw (with the targets), each with its strategy column.
+    """
+    from igps_cli.experiments.comparison import seeds_text
+
+    name = f"{result.name} on a {result.arm}" if result.arm else result.name
+    seeds = seeds_text(result.seeds)
+    if len(result.seeds) == 1:
+        table = _compare_part(result, f"{name}: path error by strategy ({seeds})", _COMPARE_COLUMNS, True)
+        table.caption = _COMPARE_CAPTION
+        return table
+    true = _compare_part(result, f"{name}: true path error by strategy ({seeds})", _COMPARE_COLUMNS[:3], True)
+    sensor = _compare_part(
+        result, f"{name}: as the sensor saw it, and at the targets ({seeds})", _COMPARE_COLUMNS[3:], False
+    )
+    sensor.caption = f"{_COMPARE_CAPTION}. {spread_text(result.seeds)}"
+    return Group(true, sensor)
 
 
 def sensor_compare_table(result: SensorCompareResult) -> Table:
@@ -286,6 +319,8 @@ def sensor_compare_table(result: SensorCompareResult) -> Table:
         title_justify="left",
     )
     table.caption = "true: the real tool against the user's path; sensor: the same as that sensor saw it"
+    if n > 1:
+        table.caption += f". {spread_text(result.seeds)}"
     for col in ("sensor", "strategy", "max (mm)", "RMS (mm)", "RMS % of baseline", "sensor RMS (mm)"):
         table.add_column(col, justify="left" if col in ("sensor", "strategy") else "right")
     for sensor, row in result.rows:

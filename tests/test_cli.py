@@ -494,8 +494,11 @@ def test_compare_png_names_the_seeds_it_spans_and_the_arm(tmp_path):
     assert title == "igps compare: jt on a UR5, seed 4", title
     from igps_cli.render import compare_table
 
-    table = compare_table(CompareResult("jt", (1, 2, 3), rows, (), tmp_path, arm="UR10e"))
-    assert table.title == "jt on a UR10e: path error by strategy (seeds 1..3)", table.title
+    table = compare_table(CompareResult("jt", (4,), rows, (), tmp_path, arm="UR10e"))
+    assert table.title == "jt on a UR10e: path error by strategy (seed 4)", table.title
+    true, sensor = compare_table(CompareResult("jt", (1, 2, 3), rows, (), tmp_path, arm="UR10e")).renderables
+    assert true.title == "jt on a UR10e: true path error by strategy (seeds 1..3)", true.title
+    assert sensor.title == "jt on a UR10e: as the sensor saw it, and at the targets (seeds 1..3)"
 
 
 def test_another_arms_urdf_is_named_beside_its_model(tmp_path):
@@ -509,3 +512,29 @@ def test_another_arms_urdf_is_named_beside_its_model(tmp_path):
     shutil.copy(ROOT / "robots" / "ur10.urdf", arm)
     cfg = validate_dict({"robot": {"model": "ur10", "urdf": str(arm)}}, "x.yaml")
     assert arm_label(cfg.robot) == "UR10 (cell_arm.urdf)"
+
+
+def test_compare_with_several_seeds_keeps_each_mean_and_spread_on_one_line_at_120_columns(tmp_path):
+    """rich wrapped every "x ± y" of --seeds 3 onto two lines at 120 columns: a row read as two."""
+    from igps_cli.experiments.comparison import CompareResult, StrategyStats
+    from igps_cli.render import compare_table
+
+    def row(name: str, k: float) -> StrategyStats:
+        v = (3.003 * k, 0.123)
+        pct = (100.0 * k, 10.5)
+        return StrategyStats(name, 3, v, v, pct, v, pct, 7.5, (), v, v, pct)
+
+    names = ("none", "pre_plan", "joint_traj", "joint_loop", "calibrated+none", "calibrated+joint_traj")
+    rows = tuple(row(name, 1.0 - 0.1 * i) for i, name in enumerate(names))
+    lines = _printed(compare_table(CompareResult("x", (1, 2, 3), rows, (), tmp_path, arm="UR5")))
+    body = [line for line in lines if line.startswith("│")]
+    assert [line.split("│")[1].strip() for line in body] == [*names, *names], lines  # one line a row, twice
+    assert all(line.count("±") == (3 if i < len(names) else 5) for i, line in enumerate(body)), lines
+    assert not any("…" in line for line in lines) and all(len(line) <= 120 for line in lines)
+    text = " ".join(lines)
+    assert "3.003 ± 0.123" in text and "100.0 ± 10.5" in text
+    caption = " ".join(text.split())
+    assert (
+        "±: standard deviation over the 3 seeds 1..3; each seed draws its own sensor and encoder noise"
+        in caption
+    )
