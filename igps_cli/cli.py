@@ -879,15 +879,18 @@ def calibrate(
             compliance=compliance,
             drive_rad_s=drive_rad_s,
         )
-        show = not quiet and not json_
-        with _running(False, "calibrate"):
+        # The stage lines (the pose set, then "identifying") at a terminal and in a log alike: in a CI log
+        # they are the only sign of life of a minutes-long job; a terminal adds the bar over the poses.
+        say = not quiet and not json_
+        with _running(_show(quiet, json_), "poses measured", opts.poses + opts.holdout) as advance:
             result = K.calibrate(
                 cfg,
                 opts,
                 joints=q_given,
-                progress=(lambda m: err_console.print(m, highlight=False)) if show else None,
+                progress=(lambda m: err_console.print(m, highlight=False)) if say else None,
                 joints_source=joints,
                 source=str(scenario),
+                on_pose=(lambda: advance(None)) if advance is not None else None,
             )
         folder = create_unique_folder(parent, f"{cfg.name}-calibrate")
         K.write_outputs(result, folder)

@@ -585,3 +585,64 @@ def test_the_plot_numbers_poses_from_1_and_its_legend_covers_no_bar():
     for ax in fig.axes:
         assert not box.overlaps(ax.get_window_extent()), "the legend sits on an axes"
     assert pose_ticks(8) == [1, 2, 3, 4, 5, 6, 7, 8] and pose_ticks(30) == [1, 5, 10, 15, 20, 25, 30]
+
+
+def _at_a_terminal(*args: str, cwd: Path) -> tuple[int, str, str]:
+    """igps with stderr on a pseudo-terminal, as a person runs it: (exit code, stdout, stderr as written)."""
+    import os
+    import pty
+    import select
+
+    master, slave = pty.openpty()
+    env = {k: v for k, v in os.environ.items() if k != "NO_COLOR"} | {"TERM": "xterm", "COLUMNS": "100"}
+    proc = subprocess.Popen(
+        [*IGPS, *args], cwd=cwd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=slave, env=env
+    )
+    os.close(slave)
+    chunks, deadline = [], time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline:
+            if select.select([master], [], [], 0.2)[0]:
+                try:
+                    data = os.read(master, 65536)
+                except OSError:  # the child closed its end (Linux raises EIO)
+                    break
+                if not data:
+                    break
+                chunks.append(data)
+            elif proc.poll() is not None:
+                break
+        out = proc.stdout.read().decode()
+        return proc.wait(timeout=10), out, b"".join(chunks).decode(errors="replace")
+    finally:
+        os.close(master)
+        if proc.poll() is None:
+            proc.kill()
+
+
+CAL_FAST = ["--poses", "8", "--holdout", "2", "--check-poses", "5", "--settle-s", "0.1"]
+CAL_FAST += ["--average-window-s", "0.1"]
+
+
+def test_calibrate_shows_a_progress_bar_over_the_poses_at_a_terminal(tmp_path):
+    """At a terminal it printed two lines and nothing while it measured for minutes."""
+    scenario = write_yaml(tmp_path / "s.yaml", SHORT)
+    code, out, err = _at_a_terminal("calibrate", str(scenario), *CAL_FAST, "--out", str(tmp_path), cwd=ROOT)
+    assert code == 0, err
+    assert "poses measured" in err and "10/10" in err, err  # the bar, to its total: 8 + 2 held out
+    assert "8 poses, " in err and "identifying" in err  # the stage lines, above the bar
+    assert "calibration folder:" in out
+    code, out, err = _at_a_terminal(
+        "calibrate", str(scenario), *CAL_FAST, "--quiet", "--out", str(tmp_path), cwd=ROOT
+    )
+    assert code == 0 and err.strip() == "", err  # --quiet: no bar, no lines
+
+
+def test_calibrate_into_a_log_keeps_its_stage_lines_and_draws_no_bar(tmp_path):
+    """Not a terminal (CI): the two stage lines are the job's only sign of life; a bar would be noise."""
+    scenario = write_yaml(tmp_path / "s.yaml", SHORT)
+    r = _cli("calibrate", str(scenario), *CAL_FAST, "--out", str(tmp_path), cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.splitlines()
+    assert lines[0].startswith("8 poses, ") and lines[1] == "identifying", r.stderr
+    assert "poses measured" not in r.stderr and "\x1b" not in r.stderr

@@ -350,8 +350,13 @@ def _mean_pose(Ts: list[np.ndarray]) -> np.ndarray:
     return out
 
 
-def measure(sim, Q: np.ndarray, opts: CalibrationOptions) -> _Measured:
-    """Hold the true robot at each pose and average what the encoders and the sensor report."""
+def measure(
+    sim, Q: np.ndarray, opts: CalibrationOptions, on_pose: Callable[[], None] | None = None
+) -> _Measured:
+    """Hold the true robot at each pose and average what the encoders and the sensor report.
+
+    ``on_pose`` is called after each pose, measured or lost to a dropout (a progress bar's step).
+    """
     rec = sim.strategy
     out = _Measured()
     for i, q in enumerate(Q):
@@ -364,12 +369,13 @@ def measure(sim, Q: np.ndarray, opts: CalibrationOptions) -> _Measured:
         sim.hold(q, opts.settle_s, scored=None)
         rec.clear()
         sim.hold(q, opts.average_window_s, scored=None)
-        if not rec.poses:  # a dropout over the whole window: nothing measured here
-            continue
-        out.q_motor.append(np.mean(rec.q, axis=0))
-        out.T_meas.append(_mean_pose(rec.poses))
-        out.T_true.append(sim.world.tool_pose())
-        out.kept.append(i)
+        if rec.poses:  # else a dropout over the whole window: nothing measured here
+            out.q_motor.append(np.mean(rec.q, axis=0))
+            out.T_meas.append(_mean_pose(rec.poses))
+            out.T_true.append(sim.world.tool_pose())
+            out.kept.append(i)
+        if on_pose is not None:
+            on_pose()
     return out
 
 
@@ -516,8 +522,12 @@ def calibrate(
     progress: Callable[[str], None] | None = None,
     joints_source: Path | str | None = None,
     source: str | None = None,
+    on_pose: Callable[[], None] | None = None,
 ) -> CalibrationResult:
     """Calibrate the controller's model of the scenario's true robot; see the module docstring.
+
+    ``progress`` takes a line on each stage (the pose set, the identification); ``on_pose`` is called
+    after each of the ``opts.poses + opts.holdout`` poses is measured (a progress bar's step).
 
     ``joints`` (N, 6) replaces the generated calibration poses (they must be within the limits and free);
     ``joints_source`` (the file they came from) is what messages about them name. ``source``: the scenario
@@ -609,8 +619,8 @@ def calibrate(
             f"condition number {obs.condition_number:.1f}"
         )
         with naming_errors(source):  # a hold that diverges, a drive the controller cannot follow
-            m_cal = measure(sim, Q_cal, opts)
-            m_hold = measure(sim, Q_hold, opts)
+            m_cal = measure(sim, Q_cal, opts, on_pose)
+            m_hold = measure(sim, Q_hold, opts, on_pose)
         check_measured_count(len(m_cal.kept), len(Q_cal), len(kept), given)
         data = Data(np.array(m_cal.q_motor), tau_of(np.array(m_cal.q_motor)), np.array(m_cal.T_meas))
         hold = Data(
