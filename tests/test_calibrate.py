@@ -455,6 +455,8 @@ def test_a_plot_with_no_positive_values_gives_no_warning(tmp_path):
     result = SimpleNamespace(
         scenario="s",
         seed=1,
+        q_calibration=np.zeros((2, 6)),
+        q_holdout=np.zeros((0, 6)),
         residuals_per_pose_before=np.array([7.0, 8.0]),
         residuals_per_pose_after=np.array([0.1, 0.2]),
         holdout_per_pose_before=zeros,
@@ -464,6 +466,10 @@ def test_a_plot_with_no_positive_values_gives_no_warning(tmp_path):
         warnings.simplefilter("error")
         plot(result, tmp_path / "calibration.png")
     assert (tmp_path / "calibration.png").stat().st_size > 0
+    from igps_cli.experiments.calibrate import calibration_figure
+
+    held_out = calibration_figure(result).axes[1]
+    assert not held_out.patches and held_out.texts[0].get_text() == "no poses held out"
 
 
 def test_the_pool_holds_every_pose_drawn_from_it():
@@ -568,6 +574,8 @@ def test_the_plot_numbers_poses_from_1_and_its_legend_covers_no_bar():
     result = SimpleNamespace(
         scenario="s",
         seed=1,
+        q_calibration=np.zeros((30, 6)),
+        q_holdout=np.zeros((20, 6)),
         residuals_per_pose_before=rng.uniform(2, 9, 30),
         residuals_per_pose_after=rng.uniform(0.02, 0.2, 30),
         holdout_per_pose_before=rng.uniform(2, 9, 20),

@@ -782,27 +782,38 @@ def calibration_figure(result: CalibrationResult) -> Figure:
 
     fig = Figure(figsize=(9, 4.4))
     FigureCanvasAgg(fig)
-    for ax, (name, b, a) in zip(
+    for ax, (name, n, b, a) in zip(
         fig.subplots(1, 2),
         (
-            ("calibration poses", result.residuals_per_pose_before, result.residuals_per_pose_after),
-            ("held-out poses", result.holdout_per_pose_before, result.holdout_per_pose_after),
+            (
+                "calibration poses",
+                len(result.q_calibration),
+                result.residuals_per_pose_before,
+                result.residuals_per_pose_after,
+            ),
+            (
+                "held-out poses",
+                len(result.q_holdout),
+                result.holdout_per_pose_before,
+                result.holdout_per_pose_after,
+            ),
         ),
         strict=True,
     ):
+        if not n:  # --holdout 0 (its residuals are a row of zeros): bars of 0 at "pose 1" would be a pose
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.text(0.5, 0.5, "no poses held out", ha="center", va="center", transform=ax.transAxes)
+            ax.set_title(name)
+            continue
         x = np.arange(1, len(b) + 1)
         ax.bar(x - 0.2, b, 0.4, label="nominal model")
         ax.bar(x + 0.2, a, 0.4, label="calibrated model")
         if (b > 0).any() or (a > 0).any():
-            # log only with something positive to show: no held-out poses (--holdout 0) plot zeros, and
-            # matplotlib warns that such data cannot be log-scaled
+            # log only with something positive to show (matplotlib warns that zeros cannot be log-scaled)
             ax.set_yscale("log")
-        if len(b):
-            ax.set_xticks(pose_ticks(len(b)))
-            ax.set_xlim(0.4, len(b) + 0.6)
-        else:  # --holdout 0: an empty axis would read as a plot that failed
-            ax.set_xticks([])
-            ax.text(0.5, 0.5, "no poses held out", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xticks(pose_ticks(len(b)))
+        ax.set_xlim(0.4, len(b) + 0.6)
         ax.set_xlabel("pose (from 1)")
         ax.set_ylabel("position residual (mm)")
         ax.set_title(name)
