@@ -61,6 +61,25 @@ class _Command(TyperCommand):
         """Every parameter, the help option included."""
         return _readable(super().get_params(ctx))
 
+    def format_help(self, ctx, formatter) -> None:
+        """The help page, with the strategies ``--strategy`` takes (built-in and installed) listed in it.
+
+        Filled in here, when help is asked for, not when the command is defined: finding installed
+        plug-ins reads every package's metadata, which a command that only runs should not pay for.
+        """
+        for param in self.params:
+            if isinstance(param, TyperOption) and param.name == "strategy":
+                param.help = _strategy_help(fusing_only=self.name == "tune-kf")
+        super().format_help(ctx, formatter)
+
+    def get_short_help_str(self, limit: int = 45) -> str:
+        """The description's first sentence whole, for ``igps --help``'s list of commands.
+
+        click cuts it to the width left beside the command's name ("...; one table..."), which drops the
+        half that says what the command is for; the list wraps it onto a second line instead.
+        """
+        return super().get_short_help_str(limit=sys.maxsize)
+
     def collect_usage_pieces(self, ctx) -> list[str]:
         """``[OPTIONS]`` and the arguments by name, optional ones in brackets."""
         pieces = [self.options_metavar] if self.options_metavar else []
@@ -69,6 +88,22 @@ class _Command(TyperCommand):
                 name = param.metavar or (param.name or "arg").upper()
                 pieces.append(name if param.required else f"[{name}]")
         return pieces
+
+
+def _strategy_help(fusing_only: bool = False) -> str:
+    """``--strategy``'s help: the names it takes, the built-in ones and those of installed plug-ins.
+
+    ``fusing_only``: tune-kf's, which takes only a strategy that runs the Kalman filter.
+    """
+    from igps_cli.strategy_names import BUILTIN_NAMES, ENTRY_POINT_GROUP, FUSING_NAMES, plugin_names
+
+    plugins = plugin_names()
+    names = FUSING_NAMES if fusing_only else BUILTIN_NAMES
+    text = "Shortcut for --set strategy=S. S" + (", one that runs the filter" if fusing_only else "")
+    text += f": {', '.join(names)}"
+    if plugins:  # not loaded here, so whether one reads the estimate is said when it is used
+        text += f"; installed plug-ins ({ENTRY_POINT_GROUP}): {', '.join(plugins)}"
+    return text + "."
 
 
 class _App(typer.Typer):
@@ -647,10 +682,8 @@ def validate(scenario: ConfigArg, set_: SetOpt = None) -> None:
             load_kf_test(scenario, _overrides(set_))
             console.print(f"{scenario}: valid kf-test file (run it with `igps kf-test`)", highlight=False)
             return
-    console.print(
-        f"{scenario}: valid ({cfg.trajectory.mode}, strategy {cfg.strategy}, seed {cfg.seed})",
-        highlight=False,
-    )
+    for line in render.scenario_lines(cfg, str(scenario)):
+        console.print(line, highlight=False, markup=False, soft_wrap=True)
 
 
 SweepOpt = Annotated[str | None, typer.Option(help="List a,b,c or log range lo:hi:n, e.g. 1e-9:1e-3:13.")]
@@ -714,7 +747,7 @@ def tune_kf(
     if json_:
         print((result.out_dir / "tune.json").read_text())
     else:
-        console.print(render.tune_table(cfg.name, cfg.strategy, result, grid))
+        console.print(render.tune_table(cfg.name, cfg.strategy, result, grid, cfg.controller.rate_hz))
         resumed = result.total - result.computed
         console.print(
             f"{runs_text(result.computed)} computed"
@@ -846,15 +879,18 @@ def calibrate(
             compliance=compliance,
             drive_rad_s=drive_rad_s,
         )
-        show = not quiet and not json_
-        with _running(False, "calibrate"):
+        # The stage lines (the pose set, then "identifying") at a terminal and in a log alike: in a CI log
+        # they are the only sign of life of a minutes-long job; a terminal adds the bar over the poses.
+        say = not quiet and not json_
+        with _running(_show(quiet, json_), "poses measured", opts.poses + opts.holdout) as advance:
             result = K.calibrate(
                 cfg,
                 opts,
                 joints=q_given,
-                progress=(lambda m: err_console.print(m, highlight=False)) if show else None,
+                progress=(lambda m: err_console.print(m, highlight=False)) if say else None,
                 joints_source=joints,
                 source=str(scenario),
+                on_pose=(lambda: advance(None)) if advance is not None else None,
             )
         folder = create_unique_folder(parent, f"{cfg.name}-calibrate")
         K.write_outputs(result, folder)

@@ -455,6 +455,8 @@ def test_a_plot_with_no_positive_values_gives_no_warning(tmp_path):
     result = SimpleNamespace(
         scenario="s",
         seed=1,
+        q_calibration=np.zeros((2, 6)),
+        q_holdout=np.zeros((0, 6)),
         residuals_per_pose_before=np.array([7.0, 8.0]),
         residuals_per_pose_after=np.array([0.1, 0.2]),
         holdout_per_pose_before=zeros,
@@ -464,6 +466,10 @@ def test_a_plot_with_no_positive_values_gives_no_warning(tmp_path):
         warnings.simplefilter("error")
         plot(result, tmp_path / "calibration.png")
     assert (tmp_path / "calibration.png").stat().st_size > 0
+    from igps_cli.experiments.calibrate import calibration_figure
+
+    held_out = calibration_figure(result).axes[1]
+    assert not held_out.patches and held_out.texts[0].get_text() == "no poses held out"
 
 
 def test_the_pool_holds_every_pose_drawn_from_it():
@@ -557,3 +563,94 @@ def test_a_pose_range_too_narrow_for_every_parameter_is_warned(tmp_path):
     assert f"only {len(narrow.fit.kept)} of the 34 parameters" in warning and "--spread-rad" in warning
     wide = calibrate(C.load_config(write_yaml(tmp_path / "s.yaml", SHORT)), opts)
     assert len(wide.fit.kept) == 34 and not any("identifies only" in w for w in wide.warnings)
+
+
+def test_the_plot_numbers_poses_from_1_and_its_legend_covers_no_bar():
+    """calibration.png numbered poses from 0 while --joints's messages count from 1, and each axes' legend
+    sat on its bars."""
+    from igps_cli.experiments.calibrate import calibration_figure, pose_ticks
+
+    rng = np.random.default_rng(1)
+    result = SimpleNamespace(
+        scenario="s",
+        seed=1,
+        q_calibration=np.zeros((30, 6)),
+        q_holdout=np.zeros((20, 6)),
+        residuals_per_pose_before=rng.uniform(2, 9, 30),
+        residuals_per_pose_after=rng.uniform(0.02, 0.2, 30),
+        holdout_per_pose_before=rng.uniform(2, 9, 20),
+        holdout_per_pose_after=rng.uniform(0.02, 0.3, 20),
+    )
+    fig = calibration_figure(result)
+    fig.canvas.draw()
+    for ax, n in zip(fig.axes, (30, 20), strict=True):
+        bars = [p.get_x() + p.get_width() / 2 for p in ax.patches]
+        assert round(min(bars) + 0.2) == 1 and round(max(bars) - 0.2) == n  # the pairs sit at 1..n
+        assert list(ax.get_xticks()) == pose_ticks(n) and pose_ticks(n)[0] == 1
+        assert ax.get_legend() is None
+    (legend,) = fig.legends
+    box = legend.get_window_extent()
+    for ax in fig.axes:
+        assert not box.overlaps(ax.get_window_extent()), "the legend sits on an axes"
+    assert pose_ticks(8) == [1, 2, 3, 4, 5, 6, 7, 8] and pose_ticks(30) == [1, 5, 10, 15, 20, 25, 30]
+
+
+def _at_a_terminal(*args: str, cwd: Path) -> tuple[int, str, str]:
+    """igps with stderr on a pseudo-terminal, as a person runs it: (exit code, stdout, stderr as written)."""
+    import os
+    import pty
+    import select
+
+    master, slave = pty.openpty()
+    env = {k: v for k, v in os.environ.items() if k != "NO_COLOR"} | {"TERM": "xterm", "COLUMNS": "100"}
+    proc = subprocess.Popen(
+        [*IGPS, *args], cwd=cwd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=slave, env=env
+    )
+    os.close(slave)
+    chunks, deadline = [], time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline:
+            if select.select([master], [], [], 0.2)[0]:
+                try:
+                    data = os.read(master, 65536)
+                except OSError:  # the child closed its end (Linux raises EIO)
+                    break
+                if not data:
+                    break
+                chunks.append(data)
+            elif proc.poll() is not None:
+                break
+        out = proc.stdout.read().decode()
+        return proc.wait(timeout=10), out, b"".join(chunks).decode(errors="replace")
+    finally:
+        os.close(master)
+        if proc.poll() is None:
+            proc.kill()
+
+
+CAL_FAST = ["--poses", "8", "--holdout", "2", "--check-poses", "5", "--settle-s", "0.1"]
+CAL_FAST += ["--average-window-s", "0.1"]
+
+
+def test_calibrate_shows_a_progress_bar_over_the_poses_at_a_terminal(tmp_path):
+    """At a terminal it printed two lines and nothing while it measured for minutes."""
+    scenario = write_yaml(tmp_path / "s.yaml", SHORT)
+    code, out, err = _at_a_terminal("calibrate", str(scenario), *CAL_FAST, "--out", str(tmp_path), cwd=ROOT)
+    assert code == 0, err
+    assert "poses measured" in err and "10/10" in err, err  # the bar, to its total: 8 + 2 held out
+    assert "8 poses, " in err and "identifying" in err  # the stage lines, above the bar
+    assert "calibration folder:" in out
+    code, out, err = _at_a_terminal(
+        "calibrate", str(scenario), *CAL_FAST, "--quiet", "--out", str(tmp_path), cwd=ROOT
+    )
+    assert code == 0 and err.strip() == "", err  # --quiet: no bar, no lines
+
+
+def test_calibrate_into_a_log_keeps_its_stage_lines_and_draws_no_bar(tmp_path):
+    """Not a terminal (CI): the two stage lines are the job's only sign of life; a bar would be noise."""
+    scenario = write_yaml(tmp_path / "s.yaml", SHORT)
+    r = _cli("calibrate", str(scenario), *CAL_FAST, "--out", str(tmp_path), cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.splitlines()
+    assert lines[0].startswith("8 poses, ") and lines[1] == "identifying", r.stderr
+    assert "poses measured" not in r.stderr and "\x1b" not in r.stderr

@@ -367,3 +367,174 @@ def test_the_compare_table_keeps_calibrated_rows_apart_and_says_failed_at_120_co
     assert [name.strip() for name, _ in cells] == [r.strategy for r in rows], lines
     assert [value.strip() for _, value in cells] == ["1.000", "1.000", "1.000", "failed"], lines
     assert not any("nan" in line for line in lines)
+
+
+def test_validate_says_what_an_empty_file_holds(tmp_path):
+    """It printed only "valid (waypoints, strategy none, seed 0)" though an empty file is a whole scenario."""
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    r = _invoke("validate", str(empty))
+    assert r.exit_code == 0, r.output
+    text = " ".join(r.output.split())
+    assert "every value below is the default" in text
+    for held in (
+        "ur5, ",  # the arm model, then its URDF
+        "ur5.urdf",
+        "waypoints: 2 tool poses",
+        "strategy none",
+        "encoder 125 Hz",
+        "igps 40 Hz",
+        "model thesis, q 1e-06, r_encoder 1e-09, r_igps 1e-06",
+        "seed 0",
+        "controller 125 Hz",
+    ):
+        assert held in text, (held, r.output)
+    assert len(r.output.splitlines()) <= 8  # a few lines, not a dump of every field
+
+
+def test_validate_names_another_arm_the_targets_and_the_strategys_filter_keys(tmp_path):
+    """What a file sets shows: the model's own URDF, a joints mode's targets, joint_loop's kf over kf:."""
+    data = {
+        "robot": {"model": "ur10e"},
+        "trajectory": {"mode": "joints", "joints": [[0.1, -1.2, 1.4, -1.7, -1.57, 0.0]]},
+        "strategy": "joint_loop",
+        "joint_loop": {"kf": {"q_bias": 3e-8}},
+        "kf": {"model": "bias"},
+    }
+    r = _invoke("validate", str(write_yaml(tmp_path / "s.yaml", data)))
+    assert r.exit_code == 0, r.output
+    text = " ".join(r.output.split())
+    assert "ur10e, " in text and "ur10e.urdf" in text and "every value" not in text, r.output
+    assert "joints: 1 joint target, starting at the home configuration" in text, r.output
+    assert "q_bias 3e-08 (q_bias from joint_loop.kf)" in text, r.output
+
+
+def test_the_command_list_gives_every_description_whole():
+    """click cut each description at the width beside the names: "...seed; one table...", "...closed..."."""
+    import typer.main
+
+    text = _invoke("--help").output
+    listing = text.split("Commands:", 1)[1]
+    described: dict[str, str] = {}
+    name = ""
+    for line in listing.splitlines():
+        if line.startswith("  ") and not line.startswith("   "):  # a command's first line
+            name, _, rest = line.strip().partition(" ")
+            described[name] = rest.strip()
+        elif line.strip() and name:  # the description wrapped onto the next line
+            described[name] += " " + line.strip()
+    group = typer.main.get_group(app)
+    assert set(described) == set(group.commands), described
+    for name, shown in described.items():
+        first = group.commands[name].help.partition("\n\n")[0]
+        assert shown == " ".join(first.split()), (name, shown)
+        assert not shown.endswith("..."), shown
+
+
+def test_strategy_help_lists_the_strategies_each_command_takes():
+    """--strategy S said only "Shortcut for --set strategy=S": a user had to read the README for S."""
+    from igps_cli.strategies import BUILTIN
+    from igps_cli.strategy_names import FUSING_NAMES
+
+    for command in ("run", "budget"):
+        text = " ".join(_invoke(command, "--help").output.split())
+        assert "S: none, pre_plan, joint_traj, joint_loop." in text, text
+    text = " ".join(_invoke("tune-kf", "--help").output.split())
+    assert "one that runs the filter: joint_traj, joint_loop." in text, text
+    assert FUSING_NAMES == tuple(name for name, cls in BUILTIN.items() if cls.uses_estimate)
+
+
+@pytest.mark.parametrize(
+    ("where", "key", "meant"),
+    [
+        ("trajectory", "wayponts", "waypoints"),
+        ("", "sensor", "sensors"),  # a section's name
+        ("sensors.igps.faults", "outlier_rat", "outlier_rate"),  # deep
+        ("joint_traj", "setpoint_hx", "setpoint_hz"),  # a strategy's own section
+    ],
+)
+def test_a_misspelt_key_gets_a_did_you_mean_in_a_file_and_with_set(tmp_path, short_yaml, where, key, meant):
+    """ "trajectory.wayponts: unknown key" left the user to find the right spelling in the README."""
+    dotted = f"{where}.{key}" if where else key
+    data: dict = {**SHORT}
+    if where:
+        section = data
+        for part in where.split("."):
+            section[part] = dict(section.get(part, {}))
+            section = section[part]
+        section[key] = 1
+    else:
+        data[key] = 1
+    path = _bad(tmp_path, data)
+    r = _invoke("validate", str(path))
+    assert r.exit_code == 2
+    assert f"{path}: {dotted}: unknown key; did you mean '{meant}'?" in r.output, r.output
+    r = _invoke("validate", str(short_yaml), "--set", f"{dotted}=1")
+    expected = f"(the value set on the command line): {dotted}: unknown key; did you mean '{meant}'?"
+    assert r.exit_code == 2 and expected in r.output, r.output
+
+
+def test_an_unknown_key_like_nothing_gets_no_guess(tmp_path):
+    r = _invoke("validate", str(_bad(tmp_path, {**SHORT, "zzzz": 1})))
+    assert r.exit_code == 2 and "zzzz: unknown key\n" in r.output and "did you mean" not in r.output
+
+
+def test_compare_png_names_the_seeds_it_spans_and_the_arm(tmp_path):
+    """Its title said "seed 1" over a table of 3 seeds, and a UR10e's plot looked like a UR5's."""
+    from igps_cli.config import arm_label, validate_dict
+    from igps_cli.experiments.comparison import CompareResult, compare_figure
+
+    ur10e = validate_dict({"robot": {"model": "ur10e"}}, "x.yaml")
+    assert arm_label(ur10e.robot) == "UR10e"
+    assert arm_label(validate_dict({}, "x.yaml").robot) == "UR5"
+    rows = (_compare_row("none"),)
+    title = compare_figure(CompareResult("jt", (1, 2, 3), rows, (), tmp_path, arm="UR10e")).get_suptitle()
+    assert title == "igps compare: jt on a UR10e, curves of seed 1; the table averages seeds 1..3", title
+    title = compare_figure(CompareResult("jt", (4,), rows, (), tmp_path, arm="UR5")).get_suptitle()
+    assert title == "igps compare: jt on a UR5, seed 4", title
+    from igps_cli.render import compare_table
+
+    table = compare_table(CompareResult("jt", (4,), rows, (), tmp_path, arm="UR10e"))
+    assert table.title == "jt on a UR10e: path error by strategy (seed 4)", table.title
+    true, sensor = compare_table(CompareResult("jt", (1, 2, 3), rows, (), tmp_path, arm="UR10e")).renderables
+    assert true.title == "jt on a UR10e: true path error by strategy (seeds 1..3)", true.title
+    assert sensor.title == "jt on a UR10e: as the sensor saw it, and at the targets (seeds 1..3)"
+
+
+def test_another_arms_urdf_is_named_beside_its_model(tmp_path):
+    import shutil
+
+    from conftest import ROOT
+
+    from igps_cli.config import arm_label, validate_dict
+
+    arm = tmp_path / "cell_arm.urdf"
+    shutil.copy(ROOT / "robots" / "ur10.urdf", arm)
+    cfg = validate_dict({"robot": {"model": "ur10", "urdf": str(arm)}}, "x.yaml")
+    assert arm_label(cfg.robot) == "UR10 (cell_arm.urdf)"
+
+
+def test_compare_with_several_seeds_keeps_each_mean_and_spread_on_one_line_at_120_columns(tmp_path):
+    """rich wrapped every "x ± y" of --seeds 3 onto two lines at 120 columns: a row read as two."""
+    from igps_cli.experiments.comparison import CompareResult, StrategyStats
+    from igps_cli.render import compare_table
+
+    def row(name: str, k: float) -> StrategyStats:
+        v = (3.003 * k, 0.123)
+        pct = (100.0 * k, 10.5)
+        return StrategyStats(name, 3, v, v, pct, v, pct, 7.5, (), v, v, pct)
+
+    names = ("none", "pre_plan", "joint_traj", "joint_loop", "calibrated+none", "calibrated+joint_traj")
+    rows = tuple(row(name, 1.0 - 0.1 * i) for i, name in enumerate(names))
+    lines = _printed(compare_table(CompareResult("x", (1, 2, 3), rows, (), tmp_path, arm="UR5")))
+    body = [line for line in lines if line.startswith("│")]
+    assert [line.split("│")[1].strip() for line in body] == [*names, *names], lines  # one line a row, twice
+    assert all(line.count("±") == (3 if i < len(names) else 5) for i, line in enumerate(body)), lines
+    assert not any("…" in line for line in lines) and all(len(line) <= 120 for line in lines)
+    text = " ".join(lines)
+    assert "3.003 ± 0.123" in text and "100.0 ± 10.5" in text
+    caption = " ".join(text.split())
+    assert (
+        "±: standard deviation over the 3 seeds 1..3; each seed draws its own sensor and encoder noise"
+        in caption
+    )

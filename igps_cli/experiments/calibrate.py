@@ -19,6 +19,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -50,6 +51,9 @@ from igps_cli.calibration.model import (
 from igps_cli.errors import ConfigError, naming_errors
 from igps_cli.io.run_folder import write_json, write_text
 from igps_cli.kinematics import Chain, fk_batch, load_chain
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: Keep poses this far from the elbow (q3 = 0) and wrist (q5 = 0) singularities, |sin q| >= 0.2: there
 #: the IK of a reading is ill-conditioned and a real cell would not stop.
@@ -346,8 +350,13 @@ def _mean_pose(Ts: list[np.ndarray]) -> np.ndarray:
     return out
 
 
-def measure(sim, Q: np.ndarray, opts: CalibrationOptions) -> _Measured:
-    """Hold the true robot at each pose and average what the encoders and the sensor report."""
+def measure(
+    sim, Q: np.ndarray, opts: CalibrationOptions, on_pose: Callable[[], None] | None = None
+) -> _Measured:
+    """Hold the true robot at each pose and average what the encoders and the sensor report.
+
+    ``on_pose`` is called after each pose, measured or lost to a dropout (a progress bar's step).
+    """
     rec = sim.strategy
     out = _Measured()
     for i, q in enumerate(Q):
@@ -360,12 +369,13 @@ def measure(sim, Q: np.ndarray, opts: CalibrationOptions) -> _Measured:
         sim.hold(q, opts.settle_s, scored=None)
         rec.clear()
         sim.hold(q, opts.average_window_s, scored=None)
-        if not rec.poses:  # a dropout over the whole window: nothing measured here
-            continue
-        out.q_motor.append(np.mean(rec.q, axis=0))
-        out.T_meas.append(_mean_pose(rec.poses))
-        out.T_true.append(sim.world.tool_pose())
-        out.kept.append(i)
+        if rec.poses:  # else a dropout over the whole window: nothing measured here
+            out.q_motor.append(np.mean(rec.q, axis=0))
+            out.T_meas.append(_mean_pose(rec.poses))
+            out.T_true.append(sim.world.tool_pose())
+            out.kept.append(i)
+        if on_pose is not None:
+            on_pose()
     return out
 
 
@@ -512,8 +522,12 @@ def calibrate(
     progress: Callable[[str], None] | None = None,
     joints_source: Path | str | None = None,
     source: str | None = None,
+    on_pose: Callable[[], None] | None = None,
 ) -> CalibrationResult:
     """Calibrate the controller's model of the scenario's true robot; see the module docstring.
+
+    ``progress`` takes a line on each stage (the pose set, the identification); ``on_pose`` is called
+    after each of the ``opts.poses + opts.holdout`` poses is measured (a progress bar's step).
 
     ``joints`` (N, 6) replaces the generated calibration poses (they must be within the limits and free);
     ``joints_source`` (the file they came from) is what messages about them name. ``source``: the scenario
@@ -605,8 +619,8 @@ def calibrate(
             f"condition number {obs.condition_number:.1f}"
         )
         with naming_errors(source):  # a hold that diverges, a drive the controller cannot follow
-            m_cal = measure(sim, Q_cal, opts)
-            m_hold = measure(sim, Q_hold, opts)
+            m_cal = measure(sim, Q_cal, opts, on_pose)
+            m_hold = measure(sim, Q_hold, opts, on_pose)
         check_measured_count(len(m_cal.kept), len(Q_cal), len(kept), given)
         data = Data(np.array(m_cal.q_motor), tau_of(np.array(m_cal.q_motor)), np.array(m_cal.T_meas))
         hold = Data(
@@ -747,34 +761,69 @@ def write_outputs(result: CalibrationResult, folder: Path) -> None:
 
 
 def plot(result: CalibrationResult, path: Path) -> None:
-    """Residual norms per pose before and after, calibration and held-out sets."""
+    """calibration.png: :func:`calibration_figure`."""
+    calibration_figure(result).savefig(path, dpi=100)
+
+
+def pose_ticks(n: int) -> list[int]:
+    """Pose numbers to label on an axis of ``n`` poses: 1, then every 1, 2, 5, 10, ... (about 8 labels)."""
+    step = next(s for s in (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 10**9) if n / s <= 8)
+    return [1, *(k for k in range(step, n + 1, step) if k > 1)]
+
+
+def calibration_figure(result: CalibrationResult) -> Figure:
+    """Residual norms per pose before and after, calibration and held-out sets.
+
+    Poses are numbered from 1, as ``--joints``'s messages count its rows; the one legend sits above the
+    axes, where no bar can be (a legend inside covered the bars of a log axis, whichever corner it took).
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(9, 4))
+    fig = Figure(figsize=(9, 4.4))
     FigureCanvasAgg(fig)
-    for ax, (name, b, a) in zip(
+    for ax, (name, n, b, a) in zip(
         fig.subplots(1, 2),
         (
-            ("calibration poses", result.residuals_per_pose_before, result.residuals_per_pose_after),
-            ("held-out poses", result.holdout_per_pose_before, result.holdout_per_pose_after),
+            (
+                "calibration poses",
+                len(result.q_calibration),
+                result.residuals_per_pose_before,
+                result.residuals_per_pose_after,
+            ),
+            (
+                "held-out poses",
+                len(result.q_holdout),
+                result.holdout_per_pose_before,
+                result.holdout_per_pose_after,
+            ),
         ),
         strict=True,
     ):
-        x = np.arange(len(b))
+        if not n:  # --holdout 0 (its residuals are a row of zeros): bars of 0 at "pose 1" would be a pose
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.text(0.5, 0.5, "no poses held out", ha="center", va="center", transform=ax.transAxes)
+            ax.set_title(name)
+            continue
+        x = np.arange(1, len(b) + 1)
         ax.bar(x - 0.2, b, 0.4, label="nominal model")
         ax.bar(x + 0.2, a, 0.4, label="calibrated model")
         if (b > 0).any() or (a > 0).any():
-            # log only with something positive to show: no held-out poses (--holdout 0) plot zeros, and
-            # matplotlib warns that such data cannot be log-scaled
+            # log only with something positive to show (matplotlib warns that zeros cannot be log-scaled)
             ax.set_yscale("log")
-        ax.set_xlabel("pose")
+        ax.set_xticks(pose_ticks(len(b)))
+        ax.set_xlim(0.4, len(b) + 0.6)
+        ax.set_xlabel("pose (from 1)")
         ax.set_ylabel("position residual (mm)")
         ax.set_title(name)
-        ax.legend(loc="center right", fontsize=8)
+    handles, labels = fig.axes[0].get_legend_handles_labels()
     fig.suptitle(f"igps calibrate: {result.scenario}, seed {result.seed}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.legend(
+        handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.945), ncol=2, fontsize=8, frameon=False
+    )
+    fig.tight_layout(rect=(0, 0, 1, 0.93))  # the top strip: the title, then the legend
+    return fig
 
 
 def result_json(result: CalibrationResult, folder: Path | None = None) -> str:
