@@ -12,6 +12,6 @@ trajectory:
     - [1.2, -1.3, 1.7, -1.97, -1.57, 0.0]
   speed_scale: 0.5
   max_tool_speed_m_s: null
-  planner: {name: RRTConnect, time_limit_s: 2.0, simplify: true}
+  planner: {name: RRTConnect, simplify: true}
   obstacles:
     - {kind: box, name: pillar, position_m: [0.45, 0.0, 0.20], size_m: [0.10, 0.10, 0.40]}

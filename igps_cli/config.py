@@ -24,6 +24,7 @@ from pydantic import (
 )
 
 from igps_cli.errors import ConfigError
+from igps_cli.planner_names import DEFAULT_BUDGET_CHECKS, DEFAULT_TIME_LIMIT_S
 from igps_cli.schema import N_JOINTS, Finite, InputModel
 from igps_cli.schema import NonNeg as NonNeg  # re-exported: the kf-test file's field types
 from igps_cli.schema import Positive as Positive
@@ -247,7 +248,13 @@ class PlannerConfig(_Model):
     """OMPL joint-space planning for `joints` and `poses` moves."""
 
     name: str = "RRTConnect"
-    time_limit_s: Annotated[float, Field(gt=0.0, le=600.0)] = 2.0
+    #: Work budget of the anytime planners (RRTstar, InformedRRTstar, SORRTstar, BITstar, AORRTC, PRMstar) in
+    #: state validity checks: they stop at the first iteration with it spent and a path found, so the path
+    #: is the same on any machine. The others stop at their first path. Up to 1e7 checks (minutes of work).
+    budget_checks: Annotated[int, Field(ge=1, le=10_000_000)] = DEFAULT_BUDGET_CHECKS
+    #: Safety cap on the wall time of one search (s), never what ends it normally: a search still under way
+    #: when it fires fails the run, naming this key, rather than return whatever it had found by then.
+    time_limit_s: Annotated[float, Field(gt=0.0, le=600.0)] = DEFAULT_TIME_LIMIT_S
     simplify: bool = True
     #: Collision-check spacing along a path. 1e-4 rad moves the tool by 0.1 mm at the UR5's 0.85 m reach,
     #: below the iGPS's noise; finer only multiplies the checks (1e-9 rad: 1e9 checks a radian, a hang).

@@ -25,6 +25,13 @@ PLANNERS: tuple[str, ...] = (
     "LBKPIECE1",
 )
 
+#: Work budget of the anytime planners (state validity checks). 40 000 checks take BITstar 1-4 s on a 2-core
+#: machine (configs/obstacle.yaml's move; longer when the cores are shared) and let it shorten its first path.
+DEFAULT_BUDGET_CHECKS = 40_000
+#: Safety cap on one OMPL solve (s): ten times what the budget takes on a busy 2-core machine, so that only a
+#: search that cannot end (no path to find, or a budget far too large) meets it.
+DEFAULT_TIME_LIMIT_S = 30.0
+
 
 def resolve_planner(name: str) -> str:
     """Map a user-given planner name to one of :data:`PLANNERS`, or raise a PlanningError with a hint.

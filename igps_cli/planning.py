@@ -6,27 +6,28 @@ checker, OMPL's discrete motion validator stepping ``resolution_rad`` in joint s
 geometric planners, then OMPL's path simplifier. The straight segment is tried first, so that a free
 move is never replaced by a random detour.
 
-Reproducibility (OMPL 2.0.1 Python bindings, probed):
+Reproducibility (OMPL 2.0.1 Python bindings, probed): the same inputs and seed give the same path in any
+process, on any machine, however loaded; a search that the wall clock would end differently fails instead.
 
 * Every OMPL object (sampler, planner, simplifier, nearest-neighbour structure, projection) draws its own
   seed from ONE process-wide seed generator when it is constructed. ``RNG.setSeed`` re-seeds that
   generator even after random numbers have been used (it then logs "Random number generation already
   started ... will not lead to deterministic sampling", silenced here: that warning is about objects that
-  already exist). Each call therefore re-seeds first and then builds every OMPL object afresh, so the
-  same inputs and seed give the same path call after call in one process and in a new process. Nothing
+  already exist). Each call therefore re-seeds first and then builds every OMPL object afresh. Nothing
   OMPL is kept between calls.
-* Time limits are not reproducible: anytime planners (:data:`ANYTIME_PLANNERS`) keep improving until they
-  are stopped, so a faster machine would return another path. They are stopped by a *work budget* in
-  state validity checks instead (``max_checks``, default :data:`CHECKS_PER_SECOND` per second of
-  ``time_limit_s``, 40-50 % of what this 2-core machine manages): at the first iteration with the budget
-  spent and a path found. The wall clock is only a safety cap. First-solution planners (RRTConnect, RRT,
-  the KPIECEs) return the first path they find, which depends on the seed only; the time limit decides
-  only whether they find one. A result is reproducible unless the cap fired (``stopped_by == "time"``).
-* PRM and PRMstar look for a solution in a second thread that polls the roadmap every millisecond, so
-  where they stop depends on thread timing: their paths are NOT reproducible (``reproducible=False``).
-  They also get only C++ time limits: a Python termination condition polled from that thread deadlocks
-  (the thread waits for the GIL while the main thread, holding it, joins the thread). They plan in slices
-  of :data:`PRM_SLICE_S`, and a stop signal is seen between two slices.
+* Anytime planners (:data:`ANYTIME_PLANNERS`) keep improving until they are stopped, so a time limit would
+  give a faster machine another path. They stop on a *work budget* in state validity checks
+  (``budget_checks``): at the first iteration with the budget spent and a path found. Without a path by
+  then they search on for the first one, which the seed decides. First-solution planners (RRTConnect, RRT,
+  the KPIECEs) return the first path they find. The wall clock (``time_limit_s``) is only a safety cap:
+  when it ends a search first, the call raises a PlanningError rather than return what it had.
+* PRM and PRMstar are not run by their own ``solve()``: it grows the roadmap in time slices (twice 0.2 s
+  of sampling for each 0.2 s of expansion) while a second thread polls it for a path every millisecond, so
+  the roadmap and the path would depend on thread timing. The roadmap is grown from here instead, in the
+  same 2:1 ratio counted in checks (:data:`PRM_GROW_CHECKS`, :data:`PRM_EXPAND_CHECKS`), until start and
+  goal share a component (PRM) or also the budget is spent (PRMstar). Only then does ``solve()`` run, on a
+  frozen roadmap (every new state invalid, so nothing is added), to find the shortest path in it. Its
+  solution thread never calls Python: a Python condition polled from it deadlocks on the GIL.
 * Simplification runs to convergence (OMPL's ``simplifyMax``), not for a duration.
 """
 
@@ -45,7 +46,7 @@ from ompl import util as ou
 from igps_cli.errors import PlanningError
 from igps_cli.kinematics import drop_repeats
 from igps_cli.metrics import polyline_length
-from igps_cli.planner_names import PLANNERS, resolve_planner
+from igps_cli.planner_names import DEFAULT_BUDGET_CHECKS, DEFAULT_TIME_LIMIT_S, PLANNERS, resolve_planner
 from igps_cli.scene import PlanningScene
 from igps_cli.signals import check_stop, stop_requested
 
@@ -54,12 +55,11 @@ ou.setLogLevel(ou.LOG_ERROR)
 
 #: Planners that optimise path length until stopped (the rest return their first solution).
 ANYTIME_PLANNERS = frozenset({"RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC", "PRMstar"})
-#: Planners whose result depends on thread timing (solution checked in a second thread).
-NON_REPRODUCIBLE_PLANNERS = frozenset({"PRM", "PRMstar"})
-#: How long PRM plans between two looks at the stop flag (s): what a Ctrl-C waits at most.
-PRM_SLICE_S = 0.2
-#: Default work budget of the anytime planners per second of ``time_limit_s`` (state validity checks).
-CHECKS_PER_SECOND = 20_000
+#: Roadmap planners, whose roadmap is grown from here (their own solve() is timed, see the module docstring).
+ROADMAP_PLANNERS = frozenset({"PRM", "PRMstar"})
+#: Checks of one roadmap growth slice and of one expansion slice: OMPL's own 2:1 ratio (2 x 0.2 s : 0.2 s).
+PRM_GROW_CHECKS = 2_000
+PRM_EXPAND_CHECKS = 1_000
 #: Extra obstacle clearance required at OMPL's checked states per rad of checking step. Between two states
 #: one step apart no point of a UR5 moves more than ~0.75 m/rad * step from the nearer one (reach < 1 m;
 #: root of the summed squared distances to the six joint axes < 1.5 m), so no contact can hide between
@@ -75,7 +75,7 @@ _PLANNER_FACTORIES: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
 
 @dataclass(frozen=True)
 class PlanResult:
-    """A collision-free joint-space path.
+    """A collision-free joint-space path, the same for the same inputs and seed on any machine.
 
     Attributes:
         path: (N, 6) joint positions (rad); first row = start, last = goal, no two consecutive rows equal
@@ -85,9 +85,8 @@ class PlanResult:
         planning_time_s: Wall time of the whole call (validation, solve, simplification, re-check).
         path_length_rad: Sum of the joint-space (L2) segment norms.
         validity_checks: State validity checks spent in OMPL (solve + simplification), 0 for ``"direct"``.
-        stopped_by: ``"direct"``, ``"solution"`` (the planner finished by itself), ``"budget"`` (an anytime
-            planner used up its check budget) or ``"time"`` (the wall-clock cap fired).
-        reproducible: Whether the same inputs and seed give this path again, on any machine.
+        stopped_by: ``"direct"``, ``"solution"`` (the planner ended with its first path, or by itself) or
+            ``"budget"`` (an anytime planner spent its work budget with a path in hand).
     """
 
     path: np.ndarray
@@ -96,7 +95,20 @@ class PlanResult:
     path_length_rad: float
     validity_checks: int = 0
     stopped_by: str = "direct"
-    reproducible: bool = True
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """What one OMPL query gave: the path (None without an exact solution) and how the search ended.
+
+    ``stopped_by`` is ``"solution"``, ``"budget"``, ``"time"`` (the safety cap ended it first) or ``"stop"``
+    (a stop signal); ``status`` is OMPL's, in lower case.
+    """
+
+    path: np.ndarray | None
+    checks: int
+    stopped_by: str
+    status: str
 
 
 def _fmt_q(q: Sequence[float] | np.ndarray) -> str:
@@ -163,12 +175,12 @@ def plan_joint_path(
     q_goal: Sequence[float] | np.ndarray,
     *,
     planner: str = "RRTConnect",
-    time_limit_s: float = 1.0,
+    time_limit_s: float = DEFAULT_TIME_LIMIT_S,
     simplify: bool = True,
     seed: int = 0,
     resolution_rad: float = 0.01,
     target: str = "goal",
-    max_checks: int | None = None,
+    budget_checks: int = DEFAULT_BUDGET_CHECKS,
 ) -> PlanResult:
     """Plan a collision-free joint-space path from ``q_start`` to ``q_goal``.
 
@@ -177,24 +189,25 @@ def plan_joint_path(
         q_start: Start joint positions (rad).
         q_goal: Goal joint positions (rad).
         planner: One of :data:`PLANNERS` (MoveIt spellings accepted, see :func:`resolve_planner`).
-        time_limit_s: Wall-clock cap of the OMPL solve; also sets the anytime planners' default budget.
+        time_limit_s: Safety cap on the wall time of the OMPL search (s). It never decides which path is
+            returned: a search it ends fails (see Raises).
         simplify: Run OMPL's path simplifier (shortcuts, vertex reduction, B-spline smoothing).
         seed: OMPL random seed; the same inputs and seed give the same path (see the module docstring).
         resolution_rad: Largest joint-space (L2) step between the states OMPL checks on a motion. The
             result is re-checked at half this step.
         target: How messages name the goal, e.g. ``"target 2"``.
-        max_checks: Work budget of the anytime planners in state validity checks (default
-            ``CHECKS_PER_SECOND * time_limit_s``): once spent, the solve stops as soon as a path exists;
-            without one it goes on until ``time_limit_s``. First-solution planners stop at their first
-            path anyway; PRM/PRMstar ignore it.
+        budget_checks: Work budget of the anytime planners in state validity checks: once spent, the
+            search stops as soon as a path exists. First-solution planners and PRM stop at their first
+            path and ignore it.
 
     Returns:
         The path and how it was found.
 
     Raises:
-        PlanningError: Unknown planner, bad arguments, start or goal out of limits or colliding, no exact
-            solution within the time limit, or a planned path failing the dense re-check. Its hints name
-            the settings as a scenario's ``trajectory.planner`` section does: the fields a user changes.
+        PlanningError: Unknown planner, bad arguments, start or goal out of limits or colliding, the safety
+            cap reached before the budget was spent or before any path was found, or a planned path failing
+            the dense re-check. Its hints name the settings as a scenario's ``trajectory.planner`` section
+            does: the fields a user changes.
     """
     t0 = time.perf_counter()
     name = resolve_planner(planner)
@@ -202,13 +215,9 @@ def plan_joint_path(
         raise PlanningError(f"time_limit_s must be > 0, got {time_limit_s}")
     if not (math.isfinite(resolution_rad) and resolution_rad > 0):
         raise PlanningError(f"resolution_rad must be > 0, got {resolution_rad}")
-    if max_checks is not None and max_checks < 1:
-        raise PlanningError(f"max_checks must be >= 1, got {max_checks}")
-    budget: int | None = None
-    if name in ANYTIME_PLANNERS:
-        budget = (
-            int(max_checks) if max_checks is not None else max(1, round(CHECKS_PER_SECOND * time_limit_s))
-        )
+    if isinstance(budget_checks, bool) or int(budget_checks) != budget_checks or budget_checks < 1:
+        raise PlanningError(f"budget_checks must be a whole number >= 1, got {budget_checks}")
+    budget = int(budget_checks) if name in ANYTIME_PLANNERS else None
     qs = _validated_state(scene, q_start, "start state")
     qg = _validated_state(scene, q_goal, target)
     recheck_res = resolution_rad / 2.0
@@ -221,17 +230,27 @@ def plan_joint_path(
 
     cap = PAD_M_PER_RAD * resolution_rad
     pad = min(_free_clearance(scene, qs, cap), _free_clearance(scene, qg, cap))
-    path, checks, stopped_by, status = _solve(
-        scene, qs, qg, name, time_limit_s, budget, simplify, seed, resolution_rad, pad
-    )
-    check_stop()  # the solve ended early for a signal: stop, not "no path"
-    if path is None:
+    out = _solve(scene, qs, qg, name, time_limit_s, budget, simplify, seed, resolution_rad, pad)
+    check_stop()  # the search ended early for a signal: stop, not "no path"
+    if out.stopped_by == "time" and budget is not None and out.checks < budget:
         raise PlanningError(
-            f"no collision-free path to {target} (joints {_fmt_q(qg)}) within {time_limit_s:g} s "
-            f"(planner {name}, {status}); a larger trajectory.planner.time_limit_s or another "
+            f"planner {name} spent {out.checks:,} of its {budget:,}-check work budget "
+            f"(trajectory.planner.budget_checks) before the {time_limit_s:g} s safety cap "
+            f"(trajectory.planner.time_limit_s) on the way to {target}: raise the cap, or lower the budget"
+        )
+    if out.path is None or out.stopped_by == "time":
+        why = (
+            f"within the {time_limit_s:g} s safety cap (trajectory.planner.time_limit_s)"
+            if out.stopped_by == "time"
+            else f"({out.status})"
+        )
+        spent = f", its {budget:,}-check budget spent" if budget is not None else ""
+        raise PlanningError(
+            f"no collision-free path to {target} (joints {_fmt_q(qg)}) {why}: planner {name}, "
+            f"{out.checks:,} checks{spent}; a larger trajectory.planner.time_limit_s or another "
             "trajectory.planner.name may help"
         )
-    path = drop_repeats(path, 1e-12)
+    path = drop_repeats(out.path, 1e-12)
     if len(path) < 2 or np.max(np.abs(path[0] - qs)) > 1e-9 or np.max(np.abs(path[-1] - qg)) > 1e-9:
         raise PlanningError(f"{name} returned a path that does not join the start to {target}")
     path[0], path[-1] = qs, qg
@@ -247,10 +266,43 @@ def plan_joint_path(
         planner=name,
         planning_time_s=time.perf_counter() - t0,
         path_length_rad=polyline_length(path),
-        validity_checks=checks,
-        stopped_by=stopped_by,
-        reproducible=stopped_by != "time" and name not in NON_REPRODUCIBLE_PLANNERS,
+        validity_checks=out.checks,
+        stopped_by=out.stopped_by,
     )
+
+
+class _Search:
+    """Termination conditions of one query, counted in checks first and in wall time only as a cap.
+
+    Each condition is polled by OMPL between iterations in this thread. The work test comes first, so a
+    poll that finds the budget spent ends the search the same way whatever the clock says; ``why`` keeps
+    the reason the first condition fired.
+    """
+
+    def __init__(self, time_limit_s: float) -> None:
+        self.checks = 0
+        self.frozen = False
+        self.why = ""
+        self.deadline = time.perf_counter() + time_limit_s
+
+    def _ended(self, work_done: bool) -> bool:
+        if self.why:
+            return True
+        if stop_requested():
+            self.why = "stop"
+        elif work_done:
+            self.why = "work"
+        elif time.perf_counter() >= self.deadline:
+            self.why = "time"
+        return bool(self.why)
+
+    def condition(self, work_done: Callable[[], bool]) -> ob.PlannerTerminationCondition:
+        """A condition that fires once ``work_done()`` holds, or at the cap, or for a stop signal."""
+        return ob.PlannerTerminationCondition(lambda: self._ended(work_done()))
+
+    def left_s(self) -> float:
+        """Wall time left before the cap (s), never negative."""
+        return max(0.0, self.deadline - time.perf_counter())
 
 
 def _solve(
@@ -264,12 +316,11 @@ def _solve(
     seed: int,
     resolution_rad: float,
     pad_m: float,
-) -> tuple[np.ndarray | None, int, str, str]:
+) -> _Outcome:
     """Run one OMPL query on fresh objects.
 
-    Returns the path (copied out of OMPL; None without an exact solution), the checks spent, why the solve
-    stopped and OMPL's status. It raises nothing itself, so that no traceback keeps this frame, and with
-    it the OMPL objects and their Python callbacks, alive (nanobind reports those as leaks at exit).
+    The path is copied out of OMPL. It raises nothing itself, so that no traceback keeps this frame, and
+    with it the OMPL objects and their Python callbacks, alive (nanobind reports those as leaks at exit).
     """
     dof = scene.dof
     _reseed(seed)  # before ANY OMPL object of this call exists: each draws its seed at construction
@@ -282,12 +333,14 @@ def _solve(
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
 
-    checks = [0]
+    search = _Search(time_limit_s)
     valid = scene.validity_checker(pad_m)
     idx = range(dof)  # never index a state at dof or beyond: s[6] returns garbage instead of raising
 
     def checker(s: ob.State) -> bool:
-        checks[0] += 1
+        if search.frozen:  # a roadmap's query: nothing new may enter it (see _solve_roadmap)
+            return False
+        search.checks += 1
         # After a stop signal every state is invalid, at once: the path simplifier polls its termination
         # condition only between passes, and one pass at a fine resolution runs thousands of checks.
         return not stop_requested() and valid([s[i] for i in idx])
@@ -302,47 +355,83 @@ def _solve(
     goal[0:dof] = [float(v) for v in qg]
     ss.setStartAndGoalStates(start, goal)
 
-    deadline = time.perf_counter() + time_limit_s
-    if name in NON_REPRODUCIBLE_PLANNERS:
-        # Polled from PRM's solution thread too: must not call into Python (GIL deadlock at join). So it
-        # runs in C++-timed slices, the stop flag looked at between them; PRM is a multi-query planner and
-        # its roadmap grows across solve() calls, so slicing only adds a look at the flag.
-        budget = None
-        ptc = None
+    if name in ROADMAP_PLANNERS:
+        status = _solve_roadmap(ss, planner, si, search, budget)
     elif budget is None:
-        ptc = ob.PlannerTerminationCondition(lambda: time.perf_counter() >= deadline or stop_requested())
+        status = ss.solve(search.condition(lambda: False))
     else:
-        limit = budget
         has_path = _has_path_fn(name, planner, ss)
-
-        def stop() -> bool:
-            # Budget spent AND a path in hand: a deterministic point. Without a path, search on until
-            # the wall-clock cap (the first solution itself is still seed-determined).
-            # A stop signal (Ctrl-C) ends the search too; the caller then raises Interrupted.
-            return (checks[0] >= limit and has_path()) or time.perf_counter() >= deadline or stop_requested()
-
-        ptc = ob.PlannerTerminationCondition(stop)
-    if ptc is not None:
-        status = ss.solve(ptc)
-    else:
-        while True:
-            left = deadline - time.perf_counter()
-            status = ss.solve(ob.timedPlannerTerminationCondition(max(1e-3, min(PRM_SLICE_S, left))))
-            found = status == ob.PlannerStatus.EXACT_SOLUTION and name not in ANYTIME_PLANNERS
-            if found or stop_requested() or time.perf_counter() >= deadline:
-                break
-    if budget is not None and checks[0] >= budget and time.perf_counter() < deadline:
-        stopped_by = "budget"
-    elif time.perf_counter() >= deadline or name in ANYTIME_PLANNERS:  # PRMstar: time-limited
+        # Budget spent AND a path in hand: a deterministic point. Without a path, search on (the first
+        # solution itself is still seed-determined) until the cap.
+        status = ss.solve(search.condition(lambda: search.checks >= budget and has_path()))
+    exact = status is not None and status == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
+    if search.why == "work":
+        stopped_by = "budget" if budget is not None else "solution"  # PRM: its roadmap joined the two
+    elif search.why == "time" and (name in ANYTIME_PLANNERS or not exact):
+        # An anytime planner's path at the cap is whatever the clock allowed; a first-solution planner's
+        # first path is the seed's, even when the cap fired as it was found.
         stopped_by = "time"
+    elif search.why == "stop":
+        stopped_by = "stop"
     else:
         stopped_by = "solution"
-
-    if not (status == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()):
-        return None, checks[0], stopped_by, status.asString().lower()
+    status_text = status.asString().lower() if status is not None else "timeout"
+    if not exact or stopped_by in {"time", "stop"}:
+        return _Outcome(None, search.checks, stopped_by, status_text)
     if simplify:
         # To convergence, deterministic: simplifyMax is simplify() under a condition that never ends it;
         # this one ends it only for a stop signal (at a fine resolution shortcutting alone takes tens of s).
         ss.simplifySolution(ob.PlannerTerminationCondition(stop_requested))
     path = np.array([[st[i] for i in idx] for st in ss.getSolutionPath().getStates()], dtype=float)
-    return path, checks[0], stopped_by, status.asString().lower()  # copied: states dangle after clear()
+    return _Outcome(path, search.checks, stopped_by, status_text)  # copied: states dangle after clear()
+
+
+def _solve_roadmap(
+    ss: og.SimpleSetup, planner: og.PRM, si: ob.SpaceInformation, search: _Search, budget: int | None
+) -> ob.PlannerStatus | None:
+    """PRM and PRMstar, driven by work: grow the roadmap here, then let ``solve()`` query it frozen.
+
+    ``solve()`` first adds the start and goal as milestones, then grows the roadmap in time slices while its
+    solution thread polls for a path. So: one ``solve()`` under a condition that is already true adds the
+    start and goal only; the roadmap then grows in check-counted slices (sampling, then expansion from
+    poorly connected milestones, as OMPL alternates them) until start and goal share a component, for
+    PRMstar also with the budget spent; and a last ``solve()`` with every new state invalid adds nothing,
+    so its solution thread finds the one shortest path of the finished roadmap, whenever it looks. The
+    objective accepts any path, so that PRMstar's thread returns that path at once instead of polling on
+    until the cap (on a fixed roadmap no later look finds a shorter one).
+
+    Returns:
+        OMPL's status of the query, or None when the cap or a stop signal ended the growth (``search.why``).
+    """
+    objective = ob.PathLengthOptimizationObjective(si)
+    objective.setCostThreshold(objective.infiniteCost())
+    ss.setOptimizationObjective(objective)
+    pdef = ss.getProblemDefinition()
+    ss.solve(ob.plannerAlwaysTerminatingCondition())  # start and goal become milestones; nothing grows
+    pdef.clearSolutionPaths()  # an approximate one, from the start towards the goal, may have been added
+
+    def connected() -> bool:
+        data = ob.PlannerData(si)
+        planner.getPlannerData(data)  # start and goal vertices are tagged with their component
+        return data.getStartVertex(0).getTag() == data.getGoalVertex(0).getTag()
+
+    def done() -> bool:
+        return (budget is None or search.checks >= budget) and connected()
+
+    slices = ((planner.growRoadmapPtc, PRM_GROW_CHECKS), (planner.expandRoadmapPtc, PRM_EXPAND_CHECKS))
+    while True:
+        for grow, n in slices:
+            end = search.checks + n
+            grow(search.condition(lambda end=end: search.checks >= end))
+            if search.why != "work":
+                return None  # the cap or a stop signal: this roadmap is not one the work alone decides
+            search.why = ""
+        if (budget is None or search.checks >= budget) and connected():
+            break
+    search.why = "work"
+    search.frozen = True
+    try:
+        # C++-timed only: this condition is polled from the solution thread too. Milliseconds suffice.
+        return ss.solve(ob.timedPlannerTerminationCondition(max(search.left_s(), 1e-3)))
+    finally:
+        search.frozen = False

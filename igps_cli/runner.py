@@ -369,6 +369,7 @@ class Simulation:
             q_goal,
             planner=pc.name,
             time_limit_s=pc.time_limit_s,
+            budget_checks=pc.budget_checks,
             simplify=pc.simplify,
             seed=self.cfg.seed * 1000 + index + 1,
             resolution_rad=pc.resolution_rad,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -44,6 +45,79 @@ SHORT = {
     "sensors": {"igps": dict(IDEAL_IGPS)},
     "kf": {"model": "bias"},
 }
+
+
+#: Longest a load stays on (s): a spinner left behind by a test that died ends by itself by then.
+LOAD_MAX_S = 60.0
+#: One busy process: it says it is running, then spins until its end time or until its parent is gone.
+_SPINNER = """
+import os, sys, time
+end, parent = float(sys.argv[1]), os.getppid()
+print("spinning", flush=True)
+while time.time() < end and os.getppid() == parent:
+    pass
+"""
+
+
+class CoreLoad:
+    """Busy processes, one per core this process may run on, that keep the machine saturated while on.
+
+    Results must not depend on the machine's load (DESIGN.md); a test proves it by computing the same thing
+    with the load off and on. Each spinner ends by itself after :data:`LOAD_MAX_S` or when the test process
+    dies, so a killed test leaves no load behind.
+    """
+
+    def __init__(self) -> None:
+        self._procs: list[subprocess.Popen] = []
+
+    def on(self) -> None:
+        """Start the spinners and return once every one of them runs."""
+        if self._procs:
+            return
+        end = time.time() + LOAD_MAX_S
+        for _ in range(len(os.sched_getaffinity(0))):
+            self._procs.append(
+                subprocess.Popen(
+                    [sys.executable, "-c", _SPINNER, repr(end)], stdout=subprocess.PIPE, text=True
+                )
+            )
+        for proc in self._procs:
+            assert proc.stdout is not None and proc.stdout.readline() == "spinning\n"
+
+    def off(self) -> None:
+        """Stop the spinners; fail when one had already ended (the load was not on all along)."""
+        procs, self._procs = self._procs, []
+        early = [proc.pid for proc in procs if proc.poll() is not None]
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            if proc.stdout is not None:
+                proc.stdout.close()
+        assert not early, (
+            f"spinners {early} ended before the load was turned off (more than {LOAD_MAX_S:g} s)"
+        )
+
+    def __enter__(self) -> CoreLoad:
+        self.on()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.off()
+
+
+@pytest.fixture
+def core_load():
+    """A :class:`CoreLoad`, off until the test turns it on (``with core_load: ...``); off again afterwards."""
+    load = CoreLoad()
+    try:
+        yield load
+    finally:
+        load.off()
 
 
 def write_yaml(path: Path, data: dict) -> Path:

@@ -14,7 +14,6 @@ import pytest
 from igps_cli.errors import IgpsError
 from igps_cli.planning import (
     ANYTIME_PLANNERS,
-    NON_REPRODUCIBLE_PLANNERS,
     PLANNERS,
     PlanningError,
     plan_joint_path,
@@ -258,25 +257,22 @@ def _assert_good_path(scene, result, start, goal):
 
 def test_blocked_rrtconnect(wall_scene):
     r = plan_joint_path(wall_scene, A, B, planner="RRTConnect", seed=0)
-    assert r.planner == "RRTConnect" and r.stopped_by == "solution" and r.reproducible
+    assert r.planner == "RRTConnect" and r.stopped_by == "solution"
     _assert_good_path(wall_scene, r, A, B)
     assert r.validity_checks > 0 and r.planning_time_s > 0
 
 
 @pytest.mark.parametrize("name", PLANNERS)
 def test_every_planner_solves_blocked(wall_scene, name):
-    # Anytime planners stop at the first iteration with 20 000 checks spent and a path found, which is
-    # deterministic; 20 s is only a safety cap. The RRT* family is the slowest to a first path here (up to
-    # ~1 s; at 20 000-40 000 checks it had none for 2-3 of 8 seeds, so it searches on past the budget).
-    # PRMstar is time-limited only (solution thread, see the module docstring): 2 s.
-    time_limit = 2.0 if name == "PRMstar" else 20.0
-    r = plan_joint_path(wall_scene, A, B, planner=name, seed=0, time_limit_s=time_limit, max_checks=20_000)
+    # Anytime planners stop at the first iteration with 20 000 checks spent and a path found; the others
+    # (PRM too) at their first path. The RRT* family is the slowest to a first path here (up to ~1 s; at
+    # 20 000-40 000 checks it had none for 2-3 of 8 seeds, so it searches on past the budget).
+    r = plan_joint_path(wall_scene, A, B, planner=name, seed=0, budget_checks=20_000)
     assert r.planner == name
     _assert_good_path(wall_scene, r, A, B)
-    assert r.reproducible == (name not in NON_REPRODUCIBLE_PLANNERS)
-    assert r.stopped_by == (
-        "time" if name == "PRMstar" else "budget" if name in ANYTIME_PLANNERS else "solution"
-    )
+    assert r.stopped_by == ("budget" if name in ANYTIME_PLANNERS else "solution")
+    if name in ANYTIME_PLANNERS:
+        assert r.validity_checks >= 20_000
 
 
 def test_same_seed_same_path_in_process(wall_scene):
@@ -295,21 +291,50 @@ from igps_cli.scene import Obstacle, PlanningScene
 wall = Obstacle("box", (0.6, 0.05, 0.25), (0.12, 0.3, 0.5), name="wall")
 with PlanningScene(Path(sys.argv[1]), [wall]) as s:
     r = plan_joint_path(s, [-1.2, -1.2, 1.4, -1.77, -1.57, 0.0], [1.2, -1.2, 1.4, -1.77, -1.57, 0.0],
-                        planner=sys.argv[2], seed=int(sys.argv[3]), max_checks=int(sys.argv[4]) or None)
+                        planner=sys.argv[2], seed=int(sys.argv[3]), budget_checks=int(sys.argv[4]))
     print(json.dumps(r.path.tolist()))
 """
 
 
-@pytest.mark.parametrize(("name", "max_checks"), [("RRTConnect", 0), ("BITstar", 20_000)])
-def test_same_seed_same_path_in_fresh_processes(wall_scene, name, max_checks):
-    args = [sys.executable, "-c", _SCRIPT, str(URDF), name, "11", str(max_checks)]
-    outs = [subprocess.run(args, capture_output=True, text=True, check=True, timeout=120) for _ in range(2)]
-    paths = [np.array(json.loads(o.stdout.strip().splitlines()[-1])) for o in outs]
+@pytest.mark.parametrize("name", ["RRTConnect", "BITstar", "PRMstar"])
+def test_same_seed_same_path_in_fresh_processes_quiet_or_loaded(wall_scene, core_load, name):
+    """The budget, not the clock, ends the search: with every core busy a fresh process plans the path that
+    a quiet one does, and that this process does after other calls."""
+    args = [sys.executable, "-c", _SCRIPT, str(URDF), name, "11", "20000"]
+    quiet = subprocess.run(args, capture_output=True, text=True, check=True, timeout=120)
+    here = plan_joint_path(wall_scene, A, B, planner=name, seed=11, budget_checks=20_000)
+    with core_load:
+        loaded = subprocess.run(args, capture_output=True, text=True, check=True, timeout=120)
+    paths = [np.array(json.loads(o.stdout.strip().splitlines()[-1])) for o in (quiet, loaded)]
     np.testing.assert_array_equal(paths[0], paths[1])
-    # ... and equal to the same query here, after other calls in this process
-    here = plan_joint_path(wall_scene, A, B, planner=name, seed=11, max_checks=max_checks or None)
     np.testing.assert_array_equal(here.path, paths[0])
-    assert outs[0].stdout.count("\n") == 1  # the library prints nothing itself
+    assert quiet.stdout.count("\n") == 1  # the library prints nothing itself
+
+
+def test_prm_paths_are_seed_determined(wall_scene):
+    """PRM's roadmap grows by checks, not in its solve()'s time slices: one seed, one path."""
+    for name in ("PRM", "PRMstar"):
+        r1 = plan_joint_path(wall_scene, A, B, planner=name, seed=5, budget_checks=20_000)
+        r2 = plan_joint_path(wall_scene, A, B, planner=name, seed=5, budget_checks=20_000)
+        other = plan_joint_path(wall_scene, A, B, planner=name, seed=6, budget_checks=20_000)
+        np.testing.assert_array_equal(r1.path, r2.path)
+        assert r1.validity_checks == r2.validity_checks
+        assert not np.array_equal(r1.path, other.path)
+
+
+def test_the_safety_cap_fails_a_search_that_has_not_spent_its_budget(wall_scene):
+    """An anytime planner stopped by the clock would return a load-dependent path: it fails instead."""
+    for name in ("BITstar", "PRMstar"):
+        with pytest.raises(
+            PlanningError,
+            match=rf"^planner {name} spent [\d,]+ of its 10,000,000-check work budget "
+            r"\(trajectory\.planner\.budget_checks\) before the 0\.05 s safety cap "
+            r"\(trajectory\.planner\.time_limit_s\) on the way to target 1: "
+            r"raise the cap, or lower the budget$",
+        ):
+            plan_joint_path(
+                wall_scene, A, B, planner=name, time_limit_s=0.05, budget_checks=10_000_000, target="target 1"
+            )
 
 
 # ------------------------------------------------------------------------------------------ errors
@@ -352,13 +377,19 @@ def test_impossible_goal():
             q0 = q.copy()
             q0[0] = 0.0
             assert not scene.is_valid(q0)
+        cap = r"within the {} s safety cap \(trajectory\.planner\.time_limit_s\): planner {}, [\d,]+ checks"
         with pytest.raises(
-            PlanningError, match=r"no collision-free path to target 1 .* within 0\.2 s .*RRTConnect"
+            PlanningError, match=r"no collision-free path to target 1 .* " + cap.format(r"0\.2", "RRTConnect")
         ):
             plan_joint_path(scene, A, B, time_limit_s=0.2, target="target 1")
-        # an anytime planner searches on past its budget until the time cap when it has no path yet
-        with pytest.raises(PlanningError, match=r"no collision-free path .* within 0\.3 s .*BITstar"):
-            plan_joint_path(scene, A, B, planner="BITstar", max_checks=200, time_limit_s=0.3)
+        # an anytime planner searches on past its budget for a first path, until the cap; PRM grows on
+        for name in ("BITstar", "PRMstar"):
+            with pytest.raises(
+                PlanningError, match=cap.format(r"0\.3", name) + ", its 200-check budget spent; a larger"
+            ):
+                plan_joint_path(scene, A, B, planner=name, budget_checks=200, time_limit_s=0.3)
+        with pytest.raises(PlanningError, match=cap.format(r"0\.3", "PRM") + "; a larger"):
+            plan_joint_path(scene, A, B, planner="PRM", time_limit_s=0.3)
 
 
 def test_bad_arguments(free_scene):
@@ -366,3 +397,6 @@ def test_bad_arguments(free_scene):
         plan_joint_path(free_scene, A, B, time_limit_s=0)
     with pytest.raises(PlanningError, match="resolution_rad"):
         plan_joint_path(free_scene, A, B, resolution_rad=-1)
+    for bad in (0, 2.5, True):
+        with pytest.raises(PlanningError, match="budget_checks must be a whole number >= 1"):
+            plan_joint_path(free_scene, A, B, budget_checks=bad)

@@ -717,14 +717,22 @@ def test_sigint_during_slow_planning_acts_at_once(tmp_path):
 
 
 def test_sigint_during_prm_planning_acts_at_once(tmp_path):
-    """PRM plans in C++-timed slices (a Python condition deadlocks its thread): a stop is seen between two."""
+    """PRM's roadmap grows from Python, slice by slice (its own solve() runs only on the finished roadmap): a
+    stop is seen at the next milestone."""
     from conftest import CONFIGS
 
     runs = tmp_path / "runs"
-    prm = ["--set", "trajectory.planner.name=PRMstar", "--set", "trajectory.planner.time_limit_s=60"]
+    prm = [
+        "--set",
+        "trajectory.planner.name=PRMstar",
+        "--set",
+        "trajectory.planner.budget_checks=10000000",
+        "--set",
+        "trajectory.planner.time_limit_s=60",
+    ]
     proc = _start(["run", str(CONFIGS / "obstacle.yaml"), *prm, "--out", str(runs), "--quiet"], tmp_path)
     assert _wait_for(lambda: any(runs.glob("*/log.mcap")))
-    time.sleep(3.0)  # PRMstar is anytime: it plans for the whole 60 s unless stopped
+    time.sleep(3.0)  # a budget of minutes of checks: it plans for the whole 60 s unless stopped
     t0 = time.monotonic()
     _, err = _stop(proc, signal.SIGINT, group=False, timeout_s=90)
     assert time.monotonic() - t0 < 10, "PRM did not see the stop"

@@ -113,6 +113,11 @@ def _cases(tmp: Path) -> dict[str, tuple[dict, list[str], str]]:
             ["--set", "trajectory.planner.resolution_rad=1e-9"],
             "trajectory.planner.resolution_rad: 1e-09 is out of range",
         ),
+        "a planner budget of no checks": (
+            SHORT,
+            ["--set", "trajectory.planner.budget_checks=0"],
+            "trajectory.planner.budget_checks: 0 is out of range: must be >= 1",
+        ),
         "encoder latency of 1000 s": (
             SHORT,
             ["--set", "sensors.encoder.latency_s=1000"],
