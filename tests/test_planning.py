@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -400,3 +401,47 @@ def test_bad_arguments(free_scene):
     for bad in (0, 2.5, True):
         with pytest.raises(PlanningError, match="budget_checks must be a whole number >= 1"):
             plan_joint_path(free_scene, A, B, budget_checks=bad)
+
+
+# ------------------------------------------------------------------------------------- through the CLI
+def test_a_bitstar_run_logs_the_same_bytes_quiet_or_loaded(tmp_path, core_load):
+    """`igps run` with an anytime planner: the log of a run with every core busy is the quiet run's."""
+    from conftest import CONFIGS, run_cli
+
+    args = ["run", str(CONFIGS / "obstacle.yaml"), "--set", "trajectory.planner.name=BITstar", "--quiet"]
+    quiet = run_cli(*args, "--out", str(tmp_path / "quiet"))
+    with core_load:
+        loaded = run_cli(*args, "--out", str(tmp_path / "loaded"))
+    assert quiet.returncode == 0, quiet.stderr
+    assert loaded.returncode == 0, loaded.stderr
+    (quiet_dir,) = (tmp_path / "quiet").iterdir()
+    (loaded_dir,) = (tmp_path / "loaded").iterdir()
+    assert json.loads((quiet_dir / "summary.json").read_text())["trajectory"]["planners"] == ["BITstar"]
+    # The whole file, metadata included: the resolved scenario it embeds holds the scenario's own absolute
+    # paths (its URDF), the same for both runs, and neither the run folder nor a time.
+    assert (quiet_dir / "log.mcap").read_bytes() == (loaded_dir / "log.mcap").read_bytes()
+
+
+def test_the_safety_cap_before_the_budget_fails_the_run_with_one_line(tmp_path):
+    """A cap that fires while the budget is still being spent is bad input (exit 2), never another path."""
+    from conftest import CONFIGS, run_cli
+
+    r = run_cli(
+        "run",
+        str(CONFIGS / "obstacle.yaml"),
+        *("--set", "trajectory.planner.name=BITstar"),
+        *("--set", "trajectory.planner.time_limit_s=0.05"),
+        *("--set", "trajectory.planner.budget_checks=10000000"),
+        *("--out", str(tmp_path / "out"), "--quiet"),
+    )
+    assert r.returncode == 2, r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert re.fullmatch(
+        r"error: \S+obstacle\.yaml: planner BITstar spent [\d,]+ of its 10,000,000-check work budget "
+        r"\(trajectory\.planner\.budget_checks\) before the 0\.05 s safety cap "
+        r"\(trajectory\.planner\.time_limit_s\) on the way to target 0: raise the cap, or lower the budget",
+        line,
+    ), line
+    (summary,) = (tmp_path / "out").glob("*/summary.json")
+    data = json.loads(summary.read_text())
+    assert data["status"] == "failed" and data["error"] == line.removeprefix("error: ")
