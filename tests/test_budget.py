@@ -169,3 +169,24 @@ def test_with_every_source_removed_only_the_controllers_floor_is_left(scenario, 
     cfg = load_config(CONFIGS / scenario, {"strategy": strategy} if strategy else None)
     floor = run_scenario(plan(cfg, SOURCES)["all_removed"], write=False).metrics
     assert floor.path_rms_mm <= 0.05
+
+
+def test_failed_runs_are_listed_in_the_plan_order_whatever_order_they_finish_in(tmp_path):
+    """Which run of a pool finishes first depends on the machine's load; the error it makes must not."""
+    from igps_cli.experiments.budget import RunsFailed
+    from igps_cli.experiments.executors import JobResult
+
+    cfg = load_config(write_yaml(tmp_path / "toy.yaml", TOY))
+
+    def failing(order):
+        def execute(jobs, workers):
+            yield from (JobResult(j.key, None, f"{j.key} diverged", None, 0.0) for j in order(jobs))
+
+        return execute
+
+    messages = []
+    for order in (list, lambda jobs: list(reversed(jobs))):
+        with pytest.raises(RunsFailed) as e:
+            run_budget(cfg, jobs=2, out_dir=tmp_path / "out", execute=failing(order))
+        messages.append(str(e.value))
+    assert messages[0] == messages[1] and messages[0].count("diverged") > 1

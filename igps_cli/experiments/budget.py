@@ -353,7 +353,7 @@ def run_budget(
                     traceback_file=str(folder / "runs" / f"{fkey}.traceback.txt"),
                 )
             )
-    errors: list[str] = []
+    failed: dict[str, str] = {}
     bug = False
     import_plotting_meanwhile(execute, len(todo), jobs or default_jobs())
     for r in execute(todo, jobs or default_jobs()):
@@ -362,11 +362,13 @@ def run_budget(
             done[r.key] = r.summary
         else:
             bug = bug or is_bug(r.error)
-            errors.append(f"{r.key}: {error_text(r.error)}")  # a bug's line alone: its file has the traceback
+            # a bug's line alone: its file has the traceback
+            failed[r.key] = f"{r.key}: {error_text(r.error)}"
         if on_result is not None:
             on_result(r)
-    if errors:
-        raise RunsFailed(errors, bug)
+    if failed:
+        # In the plan's order: runs finish in an order the machine's load decides.
+        raise RunsFailed([failed[job.key] for job in todo if job.key in failed], bug)
 
     def measures(key: str) -> Measures:
         return _measures([done[fkey] for fkey in files[key]])
