@@ -25,12 +25,13 @@ PLANNERS: tuple[str, ...] = (
     "LBKPIECE1",
 )
 
-#: Work budget of the anytime planners (state validity checks). 40 000 checks take BITstar 1-4 s on a 2-core
-#: machine (configs/obstacle.yaml's move; longer when the cores are shared) and let it shorten its first path.
+#: Work budget of the anytime planners (state validity checks). BITstar spends it on configs/obstacle.yaml's
+#: move in 2.5-6.5 s of a 2-core machine shared with other work, and in up to 21 s with both cores also kept
+#: busy.
 DEFAULT_BUDGET_CHECKS = 40_000
-#: Safety cap on one OMPL solve (s): ten times what the budget takes on a busy 2-core machine, so that only a
-#: search that cannot end (no path to find, or a budget far too large) meets it.
-DEFAULT_TIME_LIMIT_S = 30.0
+#: Safety cap on one OMPL search (s): about three times the slowest of those, so that only a search that
+#: cannot end (no path to find, or a budget far too large for the machine) meets it.
+DEFAULT_TIME_LIMIT_S = 60.0
 
 
 def resolve_planner(name: str) -> str:

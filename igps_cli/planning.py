@@ -60,6 +60,8 @@ ROADMAP_PLANNERS = frozenset({"PRM", "PRMstar"})
 #: Checks of one roadmap growth slice and of one expansion slice: OMPL's own 2:1 ratio (2 x 0.2 s : 0.2 s).
 PRM_GROW_CHECKS = 2_000
 PRM_EXPAND_CHECKS = 1_000
+#: Wall time a finished roadmap's query gets at least (s), even past the cap (see _solve_roadmap).
+QUERY_GRACE_S = 1.0
 #: Extra obstacle clearance required at OMPL's checked states per rad of checking step. Between two states
 #: one step apart no point of a UR5 moves more than ~0.75 m/rad * step from the nearer one (reach < 1 m;
 #: root of the summed squared distances to the six joint axes < 1.5 m), so no contact can hide between
@@ -285,12 +287,12 @@ class _Search:
         self.why = ""
         self.deadline = time.perf_counter() + time_limit_s
 
-    def _ended(self, work_done: bool) -> bool:
+    def _ended(self, work_done: Callable[[], bool]) -> bool:
         if self.why:
             return True
         if stop_requested():
             self.why = "stop"
-        elif work_done:
+        elif work_done():
             self.why = "work"
         elif time.perf_counter() >= self.deadline:
             self.why = "time"
@@ -298,7 +300,7 @@ class _Search:
 
     def condition(self, work_done: Callable[[], bool]) -> ob.PlannerTerminationCondition:
         """A condition that fires once ``work_done()`` holds, or at the cap, or for a stop signal."""
-        return ob.PlannerTerminationCondition(lambda: self._ended(work_done()))
+        return ob.PlannerTerminationCondition(lambda: self._ended(work_done))
 
     def left_s(self) -> float:
         """Wall time left before the cap (s), never negative."""
@@ -415,9 +417,6 @@ def _solve_roadmap(
         planner.getPlannerData(data)  # start and goal vertices are tagged with their component
         return data.getStartVertex(0).getTag() == data.getGoalVertex(0).getTag()
 
-    def done() -> bool:
-        return (budget is None or search.checks >= budget) and connected()
-
     slices = ((planner.growRoadmapPtc, PRM_GROW_CHECKS), (planner.expandRoadmapPtc, PRM_EXPAND_CHECKS))
     while True:
         for grow, n in slices:
@@ -431,7 +430,12 @@ def _solve_roadmap(
     search.why = "work"
     search.frozen = True
     try:
-        # C++-timed only: this condition is polled from the solution thread too. Milliseconds suffice.
-        return ss.solve(ob.timedPlannerTerminationCondition(max(search.left_s(), 1e-3)))
+        # C++-timed only: this condition is polled from the solution thread too. The thread finds the path
+        # at its first look (microseconds); the grace past the cap keeps a finished roadmap from failing
+        # on when that thread is scheduled.
+        status = ss.solve(ob.timedPlannerTerminationCondition(max(search.left_s(), QUERY_GRACE_S)))
     finally:
         search.frozen = False
+    if status != ob.PlannerStatus.EXACT_SOLUTION:
+        search.why = "time"  # connected, so only the timer can have ended the query without the path
+    return status
