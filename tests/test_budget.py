@@ -193,3 +193,24 @@ def test_the_budget_plot_uses_its_width():
         ends = [p.get_x() + p.get_width() for p in ax.patches] + [p.get_x() for p in ax.patches]
         assert (max(ends) - min(0.0, min(ends))) / (hi - lo) > 0.7, (ax.get_title(), lo, hi, ends)
         assert ax.get_legend() is None  # the panels' titles say what their bars are
+
+
+def test_failed_runs_are_listed_in_the_plan_order_whatever_order_they_finish_in(tmp_path):
+    """Which run of a pool finishes first depends on the machine's load; the error it makes must not."""
+    from igps_cli.experiments.budget import RunsFailed
+    from igps_cli.experiments.executors import JobResult
+
+    cfg = load_config(write_yaml(tmp_path / "toy.yaml", TOY))
+
+    def failing(order):
+        def execute(jobs, workers):
+            yield from (JobResult(j.key, None, f"{j.key} diverged", None, 0.0) for j in order(jobs))
+
+        return execute
+
+    messages = []
+    for order in (list, lambda jobs: list(reversed(jobs))):
+        with pytest.raises(RunsFailed) as e:
+            run_budget(cfg, jobs=2, out_dir=tmp_path / "out", execute=failing(order))
+        messages.append(str(e.value))
+    assert messages[0] == messages[1] and messages[0].count("diverged") > 1
