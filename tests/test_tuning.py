@@ -228,3 +228,31 @@ def test_the_tune_table_says_what_a_response_of_0_means(tmp_path):
     slower = TunePoint("k", {"model": "bias", "q": 1e-8}, 0.25, 3.0, 2.9e-4, 0.072, 0.456, 1)
     caption = tune_table("t", "joint_traj", TuneResult((slower,), tmp_path, 1, None, 1), grid, 125.0).caption
     assert "0.000" not in caption  # said only when a row shows it
+
+
+def test_a_search_is_the_same_whatever_the_number_of_workers(tmp_path):
+    """TPE suggests from the trials told so far: trials asked one per worker would give a 2-core and an 8-core
+    machine different searches. The runs' values here are a fixed function of the point (one real run's
+    summary, its path RMS replaced), so that 12 trials, past TPE's 10 random start-up ones, stay cheap."""
+    from dataclasses import replace
+
+    from igps_cli.experiments.executors import JobResult
+    from igps_cli.runner import run_scenario
+
+    cfg = load_config(write_yaml(tmp_path / "t.yaml", TUNE))
+    real = run_scenario(cfg, out_dir=tmp_path / "real").summary
+
+    def execute(jobs, workers):
+        for j in jobs:
+            q_bias = j.scenario["kf"]["q_bias"]
+            rms = 1.0 + (math.log10(q_bias) + 8.0) ** 2  # least at q_bias = 1e-8
+            yield JobResult(
+                j.key, replace(real, metrics=replace(real.metrics, path_rms_mm=rms)), None, None, 0.0
+            )
+
+    grid = make_grid(cfg, {"q_bias": "1e-10:1e-6:3"}, None, None)
+    found = [
+        tune_search(cfg, grid, 12, out_dir=tmp_path / f"jobs{jobs}", jobs=jobs, execute=execute).best.params
+        for jobs in (1, 2, 3)
+    ]
+    assert found[0] == found[1] == found[2]

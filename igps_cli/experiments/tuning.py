@@ -47,6 +47,9 @@ PARAMS = ("q", "q_bias", "q_bias_rate", "r_encoder", "r_igps")
 #: values in one sweep (config.MAX_SWEEP; ``parse_sweep`` lives in config, which checks a ``tune:`` section)
 MAX_SWEEP = C.MAX_SWEEP
 parse_sweep = C.parse_sweep
+#: trials an Optuna search asks for at once (then runs in parallel): fixed, so that the search is the same on
+#: a machine with any number of cores; 4 keeps 2-8 workers busy while TPE still learns from most trials
+SEARCH_BATCH = 4
 #: runs in a whole grid (points x seeds), as ``igps batch`` allows (batch.MAX_RUNS)
 MAX_GRID_RUNS = 10_000
 
@@ -494,8 +497,8 @@ def tune_search(
 
     The study lives in ``optuna.db`` (SQLite) in the sweep folder, so a search can be continued (the same
     command adds ``trials`` more) and inspected (``optuna-dashboard sqlite:///.../optuna.db``). Trials are
-    asked ``jobs`` at a time and run in parallel; each is a closed-loop run like a grid point. ``source``:
-    the scenario file, which each run's error names (``run_points``).
+    asked :data:`SEARCH_BATCH` at a time, whatever ``jobs``, and run in parallel; each is a closed-loop run
+    like a grid point. ``source``: the scenario file, which each run's error names (``run_points``).
     """
     import optuna
 
@@ -513,7 +516,9 @@ def tune_search(
     remaining = trials
     failed_trials: list[FailedTrial] = []
     while remaining > 0:
-        batch = [study.ask() for _ in range(min(workers, remaining))]
+        # A fixed batch, not one per worker: TPE suggests from the trials told so far, so a batch size that
+        # followed the core count would give another machine another search.
+        batch = [study.ask() for _ in range(min(SEARCH_BATCH, remaining))]
         points = []
         for trial in batch:
             point = {
