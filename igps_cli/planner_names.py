@@ -32,6 +32,11 @@ DEFAULT_BUDGET_CHECKS = 40_000
 #: Safety cap on one OMPL search (s): about three times the slowest of those, so that only a search that
 #: cannot end (no path to find, or a budget far too large for the machine) meets it.
 DEFAULT_TIME_LIMIT_S = 60.0
+#: A search with no path after this many budgets of checks gives up, on any planner: a query with no
+#: solution (or one too hard for the planner) then fails at the same point of its work on every machine,
+#: rather than at whatever the safety cap allowed. 10 budgets (400,000 checks by default) is ten times what
+#: BITstar's whole search spends on configs/obstacle.yaml's move, and far above RRTConnect's first path.
+GIVE_UP_BUDGETS = 10
 
 
 def resolve_planner(name: str) -> str:

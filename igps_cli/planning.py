@@ -19,7 +19,9 @@ process, on any machine, however loaded; a search that the wall clock would end 
   give a faster machine another path. They stop on a *work budget* in state validity checks
   (``budget_checks``): at the first iteration with the budget spent and a path found. Without a path by
   then they search on for the first one, which the seed decides. First-solution planners (RRTConnect, RRT,
-  the KPIECEs) return the first path they find. The wall clock (``time_limit_s``) is only a safety cap:
+  the KPIECEs) return the first path they find. Any search still without a path after
+  :data:`GIVE_UP_BUDGETS` budgets of checks gives up: a query with no path fails at the same point of its
+  work everywhere. The wall clock (``time_limit_s``) is only a safety cap:
   when it ends a search first, the call raises a PlanningError rather than return what it had.
 * PRM and PRMstar are not run by their own ``solve()``: it grows the roadmap in time slices (twice 0.2 s
   of sampling for each 0.2 s of expansion) while a second thread polls it for a path every millisecond, so
@@ -46,7 +48,13 @@ from ompl import util as ou
 from igps_cli.errors import PlanningError
 from igps_cli.kinematics import drop_repeats
 from igps_cli.metrics import polyline_length
-from igps_cli.planner_names import DEFAULT_BUDGET_CHECKS, DEFAULT_TIME_LIMIT_S, PLANNERS, resolve_planner
+from igps_cli.planner_names import (
+    DEFAULT_BUDGET_CHECKS,
+    DEFAULT_TIME_LIMIT_S,
+    GIVE_UP_BUDGETS,
+    PLANNERS,
+    resolve_planner,
+)
 from igps_cli.scene import PlanningScene
 from igps_cli.signals import check_stop, stop_requested
 
@@ -103,8 +111,9 @@ class PlanResult:
 class _Outcome:
     """What one OMPL query gave: the path (None without an exact solution) and how the search ended.
 
-    ``stopped_by`` is ``"solution"``, ``"budget"``, ``"time"`` (the safety cap ended it first) or ``"stop"``
-    (a stop signal); ``status`` is OMPL's, in lower case.
+    ``stopped_by`` is ``"solution"``, ``"budget"``, ``"gave_up"`` (no path within the give-up bound of
+    checks), ``"time"`` (the safety cap ended it first) or ``"stop"`` (a stop signal); ``status`` is
+    OMPL's, in lower case.
     """
 
     path: np.ndarray | None
@@ -207,7 +216,8 @@ def plan_joint_path(
 
     Raises:
         PlanningError: Unknown planner, bad arguments, start or goal out of limits or colliding, the safety
-            cap reached before the budget was spent or before any path was found, or a planned path failing
+            cap reached before the budget was spent or before any path was found, no path within the give-up
+            bound of checks, or a planned path failing
             the dense re-check. Its hints name the settings as a scenario's ``trajectory.planner`` section
             does: the fields a user changes.
     """
@@ -220,6 +230,7 @@ def plan_joint_path(
     if isinstance(budget_checks, bool) or int(budget_checks) != budget_checks or budget_checks < 1:
         raise PlanningError(f"budget_checks must be a whole number >= 1, got {budget_checks}")
     budget = int(budget_checks) if name in ANYTIME_PLANNERS else None
+    give_up = GIVE_UP_BUDGETS * int(budget_checks)
     qs = _validated_state(scene, q_start, "start state")
     qg = _validated_state(scene, q_goal, target)
     recheck_res = resolution_rad / 2.0
@@ -232,8 +243,14 @@ def plan_joint_path(
 
     cap = PAD_M_PER_RAD * resolution_rad
     pad = min(_free_clearance(scene, qs, cap), _free_clearance(scene, qg, cap))
-    out = _solve(scene, qs, qg, name, time_limit_s, budget, simplify, seed, resolution_rad, pad)
+    out = _solve(scene, qs, qg, name, time_limit_s, budget, give_up, simplify, seed, resolution_rad, pad)
     check_stop()  # the search ended early for a signal: stop, not "no path"
+    if out.stopped_by == "gave_up":
+        raise PlanningError(
+            f"no collision-free path to {target} (joints {_fmt_q(qg)}) within {give_up:,} checks "
+            f"({GIVE_UP_BUDGETS} x trajectory.planner.budget_checks): planner {name}; a larger "
+            "trajectory.planner.budget_checks or another trajectory.planner.name may help"
+        )
     if out.stopped_by == "time" and budget is not None and out.checks < budget:
         raise PlanningError(
             f"planner {name} spent {out.checks:,} of its {budget:,}-check work budget "
@@ -314,6 +331,7 @@ def _solve(
     name: str,
     time_limit_s: float,
     budget: int | None,
+    give_up: int,
     simplify: bool,
     seed: int,
     resolution_rad: float,
@@ -358,15 +376,20 @@ def _solve(
     ss.setStartAndGoalStates(start, goal)
 
     if name in ROADMAP_PLANNERS:
-        status = _solve_roadmap(ss, planner, si, search, budget)
+        status = _solve_roadmap(ss, planner, si, search, budget, give_up)
     elif budget is None:
-        status = ss.solve(search.condition(lambda: False))
+        # The first path ends the search by itself; without one, the give-up bound does.
+        status = ss.solve(search.condition(lambda: search.checks >= give_up))
     else:
         has_path = _has_path_fn(name, planner, ss)
         # Budget spent AND a path in hand: a deterministic point. Without a path, search on (the first
-        # solution itself is still seed-determined) until the cap.
-        status = ss.solve(search.condition(lambda: search.checks >= budget and has_path()))
+        # solution itself is still seed-determined) up to the give-up bound.
+        status = ss.solve(
+            search.condition(lambda: (search.checks >= budget and has_path()) or search.checks >= give_up)
+        )
     exact = status is not None and status == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
+    if search.why == "gave_up" or (search.why == "work" and not exact):
+        return _Outcome(None, search.checks, "gave_up", "no path")
     if search.why == "work":
         stopped_by = "budget" if budget is not None else "solution"  # PRM: its roadmap joined the two
     elif search.why == "time" and (name in ANYTIME_PLANNERS or not exact):
@@ -389,7 +412,12 @@ def _solve(
 
 
 def _solve_roadmap(
-    ss: og.SimpleSetup, planner: og.PRM, si: ob.SpaceInformation, search: _Search, budget: int | None
+    ss: og.SimpleSetup,
+    planner: og.PRM,
+    si: ob.SpaceInformation,
+    search: _Search,
+    budget: int | None,
+    give_up: int,
 ) -> ob.PlannerStatus | None:
     """PRM and PRMstar, driven by work: grow the roadmap here, then let ``solve()`` query it frozen.
 
@@ -403,7 +431,8 @@ def _solve_roadmap(
     until the cap (on a fixed roadmap no later look finds a shorter one).
 
     Returns:
-        OMPL's status of the query, or None when the cap or a stop signal ended the growth (``search.why``).
+        OMPL's status of the query, or None when the cap, a stop signal or the give-up bound ended the
+        growth (``search.why``).
     """
     objective = ob.PathLengthOptimizationObjective(si)
     objective.setCostThreshold(objective.infiniteCost())
@@ -427,6 +456,9 @@ def _solve_roadmap(
             search.why = ""
         if (budget is None or search.checks >= budget) and connected():
             break
+        if search.checks >= give_up:
+            search.why = "gave_up"  # start and goal still apart after the whole bound of work
+            return None
     search.why = "work"
     search.frozen = True
     try:

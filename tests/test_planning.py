@@ -381,16 +381,16 @@ def test_impossible_goal():
         cap = r"within the {} s safety cap \(trajectory\.planner\.time_limit_s\): planner {}, [\d,]+ checks"
         with pytest.raises(
             PlanningError, match=r"no collision-free path to target 1 .* " + cap.format(r"0\.2", "RRTConnect")
-        ):
-            plan_joint_path(scene, A, B, time_limit_s=0.2, target="target 1")
-        # an anytime planner searches on past its budget for a first path, until the cap; PRM grows on
-        for name in ("BITstar", "PRMstar"):
-            with pytest.raises(
-                PlanningError, match=cap.format(r"0\.3", name) + ", its 200-check budget spent; a larger"
-            ):
-                plan_joint_path(scene, A, B, planner=name, budget_checks=200, time_limit_s=0.3)
-        with pytest.raises(PlanningError, match=cap.format(r"0\.3", "PRM") + "; a larger"):
-            plan_joint_path(scene, A, B, planner="PRM", time_limit_s=0.3)
+        ):  # a budget the cap comes long before: the cap's line
+            plan_joint_path(scene, A, B, time_limit_s=0.2, target="target 1", budget_checks=10_000_000)
+        # Every planner, first-solution, anytime or roadmap, gives up at the same count of checks on any
+        # machine: 10 budgets without a path, long before a generous cap.
+        gave_up = r"to target 1 .* within 2,000 checks \(10 x trajectory\.planner\.budget_checks\)"
+        for name in ("RRTConnect", "BITstar", "PRM", "PRMstar"):
+            with pytest.raises(PlanningError, match=gave_up + f": planner {name};"):
+                plan_joint_path(
+                    scene, A, B, planner=name, budget_checks=200, time_limit_s=60, target="target 1"
+                )
 
 
 def test_bad_arguments(free_scene):
