@@ -81,3 +81,28 @@ def diverging_scenario() -> dict:
     stiff = [2.0e4, 2.0e4, 1.0e4, 3.0e3, 3.0e3, 1.0e5]
     robot = {**SHORT["robot"], "errors": {"stiffness_nm_per_rad": stiff}}
     return {**SHORT, "name": "diverging", "robot": robot}
+
+
+def invoke(
+    *args: str, cwd: Path | None = None, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """Run the igps CLI in this process (typer's CliRunner), with the result ``run_cli`` gives.
+
+    For what a command says and its exit code: the same ``app`` a process runs, without a process's second
+    of imports. ``returncode`` is the command's exit code, stdout and stderr are kept apart. An exception
+    the command lets out is raised here (a process would say ``internal error`` and exit 3), so a test
+    written for exit 2 still fails on a bug. Signals, the exit of a process and fresh-process determinism
+    need ``run_cli``.
+    """
+    from typer.testing import CliRunner
+
+    from igps_cli.cli import app
+
+    old = Path.cwd()
+    if cwd is not None:
+        os.chdir(cwd)
+    try:
+        r = CliRunner().invoke(app, list(args), env=env, catch_exceptions=False)
+    finally:
+        os.chdir(old)
+    return subprocess.CompletedProcess(["igps", *args], r.exit_code, r.stdout, r.stderr)

@@ -1,4 +1,4 @@
-"""Issue 16, input validation: every defect class through the real CLI, in a subprocess.
+"""Issue 16, input validation: every defect class through the CLI (its app, in this process: conftest.invoke).
 
 Each refused input must exit 2 with one message naming the file and the field, no traceback, and (for
 ``run``) no run folder: nothing is written before the input is known to be good.
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import CONFIGS, SHORT, run_cli, write_yaml
+from conftest import CONFIGS, SHORT, invoke, write_yaml
 
 from igps_cli.experiments import batch as B
 
@@ -144,7 +144,7 @@ def test_run_refuses_before_writing_anything(tmp_path, case):
     doc, extra, needle = _cases(tmp_path)[case]
     path = write_yaml(tmp_path / "bad.yaml", doc)
     t0 = time.monotonic()
-    r = run_cli("run", str(path), *extra, "--quiet", "--out", str(tmp_path / "runs"), timeout=120)
+    r = invoke("run", str(path), *extra, "--quiet", "--out", str(tmp_path / "runs"))
     _refused(r, str(path), needle)
     assert not (tmp_path / "runs").exists()  # no run folder, not even a "failed" one
     assert time.monotonic() - t0 < 60  # refused up front, not after a simulation
@@ -166,8 +166,8 @@ def test_validate_and_batch_prevalidation_name_every_problem(tmp_path):
             node[last] = yaml.safe_load(value)
         files[case] = write_yaml(suite / f"bad{i:02d}.yaml", {**doc, "name": f"bad{i:02d}"})
     some = files["joint target inside an obstacle"]
-    _refused(run_cli("validate", str(some)), str(some), "trajectory.joints[0]: the robot collides there")
-    r = run_cli("batch", str(suite), "--out", str(tmp_path / "out"), "--quiet", timeout=300)
+    _refused(invoke("validate", str(some)), str(some), "trajectory.joints[0]: the robot collides there")
+    r = invoke("batch", str(suite), "--out", str(tmp_path / "out"), "--quiet")
     _refused(r, f"{len(cases)} problem(s) in the batch; nothing was run")
     for case, path in files.items():
         assert path.name in r.stderr, (case, r.stderr)
@@ -176,17 +176,17 @@ def test_validate_and_batch_prevalidation_name_every_problem(tmp_path):
 
 def test_validate_checks_type_and_size_before_reading(tmp_path):
     t0 = time.monotonic()
-    _refused(run_cli("validate", "/dev/zero", timeout=60), "/dev/zero: not a regular file")
-    _refused(run_cli("validate", str(tmp_path)), "a folder")
+    _refused(invoke("validate", "/dev/zero"), "/dev/zero: not a regular file")
+    _refused(invoke("validate", str(tmp_path)), "a folder")
     assert time.monotonic() - t0 < 30
 
 
 def test_tune_kf_grid_is_bounded_before_anything_runs(tmp_path):
     path = write_yaml(tmp_path / "s.yaml", {**SHORT, "strategy": "joint_loop"})
     t0 = time.monotonic()
-    r = run_cli("tune-kf", str(path), "--q", "1e-9:1e-3:1000000000", "--out", str(tmp_path / "t"), timeout=60)
+    r = invoke("tune-kf", str(path), "--q", "1e-9:1e-3:1000000000", "--out", str(tmp_path / "t"))
     _refused(r, "--q: 1000000000 values, more than 1000")
-    r = run_cli("tune-kf", str(path), "--q", "1e-9:1e-3:100", "--r-igps", "1e-9:1e-3:200", timeout=60)
+    r = invoke("tune-kf", str(path), "--q", "1e-9:1e-3:100", "--r-igps", "1e-9:1e-3:200")
     _refused(r, "the grid has up to 20000 runs")
     assert time.monotonic() - t0 < 60 and not (tmp_path / "t").exists()
 
@@ -195,36 +195,36 @@ def test_tune_kf_grid_is_bounded_before_anything_runs(tmp_path):
 def test_extends_names_the_file_that_holds_the_key(tmp_path):
     base = write_yaml(tmp_path / "base.yaml", {**SHORT, "controller": {"integral_time": 0.3}})
     child = write_yaml(tmp_path / "child.yaml", {"extends": "base.yaml", "name": "child"})
-    r = run_cli("validate", str(child))
+    r = invoke("validate", str(child))
     _refused(r, f"{base}: controller.integral_time: unknown key")
     assert str(child) not in r.stderr
     # The child's own wrong value is the child's, a --set value is the command line's (the named file).
     write_yaml(child, {"extends": "base.yaml", "name": "child", "seed": -1})
-    _refused(run_cli("validate", str(child)), f"{child}: seed:")
+    _refused(invoke("validate", str(child)), f"{child}: seed:")
 
 
 def test_extends_never_echoes_a_file_that_is_not_a_scenario(tmp_path):
     child = write_yaml(tmp_path / "child.yaml", {"extends": "/etc/shadow"})
-    _refused(run_cli("validate", str(child)), "extends: /etc/shadow is not a scenario file")
+    _refused(invoke("validate", str(child)), "extends: /etc/shadow is not a scenario file")
     secret = "root:$6$s3cr3tHash:19000:0:99999:7:::"
     (tmp_path / "stolen.yaml").write_text(secret + "\n")
     write_yaml(child, {"extends": "stolen.yaml"})
-    r = run_cli("validate", str(child))
+    r = invoke("validate", str(child))
     _refused(r, "stolen.yaml: <a key that is no field name>: unknown key")
     assert "s3cr3t" not in r.stderr and "s3cr3t" not in r.stdout
     # Nor a line of a poses file that is not one.
     write_yaml(child, _short(trajectory={"waypoints": [], "poses_file": "stolen.yaml"}))
-    r = run_cli("validate", str(child))
+    r = invoke("validate", str(child))
     _refused(r, "line 1: expected 7 numbers")
     assert "s3cr3t" not in r.stderr
 
 
 # ---------------------------------------------------------------------------------- kf-test files (10)
 def test_kf_test_files_are_recognised(tmp_path):
-    r = run_cli("validate", str(CONFIGS / "kf_single.yaml"))
+    r = invoke("validate", str(CONFIGS / "kf_single.yaml"))
     assert r.returncode == 0 and "valid kf-test file" in r.stdout, r.stderr
-    _refused(run_cli("run", str(CONFIGS / "kf_single.yaml"), "--out", str(tmp_path / "r")), "igps kf-test")
-    r = run_cli("batch", str(CONFIGS / "kf_single.yaml"), "--out", str(tmp_path / "b"))
+    _refused(invoke("run", str(CONFIGS / "kf_single.yaml"), "--out", str(tmp_path / "r")), "igps kf-test")
+    r = invoke("batch", str(CONFIGS / "kf_single.yaml"), "--out", str(tmp_path / "b"))
     _refused(r, "a kf-test file (kind: kf_test): run it with `igps kf-test")
 
 
@@ -234,7 +234,7 @@ def test_a_folder_with_kf_test_files_batches_its_scenarios(tmp_path):
     shutil.copy(CONFIGS / "kf_single.yaml", suite / "kf_single.yaml")
     quick = _short(trajectory={"start_settle_s": 0.1, "settle_s": 0.1, "max_tool_speed_m_s": 0.4})
     write_yaml(suite / "short.yaml", quick)
-    r = run_cli("batch", str(suite), "--out", str(tmp_path / "out"), "--quiet", "--json", timeout=300)
+    r = invoke("batch", str(suite), "--out", str(tmp_path / "out"), "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout)
     assert [run["source"].rsplit("/", 1)[-1] for run in data["runs"]] == ["short.yaml"]
@@ -254,25 +254,25 @@ def test_the_shipped_configs_folder_plans_as_a_batch():
     [("seed=true", "seed"), ("sensors.igps.rate_hz=true", "sensors.igps.rate_hz"), ("kf.q=[true]", "kf.q")],
 )
 def test_booleans_are_not_numbers(short_yaml, setting, field):
-    r = run_cli("validate", str(short_yaml), "--set", setting)
+    r = invoke("validate", str(short_yaml), "--set", setting)
     _refused(r, f"{field}: expected a number, not a boolean")
 
 
 def test_booleans_in_yaml_are_not_numbers_either(tmp_path):
     path = write_yaml(tmp_path / "b.yaml", {**SHORT, "seed": True})
-    _refused(run_cli("validate", str(path)), f"{path}: seed: expected a number, not a boolean")
+    _refused(invoke("validate", str(path)), f"{path}: seed: expected a number, not a boolean")
     # A real bool field still takes one.
     path = write_yaml(tmp_path / "ok.yaml", {**SHORT, "output": {"log": False}})
-    assert run_cli("validate", str(path)).returncode == 0
+    assert invoke("validate", str(path)).returncode == 0
 
 
 def test_duplicate_yaml_keys_are_an_error(tmp_path):
     path = tmp_path / "dup.yaml"
     path.write_text(yaml.safe_dump(SHORT, sort_keys=False) + "seed: 4\n")
-    _refused(run_cli("validate", str(path)), str(path), "duplicate key 'seed' (first given on line 2)")
+    _refused(invoke("validate", str(path)), str(path), "duplicate key 'seed' (first given on line 2)")
     nested = tmp_path / "nested.yaml"
     nested.write_text("sensors:\n  igps:\n    rate_hz: 40\n    rate_hz: 20\n")
-    _refused(run_cli("validate", str(nested)), "duplicate key 'rate_hz'")
+    _refused(invoke("validate", str(nested)), "duplicate key 'rate_hz'")
 
 
 # -------------------------------------------------------------------------------------------- paths
@@ -286,29 +286,29 @@ def test_output_dir_is_relative_to_the_working_folder(tmp_path):
         output={"dir": "out", "log": False},
     )
     path = write_yaml(cfg_dir / "s.yaml", quick)
-    r = run_cli("run", str(path), "--quiet", "--json", cwd=work)
+    r = invoke("run", str(path), "--quiet", "--json", cwd=work)
     assert r.returncode == 0, r.stderr
     assert len(list((work / "out").iterdir())) == 1 and not (cfg_dir / "out").exists()
 
 
 def test_an_empty_output_folder_is_refused(tmp_path, short_yaml):
     for cmd in ("run", "batch"):
-        r = run_cli(cmd, str(short_yaml), "--out", "", cwd=tmp_path)
+        r = invoke(cmd, str(short_yaml), "--out", "", cwd=tmp_path)
         assert r.returncode == 2 and "an empty folder name" in r.stderr, r.stderr
     assert [p.name for p in tmp_path.iterdir()] == ["short.yaml"]  # nothing written
     path = write_yaml(tmp_path / "e.yaml", {**SHORT, "output": {"dir": ""}})
-    _refused(run_cli("validate", str(path)), "output.dir: an empty folder name")
+    _refused(invoke("validate", str(path)), "output.dir: an empty folder name")
 
 
 # -------------------------------------------------------------------------------- schema, messages
 def test_schema_has_extends():
-    r = run_cli("schema")
+    r = invoke("schema")
     assert r.returncode == 0
     assert json.loads(r.stdout)["properties"]["extends"]["type"] == "string"
 
 
 def test_messages_name_fields_not_pydantic_types(short_yaml):
-    r = run_cli("validate", str(short_yaml), "--set", "kf.q=-1", "--set", "controller.integral_time_s=-1")
+    r = invoke("validate", str(short_yaml), "--set", "kf.q=-1", "--set", "controller.integral_time_s=-1")
     _refused(r, "kf.q: -1 is out of range: must be >= 1e-20", "controller.integral_time_s: -1 is out of")
     assert "constrained" not in r.stderr and "list[" not in r.stderr
     assert "Input should be a valid list" not in r.stderr  # the other branch of the union is noise
