@@ -1,8 +1,10 @@
 """Reliability, round 2 (issue 16): no hang, no lost summary, no false success, no traceback.
 
-Every test drives the real CLI in a subprocess. Signal tests start it in its own process group (as a shell
-pipeline or ``timeout`` does), signal it once the work has started, and check the exit code, that every run
-folder has a readable summary.json and log, and that no process of the group is left.
+Signal tests drive the real CLI in a subprocess started in its own process group (as a shell pipeline or
+``timeout`` does), signal it once the work has started, and check the exit code, that every run folder has a
+readable summary.json and log, and that no process of the group is left. A bug's exit 3 (``main``'s) and
+processes started together are real processes too; what a command answers to bad input is checked on its
+app in this process (``conftest.invoke``).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import IGPS, SHORT, diverging_scenario, write_yaml
+from conftest import IGPS, SHORT, diverging_scenario, invoke, write_yaml
 from test_reliability import tiny_fs  # noqa: F401 - the fixture: a 400 KB tmpfs
 
 from igps_cli.io.readers import topic_counts
@@ -232,6 +234,11 @@ def _run(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.Complet
     return subprocess.run([*IGPS, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout)
 
 
+def _invoke(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """The command in this process (``conftest.invoke``): for what it says, not for how a process ends."""
+    return invoke(*args, cwd=cwd)
+
+
 def test_compare_json_fails_like_compare_when_every_run_failed(tmp_path):
     # Runs that fail when they run (an unreachable waypoint is refused before anything runs: issue 16).
     path = write_yaml(tmp_path / "far.yaml", diverging_scenario())
@@ -245,8 +252,8 @@ def test_compare_json_fails_like_compare_when_every_run_failed(tmp_path):
         "--jobs",
         "1",
     ]
-    plain = _run(base, tmp_path)
-    as_json = _run([*base, "--json"], tmp_path)
+    plain = _invoke(base, tmp_path)
+    as_json = _run([*base, "--json"], tmp_path)  # a process: its stdout is the JSON alone
     assert plain.returncode == as_json.returncode == 1, as_json.stderr
     data = _strict_json(as_json.stdout)
     assert all(row["runs"] == 0 and row["errors"] for row in data["rows"])
@@ -264,7 +271,7 @@ def test_compare_json_fails_like_compare_when_every_run_failed(tmp_path):
 def test_tune_kf_fails_when_every_point_failed(tmp_path):
     path = write_yaml(tmp_path / "far.yaml", {**diverging_scenario(), "strategy": "joint_loop"})
     args = ["tune-kf", str(path), "--q", "1e-6,1e-8", "--out", str(tmp_path / "out"), "--jobs", "1"]
-    r = _run(args, tmp_path)
+    r = _invoke(args, tmp_path)
     assert r.returncode == 1, r.stderr
     assert "best" not in r.stdout and "nan" not in r.stdout
     assert "every point of the sweep failed" in r.stderr and "diverged" in r.stderr
@@ -272,7 +279,7 @@ def test_tune_kf_fails_when_every_point_failed(tmp_path):
     (tune_json,) = (tmp_path / "out").glob("*/tune.json")
     data = _strict_json(tune_json.read_text())
     assert data["best"] is None and data["failed_points"] == 2
-    again = _run([*args, "--json"], tmp_path)  # resumed from the folder: the same verdict
+    again = _invoke([*args, "--json"], tmp_path)  # resumed from the folder: the same verdict
     assert again.returncode == 1 and _strict_json(again.stdout)["best"] is None
 
 
@@ -281,13 +288,13 @@ def test_tune_kf_search_says_why_its_trials_failed(tmp_path):
     pytest.importorskip("optuna")
     path = write_yaml(tmp_path / "far.yaml", {**diverging_scenario(), "strategy": "joint_loop"})
     args = ["tune-kf", str(path), "--q", "1e-8:1e-6:3", "--search", "2", "--jobs", "1"]
-    r = _run([*args, "--out", str(tmp_path / "out")], tmp_path)
+    r = _invoke([*args, "--out", str(tmp_path / "out")], tmp_path)
     assert r.returncode == 1, r.stderr
     lines = [line for line in r.stderr.splitlines() if " failed: " in line]
     assert [line.split(" (")[0] for line in lines] == ["trial 0", "trial 1"], r.stderr
     assert all("diverged" in line and "q=" in line for line in lines), lines
     assert "no trial of the search finished" in r.stderr and "Traceback" not in r.stderr
-    as_json = _run([*args, "--out", str(tmp_path / "out2"), "--json"], tmp_path)
+    as_json = _invoke([*args, "--out", str(tmp_path / "out2"), "--json"], tmp_path)
     assert as_json.returncode == 1, as_json.stderr
     data = _strict_json(as_json.stdout)
     assert data["best"] is None and data["trials"] == 0
@@ -329,7 +336,7 @@ def short_run(tmp_path_factory) -> Path:
     """One finished short run folder (copied by each test before damaging it)."""
     tmp = tmp_path_factory.mktemp("short_run")
     path = write_yaml(tmp / "s.yaml", SHORT)
-    r = _run(["run", str(path), "--out", str(tmp / "runs"), "--quiet"], tmp)
+    r = _invoke(["run", str(path), "--out", str(tmp / "runs"), "--quiet"], tmp)
     assert r.returncode == 0, r.stderr
     (d,) = (tmp / "runs").iterdir()
     return d
@@ -354,7 +361,7 @@ def _flip(path: Path, at: float, n: int = 40) -> None:
 def test_report_on_a_damaged_log_is_a_clean_error(tmp_path, short_run, at):
     d = _copy(short_run, tmp_path / "run")
     _flip(d / "log.mcap", at)
-    r = _run(["report", str(d)], tmp_path)
+    r = _invoke(["report", str(d)], tmp_path)
     assert "Traceback" not in r.stderr
     # A clean refusal naming the log, or (some flips hit bytes the metrics never read) the summary's own
     # numbers again; never exit 1, metrics that a damaged log silently changed.
@@ -386,7 +393,7 @@ def test_report_on_a_damaged_log_is_a_clean_error(tmp_path, short_run, at):
 def test_report_on_a_malformed_summary_is_a_clean_error(tmp_path, short_run, text):
     d = _copy(short_run, tmp_path / "run")
     (d / "summary.json").write_text(text)
-    r = _run(["report", str(d), "--no-plot"], tmp_path)
+    r = _invoke(["report", str(d), "--no-plot"], tmp_path)
     assert r.returncode == 2, r.stdout + r.stderr
     assert "summary.json: not a run summary" in r.stderr and "Traceback" not in r.stderr
 
@@ -423,7 +430,7 @@ def _cut_before_summary(path: Path) -> None:
 def test_report_names_what_is_wrong_with_the_log(tmp_path, short_run, damage, expected):
     d = _copy(short_run, tmp_path / "run")
     damage(d / "log.mcap")
-    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    line = _one_error_line(_invoke(["report", str(d), "--no-plot"], tmp_path))
     assert f"{d}/{expected}" in line, line
     if "truncated" in expected:  # what the readable part lacks, on the same line
         assert "readable part" in line and "has no /ee/motion messages" in line, line
@@ -433,7 +440,7 @@ def test_report_names_what_is_wrong_with_the_log(tmp_path, short_run, damage, ex
 def test_report_rebuilds_a_log_cut_short_after_its_last_chunk(tmp_path, short_run):
     d = _copy(short_run, tmp_path / "run")
     _cut_before_summary(d / "log.mcap")
-    r = _run(["report", str(d), "--no-plot"], tmp_path)
+    r = _invoke(["report", str(d), "--no-plot"], tmp_path)
     assert r.returncode == 0, r.stderr
     assert "largest difference 0.00e+00" in r.stdout  # every message was in the complete chunks
     assert f"warning: {d}/log.mcap: truncated" in r.stderr and "rebuilt from its readable part" in r.stderr
@@ -442,22 +449,22 @@ def test_report_rebuilds_a_log_cut_short_after_its_last_chunk(tmp_path, short_ru
 def test_report_on_something_that_is_not_a_run_folder(tmp_path, short_run):
     d = _copy(short_run, tmp_path / "run")
     (d / "log.mcap").unlink()
-    line = _one_error_line(_run(["report", str(d)], tmp_path))
+    line = _one_error_line(_invoke(["report", str(d)], tmp_path))
     assert line == f"error: {d}: not a run folder (no log.mcap in it)"
     for f in (Path(__file__).parent.parent / "configs" / "joint_traj.yaml", d / "summary.json"):
-        line = _one_error_line(_run(["report", str(f)], tmp_path))
+        line = _one_error_line(_invoke(["report", str(f)], tmp_path))
         assert line.startswith(f"error: {f}: not a run folder (a file, and not an MCAP log"), line
-    line = _one_error_line(_run(["report", str(tmp_path / "nothing")], tmp_path))
+    line = _one_error_line(_invoke(["report", str(tmp_path / "nothing")], tmp_path))
     assert "nothing: no such log" in line
 
 
 def test_report_on_a_kf_test_run_says_it_is_one(tmp_path):
     config = Path(__file__).parent.parent / "configs" / "kf_single.yaml"
-    r = _run(["kf-test", str(config), "--out", str(tmp_path / "kf")], tmp_path)
+    r = _invoke(["kf-test", str(config), "--out", str(tmp_path / "kf")], tmp_path)
     assert r.returncode == 0, r.stderr
     (d,) = (tmp_path / "kf").iterdir()
     for target in (d, d / "log.mcap"):
-        line = _one_error_line(_run(["report", str(target)], tmp_path))
+        line = _one_error_line(_invoke(["report", str(target)], tmp_path))
         assert line == (
             f"error: {d}: a kf-test run; igps report rebuilds scenario runs "
             "(its summary.json is the kf-test's own)"
@@ -465,7 +472,7 @@ def test_report_on_a_kf_test_run_says_it_is_one(tmp_path):
     bare = tmp_path / "bare"  # its log alone: the log's topics tell
     bare.mkdir()
     (bare / "log.mcap").write_bytes((d / "log.mcap").read_bytes())
-    line = _one_error_line(_run(["report", str(bare)], tmp_path))
+    line = _one_error_line(_invoke(["report", str(bare)], tmp_path))
     assert line.startswith(f"error: {bare}: a kf-test run; igps report rebuilds scenario runs"), line
 
 
@@ -493,7 +500,7 @@ def test_report_on_a_complete_log_without_motion_says_none_was_recorded(tmp_path
             w.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
         w.finish()
     assert topic_counts(d / "log.mcap").get("/ee/motion") is None
-    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    line = _one_error_line(_invoke(["report", str(d), "--no-plot"], tmp_path))
     assert line == (
         f"error: {d}/log.mcap: the log has no /ee/motion messages (no scored motion was recorded; a run "
         "logs it when its motion ends)"
@@ -518,10 +525,10 @@ def _read_only(d: Path) -> Path:
 def test_report_on_a_read_only_run_folder(tmp_path, short_run):
     d = _read_only(_copy(short_run, tmp_path / "run"))
     try:
-        r = _run(["report", str(d)], tmp_path)
+        r = _invoke(["report", str(d)], tmp_path)
         assert r.returncode == 2 and "not writable" in r.stderr and "--no-plot" in r.stderr, r.stderr
         assert "Traceback" not in r.stderr
-        ok = _run(["report", str(d), "--no-plot"], tmp_path)
+        ok = _invoke(["report", str(d), "--no-plot"], tmp_path)
         assert ok.returncode == 0, ok.stderr
         assert "largest difference 0.00e+00" in ok.stdout
     finally:
@@ -545,7 +552,7 @@ def test_report_names_the_metrics_that_disagree(tmp_path, short_run):
         data["metrics"]["sensor_samples"] += 1
 
     _edit_summary(d, edit)
-    r = _run(["report", str(d), "--no-plot"], tmp_path)
+    r = _invoke(["report", str(d), "--no-plot"], tmp_path)
     assert r.returncode == 1, r.stdout + r.stderr
     lines = r.stderr.strip().splitlines()
     assert lines[0] == "the log and summary.json disagree:"
@@ -555,7 +562,7 @@ def test_report_names_the_metrics_that_disagree(tmp_path, short_run):
         f"  sensor_samples: summary.json {n + 1}, the log {n}",
     ]
     assert "largest difference 1.00e-03 mm" in r.stdout  # the path's, in mm; the count is not in it
-    j = _run(["report", str(d), "--no-plot", "--json"], tmp_path)
+    j = _invoke(["report", str(d), "--no-plot", "--json"], tmp_path)
     assert j.returncode == 1
     out = json.loads(j.stdout)
     assert out["max_difference_mm"] == pytest.approx(1e-3, abs=1e-12)
@@ -563,7 +570,7 @@ def test_report_names_the_metrics_that_disagree(tmp_path, short_run):
         {"metric": "path_rms_mm", "summary": log["path_rms_mm"] + 1e-3, "log": log["path_rms_mm"]},
         {"metric": "sensor_samples", "summary": log["sensor_samples"] + 1, "log": log["sensor_samples"]},
     ]
-    ok = _run(["report", str(short_run), "--no-plot", "--json"], tmp_path)
+    ok = _invoke(["report", str(short_run), "--no-plot", "--json"], tmp_path)
     assert ok.returncode == 0 and json.loads(ok.stdout)["disagreeing"] == []
 
 
@@ -571,7 +578,7 @@ def test_report_compares_the_motion_samples(tmp_path, short_run):
     """The log gives ``samples`` exactly (the scored ticks of /ee/motion), so it is compared too."""
     d = _copy(short_run, tmp_path / "run")
     _edit_summary(d, lambda data: data["metrics"].update(samples=data["metrics"]["samples"] - 1))
-    r = _run(["report", str(d), "--no-plot", "--json"], tmp_path)
+    r = _invoke(["report", str(d), "--no-plot", "--json"], tmp_path)
     assert r.returncode == 1, r.stdout + r.stderr
     ((entry),) = json.loads(r.stdout)["disagreeing"]
     assert entry["metric"] == "samples" and entry["summary"] == entry["log"] - 1
@@ -583,7 +590,7 @@ def test_report_counts_a_summary_metric_that_is_not_a_number_as_a_disagreement(t
     data = json.loads((d / "summary.json").read_text())
     data["metrics"]["path_rms_mm"] = "PLACEHOLDER"
     (d / "summary.json").write_text(json.dumps(data).replace('"PLACEHOLDER"', value))
-    r = _run(["report", str(d), "--no-plot"], tmp_path)
+    r = _invoke(["report", str(d), "--no-plot"], tmp_path)
     assert r.returncode == 1, r.stdout + r.stderr
     assert f"  path_rms_mm: summary.json {value}, the log " in r.stderr, r.stderr
 
@@ -606,7 +613,7 @@ def test_report_agrees_when_neither_side_measured_a_metric():
 def test_report_names_a_metric_missing_from_the_summary(tmp_path, short_run):
     d = _copy(short_run, tmp_path / "run")
     _edit_summary(d, lambda data: data["metrics"].pop("path_rms_mm"))
-    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    line = _one_error_line(_invoke(["report", str(d), "--no-plot"], tmp_path))
     assert line == f"error: {d}/summary.json: not a run summary (metrics: no 'path_rms_mm' field)"
 
 
@@ -614,7 +621,7 @@ def test_report_names_a_metric_missing_from_the_summary(tmp_path, short_run):
 def test_report_accepts_only_the_statuses_a_run_writes(tmp_path, short_run, status):
     d = _copy(short_run, tmp_path / "run")
     _edit_summary(d, lambda data: data.update(status=status))
-    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    line = _one_error_line(_invoke(["report", str(d), "--no-plot"], tmp_path))
     assert line == (
         f"error: {d}/summary.json: not a run summary (status: not one of running, complete, failed, "
         "interrupted)"
@@ -627,11 +634,11 @@ def test_report_on_a_run_that_stopped_before_its_motion_ended(tmp_path):
     from igps_cli.report import metrics_from_log
 
     path = write_yaml(tmp_path / "div.yaml", diverging_scenario())
-    r = _run(["run", str(path), "--out", str(tmp_path / "runs"), "--quiet"], tmp_path)
+    r = _invoke(["run", str(path), "--out", str(tmp_path / "runs"), "--quiet"], tmp_path)
     assert r.returncode == 2, r.stderr
     (d,) = (tmp_path / "runs").iterdir()
     assert json.loads((d / "summary.json").read_text())["status"] == "failed"
-    line = _one_error_line(_run(["report", str(d), "--no-plot"], tmp_path))
+    line = _one_error_line(_invoke(["report", str(d), "--no-plot"], tmp_path))
     assert line == (
         f"error: {d}/log.mcap: the run failed before its motion ended (summary.json: status 'failed'); "
         "the scored motion (/ee/motion, /ee/reference) is logged only when the motion ends, so there is "
@@ -668,7 +675,7 @@ def test_batch_refuses_an_unwritable_report_path_before_running(tmp_path, option
             target.mkdir()
         out = tmp_path / f"batch-{target.name}"
         t0 = time.monotonic()
-        r = _run(["batch", str(path), "--out", str(out), option, str(target), "--quiet"], tmp_path)
+        r = _invoke(["batch", str(path), "--out", str(out), option, str(target), "--quiet"], tmp_path)
         assert r.returncode == 2 and option in r.stderr and "Traceback" not in r.stderr, r.stderr
         assert not list(out.glob("*/log.mcap"))  # nothing ran
         assert time.monotonic() - t0 < 30
@@ -840,7 +847,7 @@ def test_a_bug_before_any_run_folder_saves_its_traceback_in_a_temp_file(tmp_path
     assert "(a bug in the plug-in strategy 'bad_check' (igps_buggy:BadCheck);" in line
     (saved,) = tmp.glob("igps-traceback-*.txt")
     assert str(saved) in line and "igps_buggy" in saved.read_text()
-    r = _run(["report", str(tmp_path / "nothing")], tmp_path)
+    r = _invoke(["report", str(tmp_path / "nothing")], tmp_path)
     assert r.returncode == 2 and "no such log" in r.stderr  # bad input stays exit 2
 
 
@@ -850,7 +857,7 @@ def test_run_json_names_the_run_folder_and_warns_of_a_zero_length_path(tmp_path)
     path = write_yaml(tmp_path / "s.yaml", scenario)
     # Not --quiet: that prints nothing but errors, so the warning would be in the JSON only.
     # A path of one point is a valid scenario (holding still, scored): it runs, with the warning.
-    r = _run(["run", str(path), "--out", str(tmp_path / "runs"), "--json"], tmp_path)
+    r = _invoke(["run", str(path), "--out", str(tmp_path / "runs"), "--json"], tmp_path)
     assert r.returncode == 0, r.stderr
     data = _strict_json(r.stdout)
     run_dir = Path(data["run_dir"])
@@ -866,7 +873,7 @@ def test_history_warning_says_what_happened(tmp_path):
     # iGPS delay 0.031 s against a 0.025 s history: some readings are lost to it, most are applied.
     path = write_yaml(tmp_path / "s.yaml", {**SHORT, "strategy": "joint_loop"})
     sets = ["--set", "sensors.igps.latency_s=0.029", "--set", "kf.history_s=0.025"]
-    r = _run(["run", str(path), *sets, "--out", str(tmp_path / "runs"), "--quiet", "--json"], tmp_path)
+    r = _invoke(["run", str(path), *sets, "--out", str(tmp_path / "runs"), "--quiet", "--json"], tmp_path)
     assert r.returncode == 0, r.stderr
     data = _strict_json(r.stdout)
     rejected, applied = data["sensors"]["kf_igps_rejected_old"], data["sensors"]["kf_igps_applied"]
@@ -877,13 +884,13 @@ def test_history_warning_says_what_happened(tmp_path):
         for w in data["warnings"]
     )
     # The default history (0.5 s) holds every reading: no warning at all.
-    ok = _run(["run", str(path), "--out", str(tmp_path / "runs"), "--quiet", "--json"], tmp_path)
+    ok = _invoke(["run", str(path), "--out", str(tmp_path / "runs"), "--quiet", "--json"], tmp_path)
     assert ok.returncode == 0 and not _strict_json(ok.stdout)["warnings"]
 
 
 def test_a_swept_parameter_no_model_uses_is_refused(tmp_path):
     path = write_yaml(tmp_path / "s.yaml", {**SHORT, "strategy": "joint_loop"})
-    r = _run(
+    r = _invoke(
         ["tune-kf", str(path), "--model", "thesis", "--q-bias", "1e-9,1e-8", "--out", str(tmp_path)], tmp_path
     )
     assert r.returncode == 2 and "--q-bias" in r.stderr and "thesis" in r.stderr, r.stderr
@@ -892,7 +899,7 @@ def test_a_swept_parameter_no_model_uses_is_refused(tmp_path):
 
 def test_a_strategy_listed_twice_is_refused(tmp_path):
     path = write_yaml(tmp_path / "s.yaml", SHORT)
-    r = _run(
+    r = _invoke(
         ["compare", str(path), "--strategies", "none,joint_traj,joint_traj", "--out", str(tmp_path / "o")],
         tmp_path,
     )
@@ -905,10 +912,10 @@ def test_a_fresh_batch_does_not_keep_stale_results_and_leaves_no_lock(tmp_path):
     a = write_yaml(tmp_path / "a.yaml", {**SHORT, "name": "a"})
     b = write_yaml(tmp_path / "b.yaml", {**SHORT, "name": "b"})
     out = tmp_path / "batch"
-    first = _run(["batch", str(a), str(b), "--out", str(out), "--quiet", "--jobs", "1"], tmp_path)
+    first = _invoke(["batch", str(a), str(b), "--out", str(out), "--quiet", "--jobs", "1"], tmp_path)
     assert first.returncode == 0, first.stderr
     assert len(list((out / "results").glob("*.json"))) == 2
-    again = _run(["batch", str(a), "--out", str(out), "--quiet", "--jobs", "1"], tmp_path)
+    again = _invoke(["batch", str(a), "--out", str(out), "--quiet", "--jobs", "1"], tmp_path)
     assert again.returncode == 0, again.stderr
     assert len(list((out / "results").glob("*.json"))) == 1  # b's result is not left beside a's
     assert not (out / ".batch.lock").exists()
