@@ -11,7 +11,8 @@ Covers:
     named with the scenario file and the field, by ``run``, ``validate``, ``compare`` and ``batch``;
   * the zero-length-path warning in every trajectory mode, and not for a path that travels.
 
-Every run goes through the real CLI in a subprocess, on the short scenario of ``conftest``.
+Every run goes through the CLI's app in this process (``conftest.invoke``), on the short scenario of
+``conftest``.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import json
 
 import pytest
 import yaml
-from conftest import CONFIGS, SHORT, URDF, diverging_scenario, run_cli, write_yaml
+from conftest import CONFIGS, SHORT, URDF, diverging_scenario, invoke, write_yaml
 
 from igps_cli.config import HOME
 from igps_cli.errors import OutputError, PlanningError, name_source, named
@@ -44,14 +45,14 @@ def test_a_failed_run_says_where_what_ran_is_kept(tmp_path):
     """A run that fails after its folder was made keeps its log and summary there: the user is told where,
     on stdout as a finished run's folder is, while stderr keeps its one error line (not with --quiet)."""
     path = write_yaml(tmp_path / "scenario.yaml", TOO_SHORT)
-    r = run_cli("run", str(path), "--out", str(tmp_path / "runs"), cwd=tmp_path)
+    r = invoke("run", str(path), "--out", str(tmp_path / "runs"), cwd=tmp_path)
     line = _error_line(r)
     (run_dir,) = (tmp_path / "runs").iterdir()
     kept = "its summary.json and log.mcap hold it up to where it stopped"
     assert " ".join(r.stdout.split()) == f"run folder: {run_dir} (the run failed: {kept})"
     assert json.loads((run_dir / "summary.json").read_text())["error"] == line.removeprefix("error: ")
     assert (run_dir / "log.mcap").stat().st_size > 0
-    quiet = run_cli("run", str(path), "--out", str(tmp_path / "quiet"), "--quiet", cwd=tmp_path)
+    quiet = invoke("run", str(path), "--out", str(tmp_path / "quiet"), "--quiet", cwd=tmp_path)
     assert quiet.returncode == 2 and quiet.stdout == ""
 
 
@@ -70,7 +71,7 @@ def test_a_failed_run_says_where_what_ran_is_kept(tmp_path):
 )
 def test_a_run_time_error_of_run_names_the_scenario_file(tmp_path, scenario, message):
     path = write_yaml(tmp_path / "scenario.yaml", scenario)
-    r = run_cli("run", str(path), "--out", str(tmp_path / "runs"), "--quiet", cwd=tmp_path)
+    r = invoke("run", str(path), "--out", str(tmp_path / "runs"), "--quiet", cwd=tmp_path)
     line = _error_line(r)
     assert line.startswith(f"error: {path}: {message}"), line
     (run_dir,) = (tmp_path / "runs").iterdir()
@@ -82,14 +83,14 @@ def test_a_value_set_on_the_command_line_names_the_file_too(tmp_path):
     # as the work estimate of the same field does (preflight names the file given, not the layer)
     path = write_yaml(tmp_path / "short.yaml", SHORT)
     sets = ["--set", "sim.max_duration_s=3.0"]
-    r = run_cli("run", str(path), *sets, "--out", str(tmp_path / "runs"), "--quiet", cwd=tmp_path)
+    r = invoke("run", str(path), *sets, "--out", str(tmp_path / "runs"), "--quiet", cwd=tmp_path)
     assert _error_line(r) == f"error: {path}: {REACHED}"
 
 
 def test_compare_names_the_file_of_each_failed_run(tmp_path):
     path = write_yaml(tmp_path / "too_short.yaml", TOO_SHORT)
     args = ["compare", str(path), "--strategies", "none", "--jobs", "1", "--out", str(tmp_path / "out")]
-    r = run_cli(*args, cwd=tmp_path)
+    r = invoke(*args, cwd=tmp_path)
     assert r.returncode == 1, r.stderr
     assert f"none failed: {path} (none, seed 3): {REACHED}" in r.stderr.splitlines(), r.stderr
     (record,) = (tmp_path / "out").glob("compare-*/compare.json")
@@ -98,7 +99,7 @@ def test_compare_names_the_file_of_each_failed_run(tmp_path):
 
 def test_batch_names_the_file_of_a_failed_run_once(tmp_path):
     path = write_yaml(tmp_path / "too_short.yaml", TOO_SHORT)
-    r = run_cli("batch", str(path), "--jobs", "1", "--out", str(tmp_path / "batch"), cwd=tmp_path)
+    r = invoke("batch", str(path), "--jobs", "1", "--out", str(tmp_path / "batch"), cwd=tmp_path)
     assert r.returncode == 1, r.stderr
     # the line names the run (file and label) once, though the run's error names it too
     (line,) = [x for x in r.stderr.splitlines() if "failed" in x]
@@ -110,7 +111,7 @@ def test_batch_names_the_file_of_a_failed_run_once(tmp_path):
 def test_tune_kf_names_the_file_of_each_failed_point(tmp_path):
     path = write_yaml(tmp_path / "too_short.yaml", TOO_SHORT)
     args = ["tune-kf", str(path), "--strategy", "joint_loop", "--r-igps", "1e-6", "--jobs", "1"]
-    r = run_cli(*args, "--out", str(tmp_path / "out"), cwd=tmp_path)
+    r = invoke(*args, "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert r.returncode == 1, r.stderr
     failed = [x for x in r.stderr.splitlines() if " failed: " in x]
     assert failed and all(x.endswith(f" failed: {path} (seed 3): {REACHED}") for x in failed), r.stderr
@@ -120,7 +121,7 @@ def test_tune_kf_measure_r_names_the_file(tmp_path):
     # the 11 s hold does not fit in 5 s: found only while holding
     path = write_yaml(tmp_path / "short.yaml", {**SHORT, "sim": {"max_duration_s": 5.0}})
     args = ["tune-kf", str(path), "--strategy", "joint_loop", "--measure-r", "--out", str(tmp_path / "out")]
-    r = run_cli(*args, cwd=tmp_path)
+    r = invoke(*args, cwd=tmp_path)
     assert _error_line(r) == f"error: {path}: sim.max_duration_s = 5 s reached before the scenario ended"
 
 
@@ -154,7 +155,7 @@ def test_a_run_time_error_of_kf_test_names_its_file_not_its_name(tmp_path):
         "sensors": [{"rate_hz": 100, "r": 0.0}],
     }
     path = write_yaml(tmp_path / "kf_degenerate.yaml", degenerate)
-    r = run_cli("kf-test", str(path), "--out", str(tmp_path / "runs"), cwd=tmp_path)
+    r = invoke("kf-test", str(path), "--out", str(tmp_path / "runs"), cwd=tmp_path)
     line = _error_line(r)
     assert line == f"error: {path}: {SINGULAR}" and "Traceback" not in r.stderr, r.stderr
     assert "degenerate:" not in line  # the test's name no longer stands in for its file
@@ -196,7 +197,7 @@ ELBOW_STRAIGHT = {
 )
 def test_a_run_time_error_of_calibrate_names_the_scenario_file(tmp_path, scenario, args, message):
     path = write_yaml(tmp_path / "scenario.yaml", scenario)
-    r = run_cli(
+    r = invoke(
         "calibrate", str(path), *SMALL_CALIBRATION, *args, "--out", str(tmp_path / "out"), cwd=tmp_path
     )
     line = _error_line(r)
@@ -216,7 +217,7 @@ def test_calibrate_refuses_a_model_without_a_fixed_tip_joint_before_measuring(tm
     robot = {**SHORT["robot"], "controller_urdf": "model.urdf"}
     path = write_yaml(tmp_path / "scenario.yaml", {**SHORT, "robot": robot})
     args = ["--poses", "7", "--holdout", "1", "--settle-s", "0.1", "--out", str(tmp_path / "cal")]
-    r = run_cli("calibrate", str(path), *args, cwd=tmp_path)
+    r = invoke("calibrate", str(path), *args, cwd=tmp_path)
     line = _error_line(r)
     assert line == (
         f"error: {path}: robot.controller_urdf: {model}: the controller model's tip link 'tool0' is not "
@@ -230,7 +231,7 @@ def test_calibrate_still_names_a_joints_file_alone(tmp_path):
     path = write_yaml(tmp_path / "scenario.yaml", SHORT)
     joints = tmp_path / "joints.yaml"
     joints.write_text("- [0, -1.57, 1.57, -1.57, -1.57, 0]\n" * 7 + "- [0, 0, 0, 0, 0, 4.0]\n")
-    r = run_cli("calibrate", str(path), "--joints", str(joints), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    r = invoke("calibrate", str(path), "--joints", str(joints), "--out", str(tmp_path / "out"), cwd=tmp_path)
     line = _error_line(r)
     assert line.startswith(
         f"error: --joints {joints}: pose 8 [0.0, 0.0, 0.0, 0.0, 0.0, 4.0] cannot be reached"
@@ -263,12 +264,12 @@ def test_a_scenario_urdf_the_kinematics_refuse_names_the_scenario_and_field(tmp_
     path = write_yaml(tmp_path / "scenario.yaml", {**SHORT, "robot": {**SHORT["robot"], "urdf": "arm.urdf"}})
     expected = f"{path}: robot.urdf: {urdf}: {what}"
     for command in (["validate", str(path)], ["run", str(path), "--out", str(tmp_path / "runs")]):
-        r = run_cli(*command, cwd=tmp_path)
+        r = invoke(*command, cwd=tmp_path)
         assert _error_line(r) == f"error: {expected}" and "Traceback" not in r.stderr, (command, r.stderr)
     # a sweep refuses it the same way, before any run: compare on the file given, batch on its display name
-    r = run_cli("compare", str(path), "--jobs", "1", "--out", str(tmp_path / "cmp"), cwd=tmp_path)
+    r = invoke("compare", str(path), "--jobs", "1", "--out", str(tmp_path / "cmp"), cwd=tmp_path)
     assert _error_line(r) == f"error: {expected}", r.stderr
-    r = run_cli("batch", "scenario.yaml", "--jobs", "1", "--out", str(tmp_path / "batch"), cwd=tmp_path)
+    r = invoke("batch", "scenario.yaml", "--jobs", "1", "--out", str(tmp_path / "batch"), cwd=tmp_path)
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert f"invalid: scenario.yaml: robot.urdf: {urdf}: {what}" in r.stderr.splitlines(), r.stderr
     assert not any((tmp_path / d).exists() for d in ("runs", "cmp", "batch"))
@@ -283,7 +284,7 @@ def test_a_true_robot_urdf_with_renamed_arm_joints_is_refused_up_front(tmp_path,
     robot = {**SHORT["robot"], "urdf": "arm.urdf", **({"controller_urdf": controller} if controller else {})}
     path = write_yaml(tmp_path / "scenario.yaml", {**SHORT, "robot": robot})
     for command in (["validate", str(path)], ["run", str(path), "--out", str(tmp_path / "runs")]):
-        line = _error_line(run_cli(*command, cwd=tmp_path))
+        line = _error_line(invoke(*command, cwd=tmp_path))
         assert line.startswith(f"error: {path}: robot.urdf: {urdf}: the chain base_link -> tool0 has joints ")
         assert "'elbow'" in line and "expected [" in line
     assert not (tmp_path / "runs").exists()
@@ -295,7 +296,7 @@ def test_a_scenario_urdf_pybullet_refuses_is_bad_input_at_the_run(tmp_path):
     urdf = tmp_path / "arm.urdf"
     urdf.write_text(URDF.read_text().replace("</robot>", '  <link name="wrist_1_link"/>\n</robot>'))
     path = write_yaml(tmp_path / "scenario.yaml", {**SHORT, "robot": {**SHORT["robot"], "urdf": "arm.urdf"}})
-    r = run_cli("run", str(path), "--out", str(tmp_path / "runs"), "--quiet", cwd=tmp_path)
+    r = invoke("run", str(path), "--out", str(tmp_path / "runs"), "--quiet", cwd=tmp_path)
     assert (
         _error_line(r)
         == f"error: {path}: robot.urdf: {urdf}: PyBullet cannot load this URDF (Cannot load URDF file.)"
@@ -327,7 +328,7 @@ MOVED = [HOME[0] + 0.2, *HOME[1:]]
 )
 def test_the_zero_length_warning_in_every_mode(tmp_path, trajectory, cause):
     path = write_yaml(tmp_path / "s.yaml", {**SHORT, "trajectory": trajectory})
-    r = run_cli("run", str(path), "--out", str(tmp_path / "runs"), "--json", cwd=tmp_path)
+    r = invoke("run", str(path), "--out", str(tmp_path / "runs"), "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     warnings = [w for w in json.loads(r.stdout)["warnings"] if "zero length" in w]
     if cause is None:
