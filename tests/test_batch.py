@@ -21,7 +21,7 @@ from xml.etree import ElementTree as ET
 
 import pytest
 import yaml
-from conftest import SHORT, URDF, diverging_scenario, run_cli, write_yaml
+from conftest import SHORT, URDF, diverging_scenario, invoke, run_cli, write_yaml
 
 from igps_cli.config import ConfigError, deep_merge
 from igps_cli.experiments import batch as B
@@ -711,7 +711,7 @@ def test_cli_exit_codes_reports_and_dask(dask_cluster, tmp_path):
     write_yaml(suite / "a.yaml", scenario("a", expect={"path_rms_mm": {"max": 100.0}}))
     out = tmp_path / "out"
     junit, md = tmp_path / "junit.xml", tmp_path / "summary.md"
-    r = run_cli(
+    r = invoke(
         "batch", "suite", "--out", str(out), "--junit", str(junit), "--markdown", str(md), "--quiet",
         "--executor", "dask", "--scheduler", dask_cluster.address, "--jobs", "2", cwd=tmp_path,
     )  # fmt: skip
@@ -719,22 +719,22 @@ def test_cli_exit_codes_reports_and_dask(dask_cluster, tmp_path):
     assert "suite/a.yaml" in r.stdout and "pass 1/1" in r.stdout
     validate_junit(junit.read_text())
     assert "| " in md.read_text()
-    r = run_cli("batch", str(suite), "--out", str(out), "--resume", "--json")
+    r = invoke("batch", str(suite), "--out", str(out), "--resume", "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["counts"]["computed"] == 0
     write_yaml(suite / "b.yaml", scenario("b", expect={"path_rms_mm": {"max": 0.001}}))
-    r = run_cli("batch", str(suite), "--out", str(out), "--resume", "--quiet")
+    r = invoke("batch", str(suite), "--out", str(out), "--resume", "--quiet")
     assert r.returncode == 1, r.stderr
     assert "path_rms_mm" in r.stderr + r.stdout
     (suite / "c.yaml").write_text(yaml.safe_dump({**scenario("c"), "strategy": "bogus"}))
     (suite / "d.yaml").write_text("seed: [\n")
     fresh = tmp_path / "fresh"
-    r = run_cli("batch", str(suite), "--out", str(fresh), "--quiet")
+    r = invoke("batch", str(suite), "--out", str(fresh), "--quiet")
     assert r.returncode == 2
     assert "c.yaml" in r.stderr and "d.yaml" in r.stderr
     assert "Traceback" not in r.stderr
     assert not fresh.exists()
-    r = run_cli("batch", str(suite / "a.yaml"), "--scheduler", "tcp://127.0.0.1:1")
+    r = invoke("batch", str(suite / "a.yaml"), "--scheduler", "tcp://127.0.0.1:1")
     assert r.returncode == 2 and "--scheduler needs --executor dask" in r.stderr
 
 
@@ -785,7 +785,7 @@ def test_cli_refuses_a_report_over_a_file_the_batch_reads(tmp_path):
         (["s.yaml", "--matrix", "m.yaml", "--junit", "m.yaml"], "--junit"),
         (["b.yaml", "--markdown", "b.yaml"], "--markdown"),
     ]:
-        r = run_cli("batch", *args, "--out", str(out), "--quiet", cwd=tmp_path)
+        r = invoke("batch", *args, "--out", str(out), "--quiet", cwd=tmp_path)
         _refused(r, option)
         assert "the batch reads" in r.stderr
         assert {p: p.read_bytes() for p in before} == before
@@ -795,7 +795,7 @@ def test_cli_refuses_a_report_over_a_file_the_batch_reads(tmp_path):
 def test_cli_refuses_a_report_over_the_batch_records(tmp_path):
     f = write_yaml(tmp_path / "s.yaml", scenario("s"))
     out = tmp_path / "out"
-    r = run_cli("batch", str(f), "--out", str(out), "--quiet")
+    r = invoke("batch", str(f), "--out", str(out), "--quiet")
     assert r.returncode == 0, r.stderr
     assert "igps batch: 1 run, 1 passed" in r.stdout  # one run, not "1 runs"
     (result,) = (out / "results").glob("*.json")
@@ -807,12 +807,12 @@ def test_cli_refuses_a_report_over_the_batch_records(tmp_path):
         ("--junit", out / "results" / "new.xml"),
         ("--markdown", out),
     ]:
-        r = run_cli("batch", str(f), "--out", str(out), option, str(target), "--quiet")
+        r = invoke("batch", str(f), "--out", str(out), option, str(target), "--quiet")
         _refused(r, option)
         assert {p: p.read_bytes() for p in records} == records
         assert sorted(p.name for p in out.iterdir()) == runs  # no new run folder
     # beside the records is fine
-    r = run_cli("batch", str(f), "--out", str(out), "--junit", str(out / "junit.xml"), "--quiet")
+    r = invoke("batch", str(f), "--out", str(out), "--junit", str(out / "junit.xml"), "--quiet")
     assert r.returncode == 0, r.stderr
     validate_junit((out / "junit.xml").read_text())
 
@@ -821,7 +821,7 @@ def test_cli_refuses_one_path_for_both_reports(tmp_path):
     f = write_yaml(tmp_path / "s.yaml", scenario("s"))
     out = tmp_path / "out"
     for junit, md in [("r.txt", "r.txt"), ("r.txt", "./sub/../r.txt")]:
-        r = run_cli("batch", str(f), "--out", str(out), "--junit", junit, "--markdown", md, cwd=tmp_path)
+        r = invoke("batch", str(f), "--out", str(out), "--junit", junit, "--markdown", md, cwd=tmp_path)
         _refused(r, "--markdown")
         assert "--junit" in r.stderr
         assert not out.exists() and not (tmp_path / "r.txt").exists()
@@ -832,7 +832,7 @@ def test_cli_refuses_an_uncreatable_report_folder_before_any_run(tmp_path):
     f = write_yaml(tmp_path / "s.yaml", scenario("s"))
     out = tmp_path / "out"
     for option, target in [("--junit", "/proc/igps-no-such/j.xml"), ("--markdown", "/proc/self/m.md")]:
-        r = run_cli("batch", str(f), "--out", str(out), option, target, "--quiet")
+        r = invoke("batch", str(f), "--out", str(out), option, target, "--quiet")
         _refused(r, option)
         assert target in r.stderr
         assert not out.exists()  # no run folder, no batch folder
@@ -851,17 +851,17 @@ def test_a_bad_value_from_a_one_point_matrix_is_named_with_its_point(tmp_path):
     """The file is fine; the matrix's value is not: the message says which variant, even for one point."""
     f = write_yaml(tmp_path / "s.yaml", scenario("s"))
     m = write_yaml(tmp_path / "m.yaml", {"strategy": ["foo"]})
-    r = run_cli("batch", str(f), "--matrix", str(m), "--out", str(tmp_path / "out"))
+    r = invoke("batch", str(f), "--matrix", str(m), "--out", str(tmp_path / "out"))
     assert r.returncode == 2, r.stderr
     assert "s.yaml [strategy=foo]: strategy: unknown strategy 'foo'" in r.stderr, r.stderr
 
 
 def test_a_batch_file_names_itself_for_what_it_lists_wrong(tmp_path):
     no_list = write_yaml(tmp_path / "b1.yaml", {"matrix": {"seed": [1, 2]}})
-    r = run_cli("batch", str(no_list), "--out", str(tmp_path / "o1"))
+    r = invoke("batch", str(no_list), "--out", str(tmp_path / "o1"))
     assert r.returncode == 2 and f"{no_list}: a batch file (it has matrix:) with no scenarios" in r.stderr
     missing = write_yaml(tmp_path / "b2.yaml", {"scenarios": ["gone.yaml", "none*.yaml"]})
-    r = run_cli("batch", str(missing), "--out", str(tmp_path / "o2"))
+    r = invoke("batch", str(missing), "--out", str(tmp_path / "o2"))
     assert r.returncode == 2, r.stderr
     assert f"{missing}: scenarios: gone.yaml: no such file or folder" in r.stderr, r.stderr
     assert f"{missing}: scenarios: none*.yaml: no scenario file matches this pattern" in r.stderr
