@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import CONFIGS, SHORT, far_waypoint_scenario, run_cli, write_yaml
+from conftest import CONFIGS, SHORT, far_waypoint_scenario, invoke, run_cli, write_yaml
 from typer.testing import CliRunner
 
 from igps_cli.cli import app
@@ -274,7 +274,7 @@ def test_version_and_readable_help():
 )
 def test_a_list_option_refuses_empty_items_and_repeats_before_any_run(short_yaml, tmp_path, args, message):
     out = tmp_path / "out"
-    r = run_cli(args[0], str(short_yaml), *args[1:], "--out", str(out))
+    r = invoke(args[0], str(short_yaml), *args[1:], "--out", str(out))
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not out.exists()  # refused before a folder or a run
 
@@ -293,7 +293,7 @@ def test_a_malformed_scheduler_address_is_refused_at_once(short_yaml, tmp_path, 
     """Before distributed is imported or a connection tried (it took 40 s, then exit 3 with a ValueError)."""
     out = tmp_path / "out"
     args = ("compare", str(short_yaml), "--executor", "dask", "--scheduler", address, "--out", str(out))
-    r = run_cli(*args, timeout=20)
+    r = invoke(*args)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not out.exists()
 
