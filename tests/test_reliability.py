@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import IGPS, SHORT, write_yaml
+from conftest import IGPS, SHORT, invoke, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.io.readers import read_joint_states, topic_counts
@@ -140,9 +140,7 @@ def test_unwritable_output_is_reported_before_simulating(tmp_path):
         out.chmod(0o500)
     path = write_yaml(tmp_path / "s.yaml", SHORT)
     t0 = time.monotonic()
-    r = subprocess.run(
-        [*IGPS, "run", str(path), "--out", str(out)], capture_output=True, text=True, timeout=120
-    )
+    r = invoke("run", str(path), "--out", str(out))
     assert r.returncode == 2
     assert "cannot create" in r.stderr or "not writable" in r.stderr
     assert "Traceback" not in r.stderr
@@ -152,7 +150,7 @@ def test_unwritable_output_is_reported_before_simulating(tmp_path):
 def test_name_cannot_escape_the_output_folder(tmp_path):
     for name in ("../escape", "/abs", "a/b", ".hidden"):
         path = write_yaml(tmp_path / "n.yaml", {**SHORT, "name": name})
-        r = subprocess.run([*IGPS, "validate", str(path)], capture_output=True, text=True, timeout=60)
+        r = invoke("validate", str(path))
         assert r.returncode == 2 and "name" in r.stderr, name
 
 
@@ -173,9 +171,7 @@ def test_a_nearly_full_disk_is_refused_before_simulating(tmp_path, tiny_fs):
     mine = tiny_fs / "mine"
     mine.mkdir()  # a folder the user had: kept, and no half-made run folder left in it
     for out in (tiny_fs / "runs", tiny_fs / "new" / "deeper", mine):
-        r = subprocess.run(
-            [*IGPS, "run", str(path), "--out", str(out)], capture_output=True, text=True, timeout=120
-        )
+        r = invoke("run", str(path), "--out", str(out))
         assert r.returncode == 2 and "MB free" in r.stderr and "Traceback" not in r.stderr
     # The --out folders the refused runs made are gone again: they would only hold an empty folder.
     assert sorted(p.name for p in tiny_fs.iterdir()) == ["mine"]
@@ -200,7 +196,7 @@ def test_a_sweep_on_a_nearly_full_disk_is_one_refusal_not_a_failed_run_each(tmp_
     had.mkdir()
     for out in (tiny_fs / "out", had):
         args = [command[0], str(path), *command[1:], "--out", str(out), "--quiet", "--jobs", "1"]
-        r = subprocess.run([*IGPS, *args], capture_output=True, text=True, timeout=120)
+        r = invoke(*args)
         assert r.returncode == 2 and r.stderr.count("MB free") == 1 and "Traceback" not in r.stderr, r.stderr
     # Nothing simulated; the --out it made is not left behind, the user's stays, with nothing made in it.
     assert not (tiny_fs / "out").exists()
@@ -212,12 +208,7 @@ def test_calibrate_on_a_nearly_full_disk_is_refused_before_measuring(tmp_path, t
     path = write_yaml(tmp_path / "s.yaml", SHORT)
     for out in (tiny_fs / "cal", tiny_fs):
         t0 = time.monotonic()
-        r = subprocess.run(
-            [*IGPS, "calibrate", str(path), "--poses", "7", "--out", str(out)],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
+        r = invoke("calibrate", str(path), "--poses", "7", "--out", str(out))
         assert r.returncode == 2 and "MB free" in r.stderr and "Traceback" not in r.stderr, r.stderr
         assert f"--out {out}: only" in r.stderr, r.stderr
         assert "poses, " not in r.stderr  # refused before the pose set was even chosen
