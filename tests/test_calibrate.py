@@ -28,7 +28,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import yaml
-from conftest import IGPS, ROOT, SHORT, URDF, run_cli, write_yaml
+from conftest import IGPS, ROOT, SHORT, URDF, invoke, write_yaml
 
 from igps_cli import config as C
 from igps_cli.calibration.identify import Data, Weights, identify, model_jacobian, select_columns
@@ -155,11 +155,11 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 def test_bad_input_exits_2_naming_the_problem(tmp_path):
     scenario = write_yaml(tmp_path / "s.yaml", SHORT)
-    r = _cli("calibrate", str(scenario), "--poses", "3", cwd=ROOT)
+    r = invoke("calibrate", str(scenario), "--poses", "3", cwd=ROOT)
     assert r.returncode == 2 and "too few poses" in r.stderr, r.stderr
     far = tmp_path / "far.yaml"
     far.write_text("- [0, -1.57, 1.57, -1.57, -1.57, 0]\n" * 7 + "- [0, 0, 0, 0, 0, 4.0]\n")
-    r = _cli("calibrate", str(scenario), "--joints", str(far), cwd=ROOT)
+    r = invoke("calibrate", str(scenario), "--joints", str(far), cwd=ROOT)
     assert r.returncode == 2 and "pose 8" in r.stderr and "cannot be reached" in r.stderr, r.stderr
     junk = tmp_path / "junk.urdf"
     junk.write_text("not xml")
@@ -170,7 +170,7 @@ def test_bad_input_exits_2_naming_the_problem(tmp_path):
         (str(junk), "not a usable URDF"),
         (str(renamed), "knee_joint"),
     ):
-        r = _cli(
+        r = invoke(
             "run", str(scenario), "--set", f"robot.controller_urdf={value}", "--out", str(tmp_path), cwd=ROOT
         )
         assert r.returncode == 2 and message in r.stderr, r.stderr
@@ -239,7 +239,7 @@ def test_compare_adds_the_calibrated_rows_on_that_model(tmp_path):
     ]
     models = {j.key: C.validate_dict(j.scenario, "t").robot.controller_urdf for j in jobs}
     assert models["none/s3"] is None and models["calibrated+joint_loop/s3"] == urdf
-    r = _cli("compare", str(tmp_path / "s.yaml"), "--calibrated", str(tmp_path / "nothing"), cwd=ROOT)
+    r = invoke("compare", str(tmp_path / "s.yaml"), "--calibrated", str(tmp_path / "nothing"), cwd=ROOT)
     assert r.returncode == 2 and "--calibrated: no such file" in r.stderr, r.stderr
 
 
@@ -258,7 +258,7 @@ def test_compare_narrowed_by_strategies_narrows_the_calibrated_rows(tmp_path):
     assert [r.strategy for r in res.rows] == ["none", "calibrated+none"]
     assert sorted(r.key for r in res.results) == ["calibrated+none/s3", "none/s3"]
     # Narrowed to strategies that have no calibrated row: refused before any folder is made.
-    r = _cli(
+    r = invoke(
         "compare",
         str(tmp_path / "s.yaml"),
         "--strategies",
@@ -352,7 +352,7 @@ def test_the_command_prints_the_warnings(tmp_path):
     """They were only in calibration.json: the backlash warning never reached the terminal."""
     data = {**SHORT, "robot": {"errors": {"backlash_rad": [0.0, 1e-4, 1e-4, 0.0, 0.0, 0.0]}}}
     scenario = write_yaml(tmp_path / "s.yaml", data)
-    r = _cli(
+    r = invoke(
         "calibrate", str(scenario), "--poses", "7", "--holdout", "1", "--settle-s", "0.1",
         "--average-window-s", "0.1", "--check-poses", "5", "--out", str(tmp_path), cwd=ROOT,
     )  # fmt: skip
@@ -379,8 +379,10 @@ JOINT_TRAJ = ROOT / "configs" / "joint_traj.yaml"
 
 
 def _calibrate_cli(*args: str, out: Path) -> subprocess.CompletedProcess:
-    """igps calibrate configs/joint_traj.yaml ARGS --out OUT, as a user runs it (exit code, stderr)."""
-    return run_cli("calibrate", str(JOINT_TRAJ), *args, "--out", str(out), cwd=ROOT, timeout=60)
+    """igps calibrate configs/joint_traj.yaml ARGS --out OUT, as a user runs it (exit code, stderr).
+
+    On the CLI's app in this process (``conftest.invoke``): what it says and its exit code."""
+    return invoke("calibrate", str(JOINT_TRAJ), *args, "--out", str(out), cwd=ROOT)
 
 
 def test_non_finite_options_are_refused_naming_the_option(tmp_path):
