@@ -13,7 +13,7 @@ import time
 
 import pytest
 import yaml
-from conftest import SHORT, run_cli, write_yaml
+from conftest import SHORT, invoke, write_yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -113,7 +113,7 @@ def test_hostile_files_exit_2_quickly(tmp_path, case):
     path = tmp_path / "hostile.yaml"
     path.write_text(HOSTILE[case].replace("{pwned}", str(tmp_path / "pwned")))
     t0 = time.monotonic()
-    r = run_cli("validate", str(path), timeout=60)
+    r = invoke("validate", str(path))
     assert r.returncode == 2, r.stderr
     assert str(path) in r.stderr and "Traceback" not in r.stderr
     assert time.monotonic() - t0 < 20
@@ -123,7 +123,7 @@ def test_hostile_files_exit_2_quickly(tmp_path, case):
 def test_non_utf8_bytes_exit_2(tmp_path):
     path = tmp_path / "bytes.yaml"
     path.write_bytes(b"name: \xff\xfe\x00bad\n")
-    r = run_cli("validate", str(path))
+    r = invoke("validate", str(path))
     assert r.returncode == 2 and "not UTF-8" in r.stderr
 
 
@@ -320,9 +320,7 @@ def test_the_numeric_fields_are_all_there():
 def test_valid_extremes_run_to_completion_through_the_cli(tmp_path, setting):
     quick = {**SHORT, "trajectory": {**SHORT["trajectory"], "start_settle_s": 0.1, "settle_s": 0.1}}
     path = write_yaml(tmp_path / "edge.yaml", {**quick, "output": {"log": False}})
-    r = run_cli(
-        "run", str(path), "--set", setting, "--quiet", "--json", "--out", str(tmp_path / "r"), timeout=300
-    )
+    r = invoke("run", str(path), "--set", setting, "--quiet", "--json", "--out", str(tmp_path / "r"))
     assert "Traceback" not in r.stderr, r.stderr
     # a limit of the schema is a value it takes: the run completes, it is not refused
     assert r.returncode == 0, r.stderr
@@ -331,7 +329,7 @@ def test_valid_extremes_run_to_completion_through_the_cli(tmp_path, setting):
 
 @pytest.mark.parametrize("text", ["0", "1e-9", "1e300", "-1", "true", ".nan", ".inf"])
 def test_set_extremes_through_the_cli(tmp_path, short_yaml, text):
-    r = run_cli("validate", str(short_yaml), "--set", f"sensors.igps.rate_hz={text}")
+    r = invoke("validate", str(short_yaml), "--set", f"sensors.igps.rate_hz={text}")
     assert r.returncode == 2 and "sensors.igps.rate_hz" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 

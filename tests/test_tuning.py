@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import SHORT, run_cli, write_yaml
+from conftest import SHORT, invoke, write_yaml
 from typer.testing import CliRunner
 
 from igps_cli.cli import app
@@ -58,10 +58,10 @@ def test_parse_sweep_forms():
 def test_validate_reads_a_tune_section_as_tune_kf_does(tmp_path, sweep, message):
     """A mistake in the file's tune: strings is found by igps validate, naming the file and the field."""
     path = write_yaml(tmp_path / "t.yaml", {**TUNE, "tune": {"q": sweep}})
-    r = run_cli("validate", str(path))
+    r = invoke("validate", str(path))
     assert r.returncode == 2 and f"{path}: tune.q: {message}" in r.stderr, r.stderr
     ok = write_yaml(tmp_path / "ok.yaml", {**TUNE, "tune": {"q": "1e-9:1e-3:5", "q_bias": "1e-9,1e-8"}})
-    assert run_cli("validate", str(ok)).returncode == 0
+    assert invoke("validate", str(ok)).returncode == 0
 
 
 def test_lower_q_lowers_output_deviation_and_slows_the_response(tmp_path):
