@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIGS, ROOT, run_cli, write_yaml
+from conftest import CONFIGS, ROOT, invoke, write_yaml
 
 from igps_cli.errors import ConfigError
 from igps_cli.experiments.kftest import KfTestConfig, load_kf_test, run_kf_test, validate_kf_test
@@ -301,7 +301,7 @@ def test_a_wrong_value_set_on_the_command_line_is_named_as_the_command_line_s(tm
         (["kf-test", str(single), "--seed", "-1", "--out", str(tmp_path / "o")], "seed: -1 is out of range"),
         (["validate", str(single), "--set", "q=-1"], "q: a variance"),
     ):
-        r = run_cli(*args, timeout=60)
+        r = invoke(*args)
         assert r.returncode == 2, r.stderr
         assert r.stderr.startswith(f"error: {single} (the value set on the command line): {field}"), r.stderr
     assert not (tmp_path / "o").exists()
@@ -337,7 +337,7 @@ def test_cli_refuses_a_delay_of_the_whole_test_at_once(tmp_path: Path, delay: st
     sensors = f"sensors=[{{rate_hz: 100, r: 0.01, delay_steps: {delay}}}]"
     args = [str(CONFIGS / "kf_single.yaml"), "--set", sensors]
     for command in (["kf-test", *args, "--out", str(tmp_path)], ["validate", *args]):
-        r = run_cli(*command, timeout=60)
+        r = invoke(*command)
         assert r.returncode == 2 and "Traceback" not in r.stderr, (r.returncode, r.stderr)
         assert r.stderr.strip().splitlines() == [
             f"error: {CONFIGS / 'kf_single.yaml'}: sensors[0].delay_steps: {delay} is not shorter than the "
@@ -350,7 +350,7 @@ def test_a_run_scenario_given_to_kf_test_gets_one_line(tmp_path: Path):
     path = CONFIGS / "joint_traj.yaml"
     with pytest.raises(ConfigError, match=r"joint_traj\.yaml: a run scenario, not a kf-test file"):
         load_kf_test(path)
-    r = run_cli("kf-test", str(path), "--out", str(tmp_path), timeout=60)
+    r = invoke("kf-test", str(path), "--out", str(tmp_path))
     assert r.returncode == 2 and "Traceback" not in r.stderr, (r.returncode, r.stderr)
     assert r.stderr.strip().splitlines() == [
         f"error: {path}: a run scenario, not a kf-test file: run it with igps run (or igps compare)"
@@ -380,7 +380,7 @@ def test_summary_says_running_until_the_run_ends(tmp_path: Path, monkeypatch):
 def test_the_printed_prediction_is_the_live_filters_not_the_after_arrival_ones(tmp_path: Path):
     """Before: 'after all readings arrived: RMS 0.0675; the filter predicts 0.0786' on kf_delayed.yaml,
     which read as a prediction of the after-arrival 0.0675; it is sqrt(mean diag P) of the live filter."""
-    r = run_cli("kf-test", str(CONFIGS / "kf_delayed.yaml"), "--out", str(tmp_path), timeout=120)
+    r = invoke("kf-test", str(CONFIGS / "kf_delayed.yaml"), "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     (line,) = [line for line in r.stdout.splitlines() if "predicts" in line]
     (run_dir,) = tmp_path.iterdir()
