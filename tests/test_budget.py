@@ -10,10 +10,11 @@ import subprocess
 import time
 
 import pytest
-from conftest import IGPS, SHORT, run_cli, write_yaml
+from conftest import IGPS, SHORT, invoke, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.experiments.budget import SOURCES, plan, run_budget
+from igps_cli.io.run_folder import dumps
 from igps_cli.runner import run_scenario
 
 #: A perfect robot and a noiseless, instant iGPS, with exactly two errors whose effect is known.
@@ -104,8 +105,8 @@ def test_a_source_the_scenario_does_not_have_costs_no_run_and_reports_none(toy):
 
 def test_full_equals_igps_run_to_the_last_digit(tmp_path):
     path = write_yaml(tmp_path / "toy.yaml", TOY)
-    r = run_cli("run", str(path), "--json", "--quiet", "--out", str(tmp_path / "r"))
-    b = run_cli(
+    r = invoke("run", str(path), "--json", "--quiet", "--out", str(tmp_path / "r"))
+    b = invoke(
         "budget", str(path), "--sources", "tool_offset", "--json", "--quiet", "--out", str(tmp_path / "b")
     )
     assert r.returncode == 0 and b.returncode == 0, r.stderr + b.stderr
@@ -117,14 +118,14 @@ def test_full_equals_igps_run_to_the_last_digit(tmp_path):
 
 def test_bad_sources_exit_2_before_anything_runs(tmp_path):
     path = write_yaml(tmp_path / "toy.yaml", TOY)
-    r = run_cli("budget", str(path), "--sources", "tool_offset,wind", "--out", str(tmp_path / "b"))
+    r = invoke("budget", str(path), "--sources", "tool_offset,wind", "--out", str(tmp_path / "b"))
     assert r.returncode == 2 and "unknown source 'wind'" in r.stderr and "Traceback" not in r.stderr
-    r = run_cli("budget", str(path), "--sources", "backlash", "--out", str(tmp_path / "b"))
+    r = invoke("budget", str(path), "--sources", "backlash", "--out", str(tmp_path / "b"))
     assert r.returncode == 2 and f"{path}: none of the sources is active" in r.stderr  # the file, not a name
     assert not (tmp_path / "b").exists()
 
 
-def test_an_interrupted_budget_resumes_to_the_same_result(tmp_path):
+def test_an_interrupted_budget_resumes_to_the_same_result(tmp_path, toy):
     path = write_yaml(tmp_path / "toy.yaml", TOY)
     runs = tmp_path / "i" / "budget-short-joint_traj" / "runs"
     env = {**os.environ, "PYTHONHASHSEED": "0"}
@@ -139,12 +140,12 @@ def test_an_interrupted_budget_resumes_to_the_same_result(tmp_path):
     stamps = {p: p.stat().st_mtime_ns for p in runs.iterdir()}
     n_runs = len(plan(load_config(path), SOURCES))
     assert 1 <= len(stamps) < n_runs
-    r = run_cli("budget", str(path), "--json", "--quiet", "--out", str(tmp_path / "i"))
+    r = invoke("budget", str(path), "--json", "--quiet", "--out", str(tmp_path / "i"))
     assert r.returncode == 0, r.stderr
     # resumed: the kept runs were not run again, the others were
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps and len(list(runs.iterdir())) == n_runs
-    fresh = run_cli("budget", str(path), "--json", "--quiet", "--out", str(tmp_path / "f"))
-    assert json.loads(r.stdout) == json.loads(fresh.stdout)
+    _, fresh = toy  # the same budget, run from nothing (the module's)
+    assert json.loads(r.stdout) == json.loads(dumps(fresh.to_dict()))  # as budget --json prints it
 
 
 def test_the_same_budget_on_a_dask_cluster(toy, tmp_path):
