@@ -232,12 +232,12 @@ def test_another_arms_urdf_under_the_wrong_model_names_the_arm_and_the_scenario(
     """A UR10's URDF copied elsewhere, under the default model: the fix is robot.model, said with its file."""
     import shutil
 
-    from conftest import CONFIGS, run_cli
+    from conftest import CONFIGS, invoke
 
     arm = tmp_path / "cell_arm.urdf"
     shutil.copy(ROOT / "robots" / "ur10.urdf", arm)
     scenario = CONFIGS / "joint_traj.yaml"
-    r = run_cli("validate", str(scenario), "--set", f"robot.urdf={arm}", timeout=60)
+    r = invoke("validate", str(scenario), "--set", f"robot.urdf={arm}")
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip() == (
         f"error: {scenario}: {arm}: trajectory.ik 'analytic' needs the UR5's DH kinematics "
@@ -245,7 +245,7 @@ def test_another_arms_urdf_under_the_wrong_model_names_the_arm_and_the_scenario(
         "trajectory.ik: numeric"
     )
     ur10 = ["--set", f"robot.urdf={arm}", "--set", "robot.model=ur10"]
-    r = run_cli("validate", str(scenario), *ur10, timeout=60)
+    r = invoke("validate", str(scenario), *ur10)
     assert r.returncode == 0, r.stderr
 
 

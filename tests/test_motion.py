@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import CONFIGS, SHORT, run_cli, write_yaml
+from conftest import CONFIGS, SHORT, invoke, write_yaml
 
 from igps_cli.config import load_config
 from igps_cli.errors import PlanningError
@@ -101,7 +101,7 @@ def test_planning_errors_exit_2_with_the_reason(tmp_path, trajectory, message):
     path = write_yaml(tmp_path / "e.yaml", data)
     with pytest.raises(PlanningError, match=message):
         run_scenario(load_config(path), write=False)
-    r = run_cli("run", str(path), "--quiet", "--out", str(tmp_path / "runs"))
+    r = invoke("run", str(path), "--quiet", "--out", str(tmp_path / "runs"))
     assert r.returncode == 2 and "Traceback" not in r.stderr
     # A colliding start or target is refused before anything is written (igps_cli.preflight); a misspelt
     # planner is too, by validation (tests/test_validation2.py).

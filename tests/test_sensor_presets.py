@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import SHORT, run_cli, write_yaml
+from conftest import SHORT, invoke, write_yaml
 
 from igps_cli.config import IGPS_PRESETS, SENSOR_PRESETS, ConfigError, validate_dict
 from igps_cli.experiments.comparison import parse_sensors
@@ -38,7 +38,7 @@ def test_sensors_option_names_presets():
 
 def test_compare_sensors_runs_every_strategy_under_every_sensor(tmp_path):
     path = write_yaml(tmp_path / "short.yaml", SHORT)
-    r = run_cli(
+    r = invoke(
         "compare", str(path), "--sensors", "igps,laser_tracker", "--strategies", "none,joint_loop",
         "--jobs", "2", "--json", "--out", str(tmp_path / "out"),
     )  # fmt: skip

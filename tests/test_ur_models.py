@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import CONFIGS, run_cli
+from conftest import CONFIGS, invoke
 
 from igps_cli.config import ConfigError, load_config, validate_dict, with_overrides
 from igps_cli.ur_models import MODELS, torque_ratio
@@ -56,7 +56,7 @@ def test_a_urdf_of_another_model_is_refused():
 
 def test_ur10e_runs_the_headline_scenario_under_every_builtin_strategy(tmp_path):
     # configs/joint_traj.yaml on a UR10e, its line shortened to 0.2 m to keep the test short
-    r = run_cli(
+    r = invoke(
         "compare",
         str(CONFIGS / "joint_traj.yaml"),
         "--set",
