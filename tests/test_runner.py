@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 import yaml
-from conftest import IDEAL_IGPS, SHORT, URDF, far_waypoint_scenario, run_cli, write_yaml
+from conftest import IDEAL_IGPS, SHORT, URDF, far_waypoint_scenario, invoke, run_cli, write_yaml
 
 from igps_cli.config import load_config, validate_dict
 from igps_cli.errors import PlanningError
@@ -143,7 +143,8 @@ def test_same_seed_same_numbers_in_new_processes(short_yaml, tmp_path):
         outs.append(json.loads(r.stdout))
     assert outs[0]["metrics"] == outs[1]["metrics"]
     assert outs[0]["sensors"] == outs[1]["sensors"]
-    other = run_cli("run", str(short_yaml), "--json", "--quiet", "--seed", "4", "--out", str(tmp_path / "r2"))
+    # another seed, other numbers: no fresh process needed for that
+    other = invoke("run", str(short_yaml), "--json", "--quiet", "--seed", "4", "--out", str(tmp_path / "r2"))
     assert json.loads(other.stdout)["metrics"] != outs[0]["metrics"]
 
 
