@@ -21,7 +21,7 @@ from xml.etree import ElementTree as ET
 
 import pytest
 import yaml
-from conftest import SHORT, URDF, diverging_scenario, invoke, run_cli, write_yaml
+from conftest import SHORT, URDF, diverging_scenario, invoke, write_yaml
 
 from igps_cli.config import ConfigError, deep_merge
 from igps_cli.experiments import batch as B
@@ -758,7 +758,7 @@ def test_cli_interrupted_batch_keeps_finished_runs_and_resume_completes_it(tmp_p
     data = json.loads((out / "batch.json").read_text())
     done = data["counts"]["runs"] - data["counts"]["pending"]
     assert data["finished"] is False and 2 <= done < 6
-    r = run_cli(*args, "--resume", "--json")
+    r = invoke(*args, "--resume", "--json")  # the resume needs no process of its own
     assert r.returncode == 0, r.stderr
     counts = json.loads(r.stdout)["counts"]
     assert (counts["reused"], counts["computed"], counts["passed"]) == (done, 6 - done, 6)

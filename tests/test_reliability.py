@@ -264,7 +264,7 @@ def test_interrupted_tune_kf_keeps_points_and_resumes(tmp_path):
     kept = [p for p in points.glob("*.json") if not p.name.startswith("filter")]
     assert 1 <= len(kept) < 4
     stamps = {p: p.stat().st_mtime_ns for p in kept}
-    r = subprocess.run([*IGPS, *args, "--json"], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    r = invoke(*args, "--json", cwd=tmp_path)  # the resume needs no process of its own
     assert r.returncode == 0, r.stderr
     assert len(json.loads(r.stdout)["points"]) == 4
     done = [p for p in points.glob("*.json") if not p.name.startswith("filter")]
