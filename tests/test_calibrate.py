@@ -185,11 +185,21 @@ def test_controller_urdf_resolves_against_the_config_folder(tmp_path):
     assert cfg.robot.controller_urdf == (tmp_path / "models" / "m.urdf").resolve()
 
 
-def test_same_seed_same_parameters_in_any_process(tmp_path):
+#: the small calibration of the short scenario that several tests make: 7 poses, 1 held out, 5 checked
+SMALL = CalibrationOptions(poses=7, holdout=1, check_poses=5, settle_s=0.1, average_window_s=0.1)
+
+
+@pytest.fixture(scope="module")
+def small_calibration(tmp_path_factory):
+    """``calibrate`` of the short scenario with ``SMALL``, made once for the tests that read it."""
+    scenario = write_yaml(tmp_path_factory.mktemp("small_calibration") / "s.yaml", SHORT)
+    return calibrate(C.load_config(scenario), SMALL)
+
+
+def test_same_seed_same_parameters_in_any_process(tmp_path, small_calibration):
     scenario = write_yaml(tmp_path / "s.yaml", SHORT)
-    opts = CalibrationOptions(poses=7, holdout=1, check_poses=5, settle_s=0.1, average_window_s=0.1)
-    a = calibrate(C.load_config(scenario), opts)
-    b = calibrate(C.load_config(scenario), opts)
+    a = small_calibration  # made earlier in this process, perhaps by another test
+    b = calibrate(C.load_config(scenario), SMALL)
     assert np.array_equal(a.fit.theta, b.fit.theta)
     r = _cli(
         "calibrate", str(scenario), "--poses", "7", "--holdout", "1", "--settle-s", "0.1",
@@ -338,14 +348,12 @@ def test_an_output_folder_that_cannot_be_written_is_refused_before_the_work(tmp_
     assert time.monotonic() - start < 20.0  # no simulation ran
 
 
-def test_backlash_is_said_not_silently_ignored(tmp_path):
+def test_backlash_is_said_not_silently_ignored(tmp_path, small_calibration):
     """Poses are placed, not approached: with backlash the result says the dead band was not seen."""
     scenario = write_yaml(tmp_path / "s.yaml", SHORT)
-    opts = CalibrationOptions(poses=7, holdout=1, check_poses=5, settle_s=0.1, average_window_s=0.1)
-    plain = calibrate(C.load_config(scenario), opts)
-    assert not any("backlash" in w for w in plain.warnings)
+    assert not any("backlash" in w for w in small_calibration.warnings)  # the same scenario, no backlash
     loose = C.load_config(scenario, {"robot.errors.backlash_rad": [0.0, 1e-4, 1e-4, 0.0, 0.0, 0.0]})
-    assert any("backlash" in w for w in calibrate(loose, opts).warnings)
+    assert any("backlash" in w for w in calibrate(loose, SMALL).warnings)
 
 
 def test_the_command_prints_the_warnings(tmp_path):
