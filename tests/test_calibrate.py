@@ -28,7 +28,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import yaml
-from conftest import IGPS, ROOT, SHORT, URDF, run_cli, write_yaml
+from conftest import IGPS, ROOT, SHORT, URDF, invoke, write_yaml
 
 from igps_cli import config as C
 from igps_cli.calibration.identify import Data, Weights, identify, model_jacobian, select_columns
@@ -155,11 +155,11 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 def test_bad_input_exits_2_naming_the_problem(tmp_path):
     scenario = write_yaml(tmp_path / "s.yaml", SHORT)
-    r = _cli("calibrate", str(scenario), "--poses", "3", cwd=ROOT)
+    r = invoke("calibrate", str(scenario), "--poses", "3", cwd=ROOT)
     assert r.returncode == 2 and "too few poses" in r.stderr, r.stderr
     far = tmp_path / "far.yaml"
     far.write_text("- [0, -1.57, 1.57, -1.57, -1.57, 0]\n" * 7 + "- [0, 0, 0, 0, 0, 4.0]\n")
-    r = _cli("calibrate", str(scenario), "--joints", str(far), cwd=ROOT)
+    r = invoke("calibrate", str(scenario), "--joints", str(far), cwd=ROOT)
     assert r.returncode == 2 and "pose 8" in r.stderr and "cannot be reached" in r.stderr, r.stderr
     junk = tmp_path / "junk.urdf"
     junk.write_text("not xml")
@@ -170,7 +170,7 @@ def test_bad_input_exits_2_naming_the_problem(tmp_path):
         (str(junk), "not a usable URDF"),
         (str(renamed), "knee_joint"),
     ):
-        r = _cli(
+        r = invoke(
             "run", str(scenario), "--set", f"robot.controller_urdf={value}", "--out", str(tmp_path), cwd=ROOT
         )
         assert r.returncode == 2 and message in r.stderr, r.stderr
@@ -185,11 +185,21 @@ def test_controller_urdf_resolves_against_the_config_folder(tmp_path):
     assert cfg.robot.controller_urdf == (tmp_path / "models" / "m.urdf").resolve()
 
 
-def test_same_seed_same_parameters_in_any_process(tmp_path):
+#: the small calibration of the short scenario that several tests make: 7 poses, 1 held out, 5 checked
+SMALL = CalibrationOptions(poses=7, holdout=1, check_poses=5, settle_s=0.1, average_window_s=0.1)
+
+
+@pytest.fixture(scope="module")
+def small_calibration(tmp_path_factory):
+    """``calibrate`` of the short scenario with ``SMALL``, made once for the tests that read it."""
+    scenario = write_yaml(tmp_path_factory.mktemp("small_calibration") / "s.yaml", SHORT)
+    return calibrate(C.load_config(scenario), SMALL)
+
+
+def test_same_seed_same_parameters_in_any_process(tmp_path, small_calibration):
     scenario = write_yaml(tmp_path / "s.yaml", SHORT)
-    opts = CalibrationOptions(poses=7, holdout=1, check_poses=5, settle_s=0.1, average_window_s=0.1)
-    a = calibrate(C.load_config(scenario), opts)
-    b = calibrate(C.load_config(scenario), opts)
+    a = small_calibration  # made earlier in this process, perhaps by another test
+    b = calibrate(C.load_config(scenario), SMALL)
     assert np.array_equal(a.fit.theta, b.fit.theta)
     r = _cli(
         "calibrate", str(scenario), "--poses", "7", "--holdout", "1", "--settle-s", "0.1",
@@ -239,7 +249,7 @@ def test_compare_adds_the_calibrated_rows_on_that_model(tmp_path):
     ]
     models = {j.key: C.validate_dict(j.scenario, "t").robot.controller_urdf for j in jobs}
     assert models["none/s3"] is None and models["calibrated+joint_loop/s3"] == urdf
-    r = _cli("compare", str(tmp_path / "s.yaml"), "--calibrated", str(tmp_path / "nothing"), cwd=ROOT)
+    r = invoke("compare", str(tmp_path / "s.yaml"), "--calibrated", str(tmp_path / "nothing"), cwd=ROOT)
     assert r.returncode == 2 and "--calibrated: no such file" in r.stderr, r.stderr
 
 
@@ -258,7 +268,7 @@ def test_compare_narrowed_by_strategies_narrows_the_calibrated_rows(tmp_path):
     assert [r.strategy for r in res.rows] == ["none", "calibrated+none"]
     assert sorted(r.key for r in res.results) == ["calibrated+none/s3", "none/s3"]
     # Narrowed to strategies that have no calibrated row: refused before any folder is made.
-    r = _cli(
+    r = invoke(
         "compare",
         str(tmp_path / "s.yaml"),
         "--strategies",
@@ -338,21 +348,19 @@ def test_an_output_folder_that_cannot_be_written_is_refused_before_the_work(tmp_
     assert time.monotonic() - start < 20.0  # no simulation ran
 
 
-def test_backlash_is_said_not_silently_ignored(tmp_path):
+def test_backlash_is_said_not_silently_ignored(tmp_path, small_calibration):
     """Poses are placed, not approached: with backlash the result says the dead band was not seen."""
     scenario = write_yaml(tmp_path / "s.yaml", SHORT)
-    opts = CalibrationOptions(poses=7, holdout=1, check_poses=5, settle_s=0.1, average_window_s=0.1)
-    plain = calibrate(C.load_config(scenario), opts)
-    assert not any("backlash" in w for w in plain.warnings)
+    assert not any("backlash" in w for w in small_calibration.warnings)  # the same scenario, no backlash
     loose = C.load_config(scenario, {"robot.errors.backlash_rad": [0.0, 1e-4, 1e-4, 0.0, 0.0, 0.0]})
-    assert any("backlash" in w for w in calibrate(loose, opts).warnings)
+    assert any("backlash" in w for w in calibrate(loose, SMALL).warnings)
 
 
 def test_the_command_prints_the_warnings(tmp_path):
     """They were only in calibration.json: the backlash warning never reached the terminal."""
     data = {**SHORT, "robot": {"errors": {"backlash_rad": [0.0, 1e-4, 1e-4, 0.0, 0.0, 0.0]}}}
     scenario = write_yaml(tmp_path / "s.yaml", data)
-    r = _cli(
+    r = invoke(
         "calibrate", str(scenario), "--poses", "7", "--holdout", "1", "--settle-s", "0.1",
         "--average-window-s", "0.1", "--check-poses", "5", "--out", str(tmp_path), cwd=ROOT,
     )  # fmt: skip
@@ -379,8 +387,10 @@ JOINT_TRAJ = ROOT / "configs" / "joint_traj.yaml"
 
 
 def _calibrate_cli(*args: str, out: Path) -> subprocess.CompletedProcess:
-    """igps calibrate configs/joint_traj.yaml ARGS --out OUT, as a user runs it (exit code, stderr)."""
-    return run_cli("calibrate", str(JOINT_TRAJ), *args, "--out", str(out), cwd=ROOT, timeout=60)
+    """igps calibrate configs/joint_traj.yaml ARGS --out OUT, as a user runs it (exit code, stderr).
+
+    On the CLI's app in this process (``conftest.invoke``): what it says and its exit code."""
+    return invoke("calibrate", str(JOINT_TRAJ), *args, "--out", str(out), cwd=ROOT)
 
 
 def test_non_finite_options_are_refused_naming_the_option(tmp_path):
