@@ -15,7 +15,7 @@ import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +23,16 @@ import numpy as np
 from igps_cli.config import ErrorModelConfig, RobotConfig
 from igps_cli.errors import ConfigError, SimulationError, first_line
 from igps_cli.kinematics import JOINT_NAMES, rot_rpy, rpy_from_matrix, transform, urdf_numbers
+from igps_cli.tf_tree import LinkTree, urdf_joints
 
 ARM_JOINTS = JOINT_NAMES
 TOOL_LINK = "tool0"
+#: what build_true_urdf adds per arm joint: the rotor link behind the motor joint, the spring joint after it
+ROTOR_SUFFIX = "_rotor"
+FLEX_SUFFIX = "_flex"
+#: the payload's link and the fixed joint that holds it at tool0
+PAYLOAD_LINK = "payload"
+PAYLOAD_JOINT = "tool0-payload"
 
 
 @contextmanager
@@ -134,7 +141,7 @@ def build_true_urdf(nominal: Path, robot: RobotConfig, errors: KinematicErrors) 
         # Rotor: its reflected inertia about the axis. A rigid body must satisfy the triangle inequality
         # (pybullet zeroes the tensor otherwise), so it gets a disk's J/2 (+1 %) across the axis as well.
         I_r = J * np.outer(a, a) + 0.505 * J * (np.eye(3) - np.outer(a, a))
-        rotor = ET.SubElement(root, "link", name=f"{name}_rotor")
+        rotor = ET.SubElement(root, "link", name=name + ROTOR_SUFFIX)
         inertial = ET.SubElement(rotor, "inertial")
         ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
         ET.SubElement(inertial, "mass", value="0.01")
@@ -152,7 +159,7 @@ def build_true_urdf(nominal: Path, robot: RobotConfig, errors: KinematicErrors) 
         child.set("link", rotor.get("name"))
         # A rigid joint keeps its rotor, fixed to the link; a flexible one gets the spring joint after it.
         rigid = stiffness[i] is None
-        flex = ET.SubElement(root, "joint", name=f"{name}_flex", type="fixed" if rigid else "continuous")
+        flex = ET.SubElement(root, "joint", name=name + FLEX_SUFFIX, type="fixed" if rigid else "continuous")
         ET.SubElement(flex, "parent", link=rotor.get("name"))
         ET.SubElement(flex, "child", link=link_name)
         ET.SubElement(flex, "origin", xyz="0 0 0", rpy="0 0 0")
@@ -171,7 +178,7 @@ def nominal_with_payload_urdf(nominal: Path, robot: RobotConfig) -> str:
     root = ET.parse(nominal).getroot()
     # A model calibrated before carries the payload it was calibrated with: this one replaces it.
     for el in root.findall("link") + root.findall("joint"):
-        if el.get("name") in ("payload", "tool0-payload"):
+        if el.get("name") in (PAYLOAD_LINK, PAYLOAD_JOINT):
             root.remove(el)
     _add_payload(root, robot)
     return ET.tostring(root, encoding="unicode")
@@ -179,7 +186,7 @@ def nominal_with_payload_urdf(nominal: Path, robot: RobotConfig) -> str:
 
 def _add_payload(root: ET.Element, robot: RobotConfig) -> None:
     if robot.payload_kg > 0:
-        payload = ET.SubElement(root, "link", name="payload")
+        payload = ET.SubElement(root, "link", name=PAYLOAD_LINK)
         inertial = ET.SubElement(payload, "inertial")
         ET.SubElement(inertial, "origin", xyz=urdf_numbers(robot.payload_com_m), rpy="0 0 0")
         ET.SubElement(inertial, "mass", value=f"{robot.payload_kg:.9g}")
@@ -188,10 +195,32 @@ def _add_payload(root: ET.Element, robot: RobotConfig) -> None:
         ET.SubElement(
             inertial, "inertia", ixx=f"{i:.9g}", ixy="0", ixz="0", iyy=f"{i:.9g}", iyz="0", izz=f"{i:.9g}"
         )
-        fixed = ET.SubElement(root, "joint", name="tool0-payload", type="fixed")
+        fixed = ET.SubElement(root, "joint", name=PAYLOAD_JOINT, type="fixed")
         ET.SubElement(fixed, "parent", link=TOOL_LINK)
-        ET.SubElement(fixed, "child", link="payload")
+        ET.SubElement(fixed, "child", link=PAYLOAD_LINK)
         ET.SubElement(fixed, "origin", xyz="0 0 0", rpy="0 0 0")
+
+
+def true_link_tree(urdf_text: str) -> LinkTree:
+    """The true robot's link frames as the log's tf tree, from the URDF text :func:`build_true_urdf` made.
+
+    The tree is the robot the world simulates, not the controller's model: the joint origins carry the
+    kinematic errors, and each arm joint turns by its link-side angle (motor angle plus spring deflection,
+    the angle ``/joint_states/true`` logs), so its tool0 is the world's true tool pose. The frames keep the
+    URDF's link names. A motor joint and the spring joint behind it (same axis, no offset between them)
+    are one edge, from the motor joint's parent to the spring's child; the rotor links and the payload,
+    bodies only the simulation has, are left out.
+    """
+    joints = urdf_joints(ET.fromstring(urdf_text))
+    springs = {j.name: j for j in joints if j.name.endswith(FLEX_SUFFIX)}
+    kept = []
+    for j in joints:
+        if j.name in springs and j.name[: -len(FLEX_SUFFIX)] in ARM_JOINTS or j.name == PAYLOAD_JOINT:
+            continue
+        if j.name in ARM_JOINTS:
+            j = replace(j, child=springs[j.name + FLEX_SUFFIX].child)
+        kept.append(j)
+    return LinkTree(kept, ARM_JOINTS)
 
 
 def _load(p, client: int, urdf_text: str, flags: int, what: str) -> int:
@@ -255,7 +284,7 @@ class World:
         stiffness = robot.errors.stiffness_nm_per_rad or [None] * 6
         #: which arm joints have a spring, and the pybullet ids of those springs
         self.flex_axes = [i for i in range(6) if stiffness[i] is not None]
-        self.flex_ids = [index[ARM_JOINTS[i] + "_flex"] for i in self.flex_axes]
+        self.flex_ids = [index[ARM_JOINTS[i] + FLEX_SUFFIX] for i in self.flex_axes]
         self.flexible = bool(self.flex_axes)
         self.all_ids = self.motor_ids + self.flex_ids
         self.tool_link = index["link:" + TOOL_LINK]

@@ -205,6 +205,17 @@ class _Layout:
             self.align(8)
         self.raw(8 * count)
 
+    def floats(self, count: int) -> None:
+        """Append ``count`` float64s passed as as many number arguments (the same bytes as :meth:`doubles`).
+
+        For the few values a caller computes as Python floats (a quaternion): packing them as arguments
+        saves converting them to bytes first.
+        """
+        if count:
+            self.align(8)
+            self.fmt.append(f"{count}d")
+            self.offset += 8 * count
+
     def raw(self, nbytes: int) -> None:
         """Append an opaque, already encoded run of bytes passed as one pack argument."""
         self.fmt.append(f"{nbytes}s")
@@ -297,7 +308,7 @@ def _tf_struct(frames: tuple[tuple[str, str], ...]) -> tuple[struct.Struct, tupl
         lay.string(parent)
         lay.string(child)
         lay.doubles(3)
-        lay.doubles(4)
+        lay.floats(4)
     return lay.record(), encoded
 
 
@@ -865,21 +876,22 @@ class Recorder:
         """
         sec, nanosec, log_ns = _split_stamp(stamp_ns, log_ns)
         ch = self._channel(topic, _TF_MESSAGE)
-        frames = tuple((parent, child) for parent, child, _, _ in transforms)
+        frames = tuple([(parent, child) for parent, child, _, _ in transforms])
         if frames != ch.key:
             ch.set_layout(frames, *_tf_struct(frames))
         args: list[Any] = [ch.head, ch.seq, log_ns, log_ns, _ENCAPSULATION, len(frames)]
         try:
             for (parent, child), (_, _, translation, rotation) in zip(ch.extra, transforms, strict=True):
-                args += (sec, nanosec, parent, child)
-                args.append(_doubles(translation, "translation", 3))
-                args.append(_doubles(rotation, "rotation", 4))
+                if len(rotation) != 4:
+                    raise struct.error("rotation length")  # said below, in the order of the checks
+                args += (sec, nanosec, parent, child, _doubles(translation, "translation", 3), *rotation)
+            record = ch.st.pack(*args)
         except struct.error as err:
             for _, _, translation, rotation in transforms:
                 _fixed(translation, 3, "translation")
                 _fixed(rotation, 4, "rotation")
             raise ValueError(f"{topic}: transform values must be real numbers ({err})") from err
-        self._add(ch, log_ns, ch.st.pack(*args))
+        self._add(ch, log_ns, record)
 
     def string(self, topic: str, stamp_ns: int, log_ns: int, text: str) -> None:
         """Log a std_msgs/msg/String (e.g. the URDF on ``/robot_description``).
