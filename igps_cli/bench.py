@@ -573,13 +573,19 @@ def bench_recorder(ticks: int = 857, repeats: int = 5) -> dict[str, float]:
     """Per-message cost of the MCAP recorder on a run's mix of messages, file creation to finished file.
 
     The mix is configs/joint_traj.yaml's per 125 Hz control tick (857 ticks): five JointStates with one
-    to three arrays, two poses from a matrix's columns, on every third tick an iGPS pose logged on arrival
-    with its joint solution, a TF on every fifth; after the motion a pose and an error vector per tick,
-    stamped back in time. The arguments are made beforehand, so only the recorder is timed (encoding,
-    chunking, zstd, indexes, the summary); the minimum over ``repeats`` files.
+    to three arrays, two poses from a matrix's columns, the arm's six moving links as one TF; on every third
+    tick an iGPS pose logged on arrival with its joint solution and its TF; after the motion a pose and an
+    error vector per tick, stamped back in time. The arguments are made beforehand, so only the recorder is
+    timed (encoding, chunking, zstd, indexes, the summary); the minimum over ``repeats`` files.
     """
+    import xml.etree.ElementTree as ET
+
     from igps_cli.io.recorder import Recorder
     from igps_cli.kinematics import JOINT_NAMES
+    from igps_cli.names import IGPS
+    from igps_cli.tf_tree import BASE_FRAME, MEASURED_TOOL_FRAME, LinkTree, urdf_joints
+
+    links = LinkTree(urdf_joints(ET.parse(REPO_ROOT / "robots" / "ur5.urdf").getroot()), JOINT_NAMES)
 
     rng = np.random.default_rng(0)
     dt = 8_000_000  # one control tick, ns
@@ -596,17 +602,21 @@ def bench_recorder(ticks: int = 857, repeats: int = 5) -> dict[str, float]:
             ("joint_state", ("/joint_states/desired", ns, ns, JOINT_NAMES, q, qd, qdd)),
             ("joint_state", ("/joint_states/command", ns, ns, JOINT_NAMES, q, qd, tau)),
             ("joint_state", ("/joint_states/true", ns, ns, JOINT_NAMES, q - 1e-4, qd)),
-            ("pose", ("/ee/desired", ns, ns, "base", T[:3, 3], quat)),
-            ("pose", ("/ee/true", ns, ns, "base", T[:3, 3], quat)),
+            ("pose", ("/ee/desired", ns, ns, BASE_FRAME, T[:3, 3], quat)),
+            ("pose", ("/ee/true", ns, ns, BASE_FRAME, T[:3, 3], quat)),
+            ("tf", ("/tf", ns, ns, links.moving(q))),
         ]
         if k % 3 == 0:
-            calls.append(("pose", ("/igps/pose", ns, ns + 2 * dt, "igps", T[:3, 3], quat)))
+            calls.append(("pose", ("/igps/pose", ns, ns + 2 * dt, IGPS, T[:3, 3], quat)))
+            calls.append(
+                ("tf", ("/tf", ns + 2 * dt, ns + 2 * dt, [(IGPS, MEASURED_TOOL_FRAME, T[:3, 3], quat)]))
+            )
             calls.append(("joint_state", ("/igps/joints", ns, ns + 2 * dt, JOINT_NAMES, q)))
-        if k % 5 == 0:
-            calls.append(("tf", ("/tf", ns, ns, [("base", "tool0", T[:3, 3], quat)])))
     for k in range(ticks):
-        calls.append(("pose", ("/ee/motion", k * dt, k * dt, "base", rng.normal(size=3), rng.normal(size=4))))
-        calls.append(("vector3", ("/ee/error", k * dt, k * dt, "base", rng.normal(size=3))))
+        calls.append(
+            ("pose", ("/ee/motion", k * dt, k * dt, BASE_FRAME, rng.normal(size=3), rng.normal(size=4)))
+        )
+        calls.append(("vector3", ("/ee/error", k * dt, k * dt, BASE_FRAME, rng.normal(size=3))))
     best = float("inf")
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(repeats):

@@ -54,6 +54,7 @@ from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_se
 from igps_cli.signals import Interrupted, check_stop
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
 from igps_cli.summary import Expectation, ScoringFacts, SensorCounts, Summary, TrajectoryFacts
+from igps_cli.tf_tree import BASE_FRAME, MEASURED_TOOL_FRAME, WORLD_FRAME
 from igps_cli.trajectory import (
     CartesianPath,
     JointTrajectory,
@@ -173,7 +174,8 @@ class Simulation:
         progress: Callable[[float], None] | None = None,
         strategy_factory: Callable[[StrategyContext, object], Strategy] | None = None,
     ) -> None:
-        from igps_cli.world import NominalDynamics, World, sample_kinematic_errors
+        from igps_cli.io.recorder import NullRecorder
+        from igps_cli.world import NominalDynamics, World, sample_kinematic_errors, true_link_tree
 
         self.cfg = cfg
         self.rec = recorder
@@ -195,6 +197,8 @@ class Simulation:
         self.ik = IkSolver(self.chain, model_urdf, cfg.trajectory.ik, cfg.robot.model)
         self.errors = sample_kinematic_errors(cfg.robot.errors, rngs["errors"])
         self.world = World(cfg.robot.urdf, cfg.robot, self.errors, physics_hz, cfg.sim.solver_iterations)
+        #: the true arm's tf tree, for the log; a run that keeps none (a sweep's) pays nothing for it
+        self.links = None if isinstance(recorder, NullRecorder) else true_link_tree(self.world.urdf_text)
         self.scene = make_scene(cfg)
         self.nominal = NominalDynamics(model_urdf, client=self.scene.client_id)
         # The same obstacles stand in the true world; contacts with them are counted, never planned on.
@@ -479,8 +483,8 @@ class Simulation:
             # They need the whole path, so they are logged once the motion is over, stamped (and
             # log-timed) at the tick they belong to: the reference point the score used, and the error.
             for ns, c, q, v in zip(tr.ns, nearest, tr.quat_desired, err, strict=True):
-                self.rec.pose("/ee/motion", ns, ns, "base", c, q)
-                self.rec.vector3("/ee/error", ns, ns, "base", v)
+                self.rec.pose("/ee/motion", ns, ns, BASE_FRAME, c, q)
+                self.rec.vector3("/ee/error", ns, ns, BASE_FRAME, v)
         return error_metrics(
             p_true,
             np.array(tr.p_desired),
@@ -494,7 +498,7 @@ class Simulation:
         """The user's path the score is measured against, one pose per vertex, at the scoring start."""
         ns = tick_ns(self.scoring_start_k or 0, self.physics_hz)
         for T in reference:
-            self.rec.pose("/ee/reference", ns, ns, "base", T[:3, 3], quat_from_matrix(T[:3, :3]))
+            self.rec.pose("/ee/reference", ns, ns, BASE_FRAME, T[:3, 3], quat_from_matrix(T[:3, :3]))
 
     def power_up(self, q0: np.ndarray) -> None:
         """Put the arm at rest at q0 with its drives tuned and the controller's first reading in hand."""
@@ -519,8 +523,8 @@ class Simulation:
         self.target_rot_deg.append(rot_deg)
         ns = tick_ns(self.k, self.physics_hz)
         # Both poses go into the log, so the target errors can be recomputed from it alone.
-        self.rec.pose("/ee/target", ns, ns, "base", pd, quat_d)
-        self.rec.pose("/ee/target_true", ns, ns, "base", p, quat)
+        self.rec.pose("/ee/target", ns, ns, BASE_FRAME, pd, quat_d)
+        self.rec.pose("/ee/target_true", ns, ns, BASE_FRAME, p, quat)
 
     def follow(self, traj: JointTrajectory, reference: tuple[np.ndarray, str] | None = None) -> None:
         """Execute a trajectory sample by sample (one sample per control tick), scored.
@@ -581,7 +585,7 @@ class Simulation:
         tick = self._sense(k, q_m, dq_m, trace)
         q_cmd, qd_cmd, q_fb = self._decide(tick, q_d, qd_d)
         tau_ff = self._actuate(q_cmd, qd_cmd, q_fb, qdd_d, tick.encoder.q)
-        T_true = self._record(k, tick.index, q_d, qd_d, qdd_d, X_d, q_cmd, qd_cmd, tau_ff, q_m, dq_m, trace)
+        T_true = self._record(k, q_d, qd_d, qdd_d, X_d, q_cmd, qd_cmd, tau_ff, q_m, dq_m, trace)
         self._count_contacts(k)
         self._step_physics(k, _TickProbe(q_m, dq_m, T_true))
         if self.progress is not None and tick.index % 25 == 0:
@@ -645,14 +649,20 @@ class Simulation:
             )
         poses = []
         for r in self.tracker.deliver(k):
+            arrived_ns = tick_ns(r.arrival_tick, self.physics_hz)
+            position, quat = r.T_sensor[:3, 3], quat_from_matrix(r.T_sensor[:3, :3])
             self.rec.pose(
                 "/igps/pose",
                 tick_ns(r.taken_tick, self.physics_hz),
-                tick_ns(r.arrival_tick, self.physics_hz),
+                arrived_ns,
                 IGPS,  # the sensor's own frame
-                r.T_sensor[:3, 3],
-                quat_from_matrix(r.T_sensor[:3, :3]),
+                position,
+                quat,
             )
+            if self.links is not None:
+                # Stamped on arrival, as the iGPS's ROS tf is: the frame is where the newest reading that
+                # has arrived puts the tool, what the controller knows at that time.
+                self.rec.tf("/tf", arrived_ns, arrived_ns, [(IGPS, MEASURED_TOOL_FRAME, position, quat)])
             poses.append(self.tracker.arrived_pose(r))
             if trace is not None:
                 trace.p_sensor.append(poses[-1].T_base[:3, 3].copy())
@@ -726,7 +736,6 @@ class Simulation:
     def _record(
         self,
         k: int,
-        ctick: int,
         q_d: np.ndarray,
         qd_d: np.ndarray,
         qdd_d: np.ndarray,
@@ -748,15 +757,16 @@ class Simulation:
         rec.joint_state("/joint_states/command", ns, ns, JOINT_NAMES, q_cmd, qd_cmd, tau_ff)
         rec.joint_state("/joint_states/true", ns, ns, JOINT_NAMES, q_link, dq_m)
         quat_d, quat_true = quat_from_matrix(X_d[:3, :3]), quat_from_matrix(T_true[:3, :3])
-        rec.pose("/ee/desired", ns, ns, "base", X_d[:3, 3], quat_d)
-        rec.pose("/ee/true", ns, ns, "base", T_true[:3, 3], quat_true)
+        rec.pose("/ee/desired", ns, ns, BASE_FRAME, X_d[:3, 3], quat_d)
+        rec.pose("/ee/true", ns, ns, BASE_FRAME, T_true[:3, 3], quat_true)
         if trace is not None:
             trace.p_true.append(T_true[:3, 3].copy())
             trace.p_desired.append(X_d[:3, 3].copy())
             trace.quat_desired.append(quat_d)
             trace.ns.append(ns)
-        if ctick % 5 == 0:
-            rec.tf("/tf", ns, ns, [("base", "tool0", T_true[:3, 3], quat_true)])
+        if self.links is not None:
+            # Every control tick, as /joint_states/true: the tree at any of its stamps is the true arm's.
+            rec.tf("/tf", ns, ns, self.links.moving(q_link))
         return T_true
 
     def _count_contacts(self, k: int) -> None:
@@ -858,19 +868,13 @@ class Simulation:
         rec = self.rec
         rec.string("/robot_description", 0, 0, C.controller_urdf(self.cfg).read_text())
         T = self.tracker.T_base_sensor
-        rec.tf(
-            "/tf_static",
-            0,
-            0,
-            [
-                ("world", "base", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])),
-                ("world", IGPS, T[:3, 3], quat_from_matrix(T[:3, :3])),  # world = the robot base
-            ],
-        )
+        # world is where the true base_link stands: the sensor's true frame relative to the robot base
+        sensor = (WORLD_FRAME, IGPS, T[:3, 3], quat_from_matrix(T[:3, :3]))
+        rec.tf("/tf_static", 0, 0, [*(self.links.static if self.links is not None else ()), sensor])
         # What the controller believes that frame is (its calibration error included), for the sensor-
         # measured metric: the experiment maps every reading through this, not through the truth.
         Tc = self.tracker.T_base_sensor_calibrated
-        rec.pose("/igps/frame_calibrated", 0, 0, "base", Tc[:3, 3], quat_from_matrix(Tc[:3, :3]))
+        rec.pose("/igps/frame_calibrated", 0, 0, BASE_FRAME, Tc[:3, 3], quat_from_matrix(Tc[:3, :3]))
 
     def _log_plan(self, traj: JointTrajectory) -> None:
         ns = tick_ns(self.k, self.physics_hz)

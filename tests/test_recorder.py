@@ -815,5 +815,5 @@ def test_recorder_bench_runs() -> None:
     from igps_cli.bench import bench_recorder
 
     result = bench_recorder(ticks=30, repeats=1)
-    assert result["messages"] == 30 * 7 + 10 * 2 + 6 + 30 * 2  # per tick, every 3rd, every 5th, after
+    assert result["messages"] == 30 * 8 + 10 * 3 + 30 * 2  # per tick, every 3rd, after
     assert result["per_message_us"] > 0

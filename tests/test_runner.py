@@ -101,7 +101,7 @@ def test_log_values_read_back_field_by_field(joint_traj_run):
     assert np.all(np.diff(desired.stamp_ns) == 8_000_000)  # the 125 Hz controller clock, exact integers
     np.testing.assert_array_equal(desired.stamp_ns, desired.log_ns)
     ee = read_poses(log, "/ee/desired")
-    assert ee.frame_id == "base"
+    assert ee.frame_id == "base_link"
     # /ee/desired is the nominal FK of /joint_states/desired, sample by sample.
     np.testing.assert_allclose(ee.position, fk_batch(CHAIN, desired.position)[:, :3, 3], atol=1e-12)
     # Encoders read the motor side: close to the truth, off by noise and the deflection the springs take.
@@ -119,7 +119,7 @@ def test_log_values_read_back_field_by_field(joint_traj_run):
     np.testing.assert_allclose(np.linalg.norm(igps.quat_xyzw, axis=1), 1.0, atol=1e-12)
     # /ee/error: the path-error vectors, one per motion tick; their RMS norm is the summary's path RMS.
     err = read_vector3(log, "/ee/error")
-    assert len(err.stamp_ns) == joint_traj_run.metrics.samples and err.frame_id == "base"
+    assert len(err.stamp_ns) == joint_traj_run.metrics.samples and err.frame_id == "base_link"
     rms = np.sqrt(np.mean(np.sum(err.xyz**2, axis=1))) * 1e3
     assert rms == pytest.approx(joint_traj_run.metrics.path_rms_mm, rel=1e-12)
 

@@ -57,11 +57,12 @@ class LogSink:
     def pose(self, topic: str, stamp_ns: int, T: np.ndarray) -> None:
         """A 4x4 pose in the base frame as geometry_msgs/PoseStamped."""
         from igps_cli.kinematics import quat_from_matrix
+        from igps_cli.tf_tree import BASE_FRAME
 
         moved = T[:3, 3].any() or (T[:3, :3] != [[1, 0, 0], [0, 1, 0], [0, 0, 1]]).any()
         if topic == self.CORRECTION and self.first_correction_ns is None and moved:
             self.first_correction_ns = stamp_ns
-        self._rec.pose(topic, stamp_ns, stamp_ns, "base", T[:3, 3], quat_from_matrix(T[:3, :3]))
+        self._rec.pose(topic, stamp_ns, stamp_ns, BASE_FRAME, T[:3, 3], quat_from_matrix(T[:3, :3]))
 
 
 @dataclass(frozen=True)
