@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import xml.etree.ElementTree as ET
 
 import pytest
 from conftest import ROOT, SHORT, write_yaml
@@ -91,12 +92,26 @@ def test_the_3d_panel_draws_the_urdf_and_tf(first_messages, logs):
     layout = json.loads(LAYOUT.read_text())
     (panel,) = [c for key, c in layout["configById"].items() if key.startswith("3D!")]
     urdf = [layer for layer in panel["layers"].values() if layer["layerId"] == "foxglove.Urdf"]
-    assert urdf and urdf[0]["topic"] == "/robot_description"
+    assert urdf and urdf[0]["topic"] == "/robot_description" and urdf[0]["sourceType"] == "topic"
+    # Foxglove draws /robot_description by itself when its topic entry is visible: once is enough
+    assert not panel["topics"]["/robot_description"]["visible"]
     for topic in panel["topics"]:
         assert topic in first_messages, topic
     assert {"/tf", "/tf_static", "/robot_description"} <= set(panel["topics"])
-    # the frame the camera follows is one the log's tf tree has
-    assert panel["followTf"] in logs["joint_traj"][1], panel["followTf"]
+    frames = logs["joint_traj"][1]
+    # the frame the camera follows (the display frame) is one the log's tf tree has
+    assert panel["followTf"] in frames, panel["followTf"]
+    # the URDF layer places each link on the frame of its name: the log's tree must have every one
+    urdf_root = ET.fromstring(first_messages["/robot_description"].data)
+    links = {link.get("name") for link in urdf_root.findall("link")}
+    assert links - frames == set()
+    # a shown topic is drawn in its header's frame, which the tree must hold too
+    for topic, settings in panel["topics"].items():
+        header = getattr(first_messages[topic], "header", None)
+        if settings.get("visible") and header is not None:
+            assert header.frame_id in frames, (topic, header.frame_id)
+    for key in panel["transforms"]:  # per-frame settings name frames of the tree
+        assert key.removeprefix("frame:") in frames, key
     # every panel the layout tree names is configured, and every configured panel is placed
     placed = set(re.findall(r'"((?:3D|Plot)![^"]+)"', json.dumps(layout["layout"])))
     assert placed == set(layout["configById"])
