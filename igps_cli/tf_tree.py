@@ -108,34 +108,30 @@ class LinkTree:
         self.root_link = roots[0]
         static: list[Transform] = []
         if self.root_link != WORLD_FRAME:
-            static.append((WORLD_FRAME, self.root_link, np.zeros(3), (0.0, 0.0, 0.0, 1.0)))
+            static.append((WORLD_FRAME, self.root_link, _frozen(np.zeros(3)), (0.0, 0.0, 0.0, 1.0)))
         for j in joints:
             if j.name not in driven:
-                static.append((j.parent, j.child, j.origin[:3, 3].copy(), _quat(j.origin[:3, :3])))
+                static.append((j.parent, j.child, _frozen(j.origin[:3, 3]), _quat(j.origin[:3, :3])))
         #: the transforms that never change (world -> root, fixed joints), for ``/tf_static``
         self.static: tuple[Transform, ...] = tuple(static)
         self._moving = tuple(
             _Moving(
                 parent=by_name[n].parent,
                 child=by_name[n].child,
-                translation=by_name[n].origin[:3, 3].copy(),
+                translation=_frozen(by_name[n].origin[:3, 3]),
                 quat=_quat(by_name[n].origin[:3, :3]),
                 axis=tuple(by_name[n].axis.tolist()),  # type: ignore[arg-type]
             )
             for n in driven
         )
-        #: every frame of the tree, root first
-        self.frames: tuple[str, ...] = (WORLD_FRAME, *(child for _, child, _, _ in static), *self._children())
-
-    def _children(self) -> tuple[str, ...]:
-        return tuple(m.child for m in self._moving)
 
     def moving(self, q: np.ndarray) -> list[Transform]:
         """The driven joints' transforms at angles ``q`` (rad, one per driven joint), for ``/tf``.
 
         Pure Python floats, as the log's other per-tick arithmetic: a revolute joint only turns its frame
-        about the axis, so the translation is the origin's and the rotation is the origin's quaternion
-        times the axis-angle one (Hamilton product), a dozen multiplications per joint.
+        about the axis, so the translation is the origin's (the same read-only array every call) and the
+        rotation the origin's quaternion times the axis-angle one, a Hamilton product of sixteen
+        multiplications.
         """
         out: list[Transform] = []
         sin, cos = math.sin, math.cos
@@ -151,6 +147,13 @@ class LinkTree:
             )
             out.append((m.parent, m.child, m.translation, rotation))
         return out
+
+
+def _frozen(v: np.ndarray) -> np.ndarray:
+    """A read-only copy: the tree hands the same translations out every tick, so no caller may change them."""
+    out = np.array(v, dtype=float)
+    out.flags.writeable = False
+    return out
 
 
 def _quat(R: np.ndarray) -> tuple[float, float, float, float]:
