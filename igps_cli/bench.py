@@ -131,7 +131,10 @@ LOOP_PARTS: dict[str, tuple[str, ...]] = {
         "igps_cli.world:World.tool_pose",
         "igps_cli.world:World.motor_state",
     ),
-    "log": tuple(f"igps_cli.io.recorder:Recorder.{m}" for m in ("joint_state", "pose", "tf")),
+    "log": (
+        *(f"igps_cli.io.recorder:Recorder.{m}" for m in ("joint_state", "pose", "tf")),
+        "igps_cli.tf_tree:LinkTree.moving",  # the true arm's link transforms, computed for the log alone
+    ),
 }
 
 
