@@ -28,12 +28,12 @@ test: setup
 	$(BIN)/python -m pytest -n auto
 
 lint: setup
-	$(BIN)/ruff check igps_cli tests
-	$(BIN)/ruff format --check igps_cli tests
+	$(BIN)/ruff check igps_cli tests benchmarks
+	$(BIN)/ruff format --check igps_cli tests benchmarks
 
 # One OpenBLAS thread, as the igps command sets for itself and its workers (igps_cli.cli.main).
 bench: setup
-	OPENBLAS_NUM_THREADS=$${OPENBLAS_NUM_THREADS:-1} $(BIN)/python -m igps_cli.bench
+	OPENBLAS_NUM_THREADS=$${OPENBLAS_NUM_THREADS:-1} $(BIN)/python -m benchmarks
 
 # A refactor or a speed-up proves itself: every shipped scenario x strategy byte-identical to REF.
 REF ?= HEAD

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from conftest import SHORT, write_yaml
 
-from igps_cli.bench import _batch_run_walls, batch_size_model
+from benchmarks.bench import _batch_run_walls, batch_size_model
 
 
 def _measured(once_1: float, run_1: float, once_2: float, run_2: float, n: int) -> dict[str, float]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from igps_cli.bench import LOOP_PARTS, bench_loop_parts, loop_part_methods
+from benchmarks.bench import LOOP_PARTS, bench_loop_parts, loop_part_methods
 from igps_cli.config import REPO_ROOT, load_config
 from igps_cli.runner import Simulation, run_scenario
 
@@ -42,7 +42,7 @@ def test_loop_parts_account_for_a_real_run_and_put_the_methods_back(tmp_path: Pa
 
 def test_the_timed_run_gives_the_plain_runs_numbers(tmp_path: Path, monkeypatch) -> None:
     """The timers only read a clock: the run under them writes the metrics a plain run writes."""
-    import igps_cli.bench as bench
+    import benchmarks.bench as bench
     import igps_cli.runner as runner
 
     seen = []

@@ -19,13 +19,13 @@ from filterpy.kalman import KalmanFilter
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from benchmarks.estimator import bench_estimator
 from igps_cli.estimation.filter import (
     STATUSES,
     Estimator,
     KFModel,
     SensorModel,
     _lu_solve,
-    bench_estimator,
     check_history,
     history_steps_for,
     steady_state_gains,

@@ -812,7 +812,7 @@ def test_readers_still_read_a_log_cut_short_inside_its_magic(tmp_path: Path) -> 
 
 def test_recorder_bench_runs() -> None:
     """``make bench``'s recorder figure runs on the recorder as it is (the mix of a run, counted)."""
-    from igps_cli.bench import bench_recorder
+    from benchmarks.bench import bench_recorder
 
     result = bench_recorder(ticks=30, repeats=1)
     assert result["messages"] == 30 * 8 + 10 * 3 + 30 * 2  # per tick, every 3rd, after

@@ -169,7 +169,7 @@ def test_readings_are_delivered_by_arrival_and_the_rest_stay_in_flight():
 
 def test_the_sensing_bench_runs():
     # make bench's per-call figures of the sensing path (no timing asserted: speed goals are not tests)
-    from igps_cli.bench import bench_sensing
+    from benchmarks.bench import bench_sensing
 
     r = bench_sensing(ticks=30, repeats=1)
     assert set(r) == {"stage_tick_us", "ik_solve_us", "igps_read_us", "encoder_read_us"}

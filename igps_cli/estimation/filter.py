@@ -63,7 +63,6 @@ are equally right, LU simply agrees with filterpy.)
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -75,7 +74,6 @@ __all__ = [
     "Estimator",
     "KFModel",
     "SensorModel",
-    "bench_estimator",
     "check_history",
     "history_steps_for",
     "steady_state_gains",
@@ -876,44 +874,3 @@ def steady_state_gains(
         if np.max(np.abs(P - P_start)) <= rtol * max(float(np.max(np.abs(P))), 1e-300):
             return gains
     raise ValueError(f"steady_state_gains: P did not converge within {max_iter} iterations")
-
-
-def bench_estimator(*, repeats: int = 2000) -> dict[str, float]:
-    """Median wall time, in microseconds, of the two hot paths of the 6-joint bias model (12 states).
-
-    Returns:
-        ``predict_update_us``: one ``advance`` (predict) plus one encoder ``add`` (update) at the current
-        step;
-        ``delayed_replay_10_us``: one iGPS ``add`` taken 10 steps ago, with encoder readings at every step in
-        between (rewind to its step and 10 predict + 11 update replays).
-    """
-    rng = np.random.default_rng(0)
-    from igps_cli.estimation.models.bias import bias_model
-
-    model = bias_model(6)
-    est = Estimator(model, history_steps=12)
-    q = rng.normal(size=6)
-    z_enc = [q + 3e-5 * rng.normal(size=6) for _ in range(64)]
-    z_igps = [q + 1e-3 * rng.normal(size=6) for _ in range(64)]
-    clock = time.perf_counter_ns
-    t_pu: list[int] = []
-    for k in range(1, repeats + 1):
-        z = z_enc[k % 64]
-        t0 = clock()
-        est.advance(k)
-        est.add("encoder", k, z)
-        t_pu.append(clock() - t0)
-    t_delay: list[int] = []
-    k0 = est.step
-    for j in range(1, repeats + 1):
-        k = k0 + j
-        est.advance(k)
-        est.add("encoder", k, z_enc[k % 64])
-        z = z_igps[k % 64]
-        t0 = clock()
-        est.add("igps", k - 10, z)
-        t_delay.append(clock() - t0)
-    return {
-        "predict_update_us": float(np.median(t_pu)) / 1e3,
-        "delayed_replay_10_us": float(np.median(t_delay)) / 1e3,
-    }

@@ -634,7 +634,7 @@ def bench_recorder(ticks: int = 857, repeats: int = 5) -> dict[str, float]:
 
 def main() -> None:
     """Print every figure with its target."""
-    from igps_cli.estimation.filter import bench_estimator
+    from benchmarks.estimator import bench_estimator
 
     rows: list[tuple[str, str, str]] = []
     r = bench_run_vs_physics()
@@ -708,7 +708,7 @@ def main() -> None:
     rows.append(
         ("iGPS reading / encoder reading", f"{se['igps_read_us']:.1f} / {se['encoder_read_us']:.1f} us", "")
     )
-    from igps_cli.experiments.batch import bench_batch
+    from benchmarks.batch import bench_batch
 
     b = bench_batch()
     rows.append(
