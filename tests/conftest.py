@@ -63,8 +63,8 @@ class CoreLoad:
     """Busy processes, one per core this process may run on, that keep the machine saturated while on.
 
     Results must not depend on the machine's load (docs/DESIGN.md); a test proves it by computing the same
-    thing with the load off and on. Each spinner ends by itself after :data:`LOAD_MAX_S` or when the test process
-    dies, so a killed test leaves no load behind.
+    thing with the load off and on. Each spinner ends by itself after :data:`LOAD_MAX_S` or when the test
+    process dies, so a killed test leaves no load behind.
     """
 
     def __init__(self) -> None:
