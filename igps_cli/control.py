@@ -77,7 +77,7 @@ class OffsetFeedForwardPI:
     ``theta = q_cmd - b + Kp e + (1 / Ti) sum(e dt)``.
 
     Why this structure (numbers for the thesis's set-up at the start of its line, from
-    ``igps_cli.loop_model``: the coupled flexible arm, its drives, the filter's offset path, the latency;
+    ``tests/loop_model.py``: the coupled flexible arm, its drives, the filter's offset path, the latency;
     docs/joint-loop.md):
 
     - The offset is a disturbance the filter already estimates. Subtracting it from the motor set-point

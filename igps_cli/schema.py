@@ -18,9 +18,6 @@ N_JOINTS = 6
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-Joints = Annotated[list[Finite], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
-JointsNonNeg = Annotated[list[NonNeg], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
-JointsPositive = Annotated[list[Positive], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 
 

@@ -359,26 +359,3 @@ class _LinearPath:
         if order == 1:
             return np.broadcast_to(d, (*s.shape, self.dof)).copy()
         return np.zeros((*s.shape, self.dof))
-
-
-def trapezoid_duration(
-    path: np.ndarray, velocity_limits: np.ndarray, acceleration_limits: np.ndarray, speed_scale: float
-) -> float:
-    """Duration of a naive parametrization: each segment a synchronised trapezoid, stopping at every vertex.
-
-    Used as the reference toppra must beat (it may not be slower than stopping at every point).
-    """
-    total = 0.0
-    vl = np.asarray(velocity_limits) * speed_scale
-    al = np.asarray(acceleration_limits) * speed_scale
-    for a, b in zip(path[:-1], path[1:], strict=True):
-        d = np.abs(b - a)
-        t = 0.0
-        for di, v, acc in zip(d, vl, al, strict=True):
-            if di <= v * v / acc:
-                ti = 2 * math.sqrt(di / acc)
-            else:
-                ti = di / v + v / acc
-            t = max(t, ti)
-        total += t
-    return total

@@ -85,7 +85,7 @@ MIN_PHASE_MARGIN_DEG = 30.0
 
 
 def test_the_shipped_joint_loop_has_its_phase_margin_on_the_linearised_arm(thesis_start):
-    from igps_cli.loop_model import from_scenario
+    from loop_model import from_scenario
 
     cfg, q = thesis_start
     m = from_scenario(cfg, q)
@@ -106,7 +106,7 @@ def test_the_shipped_joint_loop_has_its_phase_margin_on_the_linearised_arm(thesi
 )
 def test_a_detuned_integral_is_unstable_on_the_model_as_on_the_simulated_arm(thesis_start, detuned):
     # Both go unstable in the simulation (5 Hz, elbow and wrist foremost); the model must say so.
-    from igps_cli.loop_model import from_scenario
+    from loop_model import from_scenario
 
     cfg, q = thesis_start
     assert not from_scenario(cfg, q, **detuned).margins().stable

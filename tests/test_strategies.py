@@ -12,10 +12,15 @@ from igps_cli.io.readers import read_joint_states, read_poses, topic_counts
 from igps_cli.kinematics import matrix_from_rotvec, pose_from_list, transform
 from igps_cli.metrics import nearest_on_polyline
 from igps_cli.runner import run_scenario
-from igps_cli.strategies.joint_traj import accumulate_correction, offset_error
+from igps_cli.strategies.joint_traj import accumulate_correction
 from igps_cli.strategies.pre_plan import corrected_target, pose_error
 
 RNG = np.random.default_rng(11)
+
+
+def offset_error(c: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """How far the correction c is from cancelling a measured link-minus-motor offset (want c = -offset)."""
+    return -offset - c
 
 
 def _random_error() -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -12,7 +13,7 @@ from conftest import URDF
 
 from igps_cli.errors import PlanningError
 from igps_cli.kinematics import IkSolver, fk_batch, jacobian, load_chain, pose_from_list
-from igps_cli.trajectory import cartesian_path, retime, trapezoid_duration
+from igps_cli.trajectory import cartesian_path, retime
 
 CHAIN = load_chain(URDF)
 IK = IkSolver(CHAIN, URDF)
@@ -21,6 +22,29 @@ ALIM = np.array([4.0, 4.0, 4.0, 8.0, 8.0, 8.0])
 A = pose_from_list([0.45, -0.25, 0.25, 1.0, 0.0, 0.0, 0.0])
 B = pose_from_list([0.45, 0.25, 0.25, 1.0, 0.0, 0.0, 0.0])
 HOME = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+
+
+def trapezoid_duration(
+    path: np.ndarray, velocity_limits: np.ndarray, acceleration_limits: np.ndarray, speed_scale: float
+) -> float:
+    """Duration of a naive parametrization: each segment a synchronised trapezoid, stopping at every vertex.
+
+    Used as the reference toppra must beat (it may not be slower than stopping at every point).
+    """
+    total = 0.0
+    vl = np.asarray(velocity_limits) * speed_scale
+    al = np.asarray(acceleration_limits) * speed_scale
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        d = np.abs(b - a)
+        t = 0.0
+        for di, v, acc in zip(d, vl, al, strict=True):
+            if di <= v * v / acc:
+                ti = 2 * math.sqrt(di / acc)
+            else:
+                ti = di / v + v / acc
+            t = max(t, ti)
+        total += t
+    return total
 
 
 def _line():

@@ -78,7 +78,6 @@ class PoseTracker(Sensor):
         R_e = rot_rpy(*np.radians(cal_deg))
         E = transform(R_e, cal_mm * 1e-3 + pivot - R_e @ pivot)
         self.T_base_sensor_calibrated = np.linalg.inv(E) @ self.T_base_sensor
-        self.calibration_error = E
         #: the error of the believed probe -> tool0 offset: the sensor reports tool0 at T_tool @ this
         self.T_tool_error = transform(rot_rpy(*np.radians(tool_deg)), tool_mm * 1e-3)
         self.lag_s = cfg.dynamic_lag_s

@@ -41,11 +41,6 @@ class JointTrajOptions(InputModel):
     delay_s: float = Field(default=0.0, ge=0.0, le=10.0)
 
 
-def offset_error(c: np.ndarray, offset: np.ndarray) -> np.ndarray:
-    """How far the correction c is from cancelling a measured link-minus-motor offset (want c = -offset)."""
-    return -offset - c
-
-
 def accumulate_correction(c: np.ndarray, err: np.ndarray, gain: float) -> np.ndarray:
     """c_i+1 = c_i + k err_i: the converging form of thesis Eq. 3.4-3.5 (k = 1 cancels a constant error)."""
     return c + gain * err
