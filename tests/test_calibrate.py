@@ -196,15 +196,16 @@ def small_calibration(tmp_path_factory):
     return calibrate(C.load_config(scenario), SMALL)
 
 
-def test_same_seed_same_parameters_in_any_process(tmp_path, small_calibration):
+def test_same_seed_same_parameters_in_any_process(tmp_path, small_calibration, core_load):
     scenario = write_yaml(tmp_path / "s.yaml", SHORT)
     a = small_calibration  # made earlier in this process, perhaps by another test
     b = calibrate(C.load_config(scenario), SMALL)
     assert np.array_equal(a.fit.theta, b.fit.theta)
-    r = _cli(
-        "calibrate", str(scenario), "--poses", "7", "--holdout", "1", "--settle-s", "0.1",
-        "--average-window-s", "0.1", "--check-poses", "5", "--json", "--out", "cal", cwd=tmp_path,
-    )  # fmt: skip
+    with core_load:  # a fresh process on a machine with every core busy
+        r = _cli(
+            "calibrate", str(scenario), "--poses", "7", "--holdout", "1", "--settle-s", "0.1",
+            "--average-window-s", "0.1", "--check-poses", "5", "--json", "--out", "cal", cwd=tmp_path,
+        )  # fmt: skip
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     values = {p["name"]: p["value"] for p in out["parameters"]}

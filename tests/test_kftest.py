@@ -150,7 +150,7 @@ def test_plot_is_a_real_png(runs):
 # determinism
 
 
-def test_same_numbers_in_fresh_processes(runs):
+def test_same_numbers_in_fresh_processes(runs, core_load):
     code = textwrap.dedent(
         """
         import json
@@ -159,12 +159,15 @@ def test_same_numbers_in_fresh_processes(runs):
         print(json.dumps({"fused": r.rms, "final": r.rms_final, **r.rms_by_sensor()}))
         """
     )
-    outs = [
-        subprocess.run(
+
+    def fresh() -> str:
+        return subprocess.run(
             [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120
         ).stdout
-        for _ in range(2)
-    ]
+
+    outs = [fresh()]
+    with core_load:  # the second with every core kept busy: the filter's numbers must not follow the load
+        outs.append(fresh())
     assert outs[0] == outs[1]
     r = runs["kf_delayed"]
     assert json.loads(outs[0]) == {"fused": r.rms, "final": r.rms_final, **r.rms_by_sensor()}

@@ -134,10 +134,16 @@ def test_joint_traj_beats_the_baseline_on_the_same_robot(joint_traj_run, tmp_pat
     assert cfg.strategy == "joint_traj"
 
 
-def test_same_seed_same_numbers_in_new_processes(short_yaml, tmp_path):
+def test_same_seed_same_numbers_in_new_processes(short_yaml, tmp_path, core_load):
+    """Two fresh processes, the second with every core kept busy: no number may follow the machine's load."""
     outs = []
     for i in range(2):
-        r = run_cli("run", str(short_yaml), "--json", "--quiet", "--out", str(tmp_path / f"r{i}"))
+        args = ("run", str(short_yaml), "--json", "--quiet", "--out", str(tmp_path / f"r{i}"))
+        if i == 0:
+            r = run_cli(*args)
+        else:
+            with core_load:
+                r = run_cli(*args)
         assert r.returncode == 0, r.stderr
         assert "pybullet build time" not in r.stderr  # no library banner in a command's output
         outs.append(json.loads(r.stdout))
