@@ -274,9 +274,9 @@ class _SignalGuard:
         self.simulating = simulating
 
     def __enter__(self):
-        from igps_cli.signals import install, raise_interrupted, request_stop
+        from igps_cli.signals import install, raise_interrupted, request_stop_or_force
 
-        self._old = install(request_stop if self.simulating else raise_interrupted)
+        self._old = install(request_stop_or_force if self.simulating else raise_interrupted)
         return self
 
     def __exit__(self, *exc):

@@ -1219,6 +1219,11 @@ def validate_dict(
         raise ConfigError(validation_message(source, e, field_blamer(source, layers))) from None
     except RecursionError:
         raise ConfigError(f"{source}: document nested too deeply") from None
+    except BaseException as e:  # a plug-in's Options validator ran: what it raised is its own bug
+        from igps_cli.strategies.foreign import raise_for_plugin
+
+        raise_for_plugin(e, "its Options' validator")
+        raise
 
 
 def deep_merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:

@@ -32,6 +32,23 @@ def bug_line(e: BaseException, whose: str, where: str | None) -> str:
     return f"{type(e).__name__}: {first_line(str(e))} (a bug in {said})"
 
 
+class PluginAbort(Exception):  # noqa: N818 - named for what the plug-in did, as Interrupted is
+    """Plug-in code raised what is no ``Exception``: ``SystemExit``, ``KeyboardInterrupt``, ``GeneratorExit``.
+
+    Raised in its place where igps called the plug-in, so that it fails the run as the plug-in's bug (exit 3,
+    ``whose`` naming it) instead of ending the process as if igps had finished (``sys.exit(0)``: exit 0, no
+    output), passing for a Ctrl-C, or taking a sweep's finished results with it. Not an ``IgpsError``:
+    nothing in the scenario can fix it.
+    """
+
+    def __init__(self, message: str, whose: str) -> None:
+        super().__init__(message, whose)  # both, so that it pickles across processes
+        self.whose = whose
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
 class IgpsError(Exception):
     """Base class of every error igps reports to a user."""
 

@@ -53,6 +53,7 @@ from igps_cli.schema import N_JOINTS
 from igps_cli.sensors import ENCODER, IGPS, EncoderReading, PoseTracker, make_sensors, tick_ns
 from igps_cli.signals import Interrupted, check_stop
 from igps_cli.strategies import LogSink, Move, Strategy, StrategyContext, Tick, strategy_class
+from igps_cli.strategies.foreign import PluginStrategy, is_plugin
 from igps_cli.summary import Expectation, ScoringFacts, SensorCounts, Summary, TrajectoryFacts
 from igps_cli.trajectory import (
     CartesianPath,
@@ -221,7 +222,12 @@ class Simulation:
         )
         # A factory (tune-kf --measure-r records the sensors through one) instead of the scenario's own.
         factory = strategy_factory or strategy_class(cfg.strategy)
-        strategy = factory(ctx, cfg.strategy_options())
+        if is_plugin(factory):  # code igps cannot trust to return, to keep stdout clean or to stay in bounds
+            strategy: Strategy | PluginStrategy = PluginStrategy.build(
+                factory, cfg.strategy, ctx, cfg.strategy_options()
+            )
+        else:
+            strategy = factory(ctx, cfg.strategy_options())
         self.strategy = strategy
         self.estimation = (
             EstimationStage(C.with_strategy_kf(cfg), self.ik, physics_hz, self.cpt, recorder)
@@ -252,6 +258,8 @@ class Simulation:
         self.peak_velocity = np.zeros(6)
         self.planners: list[str] = []
         self.path_length_rad = 0.0
+        #: the counters as the run ended (``sensor_counts``)
+        self._final_counts: dict[str, int] | None = None
 
     # ---------------------------------------------------------------------------------- set-up
     def close(self) -> None:
@@ -455,8 +463,10 @@ class Simulation:
             q_cmd_end = traj.q[-1]
             self.hold(q_cmd_end, self.strategy.settle_s, scored="motion", reference=corrected.reference)
             if move.target is not None:
-                self.measure_target(corrected)
+                # The target the move was given, not the one goal() returned: the user's, as the path is.
+                self.measure_target(move)
             self.strategy.after_move(corrected, self.k)
+        self._final_counts = self._read_counts(best_effort=False)
         if not self.trace.p_true:
             raise PlanningError("the scenario has no motion (no targets or waypoints)")
         path = polyline(np.array([T[:3, 3] for T in reference]))
@@ -782,12 +792,35 @@ class Simulation:
         self.k = k + self.cpt
 
     def sensor_counts(self) -> dict[str, int]:
-        """Every sensor's counters, then the strategy's and the estimation's, for summary.json."""
+        """Every sensor's counters, then the strategy's and the estimation's, for summary.json.
+
+        Read when the motion has ended (``run``), where a strategy whose ``counts()`` fails fails the run as
+        any of its hooks does; a run that stopped earlier has them as far as they can be read.
+        """
+        if self._final_counts is not None:
+            return self._final_counts
+        return self._read_counts(best_effort=True)
+
+    def _read_counts(self, *, best_effort: bool) -> dict[str, int]:
         out: dict[str, int] = {}
         for sensor in self.sensors.values():
             out.update(sensor.counts())
-        out.update(self.strategy.counts())
-        out.update(self.estimation.counts() if self.estimation is not None else {"ik_failures": 0})
+        estimation = self.estimation.counts() if self.estimation is not None else {"ik_failures": 0}
+        try:
+            mine = self.strategy.counts()
+            taken = sorted(set(mine) & (set(out) | set(estimation)))
+            if taken:
+                # It would overwrite igps's own count of what the sensors and the filter did.
+                raise SimulationError(
+                    f"strategy {self.cfg.strategy}: its counts() names igps's own counters "
+                    f"({', '.join(taken)}); give its counters names of their own"
+                )
+        except Exception:
+            if not best_effort:
+                raise
+            mine = {}  # a run that failed already: its own error is what summary.json says
+        out.update(mine)
+        out.update(estimation)
         return out
 
     def scoring_facts(self) -> ScoringFacts | None:

@@ -43,23 +43,79 @@ def raise_interrupted(signum: int, frame: object) -> None:
     raise Interrupted(signum)
 
 
+#: the thread running a plug-in's code now (its ``threading.get_ident()``), 0 in igps's own (``plugin_zone``)
+_IN_PLUGIN = [0]
+
+
 def request_stop(signum: int, frame: object) -> None:
     """Signal handler for processes that simulate: note the signal, stop at the next control tick.
 
     Raising inside the handler could land in the middle of writing a log record and leave a chunk half
     written; the loop checks this flag at a safe point instead (every control tick, about 1 ms of wall time).
+    In a plug-in's code there is no such record to protect, and the plug-in may never return to the loop (a
+    ``time.sleep``, a busy loop): there the stop is raised at once, if it is this thread's (a handler runs on
+    the main thread; a Dask worker simulates on another, where the stop waits for the tick). Called as a
+    plain function from another thread (a watchdog), it only notes the stop.
     """
     _STOP_REQUESTED.append(int(signum))
+    if _IN_PLUGIN[0] and _IN_PLUGIN[0] == threading.get_ident():
+        raise Interrupted(signum)
+
+
+#: the signals a process that would not stop may get before it ends without its clean-up
+_FORCE_AFTER = 2
+
+
+def request_stop_or_force(signum: int, frame: object) -> None:
+    """``request_stop`` for the CLI's own simulating process, where a person may press Ctrl-C again.
+
+    The second stop signal that arrives before the first was acted on raises at once, wherever the process
+    is (igps's code may be blocked where no tick comes, or a plug-in swallowed the first stop); the third
+    ends the process at once, without its clean-up (the run folder's summary.json then still says
+    ``running``; the log reads up to its last chunk). Pool workers keep ``request_stop``: a signal sent to
+    the process group and the one their parent forwards are one stop, not two.
+    """
+    pending = len(_STOP_REQUESTED)
+    if pending >= _FORCE_AFTER:
+        name = signal.Signals(signum).name
+        os.write(2, f"error: interrupted ({name}) again; exiting without clean-up\n".encode())
+        os._exit(128 + int(signum))
+    request_stop(signum, frame)
+    if pending:
+        raise Interrupted(signum)
+
+
+def plugin_zone() -> list[int]:
+    """The flag ``request_stop`` reads: the ident of the thread that runs a plug-in's code now, else 0.
+
+    Its callers set it in a ``try`` and put the outer value back in its ``finally`` (a signal may raise
+    anywhere, a context manager's ``__enter__`` included, and the flag must never stay set); they call
+    ``check_stop`` on entering a plug-in's code, so that a stop noted just before is not left waiting for a
+    tick that a blocked plug-in never reaches.
+    """
+    return _IN_PLUGIN
+
+
+def stop_acted_on() -> None:
+    """Forget the stops noted so far: the ``Interrupted`` that stops for them is on its way up.
+
+    For a stop raised inside a plug-in's code (``request_stop``): noted as well, in case the raise lands
+    where Python swallows exceptions, it would otherwise count as a second signal during the clean-up.
+    """
+    _STOP_REQUESTED.clear()
 
 
 @contextmanager
 def simulating_signals():
-    """While this process simulates, a signal that would raise at once is noted for the next tick instead."""
+    """While this process simulates, a signal that would raise at once is noted for the next tick instead.
+
+    Only the CLI's own process has ``raise_interrupted`` installed, so it gets ``request_stop_or_force``.
+    """
     swapped = {}
     if threading.current_thread() is threading.main_thread():
         for sig in STOP_SIGNALS:
             if signal.getsignal(sig) is raise_interrupted:
-                swapped[sig] = signal.signal(sig, request_stop)
+                swapped[sig] = signal.signal(sig, request_stop_or_force)
     try:
         yield
     finally:

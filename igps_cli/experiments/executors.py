@@ -24,6 +24,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import Literal
 
@@ -282,11 +283,13 @@ class LocalExecutor:
     which job killed it) only the jobs in flight are charged an attempt; each is run again in a fresh pool
     up to ``retries`` times, then reported as a lost run. With one worker, jobs run in this process.
     Workers come from ``pool_context()``; when the consumer stops (an interrupt), pending jobs are cancelled
-    and the running ones get SIGTERM, so each finalizes its log and marks its run folder interrupted.
+    and the running ones get SIGTERM, so each finalizes its log and marks its run folder interrupted; one that
+    has not ended within ``stop_grace_s`` (a plug-in that swallows the stop, a second signal) is killed.
     """
 
     jobs: int | None = None
     retries: int = 2
+    stop_grace_s: float = 10.0
 
     def in_process(self, n_jobs: int, workers: int) -> bool:
         """Whether ``n_jobs`` jobs given ``workers`` run in this process (one worker, or one job)."""
@@ -343,10 +346,32 @@ class LocalExecutor:
                 except BaseException:
                     for f in running:
                         f.cancel()
-                    for proc in list(getattr(pool, "_processes", {}).values()):  # no public API for them
-                        if proc.is_alive():
-                            os.kill(proc.pid, signal.SIGTERM)
+                    processes = list(getattr(pool, "_processes", {}).values())  # no public API for them
+                    _stop_workers(list(running), processes, self.stop_grace_s)
                     raise
+
+
+def _stop_workers(runs: list[Future], processes: list[BaseProcess], grace_s: float) -> None:
+    """SIGTERM every worker: each stops its run (at a control tick, or at once in a plug-in's code).
+
+    Then wait for those runs to report back, for ``grace_s`` at most, and kill every worker still alive if
+    one has not: the pool's own shutdown would wait for it without end, and a worker whose plug-in swallows
+    the stop would keep the command from ever exiting. A second signal meanwhile ends the wait at once.
+    """
+    from igps_cli.signals import Interrupted
+
+    for proc in processes:
+        if proc.is_alive():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(proc.pid, signal.SIGTERM)
+    with contextlib.suppress(Interrupted):
+        wait(runs, timeout=grace_s)
+    if all(f.done() for f in runs):
+        return
+    for proc in processes:
+        if proc.is_alive():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(proc.pid, signal.SIGKILL)
 
 
 #: The default executor: a local process pool over all cores (frozen, so one instance serves every caller).

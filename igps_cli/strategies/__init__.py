@@ -133,6 +133,10 @@ def culprit(e: BaseException) -> str:
     plug-ins already loaded are considered (the registry is never loaded here just to name one). Here, not
     in the CLI, because a sweep's worker must name it too: the parent only ever sees the error's text.
     """
+    from igps_cli.errors import PluginAbort
+
+    if isinstance(e, PluginAbort):  # raised by igps in the plug-in's place: it says whose it is
+        return e.whose
     if registry.cache_info().currsize == 0:
         return "igps"
     plugins = [

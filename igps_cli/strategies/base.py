@@ -11,7 +11,10 @@ nothing behaves exactly like ``none``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from threading import get_ident
 from typing import TYPE_CHECKING, ClassVar
+
+from igps_cli.signals import check_stop, plugin_zone, stop_requested
 
 if TYPE_CHECKING:
     import numpy as np
@@ -43,6 +46,8 @@ class LogSink:
 
     def __init__(self, recorder) -> None:
         self._rec = recorder
+        #: the thread that runs the simulation: the log is written from its hooks, never from another thread
+        self._thread = get_ident()
         #: when the first correction that changes anything was logged (the scored window must include it)
         self.first_correction_ns: int | None = None
 
@@ -52,7 +57,7 @@ class LogSink:
 
         if topic == self.CORRECTION and self.first_correction_ns is None and any(q != 0.0):
             self.first_correction_ns = stamp_ns
-        self._rec.joint_state(topic, stamp_ns, stamp_ns, JOINT_NAMES, q)
+        self._write(self._rec.joint_state, topic, stamp_ns, stamp_ns, JOINT_NAMES, q)
 
     def pose(self, topic: str, stamp_ns: int, T: np.ndarray) -> None:
         """A 4x4 pose in the base frame as geometry_msgs/PoseStamped."""
@@ -61,7 +66,30 @@ class LogSink:
         moved = T[:3, 3].any() or (T[:3, :3] != [[1, 0, 0], [0, 1, 0], [0, 0, 1]]).any()
         if topic == self.CORRECTION and self.first_correction_ns is None and moved:
             self.first_correction_ns = stamp_ns
-        self._rec.pose(topic, stamp_ns, stamp_ns, "base", T[:3, 3], quat_from_matrix(T[:3, :3]))
+        self._write(self._rec.pose, topic, stamp_ns, stamp_ns, "base", T[:3, 3], quat_from_matrix(T[:3, :3]))
+
+    def _write(self, record, *args) -> None:
+        """Write a log record as igps's own code, even when a plug-in's hook called the sink.
+
+        A stop signal raises at once in a plug-in's code (``signals.request_stop``), and a record cut in
+        half could leave the log's open chunk unreadable: while it is written a stop waits, as in igps's
+        code, and is acted on as soon as the plug-in's code resumes. The recorder is not thread-safe: a
+        record from a thread of the strategy's own, written beside the simulation's, could break the log.
+        """
+        if get_ident() != self._thread:
+            raise RuntimeError(
+                "a strategy's log sink was called from a thread of its own: log from its hooks, which the "
+                "simulation's thread calls (the log is written by that thread alone)"
+            )
+        zone = plugin_zone()
+        outer = zone[0]
+        try:
+            zone[0] = 0
+            record(*args)
+        finally:
+            zone[0] = outer
+        if outer and stop_requested():
+            check_stop()
 
 
 @dataclass(frozen=True)
