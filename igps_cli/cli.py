@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -325,10 +325,50 @@ def _command(interrupted: str = "stopped"):
 
 
 @contextmanager
-def _running(show: bool, label: str, total: int | None = None, *, simulating: bool = False):
-    """The signal guard and the progress bar around the work; yields the bar's callback (None when hidden)."""
-    with _SignalGuard(simulating=simulating), _progress(show, label, total) as callback:
+def _running(
+    show: bool, label: str, total: int | None = None, *, simulating: bool = False, json_: bool = False
+):
+    """The signal guard and the progress bar around the work; yields the bar's callback (None when hidden).
+
+    With ``json_`` the work's own writes to stdout go to stderr (``_stdout_for_json``).
+    """
+    with (
+        _SignalGuard(simulating=simulating),
+        _stdout_for_json(json_),
+        _progress(show, label, total) as callback,
+    ):
         yield callback
+
+
+@contextmanager
+def _stdout_for_json(json_: bool):
+    """With ``--json``, file descriptor 1 is stderr while the work runs: stdout holds the JSON alone.
+
+    A plug-in's print from a thread, its ``os.write(1, ...)`` or a C library's printf would otherwise land
+    before the JSON (what a hook prints from this thread goes to stderr anyway, ``strategies.foreign``).
+    Python's and libc's buffers are flushed before stdout is put back, or what they hold would follow.
+    """
+    if not json_:
+        yield
+        return
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+        os.dup2(2, 1)
+    except (OSError, ValueError):  # no stdout at all: nothing to protect
+        yield
+        return
+    try:
+        yield
+    finally:
+        import ctypes
+
+        with suppress(OSError, ValueError):
+            sys.stdout.flush()
+        with suppress(OSError, AttributeError):
+            ctypes.CDLL(None).fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 @app.command()
@@ -349,7 +389,7 @@ def run(
         from igps_cli.runner import run_scenario  # after the scenario is checked: bad input is told fast
 
         label = f"{cfg.name} ({cfg.strategy})"
-        with _running(_show(quiet, json_), label, simulating=True) as tick:
+        with _running(_show(quiet, json_), label, simulating=True, json_=json_) as tick:
             try:
                 result = run_scenario(cfg, out_dir=out, progress=tick, source=str(scenario))
             except BaseException as e:
@@ -474,7 +514,7 @@ def compare(
         if calibrated is not None:
             experiments.calibrated_model(calibrated)  # refused before anything runs
         n_runs = experiments.count_runs(names, seeds, calibrated is not None)
-        with _running(_show(quiet, json_), "runs", n_runs) as advance:
+        with _running(_show(quiet, json_), "runs", n_runs, json_=json_) as advance:
             result = experiments.compare(
                 cfg,
                 strategies=names,
@@ -530,7 +570,7 @@ def _compare_sensors(
 
         names = C.option_list(strategies, "--strategies") if strategies is not None else None
         total = experiments.count_runs(names, seeds) * len(picked)
-        with _running(_show(quiet, json_), "runs", total) as advance:
+        with _running(_show(quiet, json_), "runs", total, json_=json_) as advance:
             result = experiments.compare_sensors(
                 cfg,
                 picked,
@@ -615,7 +655,7 @@ def batch(
         plan = B.plan_batch(paths, matrix=grid, overrides=_overrides(set_))
         # before any run, not after all of them: no report may overwrite an input or a record of the batch
         B.check_reports(plan, out_dir=out, matrix_file=matrix, junit=junit, markdown=markdown)
-        with _running(_show(quiet, json_), "runs", len(plan)) as advance:
+        with _running(_show(quiet, json_), "runs", len(plan), json_=json_) as advance:
             result = B.run_batch(
                 plan, out_dir=out, jobs=jobs, execute=execute, resume=resume, on_result=advance
             )
@@ -899,7 +939,7 @@ def budget(
 
         picked = B.pick_sources(C.option_list(sources, "--sources") if sources is not None else None)
         n_runs = len(B.plan(cfg, picked, str(scenario))) * seeds  # refusals name the file
-        with _running(_show(quiet, json_), "runs", n_runs) as advance:
+        with _running(_show(quiet, json_), "runs", n_runs, json_=json_) as advance:
             try:
                 result = B.run_budget(
                     cfg,

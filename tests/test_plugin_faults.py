@@ -8,6 +8,7 @@ metadata on ``PYTHONPATH`` (``test_plugins.make_site``): exit codes, signals and
 - one that blocks (``time.sleep``, a busy loop): every stop signal ends the run within seconds, marked
   interrupted, its log finalised; in ``compare``'s and ``budget``'s pool workers too;
 - one whose ``goal()`` returns NaN poses, or whose hooks return what igps cannot use: named;
+- one that prints (``print``, ``os.write(1, ...)``): ``--json``'s stdout still parses;
 - the hostile rest: a stop it swallows, an input it writes to, counters that would overwrite igps's.
 """
 
@@ -96,6 +97,23 @@ class NanGoal(Strategy):
         return replace(move, poses=[T * np.nan for T in move.poses])
 
 
+class Chatty(Strategy):
+    """Prints from its hook, and writes to file descriptor 1 from a thread of its own."""
+
+    def __init__(self, ctx, options=None):
+        super().__init__(ctx, options)
+        def chatter():
+            while True:
+                os.write(1, b"chatter from a thread\\n")
+                time.sleep(0.02)
+        threading.Thread(target=chatter, daemon=True).start()
+
+    def setpoint(self, tick, q_d, qd_d):
+        if tick.index % 20 == 0:
+            print("hello from setpoint")
+        return q_d, qd_d
+
+
 class NoMoves(Strategy):
     def moves(self, q_start, poses):
         return None
@@ -134,6 +152,7 @@ ENTRY_POINTS = "\n".join(
         "spinner": "Spinner",
         "swallower": "Swallower",
         "nan_goal": "NanGoal",
+        "chatty": "Chatty",
         "no_moves": "NoMoves",
         "in_place": "InPlace",
         "impostor": "Impostor",
@@ -312,7 +331,7 @@ def test_a_blocked_plugin_in_compare_and_budget_workers_is_stopped(faulty_site, 
     assert "interrupted (SIGTERM)" in err, err
 
 
-# ------------------------------------------------------------------------------- what it returns
+# ------------------------------------------------------------------------- what it returns, prints
 def test_a_goal_with_nan_poses_is_the_plugins_not_igps(faulty_site, tmp_path):
     """Before: 'internal error: ValueError: cannot convert float NaN to integer (a bug in igps; ...)', from
     deep inside the Cartesian interpolation."""
@@ -326,6 +345,32 @@ def test_a_goal_with_nan_poses_is_the_plugins_not_igps(faulty_site, tmp_path):
         f"error: {scenario}: strategy nan_goal (igps_faulty:NanGoal) returned a move from goal() for "
         "move 1 whose poses are not finite 4x4 transforms (NaN?)"
     ), line
+
+
+def test_what_a_plugin_prints_leaves_json_on_stdout(faulty_site, tmp_path):
+    """Before: its lines came before the JSON on stdout, and ``json.loads`` failed: ``run --json`` in the
+    CLI's own process, ``compare --json`` from its pool workers."""
+    scenario = write_yaml(tmp_path / "s.yaml", TINY)
+    r = igps(
+        faulty_site,
+        "run",
+        str(scenario),
+        "--strategy",
+        "chatty",
+        "--json",
+        "--quiet",
+        "--out",
+        "o",
+        cwd=tmp_path,
+    )
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["strategy"] == "chatty"
+    assert "hello from setpoint" in r.stderr and "chatter from a thread" in r.stderr
+    args = ["--strategies", "none,chatty", "--json", "--quiet", "--out", "c", "--jobs", "2"]
+    r = igps(faulty_site, "compare", str(scenario), *args, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert [row["strategy"] for row in json.loads(r.stdout)["rows"]] == ["none", "chatty"]
+    assert "hello from setpoint" in r.stderr and "chatter from a thread" in r.stderr
 
 
 # ------------------------------------------------------------------------------- the hostile rest

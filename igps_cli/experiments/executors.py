@@ -17,6 +17,7 @@ import logging
 import os
 import secrets
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -117,12 +118,24 @@ def _worker_init(parent_pid: int) -> None:
     """
     from igps_cli.signals import STOP_SIGNALS, request_stop, set_parent_death_signal
 
+    _stdout_to_stderr()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for sig in STOP_SIGNALS:
         if sig != signal.SIGINT:
             signal.signal(sig, request_stop)
     set_parent_death_signal(signal.SIGTERM)
     threading.Thread(target=_watch_parent, args=(parent_pid,), name="igps-parent-watch", daemon=True).start()
+
+
+def _stdout_to_stderr() -> None:
+    """A worker's file descriptor 1 is its stderr: the parent's stdout is the command's (its ``--json``).
+
+    A worker never writes to stdout itself; what a plug-in prints, from a thread or from C as well, would
+    otherwise land in the middle of the parent's JSON (the pool's workers share the parent's stdout).
+    """
+    with contextlib.suppress(OSError, ValueError):  # no fd 2, or stdout already closed: nothing to protect
+        sys.stdout.flush()
+        os.dup2(2, 1)
 
 
 #: held while a worker runs a job, so the watchdog lets a stopped run finish its summary before exiting
@@ -170,6 +183,8 @@ def _dask_worker_setup() -> None:
     loop, the run writes its summary, and only then does the worker exit.
     """
     from igps_cli.signals import STOP_SIGNALS, request_stop
+
+    _stdout_to_stderr()
 
     def stop(signum: int, frame: object) -> None:
         _ORPHANED.set()  # no queued run starts after this one

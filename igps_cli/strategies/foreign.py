@@ -1,10 +1,11 @@
-"""A plug-in's strategy as the runner calls it: a stop ends it at once, its slips are its own.
+"""A plug-in's strategy as the runner calls it: a stop ends it, it prints to stderr, its slips are its own.
 
 igps's own strategies are called directly. A strategy from another package is code igps neither wrote nor
 can trust to return, so every call into it goes through :class:`PluginStrategy`, which
 
 - marks the call as plug-in code (``signals.plugin_zone``): a stop signal raises right there, ending a
   ``time.sleep`` or a busy loop, instead of waiting for a control tick the plug-in never gives back;
+- sends what it prints to stderr, so that ``--json`` keeps stdout for the JSON;
 - hands it read-only views of the arrays it is given, so that an in-place ``q_d += c`` is an error in the
   plug-in instead of a silent drift of igps's own trajectory;
 - turns what only a process's owner may raise (``SystemExit``, ``KeyboardInterrupt`` under igps's own
@@ -16,6 +17,7 @@ can trust to return, so every call into it goes through :class:`PluginStrategy`,
 from __future__ import annotations
 
 import signal
+import sys
 from dataclasses import dataclass, replace
 from threading import get_ident
 from typing import TYPE_CHECKING, Any
@@ -93,14 +95,16 @@ def raise_for_plugin(e: BaseException, what: str) -> None:
 
 
 def call_plugin(fn: Callable[..., Any], what: str, whose: str, *args: Any) -> Any:
-    """``fn(*args)`` as plug-in code: stoppable at once, its BaseExceptions its bugs.
+    """``fn(*args)`` as plug-in code: stoppable at once, printing to stderr, its BaseExceptions its bugs.
 
-    The flag is set inside the ``try``: a signal may raise anywhere, and it may not stay set after the call.
+    The flag and ``sys.stdout`` are set inside the ``try``: a signal may raise anywhere, and neither may stay
+    changed after the call.
     """
     zone = plugin_zone()
-    outer = zone[0]
+    outer, stdout = zone[0], sys.stdout
     try:
         zone[0] = get_ident()
+        sys.stdout = sys.stderr
         if stop_requested():
             check_stop()  # noted in igps's code just before: the plug-in might never come back to a tick
         return fn(*args)
@@ -108,6 +112,7 @@ def call_plugin(fn: Callable[..., Any], what: str, whose: str, *args: Any) -> An
         raise_instead(e, what, whose)
         raise
     finally:
+        sys.stdout = stdout
         zone[0] = outer
 
 
