@@ -322,6 +322,31 @@ def _command(interrupted: str = "stopped"):
         raise _fail(f"{len(e.problems)} problem(s) in the batch; nothing was run") from None
     except IgpsError as e:
         raise _fail(str(e)) from None
+    finally:
+        _warn_of_unusable_plugins()
+
+
+def _warn_of_unusable_plugins() -> None:
+    """One ``warning:`` line per installed plug-in strategy igps cannot use, unless the command asked for it.
+
+    A command that asked for one failed naming it, which says it all; for any other the warning is the only
+    word of it (the command itself ran without it). Said as the command's work ends, once per process.
+    """
+    if "igps_cli.strategies" not in sys.modules:  # nothing looked at the plug-ins
+        return
+    from igps_cli.strategies import unusable_unasked
+
+    for name, why in unusable_unasked().items():
+        _warn(f"{why}; strategy '{name}' left out")
+
+
+def _warn(message: str) -> None:
+    """A ``warning:`` line on stderr (plain text into a pipe, as ``_fail``'s error line)."""
+    if sys.stderr.isatty():
+        err_console.print(f"[yellow]warning:[/] {escape(message)}", highlight=False, soft_wrap=True)
+    else:
+        sys.stderr.write(f"warning: {message}\n")
+        sys.stderr.flush()
 
 
 @contextmanager

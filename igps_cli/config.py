@@ -783,10 +783,10 @@ class _ScenarioHead(_Model):
     @field_validator("strategy")
     @classmethod
     def _known_strategy(cls, v: str) -> str:
-        from igps_cli.strategies import BUILTIN, registry
+        from igps_cli.strategies import BUILTIN, registry, unknown_strategy
 
         if v not in BUILTIN and v not in registry():  # installed plug-ins are looked up only when needed
-            raise ValueError(f"unknown strategy '{v}' (choose from {', '.join(registry())})")
+            raise ValueError(unknown_strategy(v))
         return v
 
     @model_validator(mode="after")
@@ -1213,8 +1213,10 @@ def validate_dict(
     ``layers`` (from :func:`read_scenario_layers`, the child first) name the file of an ``extends`` chain
     that holds a wrong field, instead of the file the chain started from.
     """
+    model = scenario_model(data)
+    _refuse_unusable_plugins(data, source, layers)
     try:
-        return scenario_model(data).model_validate(data)
+        return model.model_validate(data)
     except ValidationError as e:
         raise ConfigError(validation_message(source, e, field_blamer(source, layers))) from None
     except RecursionError:
@@ -1224,6 +1226,26 @@ def validate_dict(
 
         raise_for_plugin(e, "its Options' validator")
         raise
+
+
+def _refuse_unusable_plugins(data: Any, source: str, layers: list[tuple[str, dict[str, Any]]] | None) -> None:
+    """A scenario that names an installed plug-in igps cannot use, as its strategy or a section: why, once.
+
+    Validation would say ``unknown key`` of its section besides, which only follows from the plug-in's own
+    failure (``strategies.unusable``).
+    """
+    from igps_cli.strategies import BUILTIN, unknown_strategy, unusable
+
+    if not isinstance(data, Mapping):
+        return
+    if data.get("strategy", "none") in BUILTIN and all(key in ScenarioConfig.model_fields for key in data):
+        return  # names no plug-in: the installed ones are not even looked up (``scenario_model``)
+    if not unusable():
+        return
+    named = [("strategy", data.get("strategy")), *((key, key) for key in data)]
+    for field, name in named:
+        if isinstance(name, str) and name in unusable():
+            raise ConfigError(f"{field_namer(source, layers)(field)}: {unknown_strategy(name)}")
 
 
 def deep_merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:

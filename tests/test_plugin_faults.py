@@ -9,6 +9,7 @@ metadata on ``PYTHONPATH`` (``test_plugins.make_site``): exit codes, signals and
   interrupted, its log finalised; in ``compare``'s and ``budget``'s pool workers too;
 - one whose ``goal()`` returns NaN poses, or whose hooks return what igps cannot use: named;
 - one that prints (``print``, ``os.write(1, ...)``): ``--json``'s stdout still parses;
+- a plug-in package that does not import: the built-in strategies still work, with one warning;
 - the hostile rest: a stop it swallows, an input it writes to, counters that would overwrite igps's.
 """
 
@@ -371,6 +372,38 @@ def test_what_a_plugin_prints_leaves_json_on_stdout(faulty_site, tmp_path):
     assert r.returncode == 0, r.stderr
     assert [row["strategy"] for row in json.loads(r.stdout)["rows"]] == ["none", "chatty"]
     assert "hello from setpoint" in r.stderr and "chatter from a thread" in r.stderr
+
+
+# --------------------------------------------------------------------- a plug-in that does not load
+BROKEN = {
+    "gone": ("igps_gone", "import igps_no_such_module\n", "No module named 'igps_no_such_module'"),
+    "quits": ("igps_quits", "import sys\nsys.exit(0)\n", "SystemExit: 0"),
+}
+
+
+def test_a_broken_plugin_package_leaves_the_builtin_strategies_usable(tmp_path):
+    """Before: ``compare --strategies none`` and ``igps schema`` exited 2 for a plug-in that does not import
+    (one that calls sys.exit at import: exit 0, nothing done), whichever strategies were asked for."""
+    site = tmp_path / "site"
+    for name, (package, code, _) in BROKEN.items():
+        make_site(site, package, code, f"{name} = {package}:X")
+    scenario = write_yaml(tmp_path / "s.yaml", TINY)
+    args = ["--strategies", "none", "--json", "--quiet", "--out", "c", "--jobs", "1"]
+    r = igps(site, "compare", str(scenario), *args, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert [row["strategy"] for row in json.loads(r.stdout)["rows"]] == ["none"]
+    warnings = r.stderr.strip().splitlines()
+    assert len(warnings) == 2, warnings  # one each, once
+    for line, (name, (package, _, error)) in zip(warnings, sorted(BROKEN.items()), strict=True):
+        assert line.startswith(f"warning: entry point '{name} = {package}:X' (package {package} 0.1, "), line
+        assert error in line and line.endswith(f"; strategy '{name}' left out"), line
+    # a command that asks for one fails, naming it and why, in one line
+    r = igps(site, "run", str(scenario), "--strategy", "quits", "--out", "o", cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    (line, warning) = r.stderr.strip().splitlines()
+    assert "the plug-in strategy 'quits' cannot be used: entry point 'quits = igps_quits:X'" in line, line
+    assert "cannot load (SystemExit: 0)" in line, line
+    assert warning.startswith("warning: entry point 'gone = igps_gone:X'"), warning  # the other one
 
 
 # ------------------------------------------------------------------------------- the hostile rest

@@ -297,16 +297,22 @@ def test_a_plugin_whose_options_cannot_validate_its_section_is_refused_by_name(t
     assert f"entry point '{entry}'" in line and says in line, line
 
 
-def test_schema_with_a_plugin_that_fails_to_import_names_it_and_exits_2(tmp_path):
-    """Before: ``igps schema`` let the registry's ConfigError escape (exit 3, 'internal error')."""
+def test_schema_with_a_plugin_that_fails_to_import_warns_and_prints_the_rest(tmp_path):
+    """Before: ``igps schema`` exited 2 (earlier 3) for a plug-in package that does not import: one broken
+    third-party package took the schema of every built-in strategy with it."""
     site = make_site(
         tmp_path / "site", "igps_unimportable", "import igps_no_such_module\n", "gone = igps_unimportable:X"
     )
     r = igps(site, "schema", cwd=tmp_path)
-    assert r.returncode == 2, r.stderr
+    assert r.returncode == 0, r.stderr
     (line,) = r.stderr.strip().splitlines()
-    assert line.startswith("error: entry point 'gone = igps_unimportable:X'") and "cannot load" in line, line
-    assert r.stdout == ""
+    assert line == (
+        "warning: entry point 'gone = igps_unimportable:X' (package igps_unimportable 0.1, group "
+        "igps.strategies): cannot load (ModuleNotFoundError: No module named 'igps_no_such_module'); "
+        "strategy 'gone' left out"
+    ), line
+    properties = json.loads(r.stdout)["properties"]
+    assert "joint_traj" in properties and "gone" not in properties
 
 
 # ------------------------------------------------------------------ a plug-in's bug inside a sweep

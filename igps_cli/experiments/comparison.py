@@ -14,7 +14,7 @@ from igps_cli.experiments.executors import LOCAL, Job, JobResult
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import LOG_NAME, MIN_FREE_BYTES, create_unique_folder, write_json
-from igps_cli.strategies import registry
+from igps_cli.strategies import registry, unknown_strategy
 
 # --------------------------------------------------------------------------------------- compare
 
@@ -131,7 +131,7 @@ def _strategies(asked: list[str] | None) -> tuple[list[str], list[str]]:
         raise C.ConfigError(f"--strategies: {', '.join(twice)} listed twice (each strategy runs once)")
     for s in strategies:
         if s not in known:
-            raise C.ConfigError(f"--strategies: unknown strategy '{s}' (choose from {', '.join(known)})")
+            raise C.ConfigError(f"--strategies: {unknown_strategy(s)}")
     return strategies, strategies if "none" in strategies else ["none", *strategies]
 
 

@@ -13,10 +13,13 @@ section of its name, validated by its ``Options`` model.
 from __future__ import annotations
 
 import functools
+import logging
+import sys
 import traceback
 from importlib import metadata
 
 from igps_cli.errors import ConfigError, first_line
+from igps_cli.signals import Interrupted
 from igps_cli.strategies.base import LogSink, Move, Strategy, StrategyContext, Tick, build_moves
 from igps_cli.strategies.joint_loop import JointLoop
 from igps_cli.strategies.joint_traj import JointTraj
@@ -47,32 +50,95 @@ __all__ = [
     "culprit",
     "registry",
     "strategy_class",
+    "unknown_strategy",
+    "unusable",
+    "unusable_unasked",
 ]
 
 
+#: where a plug-in that cannot be used is logged, for a library caller's logging configuration (nothing by
+#: default: a pool worker, whose parent has warned, stays quiet); the CLI warns itself (``unusable_unasked``)
+logger = logging.getLogger(__name__)
+logger.addHandler(logging.NullHandler())
+
+
 @functools.cache
+def _entry_points() -> tuple[dict[str, type[Strategy]], dict[str, str]]:
+    """The usable strategies, and why each entry point that cannot be used is left out (by its name)."""
+    out: dict[str, type[Strategy]] = dict(BUILTIN)
+    unusable: dict[str, str] = {}
+    for ep in sorted(metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        dist = getattr(ep, "dist", None)
+        package = f"package {dist.name} {dist.version}, " if dist is not None else ""
+        where = f"entry point '{ep.name} = {ep.value}' ({package}group {ENTRY_POINT_GROUP})"
+        try:
+            if ep.name in out or ep.name in RESERVED:
+                raise ConfigError(f"{where}: the name '{ep.name}' is already taken")
+            out[ep.name] = _load(ep, where)
+        except ConfigError as e:
+            if ep.name not in out:  # a taken name keeps its strategy: asking for it gets that one
+                unusable[ep.name] = str(e)
+            logger.warning("%s; strategy '%s' left out", e, ep.name)
+    return out, unusable
+
+
 def registry() -> dict[str, type[Strategy]]:
     """Every strategy: the built-in ones, then those that installed packages declare as entry points.
 
-    Raises:
-        ConfigError: an entry point that does not load, is not a Strategy subclass, has ``Options`` that
-            are not an ``InputModel`` with a default for every field, or takes a name that is already used
-            (a built-in strategy or a scenario section).
+    An entry point that cannot be used (it does not import, is not a Strategy subclass, has ``Options``
+    that are not an ``InputModel`` with a default for every field, or takes a name already used: a
+    built-in strategy or a scenario section) is left out, with a warning logged once: a broken plug-in
+    package must not break the commands that never ask for it. Asking for it by name is the error
+    (``unusable``, ``strategy_class``).
     """
-    out = dict(BUILTIN)
-    for ep in sorted(metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
-        where = f"entry point '{ep.name} = {ep.value}' (group {ENTRY_POINT_GROUP})"
-        if ep.name in out or ep.name in RESERVED:
-            raise ConfigError(f"{where}: the name '{ep.name}' is already taken")
-        try:
-            cls = ep.load()
-        except Exception as e:  # noqa: BLE001 - a broken plug-in must say so, not crash every command
-            raise ConfigError(f"{where}: cannot load ({type(e).__name__}: {e})") from None
-        if not (isinstance(cls, type) and issubclass(cls, Strategy)):
-            raise ConfigError(f"{where}: not a subclass of igps_cli.strategies.Strategy")
-        _check_options(cls, ep.name, where)
-        out[ep.name] = cls
+    return _entry_points()[0]
+
+
+def unusable() -> dict[str, str]:
+    """The installed entry points that could not be used, by name: why (the warning ``registry`` logged)."""
+    return _entry_points()[1]
+
+
+#: the unusable plug-ins a caller asked for by name (``unknown_strategy``), and those already warned of
+_ASKED: set[str] = set()
+_WARNED: set[str] = set()
+
+
+def unusable_unasked() -> dict[str, str]:
+    """The unusable plug-ins nothing asked for and not yet returned here: each warned of once per process.
+
+    One asked for by name has had its error (``unknown_strategy``) and needs no warning besides.
+    """
+    if _entry_points.cache_info().currsize == 0:
+        return {}
+    out = {n: why for n, why in unusable().items() if n not in _ASKED and n not in _WARNED}
+    _WARNED.update(out)
     return out
+
+
+def _load(ep: metadata.EntryPoint, where: str) -> type[Strategy]:
+    """The class an entry point names, checked; ConfigError naming the entry point otherwise.
+
+    Importing a plug-in runs its code: what it prints goes to stderr, and a ``SystemExit`` or another
+    ``BaseException`` it raises is its failure to load, not the end of igps. A ``KeyboardInterrupt`` is
+    one only while a real Ctrl-C cannot raise it (``foreign.sigint_may_be_real``).
+    """
+    from igps_cli.strategies.foreign import sigint_may_be_real
+
+    stdout = sys.stdout
+    try:
+        sys.stdout = sys.stderr
+        cls = ep.load()
+    except BaseException as e:  # noqa: BLE001 - a broken plug-in must say so, not crash every command
+        if isinstance(e, Interrupted) or (isinstance(e, KeyboardInterrupt) and sigint_may_be_real()):
+            raise  # a stop, not the plug-in's failure
+        raise ConfigError(f"{where}: cannot load ({type(e).__name__}: {first_line(str(e))})") from None
+    finally:
+        sys.stdout = stdout
+    if not (isinstance(cls, type) and issubclass(cls, Strategy)):
+        raise ConfigError(f"{where}: not a subclass of igps_cli.strategies.Strategy")
+    _check_options(cls, ep.name, where)
+    return cls
 
 
 def _check_options(cls: type[Strategy], name: str, where: str) -> None:
@@ -89,6 +155,7 @@ def _check_options(cls: type[Strategy], name: str, where: str) -> None:
     from pydantic import ValidationError
 
     from igps_cli.schema import InputModel
+    from igps_cli.strategies.foreign import sigint_may_be_real
 
     options = cls.Options
     if options is None:
@@ -108,20 +175,31 @@ def _check_options(cls: type[Strategy], name: str, where: str) -> None:
             f"{where}: its Options' defaults do not pass its own validation (a scenario without a "
             f"'{name}:' section uses them): {first_line(str(e.errors()[0]['msg']))}"
         ) from None
-    except Exception as e:  # a validator that raises something else: the plug-in's, said with its name
+    except BaseException as e:  # a validator that raises something else: the plug-in's, said with its name
+        if isinstance(e, Interrupted) or (isinstance(e, KeyboardInterrupt) and sigint_may_be_real()):
+            raise
         raise ConfigError(
             f"{where}: its Options() fails with {type(e).__name__}: {first_line(str(e))}"
         ) from None
 
 
 def strategy_class(name: str) -> type[Strategy]:
-    """The strategy registered as ``name``; ConfigError naming the known ones otherwise."""
+    """The strategy registered as ``name``; ConfigError naming the known ones (or why its plug-in is not)."""
     if name in BUILTIN:
         return BUILTIN[name]
     known = registry()
     if name not in known:
-        raise ConfigError(f"unknown strategy '{name}' (choose from {', '.join(known)})")
+        raise ConfigError(unknown_strategy(name))
     return known[name]
+
+
+def unknown_strategy(name: str) -> str:
+    """Why ``name`` is no strategy: its plug-in cannot be used (and why), or no such name is installed."""
+    why = unusable().get(name)
+    if why is not None:
+        _ASKED.add(name)
+        return f"the plug-in strategy '{name}' cannot be used: {why}"
+    return f"unknown strategy '{name}' (choose from {', '.join(registry())})"
 
 
 def culprit(e: BaseException) -> str:
@@ -137,7 +215,7 @@ def culprit(e: BaseException) -> str:
 
     if isinstance(e, PluginAbort):  # raised by igps in the plug-in's place: it says whose it is
         return e.whose
-    if registry.cache_info().currsize == 0:
+    if _entry_points.cache_info().currsize == 0:
         return "igps"
     plugins = [
         (name, cls)
