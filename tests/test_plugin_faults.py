@@ -10,7 +10,8 @@ metadata on ``PYTHONPATH`` (``test_plugins.make_site``): exit codes, signals and
 - one whose ``goal()`` returns NaN poses, or whose hooks return what igps cannot use: named;
 - one that prints (``print``, ``os.write(1, ...)``): ``--json``'s stdout still parses;
 - a plug-in package that does not import: the built-in strategies still work, with one warning;
-- the hostile rest: a stop it swallows, an input it writes to, counters that would overwrite igps's.
+- the hostile rest: ``os._exit`` in a pool worker, a stop it swallows, an input it writes to, counters
+  that would overwrite igps's.
 """
 
 from __future__ import annotations
@@ -115,6 +116,11 @@ class Chatty(Strategy):
         return q_d, qd_d
 
 
+class Exiter(Strategy):
+    def setpoint(self, tick, q_d, qd_d):
+        os._exit(7)
+
+
 class NoMoves(Strategy):
     def moves(self, q_start, poses):
         return None
@@ -154,6 +160,7 @@ ENTRY_POINTS = "\n".join(
         "swallower": "Swallower",
         "nan_goal": "NanGoal",
         "chatty": "Chatty",
+        "exiter": "Exiter",
         "no_moves": "NoMoves",
         "in_place": "InPlace",
         "impostor": "Impostor",
@@ -407,6 +414,22 @@ def test_a_broken_plugin_package_leaves_the_builtin_strategies_usable(tmp_path):
 
 
 # ------------------------------------------------------------------------------- the hostile rest
+def test_os_exit_in_a_pool_worker_fails_that_run_alone_and_says_how(faulty_site, tmp_path):
+    """Before: 'worker died while running this run (3 attempts; killed or out of memory?)', and the run
+    beside it, in the same pool each time it broke, could be lost the same way."""
+    scenario = write_yaml(tmp_path / "s.yaml", TINY)
+    args = ["--strategies", "none,exiter", "--json", "--quiet", "--out", "c", "--jobs", "2"]
+    r = igps(faulty_site, "compare", str(scenario), *args, cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    rows = {row["strategy"]: row for row in json.loads(r.stdout)["rows"]}
+    assert rows["none"]["runs"] == 1 and rows["exiter"]["runs"] == 0
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith(
+        "exiter failed: worker died while running this run (its process exited with code 7 mid-run: the "
+        "run's own code ended it (a plug-in's os._exit?); "
+    ), line
+
+
 def test_a_plugin_that_swallows_the_stop_ends_at_the_third_signal(faulty_site, tmp_path):
     """The first signal raises in its code, the second again; the third ends the process without clean-up."""
     scenario = write_yaml(tmp_path / "s.yaml", TINY)

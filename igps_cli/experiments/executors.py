@@ -294,12 +294,15 @@ def _lost(job: Job, why: str) -> JobResult:
 class LocalExecutor:
     """A local process pool that survives a worker's death.
 
-    At most ``workers`` jobs are in flight, so when a worker dies (the pool breaks, and Python cannot say
-    which job killed it) only the jobs in flight are charged an attempt; each is run again in a fresh pool
-    up to ``retries`` times, then reported as a lost run. With one worker, jobs run in this process.
-    Workers come from ``pool_context()``; when the consumer stops (an interrupt), pending jobs are cancelled
-    and the running ones get SIGTERM, so each finalizes its log and marks its run folder interrupted; one that
-    has not ended within ``stop_grace_s`` (a plug-in that swallows the stop, a second signal) is killed.
+    At most ``workers`` jobs are in flight. When a worker dies (the pool breaks, and Python cannot say which
+    job killed it), the jobs that were in flight together are each run again alone, in a pool of one: the
+    next death then names its job, which alone is charged an attempt. A job is run again up to ``retries``
+    times, then reported as a lost run, with how its process ended (an exit code of its own: its code
+    ended the process, e.g. a plug-in's ``os._exit``; a signal: killed, SIGKILL often the OOM killer).
+    With one worker, jobs run in this process. Workers come from ``pool_context()``; when the consumer stops
+    (an interrupt), pending jobs are cancelled and the running ones get SIGTERM, so each finalizes its log
+    and marks its run folder interrupted; one that has not ended within ``stop_grace_s`` (a plug-in that
+    swallows the stop, a second signal) is killed.
     """
 
     jobs: int | None = None
@@ -320,50 +323,79 @@ class LocalExecutor:
             return
         attempts = {j.key: 0 for j in jobs}
         todo = list(jobs)
-        while todo:
-            pool = ProcessPoolExecutor(
-                max_workers=n, mp_context=pool_context(), initializer=_worker_init, initargs=(os.getpid(),)
-            )
-            with pool:
-                queue = list(reversed(todo))
-                todo = []
-                running: dict[Future, Job] = {}
-                broken = False
-                try:
-                    while queue or running:
-                        while queue and len(running) < n and not broken:
-                            job = queue.pop()
-                            try:
-                                running[pool.submit(_pool_job, job)] = job
-                            except BrokenProcessPool:
-                                queue.append(job)
-                                broken = True
-                        if not running:
-                            break
-                        done, _ = wait(running, return_when=FIRST_COMPLETED)
-                        check_stop()
-                        for f in done:
-                            job = running.pop(f)
-                            try:
-                                yield f.result()
-                            except BrokenProcessPool:
-                                broken = True
-                                attempts[job.key] += 1
-                                if attempts[job.key] > self.retries:
-                                    yield _lost(
-                                        job,
-                                        f"worker died while running this run "
-                                        f"({attempts[job.key]} attempts; killed or out of memory?)",
-                                    )
-                                else:
-                                    todo.append(job)
-                    todo += list(reversed(queue))
-                except BaseException:
-                    for f in running:
-                        f.cancel()
-                    processes = list(getattr(pool, "_processes", {}).values())  # no public API for them
-                    _stop_workers(list(running), processes, self.stop_grace_s)
-                    raise
+        #: in flight together when a worker died: each runs alone next, so that a death names its job
+        suspects: list[Job] = []
+        while todo or suspects:
+            alone = bool(suspects)
+            batch, width = (suspects, 1) if alone else (todo, n)
+            died: list[Job] = []
+            left: list[Job] = []
+            processes: dict[int, BaseProcess] = {}
+            yield from self._round(batch, width, died, left, processes)
+            if alone:
+                suspects = left
+            else:
+                todo = left
+            if len(died) > 1:
+                suspects += died  # which of them killed its worker is not known: none is charged
+                continue
+            for job in died:
+                attempts[job.key] += 1
+                code = _exit_code(processes) if alone else None
+                # A process that exited by itself (no signal) did so in the run's own code: it would again.
+                if attempts[job.key] > self.retries or (code is not None and code >= 0):
+                    tries = f"{attempts[job.key]} attempt{'s' if attempts[job.key] > 1 else ''}"
+                    yield _lost(job, f"worker died while running this run ({_how_it_ended(code)}; {tries})")
+                else:
+                    suspects.append(job)
+
+    def _round(
+        self,
+        batch: list[Job],
+        width: int,
+        died: list[Job],
+        left: list[Job],
+        processes: dict[int, BaseProcess],
+    ) -> Iterator[JobResult]:
+        """Run ``batch`` on a fresh pool of ``width`` workers until it is done or breaks.
+
+        Fills ``died`` (the jobs in flight when a worker died), ``left`` (those never started) and
+        ``processes`` (every worker the pool started, for how a dead one ended).
+        """
+        pool = ProcessPoolExecutor(
+            max_workers=width, mp_context=pool_context(), initializer=_worker_init, initargs=(os.getpid(),)
+        )
+        with pool:
+            queue = list(reversed(batch))
+            running: dict[Future, Job] = {}
+            broken = False
+            try:
+                while queue or running:
+                    while queue and len(running) < width and not broken:
+                        job = queue.pop()
+                        try:
+                            running[pool.submit(_pool_job, job)] = job
+                        except BrokenProcessPool:
+                            queue.append(job)
+                            broken = True
+                        processes.update(getattr(pool, "_processes", None) or {})  # no public API for them
+                    if not running:
+                        break
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    check_stop()
+                    for f in done:
+                        job = running.pop(f)
+                        try:
+                            yield f.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            died.append(job)
+                left.extend(reversed(queue))
+            except BaseException:
+                for f in running:
+                    f.cancel()
+                _stop_workers(list(running), list(processes.values()), self.stop_grace_s)
+                raise
 
 
 def _stop_workers(runs: list[Future], processes: list[BaseProcess], grace_s: float) -> None:
@@ -387,6 +419,25 @@ def _stop_workers(runs: list[Future], processes: list[BaseProcess], grace_s: flo
         if proc.is_alive():
             with contextlib.suppress(ProcessLookupError):
                 os.kill(proc.pid, signal.SIGKILL)
+
+
+def _exit_code(processes: dict[int, BaseProcess]) -> int | None:
+    """The exit code of the lone worker of a pool of one that ended (negative: the signal that killed it)."""
+    codes = [p.exitcode for p in processes.values() if p.exitcode is not None]
+    return codes[-1] if codes else None
+
+
+def _how_it_ended(code: int | None) -> str:
+    """A dead worker's end in words: the signal that killed it, or the exit code its own code chose."""
+    if code is None:
+        return "killed or out of memory?"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        return f"killed by {name}" + (": out of memory?" if -code == signal.SIGKILL else "")
+    return f"its process exited with code {code} mid-run: the run's own code ended it (a plug-in's os._exit?)"
 
 
 #: The default executor: a local process pool over all cores (frozen, so one instance serves every caller).
