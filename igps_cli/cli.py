@@ -1175,22 +1175,32 @@ def main() -> None:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     _quiet_library_warnings()
     try:
-        if _pool_ahead(sys.argv[1:]):
-            from igps_cli.experiments.pool_server import start_worker_server
+        try:
+            if _pool_ahead(sys.argv[1:]):
+                from igps_cli.experiments.pool_server import start_worker_server
 
-            start_worker_server()
-        app()
-    except KeyboardInterrupt:  # Ctrl-C outside a command's guard (while importing, say): nothing to keep
-        err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)
-        sys.exit(130)
-    except Exception as e:
-        from igps_cli.strategies import culprit
+                start_worker_server()
+            app()
+        except KeyboardInterrupt:  # Ctrl-C outside a command's guard (while importing, say): nothing to keep
+            err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)
+            sys.exit(130)
+        except Exception as e:
+            from igps_cli.strategies import culprit
 
-        saved = _save_traceback(e)
-        where = f"traceback saved to {saved}" if saved else "the traceback could not be saved"
-        err_console.print(
-            f"[bold red]internal error:[/] {escape(bug_line(e, culprit(e), where))}",
-            highlight=False,
-            soft_wrap=True,
-        )
-        sys.exit(EXIT_INTERNAL)
+            saved = _save_traceback(e)
+            where = f"traceback saved to {saved}" if saved else "the traceback could not be saved"
+            err_console.print(
+                f"[bold red]internal error:[/] {escape(bug_line(e, culprit(e), where))}",
+                highlight=False,
+                soft_wrap=True,
+            )
+            sys.exit(EXIT_INTERNAL)
+    except SystemExit as e:
+        if "igps_cli.strategies" in sys.modules:
+            from igps_cli.strategies import plugins_loaded
+
+            if plugins_loaded():  # its threads may outlive the command
+                from igps_cli.strategies.foreign import exit_past_stray_threads
+
+                exit_past_stray_threads(e.code)
+        raise

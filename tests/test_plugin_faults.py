@@ -10,8 +10,8 @@ metadata on ``PYTHONPATH`` (``test_plugins.make_site``): exit codes, signals and
 - one whose ``goal()`` returns NaN poses, or whose hooks return what igps cannot use: named;
 - one that prints (``print``, ``os.write(1, ...)``): ``--json``'s stdout still parses;
 - a plug-in package that does not import: the built-in strategies still work, with one warning;
-- the hostile rest: ``os._exit`` in a pool worker, a stop it swallows, an input it writes to, counters
-  that would overwrite igps's.
+- the hostile rest: ``os._exit`` in a pool worker, a thread left running, a stop it swallows, an input it
+  writes to, counters that would overwrite igps's.
 """
 
 from __future__ import annotations
@@ -121,6 +121,14 @@ class Exiter(Strategy):
         os._exit(7)
 
 
+class Lingerer(Strategy):
+    """Starts a (non-daemon) thread that never ends."""
+
+    def __init__(self, ctx, options=None):
+        super().__init__(ctx, options)
+        threading.Thread(target=time.sleep, args=(1e6,), name="lingering", daemon=False).start()
+
+
 class NoMoves(Strategy):
     def moves(self, q_start, poses):
         return None
@@ -161,6 +169,7 @@ ENTRY_POINTS = "\n".join(
         "nan_goal": "NanGoal",
         "chatty": "Chatty",
         "exiter": "Exiter",
+        "lingerer": "Lingerer",
         "no_moves": "NoMoves",
         "in_place": "InPlace",
         "impostor": "Impostor",
@@ -428,6 +437,21 @@ def test_os_exit_in_a_pool_worker_fails_that_run_alone_and_says_how(faulty_site,
         "exiter failed: worker died while running this run (its process exited with code 7 mid-run: the "
         "run's own code ended it (a plug-in's os._exit?); "
     ), line
+
+
+def test_a_thread_the_plugin_leaves_running_does_not_keep_igps_alive(faulty_site, tmp_path):
+    """Before: ``run`` printed its result and never exited (Python waits for non-daemon threads); in a pool
+    worker the whole ``compare`` waited for ever."""
+    scenario = write_yaml(tmp_path / "s.yaml", TINY)
+    args = ["run", str(scenario), "--strategy", "lingerer", "--json", "--quiet", "--out", "o"]
+    r = igps(faulty_site, *args, cwd=tmp_path, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["status"] == "complete"
+    assert r.stderr == "warning: not waiting for the thread(s) 'lingering', still running (a plug-in's?)\n"
+    args = ["compare", str(scenario), "--strategies", "none,lingerer", "--quiet", "--json", "--out", "c"]
+    r = igps(faulty_site, *args, "--jobs", "2", cwd=tmp_path, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "not waiting for the thread(s) 'lingering'" in r.stderr
 
 
 def test_a_plugin_that_swallows_the_stop_ends_at_the_third_signal(faulty_site, tmp_path):

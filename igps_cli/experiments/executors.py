@@ -26,6 +26,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing.process import BaseProcess
+from multiprocessing.util import Finalize
 from pathlib import Path
 from typing import Literal
 
@@ -119,12 +120,25 @@ def _worker_init(parent_pid: int) -> None:
     from igps_cli.signals import STOP_SIGNALS, request_stop, set_parent_death_signal
 
     _stdout_to_stderr()
+    # After the worker's own clean-up (its result queue flushed, exit priority -5), before Python would wait
+    # for the threads a plug-in left running, which kept the worker, and the sweep, from ever ending.
+    Finalize(None, _exit_past_plugin_threads, exitpriority=-100)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for sig in STOP_SIGNALS:
         if sig != signal.SIGINT:
             signal.signal(sig, request_stop)
     set_parent_death_signal(signal.SIGTERM)
     threading.Thread(target=_watch_parent, args=(parent_pid,), name="igps-parent-watch", daemon=True).start()
+
+
+def _exit_past_plugin_threads() -> None:
+    """As a worker exits: not waiting for the threads a plug-in left running (``exit_past_stray_threads``)."""
+    from igps_cli.strategies import plugins_loaded
+
+    if plugins_loaded():
+        from igps_cli.strategies.foreign import exit_past_stray_threads
+
+        exit_past_stray_threads(0)
 
 
 def _stdout_to_stderr() -> None:

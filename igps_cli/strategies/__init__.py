@@ -48,6 +48,7 @@ __all__ = [
     "Tick",
     "build_moves",
     "culprit",
+    "plugins_loaded",
     "registry",
     "strategy_class",
     "unknown_strategy",
@@ -92,6 +93,11 @@ def registry() -> dict[str, type[Strategy]]:
     (``unusable``, ``strategy_class``).
     """
     return _entry_points()[0]
+
+
+def plugins_loaded() -> bool:
+    """Whether this process has loaded a plug-in strategy (without loading the registry to find out)."""
+    return _entry_points.cache_info().currsize > 0 and len(registry()) > len(BUILTIN)
 
 
 def unusable() -> dict[str, str]:

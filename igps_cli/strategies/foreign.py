@@ -16,6 +16,7 @@ can trust to return, so every call into it goes through :class:`PluginStrategy`,
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import sys
 from dataclasses import dataclass, replace
@@ -293,3 +294,30 @@ class PluginLaw:
         if not _is_joints(theta):
             raise self.owner._bad("returned a motor set-point that is not 6 finite joint angles")
         return theta
+
+
+def exit_past_stray_threads(code: int | str | None) -> None:
+    """End the process now with ``code`` if a thread a plug-in started would keep it alive; else return.
+
+    Python waits for every non-daemon thread before a process exits: a plug-in's thread left running kept
+    ``igps run`` (its result already printed) and a pool worker (and with it the whole sweep) from ever
+    ending. igps starts only daemon threads, so one that is not is said by name on stderr and not waited
+    for. ``code`` is ``SystemExit``'s: None is 0, text is printed and is 1.
+    """
+    import os
+    import threading
+
+    stray = [
+        t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon and t.is_alive()
+    ]
+    if not stray:
+        return
+    if isinstance(code, str):
+        sys.stderr.write(f"{code}\n")
+    status = code if isinstance(code, int) else (0 if code is None else 1)
+    names = ", ".join(repr(t.name) for t in stray)
+    sys.stderr.write(f"warning: not waiting for the thread(s) {names}, still running (a plug-in's?)\n")
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(status)
