@@ -392,6 +392,7 @@ def test_what_a_plugin_prints_leaves_json_on_stdout(faulty_site, tmp_path):
 
 # --------------------------------------------------------------------- a plug-in that does not load
 BROKEN = {
+    "ctrl_c": ("igps_ctrl_c", "raise KeyboardInterrupt\n", "(KeyboardInterrupt: )"),
     "gone": ("igps_gone", "import igps_no_such_module\n", "No module named 'igps_no_such_module'"),
     "quits": ("igps_quits", "import sys\nsys.exit(0)\n", "SystemExit: 0"),
 }
@@ -399,7 +400,8 @@ BROKEN = {
 
 def test_a_broken_plugin_package_leaves_the_builtin_strategies_usable(tmp_path):
     """Before: ``compare --strategies none`` and ``igps schema`` exited 2 for a plug-in that does not import
-    (one that calls sys.exit at import: exit 0, nothing done), whichever strategies were asked for."""
+    (one that calls sys.exit at import: exit 0, nothing done; one that raises KeyboardInterrupt: exit 130),
+    whichever strategies were asked for."""
     site = tmp_path / "site"
     for name, (package, code, _) in BROKEN.items():
         make_site(site, package, code, f"{name} = {package}:X")
@@ -409,17 +411,30 @@ def test_a_broken_plugin_package_leaves_the_builtin_strategies_usable(tmp_path):
     assert r.returncode == 0, r.stderr
     assert [row["strategy"] for row in json.loads(r.stdout)["rows"]] == ["none"]
     warnings = r.stderr.strip().splitlines()
-    assert len(warnings) == 2, warnings  # one each, once
+    assert len(warnings) == len(BROKEN), warnings  # one each, once
     for line, (name, (package, _, error)) in zip(warnings, sorted(BROKEN.items()), strict=True):
         assert line.startswith(f"warning: entry point '{name} = {package}:X' (package {package} 0.1, "), line
         assert error in line and line.endswith(f"; strategy '{name}' left out"), line
     # a command that asks for one fails, naming it and why, in one line
     r = igps(site, "run", str(scenario), "--strategy", "quits", "--out", "o", cwd=tmp_path)
     assert r.returncode == 2, r.stderr
-    (line, warning) = r.stderr.strip().splitlines()
+    (line, *others) = r.stderr.strip().splitlines()
     assert "the plug-in strategy 'quits' cannot be used: entry point 'quits = igps_quits:X'" in line, line
     assert "cannot load (SystemExit: 0)" in line, line
-    assert warning.startswith("warning: entry point 'gone = igps_gone:X'"), warning  # the other one
+    assert [w.split("'")[1] for w in others] == ["ctrl_c = igps_ctrl_c:X", "gone = igps_gone:X"], others
+
+
+def test_a_ctrl_c_while_a_plugin_imports_is_still_a_stop(tmp_path):
+    """A plug-in's own KeyboardInterrupt at import leaves it out; a real Ctrl-C meanwhile stops igps."""
+    slow = "import os, pathlib, time\npathlib.Path(os.environ['IGPS_TEST_MARK']).touch()\ntime.sleep(60)\n"
+    site = make_site(tmp_path / "site", "igps_slow", slow, "slow = igps_slow:X")
+    scenario = write_yaml(tmp_path / "s.yaml", {**TINY, "strategy": "slow"})
+    mark = tmp_path / "importing"
+    proc = _start(site, mark, ["validate", str(scenario)], tmp_path)
+    assert _wait_for(mark.exists), proc.communicate(timeout=30)
+    took, err = _stopped(proc, signal.SIGINT, within_s=20)
+    assert proc.returncode == 130 and took < 10, (took, err)
+    assert "cannot load" not in err, err
 
 
 # ------------------------------------------------------------------------------- the hostile rest

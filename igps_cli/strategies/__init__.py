@@ -126,21 +126,36 @@ def _load(ep: metadata.EntryPoint, where: str) -> type[Strategy]:
     """The class an entry point names, checked; ConfigError naming the entry point otherwise.
 
     Importing a plug-in runs its code: what it prints goes to stderr, and a ``SystemExit`` or another
-    ``BaseException`` it raises is its failure to load, not the end of igps. A ``KeyboardInterrupt`` is
-    one only while a real Ctrl-C cannot raise it (``foreign.sigint_may_be_real``).
+    ``BaseException`` it raises is its failure to load, not the end of igps. So is a ``KeyboardInterrupt``
+    it raises itself: a Ctrl-C meanwhile is told apart by a SIGINT handler of the import's own (Python's
+    would raise the same exception), where this is the main thread.
     """
+    import signal
+    import threading
+
     from igps_cli.strategies.foreign import sigint_may_be_real
 
+    pressed: list[int] = []
+
+    def ctrl_c(signum: int, frame: object) -> None:
+        pressed.append(signum)
+        raise KeyboardInterrupt
+
+    own_handler = threading.current_thread() is threading.main_thread() and sigint_may_be_real()
+    outer = signal.signal(signal.SIGINT, ctrl_c) if own_handler else None
     stdout = sys.stdout
     try:
         sys.stdout = sys.stderr
         cls = ep.load()
     except BaseException as e:  # noqa: BLE001 - a broken plug-in must say so, not crash every command
-        if isinstance(e, Interrupted) or (isinstance(e, KeyboardInterrupt) and sigint_may_be_real()):
+        real_ctrl_c = bool(pressed) if own_handler else sigint_may_be_real()
+        if isinstance(e, Interrupted) or (isinstance(e, KeyboardInterrupt) and real_ctrl_c):
             raise  # a stop, not the plug-in's failure
         raise ConfigError(f"{where}: cannot load ({type(e).__name__}: {first_line(str(e))})") from None
     finally:
         sys.stdout = stdout
+        if own_handler:
+            signal.signal(signal.SIGINT, outer)
     if not (isinstance(cls, type) and issubclass(cls, Strategy)):
         raise ConfigError(f"{where}: not a subclass of igps_cli.strategies.Strategy")
     _check_options(cls, ep.name, where)
