@@ -62,26 +62,33 @@ def request_stop(signum: int, frame: object) -> None:
         raise Interrupted(signum)
 
 
-#: the signals a process that would not stop may get before it ends without its clean-up
-_FORCE_AFTER = 2
+#: a stop still not acted on this long after it was noted: the process is stuck where no tick comes (a
+#: control tick takes about a millisecond); a signal within it is the same stop, such as a process group's
+#: SIGTERM and the terminal's SIGHUP together
+STUCK_S = 0.5
+#: when the oldest stop not yet acted on was noted (``time.monotonic``)
+_NOTED_AT = [0.0]
 
 
 def request_stop_or_force(signum: int, frame: object) -> None:
     """``request_stop`` for the CLI's own simulating process, where a person may press Ctrl-C again.
 
-    The second stop signal that arrives before the first was acted on raises at once, wherever the process
-    is (igps's code may be blocked where no tick comes, or a plug-in swallowed the first stop); the third
-    ends the process at once, without its clean-up (the run folder's summary.json then still says
-    ``running``; the log reads up to its last chunk). Pool workers keep ``request_stop``: a signal sent to
-    the process group and the one their parent forwards are one stop, not two.
+    A signal that comes while an earlier stop has waited ``STUCK_S`` to be acted on raises at once,
+    wherever the process is (igps's code is blocked where no tick comes, or a plug-in swallowed the stop);
+    the next such signal ends the process at once, without its clean-up (the run folder's summary.json
+    then still says ``running``; the log reads up to its last complete chunk). Pool workers keep
+    ``request_stop``: the process group's signal and the one their parent forwards are one stop.
     """
-    pending = len(_STOP_REQUESTED)
-    if pending >= _FORCE_AFTER:
+    now = time.monotonic()
+    waited = now - _NOTED_AT[0] if _STOP_REQUESTED else 0.0
+    if len(_STOP_REQUESTED) >= 2 and waited >= STUCK_S:  # forced once already, to no effect
         name = signal.Signals(signum).name
         os.write(2, f"error: interrupted ({name}) again; exiting without clean-up\n".encode())
         os._exit(128 + int(signum))
+    if not _STOP_REQUESTED:
+        _NOTED_AT[0] = now
     request_stop(signum, frame)
-    if pending:
+    if waited >= STUCK_S:
         raise Interrupted(signum)
 
 

@@ -470,7 +470,9 @@ def test_a_thread_the_plugin_leaves_running_does_not_keep_igps_alive(faulty_site
 
 
 def test_a_plugin_that_swallows_the_stop_ends_at_the_third_signal(faulty_site, tmp_path):
-    """The first signal raises in its code, the second again; the third ends the process without clean-up."""
+    """The first signal raises in its code, the second again; the third ends the process without clean-up.
+
+    (Signals within ``signals.STUCK_S`` of a stop still to be acted on are that same stop.)"""
     scenario = write_yaml(tmp_path / "s.yaml", TINY)
     mark = tmp_path / "in-plugin"
     proc = _start(
@@ -479,7 +481,7 @@ def test_a_plugin_that_swallows_the_stop_ends_at_the_third_signal(faulty_site, t
     assert _wait_for(mark.exists), proc.communicate(timeout=30)
     for _ in range(2):
         proc.send_signal(signal.SIGINT)
-        time.sleep(0.5)
+        time.sleep(1.0)  # more than signals.STUCK_S: each one finds the stop before it not acted on
     took, err = _stopped(proc, signal.SIGINT, within_s=20)
     assert proc.returncode == 130 and took < 5, (took, err)
     assert err.strip().endswith("error: interrupted (SIGINT) again; exiting without clean-up"), err
