@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -309,9 +309,9 @@ class _SignalGuard:
         self.simulating = simulating
 
     def __enter__(self):
-        from igps_cli.signals import install, raise_interrupted, request_stop
+        from igps_cli.signals import install, raise_interrupted, request_stop_or_force
 
-        self._old = install(request_stop if self.simulating else raise_interrupted)
+        self._old = install(request_stop_or_force if self.simulating else raise_interrupted)
         return self
 
     def __exit__(self, *exc):
@@ -357,13 +357,78 @@ def _command(interrupted: str = "stopped"):
         raise _fail(f"{len(e.problems)} problem(s) in the batch; nothing was run") from None
     except IgpsError as e:
         raise _fail(str(e)) from None
+    finally:
+        _warn_of_unusable_plugins()
+
+
+def _warn_of_unusable_plugins() -> None:
+    """One ``warning:`` line per installed plug-in strategy igps cannot use, unless the command asked for it.
+
+    A command that asked for one failed naming it, which says it all; for any other the warning is the only
+    word of it (the command itself ran without it). Said as the command's work ends, once per process.
+    """
+    if "igps_cli.strategies" not in sys.modules:  # nothing looked at the plug-ins
+        return
+    from igps_cli.strategies import unusable_unasked
+
+    for name, why in unusable_unasked().items():
+        _warn(f"{why}; strategy '{name}' left out")
+
+
+def _warn(message: str) -> None:
+    """A ``warning:`` line on stderr (plain text into a pipe, as ``_fail``'s error line)."""
+    if sys.stderr.isatty():
+        err_console.print(f"[yellow]warning:[/] {escape(message)}", highlight=False, soft_wrap=True)
+    else:
+        sys.stderr.write(f"warning: {message}\n")
+        sys.stderr.flush()
 
 
 @contextmanager
-def _running(show: bool, label: str, total: int | None = None, *, simulating: bool = False):
-    """The signal guard and the progress bar around the work; yields the bar's callback (None when hidden)."""
-    with _SignalGuard(simulating=simulating), _progress(show, label, total) as callback:
+def _running(
+    show: bool, label: str, total: int | None = None, *, simulating: bool = False, json_: bool = False
+):
+    """The signal guard and the progress bar around the work; yields the bar's callback (None when hidden).
+
+    With ``json_`` the work's own writes to stdout go to stderr (``_stdout_for_json``).
+    """
+    with (
+        _SignalGuard(simulating=simulating),
+        _stdout_for_json(json_),
+        _progress(show, label, total) as callback,
+    ):
         yield callback
+
+
+@contextmanager
+def _stdout_for_json(json_: bool):
+    """With ``--json``, file descriptor 1 is stderr while the work runs: stdout holds the JSON alone.
+
+    A plug-in's print from a thread, its ``os.write(1, ...)`` or a C library's printf would otherwise land
+    before the JSON (what a hook prints from this thread goes to stderr anyway, ``strategies.foreign``).
+    Python's and libc's buffers are flushed before stdout is put back, or what they hold would follow.
+    """
+    if not json_:
+        yield
+        return
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+        os.dup2(2, 1)
+    except (OSError, ValueError):  # no stdout at all: nothing to protect
+        yield
+        return
+    try:
+        yield
+    finally:
+        import ctypes
+
+        with suppress(OSError, ValueError):
+            sys.stdout.flush()
+        with suppress(OSError, AttributeError):
+            ctypes.CDLL(None).fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 @app.command()
@@ -384,7 +449,7 @@ def run(
         from igps_cli.runner import run_scenario  # after the scenario is checked: bad input is told fast
 
         label = f"{cfg.name} ({cfg.strategy})"
-        with _running(_show(quiet, json_), label, simulating=True) as tick:
+        with _running(_show(quiet, json_), label, simulating=True, json_=json_) as tick:
             try:
                 result = run_scenario(cfg, out_dir=out, progress=tick, source=str(scenario))
             except BaseException as e:
@@ -509,7 +574,7 @@ def compare(
         if calibrated is not None:
             experiments.calibrated_model(calibrated)  # refused before anything runs
         n_runs = experiments.count_runs(names, seeds, calibrated is not None)
-        with _running(_show(quiet, json_), "runs", n_runs) as advance:
+        with _running(_show(quiet, json_), "runs", n_runs, json_=json_) as advance:
             result = experiments.compare(
                 cfg,
                 strategies=names,
@@ -565,7 +630,7 @@ def _compare_sensors(
 
         names = C.option_list(strategies, "--strategies") if strategies is not None else None
         total = experiments.count_runs(names, seeds) * len(picked)
-        with _running(_show(quiet, json_), "runs", total) as advance:
+        with _running(_show(quiet, json_), "runs", total, json_=json_) as advance:
             result = experiments.compare_sensors(
                 cfg,
                 picked,
@@ -650,7 +715,7 @@ def batch(
         plan = B.plan_batch(paths, matrix=grid, overrides=_overrides(set_))
         # before any run, not after all of them: no report may overwrite an input or a record of the batch
         B.check_reports(plan, out_dir=out, matrix_file=matrix, junit=junit, markdown=markdown)
-        with _running(_show(quiet, json_), "runs", len(plan)) as advance:
+        with _running(_show(quiet, json_), "runs", len(plan), json_=json_) as advance:
             result = B.run_batch(
                 plan, out_dir=out, jobs=jobs, execute=execute, resume=resume, on_result=advance
             )
@@ -935,7 +1000,7 @@ def budget(
 
         picked = B.pick_sources(C.option_list(sources, "--sources") if sources is not None else None)
         n_runs = len(B.plan(cfg, picked, str(scenario))) * seeds  # refusals name the file
-        with _running(_show(quiet, json_), "runs", n_runs) as advance:
+        with _running(_show(quiet, json_), "runs", n_runs, json_=json_) as advance:
             try:
                 result = B.run_budget(
                     cfg,
@@ -1146,22 +1211,32 @@ def main() -> None:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     _quiet_library_warnings()
     try:
-        if _pool_ahead(sys.argv[1:]):
-            from igps_cli.experiments.pool_server import start_worker_server
+        try:
+            if _pool_ahead(sys.argv[1:]):
+                from igps_cli.experiments.pool_server import start_worker_server
 
-            start_worker_server()
-        app()
-    except KeyboardInterrupt:  # Ctrl-C outside a command's guard (while importing, say): nothing to keep
-        err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)
-        sys.exit(130)
-    except Exception as e:
-        from igps_cli.strategies import culprit
+                start_worker_server()
+            app()
+        except KeyboardInterrupt:  # Ctrl-C outside a command's guard (while importing, say): nothing to keep
+            err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)
+            sys.exit(130)
+        except Exception as e:
+            from igps_cli.strategies import culprit
 
-        saved = _save_traceback(e)
-        where = f"traceback saved to {saved}" if saved else "the traceback could not be saved"
-        err_console.print(
-            f"[bold red]internal error:[/] {escape(bug_line(e, culprit(e), where))}",
-            highlight=False,
-            soft_wrap=True,
-        )
-        sys.exit(EXIT_INTERNAL)
+            saved = _save_traceback(e)
+            where = f"traceback saved to {saved}" if saved else "the traceback could not be saved"
+            err_console.print(
+                f"[bold red]internal error:[/] {escape(bug_line(e, culprit(e), where))}",
+                highlight=False,
+                soft_wrap=True,
+            )
+            sys.exit(EXIT_INTERNAL)
+    except SystemExit as e:
+        if "igps_cli.strategies" in sys.modules:
+            from igps_cli.strategies import plugins_loaded
+
+            if plugins_loaded():  # its threads may outlive the command
+                from igps_cli.strategies.foreign import exit_past_stray_threads
+
+                exit_past_stray_threads(e.code)
+        raise

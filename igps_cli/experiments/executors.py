@@ -17,6 +17,7 @@ import logging
 import os
 import secrets
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -24,6 +25,8 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from multiprocessing.process import BaseProcess
+from multiprocessing.util import Finalize
 from pathlib import Path
 from typing import Literal
 
@@ -116,12 +119,37 @@ def _worker_init(parent_pid: int) -> None:
     """
     from igps_cli.signals import STOP_SIGNALS, request_stop, set_parent_death_signal
 
+    _stdout_to_stderr()
+    # After the worker's own clean-up (its result queue flushed, exit priority -5), before Python would wait
+    # for the threads a plug-in left running, which kept the worker, and the sweep, from ever ending.
+    Finalize(None, _exit_past_plugin_threads, exitpriority=-100)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for sig in STOP_SIGNALS:
         if sig != signal.SIGINT:
             signal.signal(sig, request_stop)
     set_parent_death_signal(signal.SIGTERM)
     threading.Thread(target=_watch_parent, args=(parent_pid,), name="igps-parent-watch", daemon=True).start()
+
+
+def _exit_past_plugin_threads() -> None:
+    """As a worker exits: not waiting for the threads a plug-in left running (``exit_past_stray_threads``)."""
+    from igps_cli.strategies import plugins_loaded
+
+    if plugins_loaded():
+        from igps_cli.strategies.foreign import exit_past_stray_threads
+
+        exit_past_stray_threads(0)
+
+
+def _stdout_to_stderr() -> None:
+    """A worker's file descriptor 1 is its stderr: the parent's stdout is the command's (its ``--json``).
+
+    A worker never writes to stdout itself; what a plug-in prints, from a thread or from C as well, would
+    otherwise land in the middle of the parent's JSON (the pool's workers share the parent's stdout).
+    """
+    with contextlib.suppress(OSError, ValueError):  # no fd 2, or stdout already closed: nothing to protect
+        sys.stdout.flush()
+        os.dup2(2, 1)
 
 
 #: held while a worker runs a job, so the watchdog lets a stopped run finish its summary before exiting
@@ -169,6 +197,8 @@ def _dask_worker_setup() -> None:
     loop, the run writes its summary, and only then does the worker exit.
     """
     from igps_cli.signals import STOP_SIGNALS, request_stop
+
+    _stdout_to_stderr()
 
     def stop(signum: int, frame: object) -> None:
         _ORPHANED.set()  # no queued run starts after this one
@@ -278,15 +308,20 @@ def _lost(job: Job, why: str) -> JobResult:
 class LocalExecutor:
     """A local process pool that survives a worker's death.
 
-    At most ``workers`` jobs are in flight, so when a worker dies (the pool breaks, and Python cannot say
-    which job killed it) only the jobs in flight are charged an attempt; each is run again in a fresh pool
-    up to ``retries`` times, then reported as a lost run. With one worker, jobs run in this process.
-    Workers come from ``pool_context()``; when the consumer stops (an interrupt), pending jobs are cancelled
-    and the running ones get SIGTERM, so each finalizes its log and marks its run folder interrupted.
+    At most ``workers`` jobs are in flight. When a worker dies (the pool breaks, and Python cannot say which
+    job killed it), the jobs that were in flight together are each run again alone, in a pool of one: the
+    next death then names its job, which alone is charged an attempt. A job is run again up to ``retries``
+    times, then reported as a lost run, with how its process ended (an exit code of its own: its code
+    ended the process, e.g. a plug-in's ``os._exit``; a signal: killed, SIGKILL often the OOM killer).
+    With one worker, jobs run in this process. Workers come from ``pool_context()``; when the consumer stops
+    (an interrupt), pending jobs are cancelled and the running ones get SIGTERM, so each finalizes its log
+    and marks its run folder interrupted; one that has not ended within ``stop_grace_s`` (a plug-in that
+    swallows the stop, a second signal) is killed.
     """
 
     jobs: int | None = None
     retries: int = 2
+    stop_grace_s: float = 10.0
 
     def in_process(self, n_jobs: int, workers: int) -> bool:
         """Whether ``n_jobs`` jobs given ``workers`` run in this process (one worker, or one job)."""
@@ -302,51 +337,121 @@ class LocalExecutor:
             return
         attempts = {j.key: 0 for j in jobs}
         todo = list(jobs)
-        while todo:
-            pool = ProcessPoolExecutor(
-                max_workers=n, mp_context=pool_context(), initializer=_worker_init, initargs=(os.getpid(),)
-            )
-            with pool:
-                queue = list(reversed(todo))
-                todo = []
-                running: dict[Future, Job] = {}
-                broken = False
-                try:
-                    while queue or running:
-                        while queue and len(running) < n and not broken:
-                            job = queue.pop()
-                            try:
-                                running[pool.submit(_pool_job, job)] = job
-                            except BrokenProcessPool:
-                                queue.append(job)
-                                broken = True
-                        if not running:
-                            break
-                        done, _ = wait(running, return_when=FIRST_COMPLETED)
-                        check_stop()
-                        for f in done:
-                            job = running.pop(f)
-                            try:
-                                yield f.result()
-                            except BrokenProcessPool:
-                                broken = True
-                                attempts[job.key] += 1
-                                if attempts[job.key] > self.retries:
-                                    yield _lost(
-                                        job,
-                                        f"worker died while running this run "
-                                        f"({attempts[job.key]} attempts; killed or out of memory?)",
-                                    )
-                                else:
-                                    todo.append(job)
-                    todo += list(reversed(queue))
-                except BaseException:
-                    for f in running:
-                        f.cancel()
-                    for proc in list(getattr(pool, "_processes", {}).values()):  # no public API for them
-                        if proc.is_alive():
-                            os.kill(proc.pid, signal.SIGTERM)
-                    raise
+        #: in flight together when a worker died: each runs alone next, so that a death names its job
+        suspects: list[Job] = []
+        while todo or suspects:
+            alone = bool(suspects)
+            batch, width = (suspects, 1) if alone else (todo, n)
+            died: list[Job] = []
+            left: list[Job] = []
+            processes: dict[int, BaseProcess] = {}
+            yield from self._round(batch, width, died, left, processes)
+            if alone:
+                suspects = left
+            else:
+                todo = left
+            if len(died) > 1:
+                suspects += died  # which of them killed its worker is not known: none is charged
+                continue
+            for job in died:
+                attempts[job.key] += 1
+                code = _exit_code(processes) if alone else None
+                # A process that exited by itself (no signal) did so in the run's own code: it would again.
+                if attempts[job.key] > self.retries or (code is not None and code >= 0):
+                    tries = f"{attempts[job.key]} attempt{'s' if attempts[job.key] > 1 else ''}"
+                    yield _lost(job, f"worker died while running this run ({_how_it_ended(code)}; {tries})")
+                else:
+                    suspects.append(job)
+
+    def _round(
+        self,
+        batch: list[Job],
+        width: int,
+        died: list[Job],
+        left: list[Job],
+        processes: dict[int, BaseProcess],
+    ) -> Iterator[JobResult]:
+        """Run ``batch`` on a fresh pool of ``width`` workers until it is done or breaks.
+
+        Fills ``died`` (the jobs in flight when a worker died), ``left`` (those never started) and
+        ``processes`` (every worker the pool started, for how a dead one ended).
+        """
+        pool = ProcessPoolExecutor(
+            max_workers=width, mp_context=pool_context(), initializer=_worker_init, initargs=(os.getpid(),)
+        )
+        with pool:
+            queue = list(reversed(batch))
+            running: dict[Future, Job] = {}
+            broken = False
+            try:
+                while queue or running:
+                    while queue and len(running) < width and not broken:
+                        job = queue.pop()
+                        try:
+                            running[pool.submit(_pool_job, job)] = job
+                        except BrokenProcessPool:
+                            queue.append(job)
+                            broken = True
+                        processes.update(getattr(pool, "_processes", None) or {})  # no public API for them
+                    if not running:
+                        break
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    check_stop()
+                    for f in done:
+                        job = running.pop(f)
+                        try:
+                            yield f.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            died.append(job)
+                left.extend(reversed(queue))
+            except BaseException:
+                for f in running:
+                    f.cancel()
+                _stop_workers(list(running), list(processes.values()), self.stop_grace_s)
+                raise
+
+
+def _stop_workers(runs: list[Future], processes: list[BaseProcess], grace_s: float) -> None:
+    """SIGTERM every worker: each stops its run (at a control tick, or at once in a plug-in's code).
+
+    Then wait for those runs to report back, for ``grace_s`` at most, and kill every worker still alive if
+    one has not: the pool's own shutdown would wait for it without end, and a worker whose plug-in swallows
+    the stop would keep the command from ever exiting. A second signal meanwhile ends the wait at once.
+    """
+    from igps_cli.signals import Interrupted
+
+    for proc in processes:
+        if proc.is_alive():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(proc.pid, signal.SIGTERM)
+    with contextlib.suppress(Interrupted):
+        wait(runs, timeout=grace_s)
+    if all(f.done() for f in runs):
+        return
+    for proc in processes:
+        if proc.is_alive():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(proc.pid, signal.SIGKILL)
+
+
+def _exit_code(processes: dict[int, BaseProcess]) -> int | None:
+    """The exit code of the lone worker of a pool of one that ended (negative: the signal that killed it)."""
+    codes = [p.exitcode for p in processes.values() if p.exitcode is not None]
+    return codes[-1] if codes else None
+
+
+def _how_it_ended(code: int | None) -> str:
+    """A dead worker's end in words: the signal that killed it, or the exit code its own code chose."""
+    if code is None:
+        return "killed or out of memory?"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        return f"killed by {name}" + (": out of memory?" if -code == signal.SIGKILL else "")
+    return f"its process exited with code {code} mid-run: the run's own code ended it (a plug-in's os._exit?)"
 
 
 #: The default executor: a local process pool over all cores (frozen, so one instance serves every caller).
