@@ -11,6 +11,7 @@ from __future__ import annotations
 import errno
 import os
 import struct
+import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import IO, Any
@@ -207,6 +208,8 @@ def _seeking_summary(f: IO[bytes]) -> SeekingReader | None:
     f.seek(-8, os.SEEK_END)
     if f.read(8) != _MAGIC:
         return None
+    if not _summary_crc_holds(f):
+        return None  # a damaged index would send the seeking reader to the wrong bytes: stream instead
     f.seek(0)
     try:
         reader = SeekingReader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
@@ -214,6 +217,31 @@ def _seeking_summary(f: IO[bytes]) -> SeekingReader | None:
     except (*_TRUNCATION_ERRORS, OSError):
         return None
     return reader if summary is not None else None
+
+
+#: the footer record: opcode, record length, summary_start, summary_offset_start, summary_crc
+_FOOTER = struct.Struct("<BQQQI")
+
+
+def _summary_crc_holds(f: IO[bytes]) -> bool:
+    """Whether the footer's CRC of the summary section matches its bytes (a CRC of 0 is not checked).
+
+    mcap's seeking reader checks the chunks' CRCs but not the summary's: a flipped byte in a chunk index
+    then pointed it at a channel or an offset that does not exist, and a whole log read as "not an igps
+    log" although every chunk was intact.
+    """
+    f.seek(-(_FOOTER.size + len(_MAGIC)), os.SEEK_END)
+    footer_at = f.tell()
+    opcode, _, summary_start, summary_offset_start, crc = _FOOTER.unpack(f.read(_FOOTER.size))
+    if opcode != 0x02 or summary_start > footer_at or summary_offset_start > footer_at:
+        return False
+    if crc == 0:
+        return True
+    start = summary_start or footer_at
+    f.seek(start)
+    summary = f.read(footer_at - start)
+    fields = _FOOTER.pack(opcode, 8 + 8 + 4, summary_start, summary_offset_start, 0)[:-4]
+    return zlib.crc32(fields, zlib.crc32(summary)) == crc
 
 
 def _stream_records(f: IO[bytes]) -> Iterator[Any]:
