@@ -798,15 +798,13 @@ def calibrate(
     compliance: Annotated[
         bool, typer.Option("--compliance/--no-compliance", help="Identify joint compliance (gravity sag).")
     ] = True,
-    settle_s: Annotated[
-        float, typer.Option("--settle-s", min=0.0, help="Time at rest before measuring.")
-    ] = 1.5,
+    settle_s: Annotated[float, typer.Option("--settle-s", help="Time at rest before measuring.")] = 1.5,
     average_window_s: Annotated[
         float,
-        typer.Option("--average-window-s", min=0.01, help="Readings averaged per pose, after settling."),
+        typer.Option("--average-window-s", help="Readings averaged per pose, after settling."),
     ] = 0.5,
     spread_rad: Annotated[
-        float, typer.Option("--spread-rad", min=0.0, help="Widen the scenario's joint range by this (rad).")
+        float, typer.Option("--spread-rad", help="Widen the scenario's joint range by this (rad).")
     ] = 0.6,
     check_poses: Annotated[
         int, typer.Option("--check-poses", min=1, help="Poses at which the true geometry is compared.")
@@ -815,8 +813,6 @@ def calibrate(
         float,
         typer.Option(
             "--drive-rad-s",
-            min=0.0,
-            max=3.15,
             help="Drive between poses at this peak joint speed (rad/s); 0 places each pose at rest.",
         ),
     ] = 0.0,

@@ -321,3 +321,81 @@ def _check_work(cfg: C.ScenarioConfig, work: Work, where: Callable[[str], str]) 
 
 def _seconds(s: float) -> str:
     return f"{s:.3g} s" if s < 1e6 else f"{s:.2e} s"
+
+
+# ------------------------------------------------------------------------------------ counts of runs
+#: Runs one command may make: compare's rows x seeds, budget's runs x seeds, a batch's scenarios x matrix
+#: points, tune-kf's grid points or search trials x seeds. Each is a closed-loop simulation of a second or
+#: more; 10 000 of them are hours to days on this 2-core machine, so a larger count is a slip (a digit too
+#: many), not a plan. Checked before the list of runs (or any folder) is made: ``--seeds 100000000`` filled
+#: the memory at 130-240 MB/s before anything ran.
+MAX_RUNS = 10_000
+#: Wall time of one physics step inside a run, s: ``run_scenario(configs/joint_traj.yaml)`` takes 0.56-0.64 s
+#: for its 6856 steps on this 2-core machine (README "Speed"), about 90 us a step with the control ticks,
+#: sensors, filter and log; rounded up. Only for the work estimate a refusal states.
+RUN_WALL_S_PER_PHYSICS_STEP = 1e-4
+
+
+def run_wall_s(cfg: C.ScenarioConfig, work: Work) -> float:
+    """An estimate of one run's wall time (s): its least simulated time at the physics rate, per step."""
+    steps = min(work.sim_s, cfg.sim.max_duration_s) * cfg.sim.physics_hz
+    return steps * RUN_WALL_S_PER_PHYSICS_STEP
+
+
+def estimate_run_s(cfg: C.ScenarioConfig, source: str = "") -> float | None:
+    """``run_wall_s`` of a scenario whose work is not at hand (it is checked again); None if it is invalid.
+
+    For a refusal only: the scenario's geometry and work are computed again (milliseconds), so the commands
+    that count their runs need not carry the work estimate from their validation.
+    """
+    try:
+        return run_wall_s(cfg, check_scenario(cfg, source or cfg.name))
+    except ConfigError:
+        return None
+
+
+def check_run_count(
+    n_runs: int,
+    what: str,
+    advice: str,
+    run_s: float | Callable[[], float | None] | None = None,
+) -> None:
+    """ConfigError when a command would make more than ``MAX_RUNS`` runs, with the work they would take.
+
+    ``what`` leads the message (``<file>: --seeds 100000000:``), ``advice`` ends it. ``run_s`` is one run's
+    estimated wall time (s), or a callable computing it (only called when refusing: it may simulate
+    nothing but may check the scenario again), or None when unknown.
+    """
+    if n_runs <= MAX_RUNS:
+        return
+    per_run = run_s() if callable(run_s) else run_s
+    work = ""
+    if per_run is not None and per_run > 0:
+        step_ms = RUN_WALL_S_PER_PHYSICS_STEP * 1e3
+        work = (
+            f"; at least {per_run:.2g} s a run (its least simulated time at {step_ms:g} ms a physics "
+            f"step), {_duration(n_runs * per_run)} on one core"
+        )
+    raise ConfigError(f"{what} {n_runs} runs, more than {MAX_RUNS}{work}: {advice}")
+
+
+def _duration(s: float) -> str:
+    """A long wall time as people read it: seconds, minutes, hours, days or years, two digits."""
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60)):
+        if s >= size:
+            return f"{s / size:.2g} {unit}"
+    return f"{s:.2g} s"
+
+
+def check_seed_range(first: int, n_seeds: int, option: str = "--seeds") -> None:
+    """ConfigError when ``n_seeds`` seeds from ``first`` run past the largest seed (2**32 - 1).
+
+    The runs' seeds are ``first``, ``first + 1``, ...: past the bound the later runs' scenarios are
+    invalid, which only the runs found (after their folder was made).
+    """
+    top = 2**32 - 1
+    if first + n_seeds - 1 > top:
+        raise ConfigError(
+            f"{option} {n_seeds}: seeds {first} to {first + n_seeds - 1} pass the largest seed, {top} "
+            "(fewer seeds, or a smaller seed)"
+        )

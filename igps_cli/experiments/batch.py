@@ -59,6 +59,7 @@ from igps_cli.io.run_folder import (
     write_text,
 )
 from igps_cli.summary import Expectation, Summary
+from igps_cli.textfile import resolved
 
 #: Bump when the meaning of a stored result changes, so old results are not reused by ``--resume``.
 RESULT_FORMAT = "igps-batch-result/1"
@@ -66,7 +67,8 @@ BATCH_FORMAT = "igps-batch/1"
 SCENARIO_SUFFIXES = (".yaml", ".yml")
 BATCH_KEYS = ("scenarios", "matrix")
 MATRIX_KEYS = ("strategy", "seed", "set")
-MAX_RUNS = 10_000
+#: runs in one batch, every command's bound on its runs (``preflight.check_run_count``)
+MAX_RUNS = preflight.MAX_RUNS
 
 Status = Literal["passed", "failed", "error"]
 
@@ -89,6 +91,11 @@ class Matrix:
     """
 
     axes: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+
+    @property
+    def size(self) -> int:
+        """How many points the product has, without making them (1 when empty)."""
+        return math.prod(len(v) for _, v in self.axes)
 
     def points(self) -> list[dict[str, Any]]:
         """Each point of the product as ``{dotted key: value}``, in a stable order; ``[{}]`` when empty."""
@@ -154,11 +161,8 @@ def parse_matrix(data: Any, source: str, base: Path | None = None) -> Matrix:
         if base is not None:
             values = tuple(C.override_paths({key: v}, base)[key] for v in values)
         axes.append((key, values))
-    m = Matrix(tuple(axes))
-    n = math.prod(len(v) for _, v in m.axes) if m.axes else 1
-    if n > MAX_RUNS:
-        raise ConfigError(f"{source}: matrix: {n} points, more than {MAX_RUNS}")
-    return m
+    # Its size is checked with the scenarios it multiplies (plan_batch), before any point is made.
+    return Matrix(tuple(axes))
 
 
 def load_matrix(path: Path) -> Matrix:
@@ -353,6 +357,16 @@ def plan_batch(
         raise InvalidBatch(["no scenario paths given"], 0)
     problems: list[str] = []
     files = expand_paths(paths, problems)
+    # Before any point is made or validated: a matrix of 1e8 points filled the memory, and 10 001 runs
+    # were each validated before the count refused them.
+    # a file reached twice with the same matrix is planned once (its runs have the same identities)
+    sizes = {(resolved(f), repr(mx := (m or Matrix()).merged(matrix))): mx.size for f, m, _ in files}
+    preflight.check_run_count(
+        sum(sizes.values()),
+        f"{', '.join(map(str, paths))}: the scenarios x matrix points give up to",
+        "fewer scenarios or matrix values (or several batches)",
+        lambda: _first_run_s(files, matrix, overrides),
+    )
     runs: list[PlannedRun] = []
     seen: set[str] = set()
     n_expanded = 0
@@ -404,13 +418,32 @@ def plan_batch(
                     inputs=_run_inputs(via, layers, cfg),
                 )
             )
-            if len(runs) > MAX_RUNS:
-                raise InvalidBatch([*problems, f"more than {MAX_RUNS} runs"], n_expanded)
     if problems:
         raise InvalidBatch(problems, n_expanded)
     if not runs:
         raise InvalidBatch(["no runs: the paths name no scenario"], n_expanded)
     return runs
+
+
+def _first_run_s(
+    files: Sequence[tuple[Path, Matrix | None, tuple[Path, ...]]],
+    matrix: Matrix | None,
+    overrides: Mapping[str, Any] | None,
+) -> float | None:
+    """The estimated wall time of the batch's first run (``preflight.run_wall_s``), for a refusal's message.
+
+    None when the first scenario or its first matrix point is invalid: the count is refused all the same.
+    """
+    if not files:
+        return None
+    f, file_matrix, _ = files[0]
+    point = (file_matrix or Matrix()).merged(matrix)
+    first = dict(zip((k for k, _ in point.axes), (v[0] for _, v in point.axes), strict=True))
+    try:
+        data = C.apply_overrides(C.merge_layers(C.read_scenario_layers(f)), {**(overrides or {}), **first})
+        return preflight.estimate_run_s(C.validate_dict(data, str(f)), str(f))
+    except ConfigError:
+        return None
 
 
 # ---------------------------------------------------------------------------------------------- run

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from igps_cli import config as C
+from igps_cli import preflight
 from igps_cli.errors import ConfigError, IgpsError
 from igps_cli.experiments.executors import LOCAL, Job, JobResult, error_text, is_bug
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
@@ -324,6 +325,14 @@ def run_budget(
     ``source``: the scenario's file, which the refusal and each run's error name (else the scenario's name).
     """
     runs = plan(cfg, sources, source)
+    # before the seeds or the folder are made: --seeds 100000000 filled the memory first
+    preflight.check_run_count(
+        len(runs) * n_seeds,
+        f"{source or cfg.name}: --seeds {n_seeds} x {len(runs)} runs of the budget gives",
+        "fewer --seeds or --sources",
+        lambda: preflight.estimate_run_s(cfg, source or cfg.name),
+    )
+    preflight.check_seed_range(cfg.seed, n_seeds, f"{source or cfg.name}: --seeds")
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
     folder = budget_folder(cfg, out_dir)
     with folder_removed_on_refusal(folder / "runs"):  # a refused --out is not left behind, empty

@@ -123,13 +123,19 @@ MAX_HELD_S = 3600.0
 
 
 def _check_range(option: str, value: float, lo: float, hi: float, unit: str) -> None:
-    """ConfigError naming ``option`` unless ``value`` is a finite number in [lo, hi]."""
+    """ConfigError naming ``option`` unless ``value`` is a finite number in [lo, hi].
+
+    A count is said as the integer it is (``--poses 1000000``, not ``1e+06``).
+    """
+    if math.isnan(value):
+        raise ConfigError(f"{option} {value}: not a number (expected {lo:g} to {hi:g} {unit})")
     if not math.isfinite(value):
         raise ConfigError(f"{option} {value}: not a finite number (expected {lo:g} to {hi:g} {unit})")
+    shown = str(value) if isinstance(value, int) else f"{value:g}"
     if value < lo:
-        raise ConfigError(f"{option} {value:g}: less than {lo:g} {unit}")
+        raise ConfigError(f"{option} {shown}: less than {lo:g} {unit}")
     if value > hi:
-        raise ConfigError(f"{option} {value:g}: more than {hi:g} {unit}")
+        raise ConfigError(f"{option} {shown}: more than {hi:g} {unit}")
 
 
 def check_options(opts: CalibrationOptions, joints_source: Path | str | None = None) -> None:

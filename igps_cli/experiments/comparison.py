@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from igps_cli import config as C
+from igps_cli import preflight
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
@@ -112,6 +113,23 @@ def count_runs(strategies: list[str] | None, n_seeds: int, calibrated: bool = Fa
     return (len(names) + (0 if not strategies or "none" in strategies else 1) + extra) * n_seeds
 
 
+def check_counts(
+    cfg: C.ScenarioConfig, n_runs: int, n_seeds: int, source: str | None, also: str = ""
+) -> None:
+    """Refuse a comparison of more than ``preflight.MAX_RUNS`` runs, or seeds past the largest, up front.
+
+    Before the seeds, the jobs or the folder are made (``--seeds 100000000`` filled the memory first).
+    ``also`` names the other options that multiply the count (``", --sensors,"``).
+    """
+    preflight.check_run_count(
+        n_runs,
+        f"{source or cfg.name}: --seeds {n_seeds} gives",
+        f"fewer --seeds{also} or --strategies",
+        lambda: preflight.estimate_run_s(cfg, source or cfg.name),
+    )
+    preflight.check_seed_range(cfg.seed, n_seeds, f"{source or cfg.name}: --seeds")
+
+
 def calibrated_model(path: Path) -> Path:
     """The URDF ``compare --calibrated`` names: a calibration folder's calibrated.urdf, or the file itself."""
     urdf = path / "calibrated.urdf" if path.is_dir() else path
@@ -154,6 +172,7 @@ def compare(
     given): the same scenario with that model as ``robot.controller_urdf``, against the same uncalibrated
     baseline. ``source``: the scenario file, which each run's error names (``compare_jobs``).
     """
+    check_counts(cfg, count_runs(strategies, n_seeds, calibrated is not None), n_seeds, source)
     calibrated_urdf = calibrated_model(calibrated) if calibrated is not None else None
     asked = strategies
     strategies, run_strategies = _strategies(strategies)
@@ -332,6 +351,7 @@ def compare_sensors(
     (``none``) for the percentages, as the sensor-measured error depends on the sensor. ``source``: the
     scenario file, which each run's error names (``compare_jobs``).
     """
+    check_counts(cfg, count_runs(strategies, n_seeds) * len(sensors), n_seeds, source, ", --sensors,")
     strategies, run_strategies = _strategies(strategies)
     seeds = tuple(cfg.seed + i for i in range(n_seeds))
     folder = create_unique_folder(

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from igps_cli import config as C
+from igps_cli import preflight
 from igps_cli.errors import ConfigError, naming_errors
 from igps_cli.estimation.models import FILTER_MODELS
 from igps_cli.estimation.properties import filter_properties
@@ -47,8 +48,8 @@ PARAMS = ("q", "q_bias", "q_bias_rate", "r_encoder", "r_igps")
 #: values in one sweep (config.MAX_SWEEP; ``parse_sweep`` lives in config, which checks a ``tune:`` section)
 MAX_SWEEP = C.MAX_SWEEP
 parse_sweep = C.parse_sweep
-#: runs in a whole grid (points x seeds), as ``igps batch`` allows (batch.MAX_RUNS)
-MAX_GRID_RUNS = 10_000
+#: runs in a whole grid (points x seeds) or search (trials x seeds): every command's bound on its runs
+MAX_GRID_RUNS = preflight.MAX_RUNS
 
 
 @dataclass(frozen=True)
@@ -118,11 +119,13 @@ def make_grid(
         )
     n_seeds = seeds or tune.seeds
     n_runs = math.prod(len(v) for v in values.values()) * len(model_list) * n_seeds
-    if n_runs > MAX_GRID_RUNS:
-        raise ConfigError(
-            f"the grid has up to {n_runs} runs (sweeps x models x seeds), more than {MAX_GRID_RUNS}: "
-            "fewer values, or tune-kf --search N"
-        )
+    preflight.check_run_count(
+        n_runs,
+        "the grid has up to",
+        "fewer values or seeds, or tune-kf --search N",
+        lambda: preflight.estimate_run_s(cfg),
+    )
+    preflight.check_seed_range(cfg.seed, n_seeds, "--seeds" if seeds else "tune.seeds")
     return Grid(values, model_list, tuple(cfg.seed + i for i in range(n_seeds)))
 
 
@@ -497,6 +500,13 @@ def tune_search(
     asked ``jobs`` at a time and run in parallel; each is a closed-loop run like a grid point. ``source``:
     the scenario file, which each run's error names (``run_points``).
     """
+    # before the study or its folder is made: each trial is a closed-loop run per seed
+    preflight.check_run_count(
+        trials * len(grid.seeds),
+        f"--search {trials} x {len(grid.seeds)} seed(s) gives",
+        "fewer trials or seeds (the same command continues a search: run it again for more)",
+        lambda: preflight.estimate_run_s(cfg, source or cfg.name),
+    )
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
