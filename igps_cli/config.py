@@ -27,7 +27,7 @@ from igps_cli.errors import ConfigError
 from igps_cli.schema import N_JOINTS, Finite, InputModel
 from igps_cli.schema import NonNeg as NonNeg  # re-exported: the kf-test file's field types
 from igps_cli.schema import Positive as Positive
-from igps_cli.textfile import read_text_file
+from igps_cli.textfile import check_input_file, read_text_file, resolved
 
 _Model = InputModel
 
@@ -206,8 +206,8 @@ class RobotConfig(_Model):
 
     @model_validator(mode="after")
     def _urdf_of_the_model(self) -> RobotConfig:
-        shipped = {model_urdf(m).resolve(): m for m in UrModelName.__args__}
-        other = shipped.get(self.urdf.resolve())
+        shipped = {resolved(model_urdf(m)): m for m in UrModelName.__args__}
+        other = shipped.get(resolved(self.urdf))
         if other is not None and other != self.model:
             raise ValueError(
                 f"urdf is robots/{other}.urdf but model is {self.model}: "
@@ -990,10 +990,10 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
     robot = data.get("robot")
     for key in ("urdf", "controller_urdf"):
         if isinstance(robot, dict) and isinstance(robot.get(key), str):
-            robot[key] = str((base / robot[key]).resolve())
+            robot[key] = str(resolved(base / robot[key]))
     traj = data.get("trajectory")
     if isinstance(traj, dict) and isinstance(traj.get("poses_file"), str):
-        traj["poses_file"] = str((base / traj["poses_file"]).resolve())
+        traj["poses_file"] = str(resolved(base / traj["poses_file"]))
     return data
 
 
@@ -1251,7 +1251,7 @@ def merge_layers(layers: list[tuple[str, dict[str, Any]]]) -> dict[str, Any]:
 
 def read_scenario_layers(path: Path, _depth: int = 0) -> list[tuple[str, dict[str, Any]]]:
     """Each file of an ``extends`` chain with its own data (paths resolved), the named file first."""
-    data = _resolve_paths(read_yaml(path), path.resolve().parent)
+    data = _resolve_paths(read_yaml(path), resolved(path).parent)
     parent = data.pop("extends", None)
     if parent is None:
         return [(str(path), data)]
@@ -1259,12 +1259,11 @@ def read_scenario_layers(path: Path, _depth: int = 0) -> list[tuple[str, dict[st
         raise ConfigError(f"{path}: extends: expected a file name, got {type(parent).__name__}")
     if _depth >= 5:
         raise ConfigError(f"{path}: extends: more than 5 levels (a cycle?)")
-    base_path = (path.resolve().parent / parent).resolve()
+    base_path = resolved(resolved(path).parent / parent)
     if base_path.suffix not in (".yaml", ".yml"):
         # Only scenario files are read as a base: never echo what another file (/etc/shadow) holds.
         raise ConfigError(f"{path}: extends: {base_path} is not a scenario file (.yaml or .yml)")
-    if not base_path.is_file():
-        raise ConfigError(f"{path}: extends: no such file: {base_path}")
+    check_input_file(base_path, f"{path}: extends")
     return [(str(path), data), *read_scenario_layers(base_path, _depth + 1)]
 
 
@@ -1411,15 +1410,13 @@ def check_files(
     line's, one from an ``extends`` base as that file's, like a wrong value.
     """
     where = field_namer(source, layers)
-    if not cfg.robot.urdf.is_file():
-        raise ConfigError(f"{where('robot.urdf')}: no such file: {cfg.robot.urdf}")
+    check_input_file(cfg.robot.urdf, where("robot.urdf"))
     _check_urdf_document(cfg.robot.urdf, where("robot.urdf"))
     if cfg.robot.controller_urdf is not None:
         check_controller_urdf(cfg.robot.controller_urdf, where("robot.controller_urdf"))
     pf = cfg.trajectory.poses_file
     if pf is not None:
-        if not pf.is_file():
-            raise ConfigError(f"{where('trajectory.poses_file')}: no such file: {pf}")
+        check_input_file(pf, where("trajectory.poses_file"))
         try:
             read_poses_file(pf)
         except ConfigError as e:
@@ -1484,8 +1481,7 @@ def check_controller_urdf(path: Path, where: str) -> None:
     """A controller model must be a readable URDF with the UR5's six arm joints from base_link to tool0."""
     from igps_cli.kinematics import load_chain
 
-    if not path.is_file():
-        raise ConfigError(f"{where}: no such file: {path}")
+    check_input_file(path, where)
     try:
         chain = load_chain(path)
     except ConfigError as e:

@@ -6,6 +6,7 @@ at once.
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
 from pathlib import Path
@@ -26,21 +27,54 @@ def resolved(path: Path | str) -> Path:
     return Path(os.path.realpath(path))
 
 
+def file_problem(path: Path) -> str | None:
+    """What keeps ``path`` from being read as an input file, in a few words; None for a regular file.
+
+    Said without the path, so a caller can name its field first: ``robot.urdf: a loop of symbolic links:
+    /x/ur5.urdf``. A folder, a FIFO or a device is "not a regular file", not "no such file": the name is
+    there, only it is no file to read (a FIFO would be read for ever).
+    """
+    try:
+        st = os.stat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        return "no such file"
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            return "a loop of symbolic links"
+        return f"cannot read ({e.strerror})"
+    except ValueError:  # a NUL byte in the name: no file can have it
+        return "no such file (the name holds a NUL byte)"
+    if stat.S_ISDIR(st.st_mode):
+        return "not a regular file (a folder)"
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    return None
+
+
+def check_input_file(path: Path, where: str, limit: int = MAX_CONFIG_BYTES) -> None:
+    """ConfigError ``<where>: <problem>: <path>`` unless ``path`` is a regular file of at most ``limit`` B.
+
+    For the files a scenario names (``robot.urdf``, ``extends``, ...): ``where`` names the file and field.
+    """
+    problem = file_problem(path)
+    if problem is None and os.stat(path).st_size > limit:
+        problem = f"larger than {limit} bytes"
+    if problem is not None:
+        raise ConfigError(f"{where}: {problem}: {path}")
+
+
 def check_file(path: Path, what: str = "file", limit: int = MAX_CONFIG_BYTES) -> None:
     """ConfigError (naming ``path``) unless it is a regular file of at most ``limit`` bytes.
 
     The size and type are checked before reading: ``/dev/zero`` or a FIFO would otherwise be read for ever.
     """
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
-    if not stat.S_ISREG(st.st_mode):
-        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
-        raise ConfigError(f"{path}: {kind}, not a {what}")
-    if st.st_size > limit:
+    problem = file_problem(path)
+    if problem is not None:
+        if problem.startswith("not a regular file"):
+            kind = "a folder" if problem.endswith("(a folder)") else "not a regular file"
+            raise ConfigError(f"{path}: {kind}, not a {what}")
+        raise ConfigError(f"{path}: {problem}")
+    if os.stat(path).st_size > limit:
         raise ConfigError(f"{path}: file is larger than {limit} bytes")
 
 

@@ -7,6 +7,7 @@ refused before anything runs, so these tests take a second or less each, except 
 
 from __future__ import annotations
 
+import os
 import resource
 import subprocess
 import time
@@ -109,3 +110,58 @@ def test_calibrate_says_a_count_as_the_integer_it_is(short):
 @pytest.mark.parametrize("option", ["--settle-s", "--average-window-s", "--spread-rad", "--drive-rad-s"])
 def test_calibrate_says_nan_is_not_a_number(short, option):
     refused(invoke("calibrate", str(short), option, "nan"), f"{option} nan: not a number")
+
+
+# ------------------------------------------------------------------------------- links, FIFOs, folders
+def _loop(folder: Path, name: str) -> Path:
+    """``name`` -> ``name.other`` -> ``name``: a loop of symbolic links."""
+    a, b = folder / name, folder / f"{name}.other"
+    a.symlink_to(b.name)
+    b.symlink_to(a.name)
+    return a
+
+
+@pytest.mark.parametrize(
+    ("field", "name", "value"),
+    [
+        ("robot.urdf", "loop.urdf", lambda p: {"robot": {**SHORT["robot"], "urdf": p}}),
+        ("robot.controller_urdf", "loop.urdf", lambda p: {"robot": {**SHORT["robot"], "controller_urdf": p}}),
+        (
+            "trajectory.poses_file",
+            "poses.txt",
+            lambda p: {"trajectory": {**SHORT["trajectory"], "poses_file": p}},
+        ),
+        ("extends", "base.yaml", lambda p: {"extends": p}),
+    ],
+)
+def test_a_loop_of_symbolic_links_is_bad_input_naming_file_and_field(tmp_path, field, name, value):
+    loop = _loop(tmp_path, name)
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, **value(loop.name)})
+    for command in ("validate", "run"):
+        refused(invoke(command, str(path)), f"{path}: {field}: a loop of symbolic links: {loop}")
+
+
+def test_a_looping_scenario_in_a_batch_folder_is_named(tmp_path):
+    folder = tmp_path / "suite"
+    folder.mkdir()
+    write_yaml(folder / "fine.yaml", SHORT)
+    loop = _loop(folder, "bad.yaml")
+    r = invoke("batch", str(folder), "--out", str(tmp_path / "o"))
+    refused(r, f"{loop}: a loop of symbolic links", "1 problem(s) in the batch")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+@pytest.mark.parametrize("field", ["robot.controller_urdf", "extends"])
+def test_a_fifo_or_a_folder_is_not_a_regular_file(tmp_path, kind, field):
+    target = tmp_path / ("model.urdf" if field != "extends" else "base.yaml")
+    os.mkfifo(target) if kind == "fifo" else target.mkdir()
+    value = (
+        {"extends": target.name}
+        if field == "extends"
+        else {"robot": {**SHORT["robot"], "controller_urdf": target.name}}
+    )
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, **value})
+    t0 = time.monotonic()
+    refused(invoke("validate", str(path)), f"{path}: {field}: not a regular file", str(target))
+    assert time.monotonic() - t0 < 10  # a FIFO is never opened

@@ -170,7 +170,7 @@ def load_matrix(path: Path) -> Matrix:
     data = C.read_yaml(Path(path))
     if set(data) == {"matrix"}:
         data = data["matrix"]
-    return parse_matrix(data, str(path), Path(path).resolve().parent)
+    return parse_matrix(data, str(path), resolved(path).parent)
 
 
 # --------------------------------------------------------------------------------------------- plan
@@ -198,9 +198,9 @@ class PlannedRun:
 
 def _display(path: Path) -> str:
     try:
-        return str(path.resolve().relative_to(Path.cwd().resolve()))
+        return str(resolved(path).relative_to(Path.cwd().resolve()))
     except ValueError:
-        return str(path.resolve())
+        return str(resolved(path))
 
 
 def _fmt_value(v: Any) -> str:
@@ -315,11 +315,11 @@ def expand_paths(
                 problems.append(f"{f}: scenarios: expected a non-empty list of files, folders or globs")
                 continue
             try:
-                sub_matrix = parse_matrix(data.get("matrix"), str(f), f.resolve().parent)
+                sub_matrix = parse_matrix(data.get("matrix"), str(f), resolved(f).parent)
             except ConfigError as e:
                 problems.append(str(e))
                 continue
-            for sub, m, via in expand_paths(listed, problems, f.resolve().parent, _depth + 1, listed_in=f):
+            for sub, m, via in expand_paths(listed, problems, resolved(f).parent, _depth + 1, listed_in=f):
                 out.append((sub, sub_matrix.merged(m) if m is not None else sub_matrix, (f, *via)))
     return out
 
@@ -330,7 +330,7 @@ def _run_inputs(
     """The files one run is read from (``PlannedRun.inputs``), resolved so that reports compare by path."""
     named = [cfg.robot.urdf, cfg.robot.controller_urdf, cfg.trajectory.poses_file]
     files = [*via, *(Path(name) for name, _ in layers), *(p for p in named if p is not None)]
-    return tuple(dict.fromkeys(Path(p).resolve() for p in files))
+    return tuple(dict.fromkeys(resolved(p) for p in files))
 
 
 def plan_batch(
@@ -1030,17 +1030,17 @@ def check_reports(
     Raises:
         OutputError: naming the option (``--junit``, ``--markdown``) and the path.
     """
-    out = Path(out_dir).resolve()
+    out = resolved(out_dir)
     inputs = {p for run in plan for p in run.inputs}
     if matrix_file is not None:
-        inputs.add(Path(matrix_file).resolve())
+        inputs.add(resolved(matrix_file))
     input_ids = {i for i in map(_file_id, inputs) if i is not None}
     taken: list[tuple[str, Path, tuple[int, int] | None]] = []
     for option, path in _reports(junit, markdown):
         where = f"{option} {path}"
         if str(path) in ("", "."):
             raise OutputError(f"{option}: empty path")
-        target = path.resolve()
+        target = resolved(path)
         fid = _file_id(target)
         if target in inputs or (fid is not None and fid in input_ids):
             raise OutputError(f"{where}: is a file the batch reads; the report would overwrite it")

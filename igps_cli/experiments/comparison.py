@@ -16,6 +16,7 @@ from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
 from igps_cli.io.run_folder import LOG_NAME, MIN_FREE_BYTES, create_unique_folder, write_json
 from igps_cli.strategies import registry
+from igps_cli.textfile import resolved
 
 # --------------------------------------------------------------------------------------- compare
 
@@ -133,8 +134,8 @@ def check_counts(
 def calibrated_model(path: Path) -> Path:
     """The URDF ``compare --calibrated`` names: a calibration folder's calibrated.urdf, or the file itself."""
     urdf = path / "calibrated.urdf" if path.is_dir() else path
-    C.check_controller_urdf(urdf.resolve(), "--calibrated")
-    return urdf.resolve()
+    C.check_controller_urdf(resolved(urdf), "--calibrated")
+    return resolved(urdf)
 
 
 def _strategies(asked: list[str] | None) -> tuple[list[str], list[str]]:
