@@ -1463,18 +1463,17 @@ def read_poses_file(path: Path) -> list[list[float]]:
 
 
 def _check_urdf_document(path: Path, where: str) -> None:
-    """A URDF is XML with a ``<robot>`` root: anything else is named with its field before anything runs.
+    """A URDF whose numbers are all within their bounds (``kinematics.read_urdf``), before anything runs.
 
-    Only the document (a millisecond for a UR's 7 kB): the simulation's own loaders check the rest.
+    The document only, in a millisecond for a UR's 8 kB (the preflight then reads its chain): a hand-edited
+    file is named with its field by ``load_config`` itself, so ``batch``'s pre-validation refuses it too.
     """
-    from xml.etree import ElementTree as ET
+    from igps_cli.kinematics import read_urdf
 
     try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError) as e:
-        raise ConfigError(f"{where}: {path}: not a URDF ({e})") from None
-    if root.tag != "robot":
-        raise ConfigError(f"{where}: {path}: not a URDF (its root element is <{root.tag}>, not <robot>)")
+        read_urdf(path)
+    except ConfigError as e:
+        raise ConfigError(f"{where}: {e}") from None
 
 
 def check_controller_urdf(path: Path, where: str) -> None:

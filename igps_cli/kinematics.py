@@ -223,12 +223,166 @@ def _origin(el: ET.Element | None) -> np.ndarray:
     return transform(rot_rpy(*rpy), np.array(xyz))
 
 
+# ----------------------------------------------------------------------------------- reading a URDF
+# Every number igps or PyBullet reads from a URDF has a bound: a hand-edited file (calibrated.urdf is one
+# a user may edit) with nan, a typo or a value a million times off was read into the kinematics, the
+# gravity model or the simulated robot and ended in a traceback (exit 3), or was simulated as given.
+
+#: A joint or inertial origin's offset, m: UR arms reach 0.5-1.3 m, the largest industrial arms 4 m; a
+#: link longer than 10 m is a typo (1e300 was printed as a 300-digit distance off the DH model).
+URDF_MAX_OFFSET_M = 10.0
+#: An origin's roll, pitch or yaw, rad: beyond a full turn it is the same angle written differently.
+URDF_MAX_ANGLE_RAD = 2.0 * math.pi + 1e-9
+#: A joint limit, rad: as a scenario's joint angles (config.JointAngles): no joint turns 16 times.
+URDF_MAX_JOINT_RAD = 100.0
+#: A joint's velocity limit, rad/s: a UR joint's is 2-6.3 rad/s (data sheets); 100 is no arm's.
+URDF_MAX_VELOCITY_RAD_S = 100.0
+#: A joint's effort limit, N m: the UR16e's largest joint takes 330 N m; 1e5 is no arm's joint.
+URDF_MAX_EFFORT_NM = 1e5
+#: A link's mass, kg: a UR arm's heaviest link is under 10 kg (the UR16e's whole arm 33 kg); a ton is a typo.
+URDF_MAX_MASS_KG = 1000.0
+#: An inertia tensor's entry, kg m^2: a ton at 1 m is 1e3; a UR link's are below 1.
+URDF_MAX_INERTIA_KGM2 = 1000.0
+#: ``<compliance rad_per_nm>`` (``igps calibrate``'s joint compliance), rad/N m: its inverse, the joint's
+#: stiffness, has the error model's own lower bound of 1 N m/rad (robot.errors.stiffness_nm_per_rad: below,
+#: the arm folds under its own weight); a calibrated UR5's is 1e-5 to 1e-3.
+URDF_MAX_COMPLIANCE_RAD_PER_NM = 1.0
+#: The joint types of URDF (``urdf/model.h``); a robot's chain may hold revolute, continuous and fixed.
+URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+
+
+def _attr_text(text: str) -> str:
+    """An attribute's value as a message shows it: the start of it, if long (a 3 MB attribute is possible)."""
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _urdf_numbers(
+    urdf: Path, where: str, el: ET.Element, attr: str, default: str | None, n: int, bound: float, unit: str
+) -> list[float] | None:
+    """The ``n`` numbers of ``el``'s ``attr`` (``default`` when absent; None if that is None), each checked.
+
+    ConfigError naming the file, the element and its value: not a number, not finite, or beyond ``bound``.
+    """
+    text = el.get(attr, default)
+    if text is None:
+        return None
+    shown = f'{where} <{el.tag} {attr}="{_attr_text(text)}">'
+    parts = text.split()
+    if len(parts) != n:
+        raise ConfigError(f"{urdf}: {shown}: expected {n} number{'s' if n > 1 else ''}, got {len(parts)}")
+    values = []
+    for part in parts:
+        try:
+            v = float(part)
+        except ValueError:
+            raise ConfigError(f"{urdf}: {shown}: '{_attr_text(part)}' is not a number") from None
+        if not math.isfinite(v):
+            raise ConfigError(f"{urdf}: {shown}: {part} is not a finite number")
+        if abs(v) > bound:
+            raise ConfigError(f"{urdf}: {shown}: {v:.4g} {unit} is beyond +-{bound:g} {unit}")
+        values.append(v)
+    return values
+
+
+def _check_positive(urdf: Path, shown: str, v: float, unit: str, *, zero: bool = False) -> None:
+    if v < 0 or (v == 0 and not zero):
+        raise ConfigError(f"{urdf}: {shown}: {v:g} {unit} must be {'at least 0' if zero else 'above 0'}")
+
+
+def _check_origin(urdf: Path, where: str, parent: ET.Element) -> None:
+    origin = parent.find("origin")
+    if origin is not None:
+        _urdf_numbers(urdf, where, origin, "xyz", "0 0 0", 3, URDF_MAX_OFFSET_M, "m")
+        _urdf_numbers(urdf, where, origin, "rpy", "0 0 0", 3, URDF_MAX_ANGLE_RAD, "rad")
+
+
+def _check_joint(urdf: Path, joint: ET.Element) -> None:
+    """A joint's type, links and numbers: origin, axis, limits and an ``igps calibrate`` compliance."""
+    name = joint.get("name")
+    if not name:
+        raise ConfigError(f"{urdf}: a <joint> without a name")
+    where = f"joint '{_attr_text(name)}'"
+    kind = joint.get("type")
+    if kind not in URDF_JOINT_TYPES:
+        shown = "no type" if kind is None else f"type '{_attr_text(kind)}'"
+        raise ConfigError(f"{urdf}: {where}: {shown} (URDF's are {', '.join(URDF_JOINT_TYPES)})")
+    for end in ("parent", "child"):
+        el = joint.find(end)
+        if el is None or not el.get("link"):
+            raise ConfigError(f"{urdf}: {where}: no <{end} link=...>")
+    _check_origin(urdf, where, joint)
+    axis = joint.find("axis")
+    if axis is not None:
+        xyz = _urdf_numbers(urdf, where, axis, "xyz", "1 0 0", 3, 1e6, "")
+        if math.sqrt(sum(v * v for v in xyz or ())) < 1e-9:
+            raise ConfigError(f'{urdf}: {where} <axis xyz="{axis.get("xyz")}">: the zero vector is no axis')
+    limit = joint.find("limit")
+    if limit is not None:
+        lo, hi = (
+            _urdf_numbers(urdf, where, limit, key, None, 1, URDF_MAX_JOINT_RAD, "rad")
+            for key in ("lower", "upper")
+        )
+        if lo is not None and hi is not None and lo[0] > hi[0]:
+            raise ConfigError(
+                f'{urdf}: {where} <limit lower="{lo[0]:g}" upper="{hi[0]:g}">: lower is above upper'
+            )
+        for key, bound, unit in (
+            ("velocity", URDF_MAX_VELOCITY_RAD_S, "rad/s"),
+            ("effort", URDF_MAX_EFFORT_NM, "N m"),
+        ):
+            v = _urdf_numbers(urdf, where, limit, key, None, 1, bound, unit)
+            if v is not None:
+                _check_positive(urdf, f'{where} <limit {key}="{v[0]:g}">', v[0], unit)
+    for comp in joint.findall("compliance"):
+        c = _urdf_numbers(urdf, where, comp, "rad_per_nm", "0", 1, URDF_MAX_COMPLIANCE_RAD_PER_NM, "rad/N m")
+        _check_positive(urdf, f'{where} <compliance rad_per_nm="{c[0]:g}">', c[0], "rad/N m", zero=True)
+
+
+def _check_link(urdf: Path, link: ET.Element) -> None:
+    """A link's inertial numbers (PyBullet simulates them) and its shapes' origins."""
+    where = f"link '{_attr_text(link.get('name') or '')}'"
+    for inertial in link.findall("inertial"):
+        _check_origin(urdf, f"{where} <inertial>", inertial)
+        mass = inertial.find("mass")
+        if mass is not None:
+            m = _urdf_numbers(urdf, where, mass, "value", "0", 1, URDF_MAX_MASS_KG, "kg")
+            _check_positive(urdf, f'{where} <mass value="{m[0]:g}">', m[0], "kg", zero=True)
+        inertia = inertial.find("inertia")
+        if inertia is not None:
+            for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+                v = _urdf_numbers(urdf, where, inertia, key, "0", 1, URDF_MAX_INERTIA_KGM2, "kg m^2")
+                if key in ("ixx", "iyy", "izz"):
+                    _check_positive(urdf, f'{where} <inertia {key}="{v[0]:g}">', v[0], "kg m^2", zero=True)
+    for shape in (*link.findall("visual"), *link.findall("collision")):
+        _check_origin(urdf, f"{where} <{shape.tag}>", shape)
+
+
+def read_urdf(urdf: Path) -> ET.Element:
+    """A URDF's root element, every number in it checked against its bound (above); ConfigError else.
+
+    The one reader of the URDFs igps is given, for the controller's model (``load_chain``) and the true robot
+    (``world.build_true_urdf``): a regular file of at most 2 MB (a UR's is 8 kB), XML with a ``<robot>`` root.
+    Each message names the file, the element and its value.
+    """
+    from igps_cli.textfile import read_text_file
+
+    text = read_text_file(urdf, "URDF")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as e:
+        raise ConfigError(f"{urdf}: not a URDF ({e})") from None
+    if root.tag != "robot":
+        raise ConfigError(f"{urdf}: not a URDF (its root element is <{_attr_text(root.tag)}>, not <robot>)")
+    for joint in root.findall("joint"):
+        _check_joint(urdf, joint)
+    for link in root.findall("link"):
+        _check_link(urdf, link)
+    return root
+
+
 def load_chain(urdf: Path, base_link: str = "base_link", tip_link: str = "tool0") -> Chain:
     """Parse the serial chain from ``base_link`` to ``tip_link``; fixed joints fold into the origins."""
-    try:
-        root = ET.parse(urdf).getroot()
-    except (OSError, ET.ParseError) as e:
-        raise ConfigError(f"{urdf}: cannot read URDF ({e})") from None
+    root = read_urdf(urdf)
     by_child = {j.find("child").get("link"): j for j in root.findall("joint")}  # type: ignore[union-attr]
     chain: list[ET.Element] = []
     link = tip_link
@@ -241,6 +395,15 @@ def load_chain(urdf: Path, base_link: str = "base_link", tip_link: str = "tool0"
         chain.append(joint)
         link = joint.find("parent").get("link")  # type: ignore[union-attr]
     chain.reverse()
+    # PyBullet would simulate any other moving joint as a free one igps never drives (a joint after tool0
+    # swings the tool about), and the controller's model would not know it
+    on_chain = {id(j) for j in chain}
+    for j in root.findall("joint"):
+        if j.get("type") != "fixed" and id(j) not in on_chain:
+            raise ConfigError(
+                f"{urdf}: joint '{_attr_text(j.get('name') or '')}' ({j.get('type')}) is not on the chain "
+                f"'{base_link}' -> '{tip_link}': only the arm's joints may move; make it fixed or remove it"
+            )
     names, origins, axes, lims, vels, effs, compliance = [], [], [], [], [], [], []
     pending = np.eye(4)
     for j in chain:
@@ -262,12 +425,9 @@ def load_chain(urdf: Path, base_link: str = "base_link", tip_link: str = "tool0"
         vels.append(float(lim.get("velocity", "3.0")) if lim is not None else 3.0)
         effs.append(float(lim.get("effort", "100")) if lim is not None else 100.0)
         comp = j.find("compliance")
-        try:
-            compliance.append(float(comp.get("rad_per_nm", "0")) if comp is not None else 0.0)
-        except ValueError:
-            raise ConfigError(
-                f"{urdf}: joint '{j.get('name')}': compliance rad_per_nm is not a number"
-            ) from None
+        compliance.append(
+            float(comp.get("rad_per_nm", "0")) if comp is not None else 0.0
+        )  # read_urdf checked it
         pending = np.eye(4)
     return Chain(
         joint_names=tuple(names),

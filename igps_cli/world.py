@@ -22,7 +22,7 @@ import numpy as np
 
 from igps_cli.config import ErrorModelConfig, RobotConfig
 from igps_cli.errors import ConfigError, SimulationError, first_line
-from igps_cli.kinematics import JOINT_NAMES, rot_rpy, rpy_from_matrix, transform, urdf_numbers
+from igps_cli.kinematics import JOINT_NAMES, read_urdf, rot_rpy, rpy_from_matrix, transform, urdf_numbers
 
 ARM_JOINTS = JOINT_NAMES
 TOOL_LINK = "tool0"
@@ -106,8 +106,7 @@ def sample_kinematic_errors(cfg: ErrorModelConfig, rng: np.random.Generator) -> 
 
 def build_true_urdf(nominal: Path, robot: RobotConfig, errors: KinematicErrors) -> str:
     """URDF text of the true robot: nominal + kinematic errors + flexible joints + payload."""
-    tree = ET.parse(nominal)
-    root = tree.getroot()
+    root = read_urdf(nominal)  # its numbers checked, as the controller's model's are (load_chain)
     stiffness = robot.errors.stiffness_nm_per_rad or [None] * 6
     joints = {j.get("name"): j for j in root.findall("joint")}
     for i, name in enumerate(ARM_JOINTS):
@@ -168,7 +167,7 @@ def nominal_with_payload_urdf(nominal: Path, robot: RobotConfig) -> str:
     The payload is attached exactly as on the true robot, so a gravity model built from it sees the same
     load; the arm's geometry and masses stay the model's own.
     """
-    root = ET.parse(nominal).getroot()
+    root = read_urdf(nominal)
     # A model calibrated before carries the payload it was calibrated with: this one replaces it.
     for el in root.findall("link") + root.findall("joint"):
         if el.get("name") in ("payload", "tool0-payload"):

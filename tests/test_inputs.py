@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import IGPS, SHORT, write_yaml
+from conftest import IGPS, ROOT, SHORT, write_yaml
 from typer.testing import CliRunner
 
 from igps_cli.cli import app
@@ -165,3 +165,98 @@ def test_a_fifo_or_a_folder_is_not_a_regular_file(tmp_path, kind, field):
     t0 = time.monotonic()
     refused(invoke("validate", str(path)), f"{path}: {field}: not a regular file", str(target))
     assert time.monotonic() - t0 < 10  # a FIFO is never opened
+
+
+# -------------------------------------------------------------------------------- hand-edited URDFs
+UR5 = (ROOT / "robots" / "ur5.urdf").read_text()
+ELBOW_ORIGIN = '<origin xyz="-0.425 0 0" rpy="0 0 0"/>'
+PAN_LIMIT = 'lower="-3.14159265358979" upper="3.14159265358979" effort="150" velocity="3.15"'
+EXTRA_JOINT = (
+    '<link name="extra"><inertial><mass value="0.1"/></inertial></link><joint name="extra_joint" '
+    'type="revolute"><parent link="tool0"/><child link="extra"/><axis xyz="1 0 0"/>'
+    '<limit lower="-1" upper="1" effort="10" velocity="1"/></joint></robot>'
+)
+
+
+def _compliance(value: str) -> tuple[str, str]:
+    """The first joint's dynamics with a calibrated compliance, as ``igps calibrate`` writes it."""
+    dyn = '<dynamics damping="0" friction="0"/>'
+    return dyn, f'{dyn}<compliance rad_per_nm="{value}"/>'
+
+
+#: (case, text replaced, its replacement, what the message must say: element and value)
+BAD_URDFS = [
+    (
+        "origin nan",
+        ELBOW_ORIGIN,
+        '<origin xyz="nan 0 0" rpy="0 0 0"/>',
+        "joint 'elbow_joint' <origin xyz=\"nan 0 0\">",
+    ),
+    ("origin inf", ELBOW_ORIGIN, '<origin xyz="0 inf 0" rpy="0 0 0"/>', "inf is not a finite number"),
+    ("origin abc", ELBOW_ORIGIN, '<origin xyz="abc 0 0" rpy="0 0 0"/>', "'abc' is not a number"),
+    ("origin 1e300", ELBOW_ORIGIN, '<origin xyz="1e300 0 0" rpy="0 0 0"/>', "1e+300 m is beyond +-10 m"),
+    ("rpy nan", ELBOW_ORIGIN, '<origin xyz="-0.425 0 0" rpy="0 nan 0"/>', '<origin rpy="0 nan 0">'),
+    (
+        "zero axis",
+        '<axis xyz="0 0 1"/>',
+        '<axis xyz="0 0 0"/>',
+        '<axis xyz="0 0 0">: the zero vector is no axis',
+    ),
+    (
+        "mass nan",
+        '<mass value="8.393"/>',
+        '<mass value="nan"/>',
+        "link 'upper_arm_link' <mass value=\"nan\">",
+    ),
+    ("mass -8", '<mass value="8.393"/>', '<mass value="-8"/>', "-8 kg must be at least 0"),
+    (
+        "limits swapped",
+        PAN_LIMIT,
+        PAN_LIMIT.replace('lower="-3.', 'lower="3.').replace('upper="3.', 'upper="-3.'),
+        "lower is above upper",
+    ),
+    ("velocity nan", 'velocity="3.15"', 'velocity="nan"', '<limit velocity="nan">'),
+    ("compliance nan", *_compliance("nan"), '<compliance rad_per_nm="nan">: nan is not a finite number'),
+    ("compliance inf", *_compliance("inf"), "inf is not a finite number"),
+    ("compliance -1e-5", *_compliance("-1e-5"), "-1e-05 rad/N m must be at least 0"),
+    ("compliance 1e3", *_compliance("1e3"), "1000 rad/N m is beyond +-1 rad/N m"),
+    ("joint after tool0", "</robot>", EXTRA_JOINT, "joint 'extra_joint' (revolute) is not on the chain"),
+    ("3 MB", "</robot>", "<!--" + "x" * 3_000_000 + "--></robot>", "larger than 2000000 bytes"),
+]
+
+
+@pytest.fixture(params=BAD_URDFS, ids=[case[0] for case in BAD_URDFS])
+def bad_urdf(request, tmp_path) -> tuple[Path, str]:
+    _, old, new, needle = request.param
+    assert old in UR5
+    path = tmp_path / "edited.urdf"
+    path.write_text(UR5.replace(old, new, 1))
+    return path, needle
+
+
+@pytest.mark.parametrize("field", ["robot.controller_urdf", "robot.urdf"])
+def test_validate_refuses_every_hand_edited_urdf_naming_file_element_and_value(tmp_path, bad_urdf, field):
+    urdf, needle = bad_urdf
+    key = field.split(".")[1]
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, "robot": {**SHORT["robot"], key: urdf.name}})
+    refused(invoke("validate", str(path)), f"{path}: {field}", str(urdf), needle)
+
+
+@pytest.mark.parametrize("command", ["run", "budget", "calibrate"])
+def test_run_budget_and_calibrate_refuse_a_hand_edited_calibrated_urdf(tmp_path, bad_urdf, command):
+    urdf, needle = bad_urdf
+    path = write_yaml(
+        tmp_path / "s.yaml", {**SHORT, "robot": {**SHORT["robot"], "controller_urdf": str(urdf)}}
+    )
+    extra = ["--jobs", "1"] if command == "budget" else []
+    r = invoke(command, str(path), *extra, "--out", str(tmp_path / "o"))
+    refused(r, f"{path}: robot.controller_urdf", str(urdf), needle)
+    assert not (tmp_path / "o").exists()
+
+
+def test_compare_refuses_a_hand_edited_calibrated_urdf(tmp_path, bad_urdf):
+    urdf, needle = bad_urdf
+    path = write_yaml(tmp_path / "s.yaml", SHORT)
+    r = invoke("compare", str(path), "--calibrated", str(urdf), "--jobs", "1", "--out", str(tmp_path / "o"))
+    refused(r, "--calibrated", str(urdf), needle)
+    assert not (tmp_path / "o").exists()
