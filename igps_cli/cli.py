@@ -503,6 +503,12 @@ def compare(
         raise typer.Exit(1)
 
 
+def _say_warnings(lines: Iterable[str]) -> None:
+    """A sweep's warnings on stderr, each once (a cache file it did not trust and ran again, say)."""
+    for line in dict.fromkeys(lines):
+        err_console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False, soft_wrap=True)
+
+
 def _say_run_errors(row: str, errors: Iterable[str]) -> None:
     """A compare row's failed runs, one message each, on stderr (``executors.error_text``).
 
@@ -620,6 +626,7 @@ def batch(
                 plan, out_dir=out, jobs=jobs, execute=execute, resume=resume, on_result=advance
             )
         B.write_reports(result, junit=junit, markdown=markdown)
+    _say_warnings(result.warnings)
     if json_:
         print(dumps(B.result_to_dict(result)))
         raise typer.Exit(result.exit_code)
@@ -711,6 +718,7 @@ def tune_kf(
             if search:
                 return _print_search(tuning.tune_search(cfg, grid, search, **kwargs), json_)
             result = tuning.tune_grid(cfg, grid, **kwargs)
+    _say_warnings(result.warnings)
     if json_:
         print((result.out_dir / "tune.json").read_text())
     else:
@@ -748,6 +756,7 @@ def _print_measured_r(cfg: C.ScenarioConfig, r: dict[str, list[float]], json_: b
 def _print_search(result: SearchResult, json_: bool) -> None:
     """The search's best trial, then each failed trial's line; exit 1 if any failed, as a grid does."""
     best, folder = result.best, result.out_dir
+    _say_warnings(result.warnings)
     if json_:
         failed = [
             {"trial": t.number, "params": t.params, "error": first_line(t.errors[0])} for t in result.failed
@@ -911,6 +920,7 @@ def budget(
                 if not e.bug:
                     raise
                 raise _fail(str(e), EXIT_INTERNAL) from None
+    _say_warnings(result.warnings)
     if json_:
         print(dumps(result.to_dict()))
         return

@@ -11,6 +11,7 @@ summaries without importing the simulator.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -256,3 +257,96 @@ def read_summary(path: Path) -> Summary:
     if path.is_dir():
         path = path / "summary.json"
     return Summary.from_dict(read_json(path))
+
+
+# ---------------------------------------------------------------------------------------- cached files
+class CacheProblem(ValueError):
+    """A stored result (a sweep's cache file) that cannot be trusted; its message says which value and why."""
+
+
+#: the metrics that are distances or angles (never negative) and, with scored samples, finite
+_SCORED = ("path_max_mm", "path_rms_mm", "tracking_max_mm", "tracking_rms_mm")
+_SENSOR = ("sensor_path_max_mm", "sensor_path_rms_mm")
+_TARGET = ("target_error_max_mm", "target_error_rms_mm")
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _check_distance(name: str, value: Any, *, may_be_nan: bool = False) -> None:
+    """A distance or angle as a run writes it: a number, finite (NaN only where no sample was taken), >= 0."""
+    if not _number(value):
+        raise CacheProblem(f"{name} is {value!r}, not a number")
+    if math.isnan(value):
+        if not may_be_nan:
+            raise CacheProblem(f"{name} is NaN although samples were scored")
+        return
+    if not math.isfinite(value):
+        raise CacheProblem(f"{name} is {value}, not finite")
+    if value < 0:
+        raise CacheProblem(f"{name} is {value:g}: a distance is never negative")
+
+
+def check_metrics(m: ErrorMetrics, where: str = "metrics") -> None:
+    """CacheProblem unless ``m`` holds what a run writes: types, finite values, nothing negative.
+
+    A run leaves NaN only where it scored no sample (``metrics.rms`` of nothing); a user's edit of a cached
+    file (``path_rms_mm: -5``, a string) must not be printed or averaged as a result.
+    """
+    for name in ("samples", "sensor_samples"):
+        n = getattr(m, name)
+        if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+            raise CacheProblem(f"{where}.{name} is {n!r}, not a count")
+    for name in _SCORED:
+        _check_distance(f"{where}.{name}", getattr(m, name), may_be_nan=m.samples == 0)
+    axis = m.path_rms_axis_mm
+    if not isinstance(axis, list) or len(axis) != 3:
+        raise CacheProblem(f"{where}.path_rms_axis_mm is {axis!r}, not 3 numbers")
+    for i, v in enumerate(axis):
+        _check_distance(f"{where}.path_rms_axis_mm[{i}]", v, may_be_nan=m.samples == 0)
+    for name in _SENSOR:
+        value = getattr(m, name)
+        if value is not None:
+            _check_distance(f"{where}.{name}", value, may_be_nan=m.sensor_samples == 0)
+    for name in _TARGET:
+        value = getattr(m, name)
+        if value is not None:
+            _check_distance(f"{where}.{name}", value)
+    for name in ("target_position_mm", "target_orientation_deg"):
+        values = getattr(m, name)
+        if not isinstance(values, list):
+            raise CacheProblem(f"{where}.{name} is {values!r}, not a list")
+        for i, v in enumerate(values):
+            _check_distance(f"{where}.{name}[{i}]", v)
+
+
+def cached_summary(data: Any, *, need_metrics: bool = True) -> Summary:
+    """A summary read back from a sweep's cache file and checked; CacheProblem naming what is wrong.
+
+    For what ``budget``, ``batch --resume`` and ``tune-kf`` take from their folders instead of running
+    again: a file edited by hand (``metrics: null``, a string metric, a negative distance) ended in a
+    traceback or was printed as a result. ``need_metrics``: a finished run's summary must have them.
+    """
+    if not isinstance(data, Mapping):
+        raise CacheProblem(f"the summary is {type(data).__name__}, not a mapping")
+    try:
+        summary = Summary.from_dict(data)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise CacheProblem(f"not a summary this version reads ({type(e).__name__}: {e})") from None
+    if not isinstance(summary.status, str) or not isinstance(summary.seed, int):
+        raise CacheProblem("status or seed of the wrong type")
+    if summary.metrics is None:
+        if need_metrics:
+            raise CacheProblem("metrics is null: the run has no result")
+    else:
+        check_metrics(summary.metrics)
+    if not _number(summary.wall_time_s):
+        raise CacheProblem(f"wall_time_s is {summary.wall_time_s!r}, not a number")
+    return summary
+
+
+def cache_warning(path: Path, e: Exception) -> str:
+    """What a sweep says of a cache file it does not trust and runs again: the file, and why."""
+    why = str(e) if isinstance(e, CacheProblem) else f"not readable ({type(e).__name__}: {e})"
+    return f"{path}: {why}; not trusted, run again"

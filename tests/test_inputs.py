@@ -7,8 +7,10 @@ refused before anything runs, so these tests take a second or less each, except 
 
 from __future__ import annotations
 
+import json
 import os
 import resource
+import shutil
 import subprocess
 import time
 from pathlib import Path
@@ -260,3 +262,115 @@ def test_compare_refuses_a_hand_edited_calibrated_urdf(tmp_path, bad_urdf):
     r = invoke("compare", str(path), "--calibrated", str(urdf), "--jobs", "1", "--out", str(tmp_path / "o"))
     refused(r, "--calibrated", str(urdf), needle)
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------------------------ edited cache files
+def _edit(path: Path, edit) -> None:
+    data = json.loads(path.read_text())
+    edit(data)
+    path.write_text(json.dumps(data))
+
+
+def _metrics(data: dict) -> dict:
+    """The metrics of a budget run's file (a summary) or of a batch result or tune-kf point (a record)."""
+    return data["metrics"] if "metrics" in data else data["summary"]["metrics"]
+
+
+#: (case, the edit of a stored summary's metrics, what the warning says)
+EDITS = [
+    (
+        "metrics null",
+        lambda d: d.update(metrics=None) if "metrics" in d else d["summary"].update(metrics=None),
+        "metrics is null",
+    ),
+    (
+        "a string metric",
+        lambda d: _metrics(d).update(path_rms_mm="abc"),
+        "path_rms_mm is 'abc', not a number",
+    ),
+    ("a negative distance", lambda d: _metrics(d).update(path_rms_mm=-5), "a distance is never negative"),
+]
+
+
+@pytest.fixture(scope="module")
+def budget_done(tmp_path_factory) -> tuple[Path, Path, dict]:
+    """A finished budget of one source (four runs), its folder and its budget.json."""
+    tmp = tmp_path_factory.mktemp("budget")
+    path = write_yaml(tmp / "s.yaml", {**SHORT, "strategy": "none"})
+    r = invoke("budget", str(path), "--sources", "payload", "--jobs", "1", "--json", "--out", str(tmp / "o"))
+    assert r.exit_code == 0, r.output
+    return path, tmp / "o", json.loads(r.stdout)
+
+
+@pytest.mark.parametrize(("case", "edit", "said"), EDITS, ids=[e[0] for e in EDITS])
+def test_budget_reruns_an_edited_cache_file_with_a_warning(budget_done, tmp_path, case, edit, said):
+    path, done, first = budget_done
+    out = tmp_path / "o"
+    shutil.copytree(done, out)
+    edited = sorted((out / "budget-short-none" / "runs").glob("full-*.json"))[0]
+    _edit(edited, edit)
+    r = invoke("budget", str(path), "--sources", "payload", "--jobs", "1", "--json", "--out", str(out))
+    assert r.exit_code == 0, r.output
+    assert f"warning: {edited}: " in r.stderr and said in r.stderr and "run again" in r.stderr, r.stderr
+    assert json.loads(r.stdout)["full"] == first["full"]  # the run again, not the edit
+    assert json.loads(edited.read_text())["metrics"]["path_rms_mm"] == first["full"]["path_rms_mm"]
+
+
+@pytest.fixture(scope="module")
+def batch_done(tmp_path_factory) -> tuple[Path, Path, dict]:
+    """A finished batch of one run, its folder and its --json output."""
+    tmp = tmp_path_factory.mktemp("batch")
+    path = write_yaml(tmp / "s.yaml", SHORT)
+    r = invoke("batch", str(path), "--jobs", "1", "--json", "--out", str(tmp / "o"))
+    assert r.exit_code == 0, r.output
+    return path, tmp / "o", json.loads(r.stdout)
+
+
+@pytest.mark.parametrize(("case", "edit", "said"), EDITS, ids=[e[0] for e in EDITS])
+def test_batch_resume_reruns_an_edited_result_with_a_warning(batch_done, tmp_path, case, edit, said):
+    path, done, first = batch_done
+    out = tmp_path / "o"
+    shutil.copytree(done, out)
+    (edited,) = (out / "results").glob("*.json")
+    _edit(edited, edit)
+    r = invoke("batch", str(path), "--jobs", "1", "--json", "--resume", "--out", str(out))
+    assert r.exit_code == 0, r.output
+    assert f"warning: {edited}: " in r.stderr and said in r.stderr, r.stderr
+    (run,) = json.loads(r.stdout)["runs"]
+    assert run["reused"] is False and run["metrics"] == first["runs"][0]["metrics"]
+
+
+@pytest.fixture(scope="module")
+def tune_done(tmp_path_factory) -> tuple[Path, Path, dict]:
+    """A finished two-point tune-kf grid (three runs with the reference), its folder and tune.json."""
+    tmp = tmp_path_factory.mktemp("tune")
+    path = write_yaml(tmp / "s.yaml", {**SHORT, "strategy": "joint_loop"})
+    r = invoke("tune-kf", str(path), "--q", "1e-7,1e-5", "--jobs", "1", "--json", "--out", str(tmp / "o"))
+    assert r.exit_code == 0, r.output
+    return path, tmp / "o", json.loads(r.stdout)
+
+
+@pytest.mark.parametrize(("case", "edit", "said"), EDITS, ids=[e[0] for e in EDITS])
+def test_tune_kf_reruns_an_edited_point_with_a_warning(tune_done, tmp_path, case, edit, said):
+    path, done, first = tune_done
+    out = tmp_path / "o"
+    shutil.copytree(done, out)
+    points = out / "tune-short" / "points"
+    edited = next(p for p in sorted(points.glob("*.json")) if not p.name.startswith("filter-"))
+    _edit(edited, edit)
+    r = invoke("tune-kf", str(path), "--q", "1e-7,1e-5", "--jobs", "1", "--json", "--out", str(out))
+    assert r.exit_code == 0, r.output
+    assert f"warning: {edited}: " in r.stderr and said in r.stderr, r.stderr
+    assert json.loads(r.stdout)["points"] == first["points"]
+
+
+def test_tune_kf_recomputes_an_edited_properties_file(tune_done, tmp_path):
+    path, done, first = tune_done
+    out = tmp_path / "o"
+    shutil.copytree(done, out)
+    edited = sorted((out / "tune-short" / "points").glob("filter-*.json"))[0]
+    _edit(edited, lambda d: d.update(output_std_rad="x"))
+    r = invoke("tune-kf", str(path), "--q", "1e-7,1e-5", "--jobs", "1", "--json", "--out", str(out))
+    assert r.exit_code == 0, r.output
+    assert f"warning: {edited}: output_std_rad is 'x'" in r.stderr, r.stderr
+    assert json.loads(r.stdout)["points"] == first["points"]

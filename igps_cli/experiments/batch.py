@@ -58,7 +58,7 @@ from igps_cli.io.run_folder import (
     write_json,
     write_text,
 )
-from igps_cli.summary import Expectation, Summary
+from igps_cli.summary import CacheProblem, Expectation, Summary, cache_warning, cached_summary
 from igps_cli.textfile import resolved
 
 #: Bump when the meaning of a stored result changes, so old results are not reused by ``--resume``.
@@ -482,6 +482,8 @@ class BatchResult:
     reused: int
     wall_s: float
     started_at: str
+    #: the stored results ``--resume`` did not trust and ran again, each naming its file
+    warnings: tuple[str, ...] = ()
 
     @property
     def passed(self) -> int:
@@ -540,27 +542,59 @@ def _record_to_dict(rec: RunRecord) -> dict:
     }
 
 
-def _load_record(path: Path, run: PlannedRun) -> RunRecord | None:
-    """A stored result for ``run``, or None when absent, unreadable, of another run, or lost."""
+def _load_record(path: Path, run: PlannedRun, warnings: list[str] | None = None) -> RunRecord | None:
+    """A stored result for ``run``, or None when absent, unreadable, of another run, or lost.
+
+    A file that is this run's but not a valid result (edited by hand: ``metrics: null`` for a run that
+    passed, a string metric, a negative distance) is run again, with a line in ``warnings`` naming it.
+    """
+    if not path.is_file():
+        return None
     try:
         data = read_json(path)
-    except (OSError, ValueError):
+    except (OSError, ValueError) as e:
+        if warnings is not None:
+            warnings.append(cache_warning(path, e))
         return None
     if not isinstance(data, dict) or data.get("format") != RESULT_FORMAT or data.get("id") != run.id:
-        return None
+        return None  # another version's or another run's: not this run's result, nothing to warn about
     if data.get("lost") or data.get("status") not in ("passed", "failed", "error"):
         return None
     try:
-        summary = Summary.from_dict(data["summary"]) if data.get("summary") else None
-    except (KeyError, TypeError):
-        return None  # not a summary this version can read: run it again
+        return _checked_record(data, run)
+    except CacheProblem as e:
+        if warnings is not None:
+            warnings.append(cache_warning(path, e))
+        return None
+
+
+def _checked_record(data: dict, run: PlannedRun) -> RunRecord:
+    """The record of a stored result whose format and id are this run's; CacheProblem if it is not valid."""
+    status = data["status"]
+    # a run that finished (passed or failed) has its metrics; one that raised has no summary to reuse
+    summary = (
+        cached_summary(data["summary"], need_metrics=status != "error")
+        if data.get("summary") is not None
+        else None
+    )
+    if status != "error" and summary is None:
+        raise CacheProblem(f"status {status} without a summary")
+    error = data.get("error")
+    if (error is not None and not isinstance(error, str)) or (status == "error" and not error):
+        raise CacheProblem(f"error is {error!r}, not a message")
+    wall_s = data.get("wall_s") or 0.0
+    if isinstance(wall_s, bool) or not isinstance(wall_s, int | float) or not math.isfinite(wall_s):
+        raise CacheProblem(f"wall_s is {wall_s!r}, not a number")
+    run_dir = data.get("run_dir")
+    if run_dir is not None and not isinstance(run_dir, str):
+        raise CacheProblem(f"run_dir is {run_dir!r}, not a path")
     return RunRecord(
         run=run,
-        status=data["status"],
+        status=status,
         summary=summary,
-        error=data.get("error"),
-        run_dir=data.get("run_dir"),
-        wall_s=float(data.get("wall_s") or 0.0),
+        error=error,
+        run_dir=run_dir,
+        wall_s=float(wall_s),
         finished_at=str(data.get("finished_at", "")),
         reused=True,
     )
@@ -709,6 +743,7 @@ def run_batch(
     by_id = {p.id: p for p in plan}
     records: dict[str, RunRecord] = {}
     computed = reused = 0
+    warnings: list[str] = []
 
     def save_batch(finished: bool) -> None:
         data = batch_to_dict(
@@ -731,7 +766,7 @@ def run_batch(
                     stale.unlink()
         if resume:
             for p in plan:
-                rec = _load_record(results_dir / f"{p.id}.json", p)
+                rec = _load_record(results_dir / f"{p.id}.json", p, warnings)
                 if rec is not None:
                     records[p.id] = rec
                     reused += 1
@@ -777,6 +812,7 @@ def run_batch(
         reused=reused,
         wall_s=time.perf_counter() - t0,
         started_at=started,
+        warnings=tuple(warnings),
     )
 
 

@@ -35,7 +35,7 @@ from igps_cli.io.run_folder import (
     read_json,
     write_json,
 )
-from igps_cli.summary import Summary
+from igps_cli.summary import Summary, cache_warning, cached_summary
 
 ZERO3 = [0.0, 0.0, 0.0]
 ZERO6 = [0.0] * 6
@@ -214,6 +214,8 @@ class BudgetResult:
     out_dir: Path
     computed: int
     errors: tuple[str, ...] = field(default_factory=tuple)
+    #: the cache files in ``runs/`` that were not trusted and were run again (``cache_warning``)
+    warnings: tuple[str, ...] = ()
 
     @property
     def rss_alone_mm(self) -> float:
@@ -339,6 +341,7 @@ def run_budget(
         check_free_space(folder)
     done: dict[str, Summary] = {}
     todo: list[Job] = []
+    warnings: list[str] = []
     #: each run's result file per seed, by run key
     files: dict[str, list[str]] = {key: [] for key in runs}
     for key, rcfg in runs.items():
@@ -349,10 +352,10 @@ def run_budget(
             path = folder / "runs" / f"{fkey}.json"
             if path.is_file():
                 try:
-                    done[fkey] = Summary.from_dict(read_json(path))
+                    done[fkey] = cached_summary(read_json(path))
                     continue
-                except (OSError, ValueError, KeyError, TypeError):
-                    pass  # unreadable: run it again
+                except (OSError, ValueError) as e:  # edited, cut short: never trusted, run again
+                    warnings.append(cache_warning(path, e))
             todo.append(
                 Job(
                     fkey,
@@ -395,6 +398,7 @@ def run_budget(
         sources=results,
         out_dir=folder,
         computed=len(todo),
+        warnings=tuple(warnings),
     )
     write_json(folder / "budget.json", result.to_dict())
     plot_budget(result, folder / "budget.png")

@@ -42,7 +42,7 @@ from igps_cli.io.run_folder import (
     write_text,
 )
 from igps_cli.strategies import registry
-from igps_cli.summary import Summary
+from igps_cli.summary import CacheProblem, cache_warning, cached_summary
 
 PARAMS = ("q", "q_bias", "q_bias_rate", "r_encoder", "r_igps")
 #: values in one sweep (config.MAX_SWEEP; ``parse_sweep`` lives in config, which checks a ``tune:`` section)
@@ -176,6 +176,8 @@ class TuneResult:
     computed: int  # runs executed now (the rest came from the folder)
     baseline: TunePoint | None  # the scenario's own filter settings, for comparison
     total: int = 0  # runs of the sweep, computed or resumed
+    #: the stored points not trusted and run (or computed) again, each naming its file
+    warnings: tuple[str, ...] = ()
 
     @property
     def best(self) -> TunePoint | None:
@@ -216,8 +218,18 @@ def _point_to_dict(r: JobResult) -> dict:
 
 
 def _point_from_dict(key: str, data: dict) -> JobResult:
-    summary = Summary.from_dict(data["summary"]) if data.get("summary") else None
-    return JobResult(key, summary, data.get("error"), None, float(data.get("wall_s") or 0.0))
+    """A point's stored run, checked as a cache file (``summary.cached_summary``); CacheProblem else."""
+    if not isinstance(data, dict):
+        raise CacheProblem(f"the point is {type(data).__name__}, not a mapping")
+    summary = cached_summary(data["summary"]) if data.get("summary") is not None else None
+    error, wall_s = data.get("error"), data.get("wall_s") or 0.0
+    if error is not None and not isinstance(error, str):
+        raise CacheProblem(f"error is {error!r}, not a message")
+    if summary is None and error is None:
+        raise CacheProblem("neither a summary nor an error: the run has no result")
+    if isinstance(wall_s, bool) or not isinstance(wall_s, int | float) or not math.isfinite(wall_s):
+        raise CacheProblem(f"wall_s is {wall_s!r}, not a number")
+    return JobResult(key, summary, error, None, float(wall_s))
 
 
 def run_points(
@@ -232,6 +244,7 @@ def run_points(
     properties: bool = False,
     plot_after: bool = False,
     source: str | None = None,
+    warnings: list[str] | None = None,
 ) -> tuple[dict[str, JobResult], int]:
     """Closed-loop runs for every point and seed; results stored as files, finished ones not recomputed.
 
@@ -241,7 +254,8 @@ def run_points(
     ``_cached_properties`` reads; a property job that fails leaves none, so the error shows there. With
     ``plot_after``, the plot's modules are imported beside the workers (``import_plotting_meanwhile``).
     ``source`` (the scenario file; default the scenario's name) names each run in its errors, with its seed
-    (the point is the row the error is printed on).
+    (the point is the row the error is printed on). A stored point that is not a valid result (a file
+    edited by hand) is run again, and ``warnings`` (when given) gets a line naming it.
 
     Returns:
         The runs' results by key, and how many runs were computed (property jobs not counted).
@@ -261,8 +275,9 @@ def run_points(
                 try:
                     done[key] = _point_from_dict(key, read_json(path))
                     continue
-                except (OSError, ValueError, KeyError, TypeError):
-                    pass  # unreadable (or of an older format): run it again
+                except (OSError, ValueError) as e:  # edited, cut short, an older format: run it again
+                    if warnings is not None:
+                        warnings.append(cache_warning(path, e))
             # no run folder (a point is a summary, not a log): a bug's traceback goes beside the point's file
             runs.append(
                 Job(
@@ -297,23 +312,53 @@ def _properties_path(cfg: C.ScenarioConfig, point: dict, folder: Path) -> Path:
     return folder / "points" / f"filter-{_key(cfg, point, -1)}.json"
 
 
-def _cached_properties(cfg: C.ScenarioConfig, point: dict, folder: Path) -> dict[str, float]:
-    """Filter properties of a point, kept in the sweep folder; computed here if no job left them."""
+#: a point's filter properties (``estimation.properties.filter_properties``): each a number >= 0, the two
+#: response times inf when the output never settles
+_PROPERTIES = ("output_std_rad", "response_time_s", "offset_response_s")
+
+
+def _check_properties(data: object) -> dict[str, float]:
+    """A stored properties file as ``filter_properties`` writes it; CacheProblem naming the value else."""
+    if not isinstance(data, dict):
+        raise CacheProblem(f"the properties are {type(data).__name__}, not a mapping")
+    for name in _PROPERTIES:
+        v = data.get(name)
+        if isinstance(v, bool) or not isinstance(v, int | float) or math.isnan(v) or v < 0:
+            raise CacheProblem(f"{name} is {v!r}, not a number >= 0")
+        if name == "output_std_rad" and not math.isfinite(v):
+            raise CacheProblem(f"{name} is {v}, not finite")
+    return data
+
+
+def _cached_properties(
+    cfg: C.ScenarioConfig, point: dict, folder: Path, warnings: list[str] | None = None
+) -> dict[str, float]:
+    """Filter properties of a point, kept in the sweep folder; computed here if no job left them.
+
+    A file that is not valid (edited by hand) is computed again, with a line in ``warnings``.
+    """
     path = _properties_path(cfg, point, folder)
     try:
-        return read_json(path)
-    except (OSError, ValueError):
+        return _check_properties(read_json(path))
+    except (OSError, ValueError) as e:
+        if warnings is not None and path.is_file():
+            warnings.append(cache_warning(path, e))
         props = filter_properties(point_config(cfg, point))
         write_json(path, props, indent=None)
         return props
 
 
 def _summarize_point(
-    cfg: C.ScenarioConfig, point: dict, seeds: tuple[int, ...], done: dict[str, JobResult], folder: Path
+    cfg: C.ScenarioConfig,
+    point: dict,
+    seeds: tuple[int, ...],
+    done: dict[str, JobResult],
+    folder: Path,
+    warnings: list[str] | None = None,
 ) -> TunePoint:
     recs = [done[_key(cfg, point, s)] for s in seeds]
     ok = [r.summary.metrics for r in recs if r.summary]
-    props = _cached_properties(cfg, point, folder)
+    props = _cached_properties(cfg, point, folder, warnings)
     nan = math.nan
     return TunePoint(
         key=_key(cfg, point, seeds[0]),
@@ -351,6 +396,7 @@ def tune_grid(
     points = grid.points()
     reference = {"model": cfg.kf.model, **{p: getattr(cfg.kf, p) for p in grid.values}}
     all_points = points + ([reference] if reference not in points else [])
+    warnings: list[str] = []
     done, computed = run_points(
         cfg,
         all_points,
@@ -362,11 +408,13 @@ def tune_grid(
         properties=True,
         plot_after=True,
         source=source,
+        warnings=warnings,
     )
-    rows = [_summarize_point(cfg, p, grid.seeds, done, folder) for p in points]
+    rows = [_summarize_point(cfg, p, grid.seeds, done, folder, warnings) for p in points]
     rows.sort(key=lambda r: (r.runs == 0 or math.isnan(r.path_rms_mm), r.path_rms_mm))
-    base = _summarize_point(cfg, reference, grid.seeds, done, folder)
-    result = TuneResult(tuple(rows), folder, computed, base, total=len(all_points) * len(grid.seeds))
+    base = _summarize_point(cfg, reference, grid.seeds, done, folder, warnings)
+    total = len(all_points) * len(grid.seeds)
+    result = TuneResult(tuple(rows), folder, computed, base, total=total, warnings=tuple(warnings))
     write_tune(result, grid)
     return result
 
@@ -475,6 +523,8 @@ class SearchResult:
     finished: int  # COMPLETE trials in the study, earlier calls' included
     out_dir: Path
     failed: tuple[FailedTrial, ...] = ()
+    #: the stored points not trusted and run again, each naming its file
+    warnings: tuple[str, ...] = ()
 
 
 def tune_search(
@@ -522,6 +572,7 @@ def tune_search(
     workers = jobs or default_jobs()
     remaining = trials
     failed_trials: list[FailedTrial] = []
+    warnings: list[str] = []
     while remaining > 0:
         batch = [study.ask() for _ in range(min(workers, remaining))]
         points = []
@@ -546,6 +597,7 @@ def tune_search(
                 execute=execute,
                 on_result=on_result,
                 source=source,
+                warnings=warnings,
             )
         except BaseException:
             # An interrupted trial has no value: it must not stay RUNNING nor count as one of the N.
@@ -565,14 +617,16 @@ def tune_search(
         remaining -= len(batch)
     complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     if not complete:
-        return SearchResult(None, 0, folder, tuple(failed_trials))
+        return SearchResult(None, 0, folder, tuple(failed_trials), tuple(warnings))
     best = study.best_trial
     point = {"model": best.params.get("model", grid.models[0])}
     for name, vals in grid.values.items():
         point[name] = float(f"{best.params.get(name, min(vals)):.6g}")
-    done, _ = run_points(cfg, [point], grid.seeds, folder, jobs=1, execute=execute, source=source)
-    best_point = _summarize_point(cfg, point, grid.seeds, done, folder)
-    return SearchResult(best_point, len(complete), folder, tuple(failed_trials))
+    done, _ = run_points(
+        cfg, [point], grid.seeds, folder, jobs=1, execute=execute, source=source, warnings=warnings
+    )
+    best_point = _summarize_point(cfg, point, grid.seeds, done, folder, warnings)
+    return SearchResult(best_point, len(complete), folder, tuple(failed_trials), tuple(warnings))
 
 
 # ---------------------------------------------------------------------------------------- measure R
