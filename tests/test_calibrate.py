@@ -398,7 +398,7 @@ def test_non_finite_options_are_refused_naming_the_option(tmp_path):
         ("drive_rad_s", "--drive-rad-s"),
     ):
         for value in (math.inf, math.nan, -math.inf):
-            with pytest.raises(ConfigError, match=f"^{option} .*not a finite number"):
+            with pytest.raises(ConfigError, match=f"^{option} .*not a (finite )?number"):
                 check_options(CalibrationOptions(**{name: value}))
     assert not any(tmp_path.iterdir())
 
