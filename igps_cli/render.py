@@ -348,7 +348,7 @@ def calibration_table(result) -> Table:
             # zeros here would read as a perfect result; --holdout 0 measured nothing to check against
             t.add_row("held out (0)", "-", "no poses held out", "", "")
             continue
-        for model, r in (("nominal", before), ("calibrated", after)):
+        for model, r in ((result.start_model, before), ("calibrated", after)):
             t.add_row(
                 name,
                 model,
@@ -361,6 +361,6 @@ def calibration_table(result) -> Table:
         f"{len(result.fit.kept)} parameters identified, {len(result.fit.dropped)} dropped as redundant; "
         f"condition number {obs.condition_number:.1f}, observability index {obs.observability_index:.4f}; "
         f"true rigid geometry vs calibrated: RMS {result.geometry_rms_mm:.4f} mm "
-        f"(nominal {result.geometry_nominal_rms_mm:.3f} mm)"
+        f"({result.start_model} {result.geometry_nominal_rms_mm:.3f} mm)"
     )
     return t

@@ -484,7 +484,7 @@ def test_no_held_out_poses_are_not_shown_as_a_perfect_result():
         scenario="s", seed=1, q_calibration=np.zeros((7, 6)), before=res, after=res,
         holdout_before=zero, holdout_after=zero, fit=SimpleNamespace(kept=(1, 2), dropped=(3,)),
         observability=SimpleNamespace(condition_number=20.0, observability_index=0.1),
-        geometry_rms_mm=0.1, geometry_nominal_rms_mm=8.0,
+        geometry_rms_mm=0.1, geometry_nominal_rms_mm=8.0, start_model="nominal",
     )  # fmt: skip
     console = Console(record=True, width=200)
     for n_held, shown in ((0, "no poses held out"), (3, "held out (3)")):

@@ -374,3 +374,31 @@ def test_tune_kf_recomputes_an_edited_properties_file(tune_done, tmp_path):
     assert r.exit_code == 0, r.output
     assert f"warning: {edited}: output_std_rad is 'x'" in r.stderr, r.stderr
     assert json.loads(r.stdout)["points"] == first["points"]
+
+
+# ------------------------------------------------------------------------ calibrating a calibrated model
+def test_calibrate_from_a_calibrated_model_checks_it_against_the_true_robot(tmp_path):
+    scenario = str(ROOT / "configs" / "ci" / "joint_traj.yaml")  # thesis_ur5's kinematic errors
+    fast = ["--poses", "8", "--holdout", "2", "--check-poses", "20", "--settle-s", "0.3"]
+    fast += ["--average-window-s", "0.1", "--json"]
+    first = invoke("calibrate", scenario, *fast, "--out", str(tmp_path / "a"))
+    assert first.exit_code == 0, first.output
+    one = json.loads(first.stdout)
+    again = invoke(
+        "calibrate",
+        scenario,
+        *fast,
+        "--set",
+        f"robot.controller_urdf={one['calibrated_urdf']}",
+        "--out",
+        str(tmp_path / "b"),
+    )
+    assert again.exit_code == 0, again.output
+    two = json.loads(again.stdout)
+    # the robot's structure identifies 34, not the 36 a calibrated model's tilted base and tool pass
+    assert len(one["parameters"]) == len(two["parameters"]) == 34
+    g1, g2 = one["geometry_check"], two["geometry_check"]
+    assert g2["start_model"] == "controller_urdf"
+    # the model it started from is the first calibration's: as far off the true robot as that one said
+    assert g2["nominal_rms_mm"] < g1["nominal_rms_mm"] / 4, (g1, g2)
+    assert abs(g2["nominal_rms_mm"] - g1["calibrated_rms_mm"]) < 0.5 * g1["calibrated_rms_mm"], (g1, g2)

@@ -210,7 +210,8 @@ class CalibrationResult:
     after: Residuals
     holdout_before: Residuals
     holdout_after: Residuals
-    #: the calibrated model against the true robot's rigid geometry (no sag), at ``check_poses`` poses, mm
+    #: the calibrated model against the true robot's rigid geometry (no sag), at ``check_poses`` poses, mm;
+    #: ``geometry_nominal_rms_mm`` is the model the calibration started from (``start_model``)
     geometry_rms_mm: float
     geometry_max_mm: float
     geometry_nominal_rms_mm: float
@@ -221,6 +222,9 @@ class CalibrationResult:
     data: Data | None = None
     holdout_data: Data | None = None
     warnings: list[str] = field(default_factory=list)
+    #: the model the calibration started from, as the table names it: "nominal", or the scenario's
+    #: ``robot.controller_urdf`` (a model calibrated before)
+    start_model: str = "nominal"
 
     def to_dict(self) -> dict:
         """calibration.json: every parameter with its sigma, the residuals, the pose sets."""
@@ -254,6 +258,7 @@ class CalibrationResult:
                 "calibrated_rms_mm": self.geometry_rms_mm,
                 "calibrated_max_mm": self.geometry_max_mm,
                 "nominal_rms_mm": self.geometry_nominal_rms_mm,
+                "start_model": self.start_model,
             },
             "poses_lost": self.poses_lost,
             "q_calibration_rad": self.q_calibration.tolist(),
@@ -429,6 +434,11 @@ def _gravity_torques(gravity, Q: np.ndarray) -> np.ndarray:
 
 
 def identifiable_count(cfg: C.ScenarioConfig, opts: CalibrationOptions) -> int:
+    """How many parameters a calibration of this robot and payload can identify (``identifiable_set``)."""
+    return len(identifiable_set(cfg, opts))
+
+
+def identifiable_set(cfg: C.ScenarioConfig, opts: CalibrationOptions) -> list[int]:
     """How many parameters a calibration of this robot and payload can identify, before any pose is drawn.
 
     Not the model's 36 that are independent in general (4 per joint + base and tool, Everett, Driels and
@@ -437,10 +447,15 @@ def identifiable_count(cfg: C.ScenarioConfig, opts: CalibrationOptions) -> int:
     payload's centre of mass on the tool axis, the last wrist joint: 34. Counted by the fit's own column
     selection (``identifiable_parameters``) at generic poses; the fit counts again at its pool, which only a
     joint range too narrow to move every joint (``--spread-rad``) makes fewer.
+
+    Counted on the robot's own structure, ``robot.urdf``, even when the controller's model is a calibrated
+    one: that model's base joint axis is tilted by a fraction of a degree and its tool frame moved, so the
+    base and last wrist joints feel a gravity torque of millinewton-metres whose (unit) columns pass the
+    column selection: 36 "identifiable" parameters, two of them compliances no measurement can see.
     """
     from igps_cli.world import NominalDynamics, nominal_with_payload_urdf
 
-    model_urdf = C.controller_urdf(cfg)
+    model_urdf = cfg.robot.urdf
     chain = load_chain(model_urdf)
     Q = np.random.default_rng(0).uniform(chain.limits[:, 0], chain.limits[:, 1], (GENERIC_POSES, 6))
     gravity = NominalDynamics(model_urdf, nominal_with_payload_urdf(model_urdf, cfg.robot))
@@ -449,7 +464,7 @@ def identifiable_count(cfg: C.ScenarioConfig, opts: CalibrationOptions) -> int:
     finally:
         gravity.close()
     kept, _ = identifiable_parameters(chain, Q, tau_g, _weights(cfg, opts), opts.compliance)
-    return len(kept)
+    return kept
 
 
 def read_joints(path: Path) -> np.ndarray:
@@ -533,7 +548,8 @@ def calibrate(
     if joints is not None and len(joints) != opts.poses:
         opts = replace(opts, poses=len(joints))  # the bounds and the pool count the poses measured
     check_options(opts, given)  # every bound first, before the simulation's imports: bad input is told fast
-    n_robot = identifiable_count(cfg, opts)  # a gravity model only: still fast
+    structural = set(identifiable_set(cfg, opts))  # a gravity model only: still fast
+    n_robot = len(structural)
     check_pose_count(opts.poses, n_robot, given)
 
     from igps_cli.io.recorder import NullRecorder
@@ -586,6 +602,11 @@ def calibrate(
             )
         theta0 = np.zeros(N_PARAMS)
         kept, J_kept = identifiable_parameters(chain, pool, tau_of(pool), w, opts.compliance)
+        # Only what the robot's structure can identify: a calibrated model passes two compliances no
+        # measurement sees (identifiable_set). Columns are kept in preference order, so dropping them
+        # leaves the others' selection as it was.
+        mine = [i for i, k in enumerate(kept) if k in structural]
+        kept, J_kept = [kept[i] for i in mine], J_kept[:, mine]
         check_pose_count(opts.poses, len(kept), given)
         blocks = J_kept.reshape(len(pool), 6, len(kept))
         if joints is None:
@@ -634,7 +655,7 @@ def calibrate(
 
     r0, r1 = per_pose(data, theta0), per_pose(data, theta)
     h0, h1 = (per_pose(hold, theta0), per_pose(hold, theta)) if hold.n else (np.zeros((1, 6)),) * 2
-    geo, geo0 = _geometry_check(chain, theta, errors, Q_check)
+    geo, geo0 = _geometry_check(chain, load_chain(cfg.robot.urdf), theta, errors, Q_check)
     note = (
         f"calibrated by igps calibrate from {model_urdf.name}: scenario {cfg.name}, seed {cfg.seed}, "
         f"{data.n} poses, held-out position RMS {Residuals.of(h1).position_rms_mm:.4f} mm"
@@ -684,6 +705,7 @@ def calibrate(
         data=data,
         holdout_data=hold,
         warnings=warnings,
+        start_model="nominal" if cfg.robot.controller_urdf is None else "controller_urdf",
     )
 
 
@@ -725,15 +747,20 @@ def _check_joints(Q: np.ndarray, chain: Chain, scene, option: str = "--joints") 
             )
 
 
-def _geometry_check(chain: Chain, theta: np.ndarray, errors, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Tool position distance (mm) of the calibrated and of the nominal model from the true rigid geometry.
+def _geometry_check(
+    chain: Chain, robot: Chain, theta: np.ndarray, errors, Q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Tool position distance (mm) of the calibrated and of the starting model from the true rigid geometry.
 
-    The truth is the true robot's perturbed joint origins (``world.py``'s error model) with no sag; the
-    calibrated model is evaluated without its compliance term.
+    ``chain`` is the controller's model the calibration started from (the nominal one, or a calibrated
+    ``robot.controller_urdf``), ``robot`` the true robot's nominal chain (``robot.urdf``): the truth is
+    its joint origins perturbed by the error model (``world.py``'s), with no sag. Perturbing the starting
+    model instead compared a calibrated model with itself plus the errors (7.33 mm "off", against a model
+    really 0.5 mm off). The calibrated model is evaluated without its compliance term.
     """
     true = np.zeros(N_PARAMS)
     true[JOINTS] = np.hstack([errors.offset_m, errors.offset_rad]).ravel()
-    T_true = fk_batch(perturbed_chain(chain, true), Q)
+    T_true = fk_batch(perturbed_chain(robot, true), Q)
     geometric = theta.copy()
     geometric[COMPLIANCE] = 0.0
     zero = np.zeros_like(Q)
