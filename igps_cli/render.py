@@ -309,6 +309,14 @@ def budget_table(result: BudgetResult) -> Table:
         f"{result.rss_alone_mm:.3f} mm, against the full {full.path_rms_mm:.3f} mm. With every source "
         f"removed (the controller's floor): {result.all_removed.path_rms_mm:.3f} mm."
     )
+    if result.controller_urdf is not None:
+        # the model was fitted to the robot's errors: each source takes its part of the model along
+        table.caption += (
+            " robot.controller_urdf is the controller's model: kinematic_errors, joint_flexibility and "
+            "payload switch its joint origins (its base and tool frames too, fitted with the sensor's frame "
+            "and tool offset), compliance and payload to robot.urdf's with the true robot's; the floor "
+            "runs the nominal model."
+        )
     for col in (
         "source",
         "removed: RMS (mm)",

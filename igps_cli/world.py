@@ -161,6 +161,10 @@ def build_true_urdf(nominal: Path, robot: RobotConfig, errors: KinematicErrors) 
     return ET.tostring(root, encoding="unicode")
 
 
+#: the link and joint ``_add_payload`` adds (a calibrated model carries those it was calibrated with)
+PAYLOAD_ELEMENTS = ("payload", "tool0-payload")
+
+
 def nominal_with_payload_urdf(nominal: Path, robot: RobotConfig) -> str:
     """URDF text of a model with the scenario's payload at the tool: what a calibration knows of the load.
 
@@ -170,7 +174,7 @@ def nominal_with_payload_urdf(nominal: Path, robot: RobotConfig) -> str:
     root = read_urdf(nominal)
     # A model calibrated before carries the payload it was calibrated with: this one replaces it.
     for el in root.findall("link") + root.findall("joint"):
-        if el.get("name") in ("payload", "tool0-payload"):
+        if el.get("name") in PAYLOAD_ELEMENTS:
             root.remove(el)
     _add_payload(root, robot)
     return ET.tostring(root, encoding="unicode")

@@ -402,3 +402,31 @@ def test_calibrate_from_a_calibrated_model_checks_it_against_the_true_robot(tmp_
     # the model it started from is the first calibration's: as far off the true robot as that one said
     assert g2["nominal_rms_mm"] < g1["nominal_rms_mm"] / 4, (g1, g2)
     assert abs(g2["nominal_rms_mm"] - g1["calibrated_rms_mm"]) < 0.5 * g1["calibrated_rms_mm"], (g1, g2)
+
+
+# ------------------------------------------------------------------------ budget with a controller model
+def test_a_budget_with_a_controller_model_removes_its_error_with_the_source(tmp_path):
+    """The controller's model 1 mm off at the elbow, on a true robot without kinematic errors.
+
+    Its joint origins are kinematic_errors' part of the model: without that source the controller has the
+    nominal robot's geometry, exactly as the scenario without the model; and the floor is the same floor.
+    """
+    model = tmp_path / "model.urdf"
+    model.write_text(UR5.replace(ELBOW_ORIGIN, '<origin xyz="-0.424 0 0" rpy="0 0 0"/>', 1))
+    plain = write_yaml(tmp_path / "plain.yaml", SHORT)
+    with_model = write_yaml(
+        tmp_path / "model.yaml", {**SHORT, "robot": {**SHORT["robot"], "controller_urdf": str(model)}}
+    )
+    args = ["--jobs", "1", "--json", "--quiet"]
+    r = invoke(
+        "budget", str(with_model), "--sources", "kinematic_errors", *args, "--out", str(tmp_path / "m")
+    )
+    assert r.exit_code == 0, r.output
+    mine = json.loads(r.stdout)
+    r = invoke("budget", str(plain), "--sources", "payload", *args, "--out", str(tmp_path / "p"))
+    assert r.exit_code == 0, r.output
+    nominal = json.loads(r.stdout)
+    (kinematic,) = mine["sources"]
+    assert kinematic["active"] and kinematic["removed"] == nominal["full"]
+    assert mine["all_removed"] == nominal["all_removed"]
+    assert mine["full"] != nominal["full"]  # the model's millimetre is in the full run

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -172,3 +173,52 @@ def write_calibrated_urdf(
     _write_origin(origin, _read_origin(origin) @ _six(theta[TOOL]))
     root.insert(0, ET.Comment(f" {note} "))
     return ET.tostring(root, encoding="unicode")
+
+
+# ------------------------------------------------------------------------ a model's parts made exact
+#: The parts of a controller's model (``robot.controller_urdf``, e.g. a calibrated.urdf) that are fitted to
+#: the true robot's errors: the joint origins to its kinematic errors, ``<compliance>`` to its joint springs,
+#: the payload it was calibrated under to its payload (``igps budget`` removes each with that error).
+MODEL_PARTS = ("geometry", "compliance", "payload")
+
+
+def _origin_values(origin: ET.Element | None) -> tuple[str, str]:
+    if origin is None:
+        return ("0 0 0", "0 0 0")
+    return (origin.get("xyz", "0 0 0"), origin.get("rpy", "0 0 0"))
+
+
+def model_with_exact_parts(model: Path, nominal: Path, parts: frozenset[str]) -> str | None:
+    """URDF text of ``model`` with ``parts`` (``MODEL_PARTS``) made those of ``nominal``; None if unchanged.
+
+    ``geometry``: every joint origin of a joint ``nominal`` has too (the arm's and the tool's) is
+    ``nominal``'s; ``compliance``: no ``<compliance>`` element; ``payload``: no payload link. The rest of
+    the model (its inertias, limits, shapes) stays as it is.
+    """
+    from igps_cli.kinematics import read_urdf
+    from igps_cli.world import PAYLOAD_ELEMENTS
+
+    root = read_urdf(model)
+    changed = False
+    if "geometry" in parts:
+        theirs = {j.get("name"): j for j in read_urdf(nominal).findall("joint")}
+        for joint in root.findall("joint"):
+            other = theirs.get(joint.get("name"))
+            if other is None or _origin_values(joint.find("origin")) == _origin_values(other.find("origin")):
+                continue
+            for old in joint.findall("origin"):
+                joint.remove(old)
+            xyz, rpy = _origin_values(other.find("origin"))
+            ET.SubElement(joint, "origin", xyz=xyz, rpy=rpy)
+            changed = True
+    if "compliance" in parts:
+        for joint in root.findall("joint"):
+            for old in joint.findall("compliance"):
+                joint.remove(old)
+                changed = True
+    if "payload" in parts:
+        for el in [*root.findall("link"), *root.findall("joint")]:
+            if el.get("name") in PAYLOAD_ELEMENTS:
+                root.remove(el)
+                changed = True
+    return ET.tostring(root, encoding="unicode") if changed else None

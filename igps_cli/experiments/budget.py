@@ -34,6 +34,7 @@ from igps_cli.io.run_folder import (
     folder_removed_on_refusal,
     read_json,
     write_json,
+    write_text,
 )
 from igps_cli.summary import Summary, cache_warning, cached_summary
 
@@ -63,32 +64,56 @@ class ErrorSource:
     off: Mapping[str, Any]
     #: only these strategies are affected (None: every strategy)
     strategies: tuple[str, ...] | None = None
+    #: the part of a controller's model (``robot.controller_urdf``) fitted to this error, switched off with
+    #: it (``calibration.model.MODEL_PARTS``): that model's error against the true robot is this source's too
+    model_part: str | None = None
 
     def active(self, cfg: C.ScenarioConfig) -> bool:
-        """Whether the scenario has it: switching it off changes the resolved scenario."""
+        """Whether the scenario has it: switching it off changes the resolved scenario or the model."""
         if self.strategies is not None and cfg.strategy not in self.strategies:
             return False
+        if self.model_part is not None and _exact_model(cfg, frozenset({self.model_part})) is not None:
+            return True
         return C.to_dict(_variant(cfg, self.off, self.name)) != C.to_dict(cfg)
+
+
+def _exact_model(cfg: C.ScenarioConfig, parts: frozenset[str]) -> str | None:
+    """The controller's model with ``parts`` made robot.urdf's (the nominal robot's); None if nothing changes.
+
+    None too without a ``robot.controller_urdf``: the controller then has the nominal model already.
+    """
+    from igps_cli.calibration.model import model_with_exact_parts
+
+    if cfg.robot.controller_urdf is None or not parts:
+        return None
+    return model_with_exact_parts(cfg.robot.controller_urdf, cfg.robot.urdf, parts)
 
 
 #: Every source the model has. A new error in the model gets its line here, or the floor stops being one.
 SOURCES: tuple[ErrorSource, ...] = (
     ErrorSource(
         "kinematic_errors",
-        "joint-origin offsets of the true robot",
+        "joint-origin offsets of the true robot (and robot.controller_urdf's joint origins: robot.urdf's)",
         {
             "robot.errors.origin_offset_mm": None,
             "robot.errors.origin_offset_deg": None,
             "robot.errors.origin_sigma_mm": 0.0,
             "robot.errors.origin_sigma_deg": 0.0,
         },
+        model_part="geometry",
     ),
     ErrorSource(
         "joint_flexibility",
-        "the joints' springs (rigid joints when off)",
+        "the joints' springs, rigid when off (and robot.controller_urdf's compliance)",
         {"robot.errors.stiffness_nm_per_rad": None},
+        model_part="compliance",
     ),
-    ErrorSource("payload", "the payload at the tool", {"robot.payload_kg": 0.0}),
+    ErrorSource(
+        "payload",
+        "the payload at the tool (and the one robot.controller_urdf was calibrated under)",
+        {"robot.payload_kg": 0.0},
+        model_part="payload",
+    ),
     ErrorSource("backlash", "backlash in the joints", {"robot.errors.backlash_rad": ZERO6}),
     ErrorSource(
         "encoder_noise",
@@ -216,6 +241,8 @@ class BudgetResult:
     errors: tuple[str, ...] = field(default_factory=tuple)
     #: the cache files in ``runs/`` that were not trusted and were run again (``cache_warning``)
     warnings: tuple[str, ...] = ()
+    #: the scenario's ``robot.controller_urdf``: its errors are the sources' (``_plan``), which the table says
+    controller_urdf: str | None = None
 
     @property
     def rss_alone_mm(self) -> float:
@@ -256,14 +283,36 @@ def pick_sources(names: list[str] | None) -> tuple[ErrorSource, ...]:
 
 
 def plan(
-    cfg: C.ScenarioConfig, sources: tuple[ErrorSource, ...], source: str | None = None
+    cfg: C.ScenarioConfig,
+    sources: tuple[ErrorSource, ...],
+    source: str | None = None,
+    out_dir: Path | None = None,
 ) -> dict[str, C.ScenarioConfig]:
     """Every run of the budget, by key: full, all_removed, removed:<name>, alone:<name>.
 
-    ``source``: the scenario's file, which the refusal names (else the scenario's name).
+    ``source``: the scenario's file, which the refusal names (else the scenario's name). ``out_dir``: the
+    budget's parent folder (``budget_folder``), where the controller models of the runs go (``_plan``).
 
     Raises:
         ConfigError: none of the sources is active in the scenario.
+    """
+    return _plan(cfg, sources, source, out_dir)[0]
+
+
+def _plan(
+    cfg: C.ScenarioConfig,
+    sources: tuple[ErrorSource, ...],
+    source: str | None = None,
+    out_dir: Path | None = None,
+) -> tuple[dict[str, C.ScenarioConfig], dict[Path, str]]:
+    """``plan``'s runs, and the controller models they name that ``run_budget`` writes before running.
+
+    With a ``robot.controller_urdf`` (a calibrated model), switching a source off makes the part of that
+    model fitted to it exact as well (``ErrorSource.model_part``): removing the kinematic errors from the
+    true robot while the controller kept correcting them (its calibrated joint origins) would leave the
+    correction as an error, in every "removed" and "alone" run and in the floor. So each run names a model
+    in the budget folder's ``models/`` (by the hash of its text) with those parts the nominal robot's, and
+    the floor, every source off, the nominal model itself.
     """
     all_active = [s for s in SOURCES if s.active(cfg)]
     active = [s for s in sources if s in all_active]
@@ -271,18 +320,30 @@ def plan(
         raise ConfigError(
             f"{source or cfg.name}: none of the sources is active in this scenario, nothing to budget"
         )
-    every_off: dict[str, Any] = {}
-    for s in all_active:  # the floor: every source off, not only the ones asked about
-        every_off.update(s.off)
+    models_dir = budget_folder(cfg, out_dir).absolute() / "models"
+    files: dict[Path, str] = {}
+
+    def switched_off(off_sources: list[ErrorSource]) -> dict[str, Any]:
+        off: dict[str, Any] = {}
+        for s in off_sources:
+            off.update(s.off)
+        text = _exact_model(cfg, frozenset(s.model_part for s in off_sources if s.model_part))
+        if text is not None:
+            path = models_dir / f"model-{hashlib.sha256(text.encode()).hexdigest()[:12]}.urdf"
+            files[path] = text
+            off["robot.controller_urdf"] = str(path)
+        return off
+
+    every_off = switched_off(all_active)  # the floor: every source off, not only the ones asked about
+    if cfg.robot.controller_urdf is not None:
+        every_off["robot.controller_urdf"] = None  # no model error left at all: the nominal model
     runs = {"full": cfg, "all_removed": _variant(cfg, every_off, "every source removed")}
     for s in active:
-        runs[f"removed:{s.name}"] = _variant(cfg, s.off, f"without {s.name}")
-        others: dict[str, Any] = {}
-        for o in all_active:
-            if o.name != s.name:
-                others.update(o.off)
-        runs[f"alone:{s.name}"] = _variant(cfg, others, f"{s.name} alone")
-    return runs
+        runs[f"removed:{s.name}"] = _variant(cfg, switched_off([s]), f"without {s.name}")
+        others = [o for o in all_active if o.name != s.name]
+        runs[f"alone:{s.name}"] = _variant(cfg, switched_off(others), f"{s.name} alone")
+    used = {str(r.robot.controller_urdf) for r in runs.values()}
+    return runs, {path: text for path, text in files.items() if str(path) in used}
 
 
 def budget_folder(cfg: C.ScenarioConfig, out_dir: Path | None) -> Path:
@@ -326,7 +387,7 @@ def run_budget(
 
     ``source``: the scenario's file, which the refusal and each run's error name (else the scenario's name).
     """
-    runs = plan(cfg, sources, source)
+    runs, models = _plan(cfg, sources, source, out_dir)
     # before the seeds or the folder are made: --seeds 100000000 filled the memory first
     preflight.check_run_count(
         len(runs) * n_seeds,
@@ -339,6 +400,9 @@ def run_budget(
     folder = budget_folder(cfg, out_dir)
     with folder_removed_on_refusal(folder / "runs"):  # a refused --out is not left behind, empty
         check_free_space(folder)
+    for path, text in models.items():  # the controller models the runs name (``_plan``)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_text(path, text)
     done: dict[str, Summary] = {}
     todo: list[Job] = []
     warnings: list[str] = []
@@ -399,6 +463,7 @@ def run_budget(
         out_dir=folder,
         computed=len(todo),
         warnings=tuple(warnings),
+        controller_urdf=str(cfg.robot.controller_urdf) if cfg.robot.controller_urdf is not None else None,
     )
     write_json(folder / "budget.json", result.to_dict())
     plot_budget(result, folder / "budget.png")
