@@ -978,6 +978,7 @@ def report(
             highlight=False,
             soft_wrap=True,
         )
+    _say_warnings(r.warnings)
     if json_:
         print(
             dumps(

@@ -57,6 +57,8 @@ class Report:
     plot: Path | None
     integrity: str = "complete"  # of the log: "complete", "truncated" or "damaged" (see log_integrity)
     disagreeing: tuple[Disagreement, ...] = ()  # every metric whose summary.json value is not the log's
+    #: what else in the run folder is not as the run leaves it (``folder_warnings``), each naming its file
+    warnings: tuple[str, ...] = ()
 
 
 _KF_TEST_TOPIC = "/kf/"  # every topic of a kf-test log starts so (igps_cli.kf_test), none of a run's
@@ -312,7 +314,49 @@ def report(path: Path, *, plot: bool = True) -> Report:
             plot_report(arrays, metrics, out, title=log.parent.name)
         except OSError as e:
             raise OutputError(f"{out}: cannot write ({e.strerror or e}; use --no-plot)") from None
-    return Report(log, metrics, status, diff, out, integrity, tuple(disagreeing))
+    warnings = folder_warnings(log, integrity, status, summary_path)
+    return Report(log, metrics, status, diff, out, integrity, tuple(disagreeing), tuple(warnings))
+
+
+def folder_warnings(log: Path, integrity: str, status: str | None, summary_path: Path) -> list[str]:
+    """What in the run folder is not as a finished run leaves it, though the log could be rebuilt.
+
+    summary.json still saying ``running`` (the process was killed after its motion, or the file was
+    edited), and a ``metadata.yaml`` that is not rosbag2 metadata or does not describe ``log.mcap``
+    (``ros2 bag info`` and ``play`` would trust it): each was an exit 0 without a word.
+    """
+    from igps_cli.io.bag import METADATA, bag_metadata
+
+    out = []
+    if status == "running":
+        out.append(
+            f"{summary_path}: status 'running': the run never wrote how it ended (killed, or the file was "
+            "edited); the metrics above are the log's alone"
+        )
+    meta = log.parent / METADATA
+    if log.name != LOG_NAME or not meta.exists():
+        return out
+    from igps_cli.config import read_yaml_document
+
+    try:
+        data = read_yaml_document(meta, "rosbag2 metadata file")
+    except ConfigError as e:
+        return [*out, f"{e}; ros2 bag cannot read the folder"]
+    if not isinstance(data, dict) or not isinstance(data.get("rosbag2_bagfile_information"), dict):
+        return [
+            *out,
+            f"{meta}: not rosbag2 metadata (no rosbag2_bagfile_information); ros2 bag cannot read it",
+        ]
+    if integrity != "complete":
+        return out  # the log's own summary is what it would be compared with: already reported broken
+    mine, theirs = bag_metadata(log)["rosbag2_bagfile_information"], data["rosbag2_bagfile_information"]
+    differing = [key for key in mine if theirs.get(key) != mine[key]]
+    if differing:
+        out.append(
+            f"{meta}: does not describe {log.name} ({', '.join(differing)} differ from the log's); "
+            "ros2 bag info and play would trust it"
+        )
+    return out
 
 
 def plot_report(arrays: dict[str, np.ndarray], metrics: ErrorMetrics, path: Path, title: str) -> None:

@@ -430,3 +430,48 @@ def test_a_budget_with_a_controller_model_removes_its_error_with_the_source(tmp_
     assert kinematic["active"] and kinematic["removed"] == nominal["full"]
     assert mine["all_removed"] == nominal["all_removed"]
     assert mine["full"] != nominal["full"]  # the model's millimetre is in the full run
+
+
+# ----------------------------------------------------------------------------- report's run folder
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("run")
+    path = write_yaml(tmp / "s.yaml", SHORT)
+    r = invoke("run", str(path), "--quiet", "--out", str(tmp / "o"))
+    assert r.exit_code == 0, r.output
+    (folder,) = (tmp / "o").iterdir()
+    return folder
+
+
+def _metadata_count(folder: Path) -> None:
+    path = folder / "metadata.yaml"
+    path.write_text(path.read_text().replace("message_count:", "message_count: 1 #", 1))
+
+
+@pytest.mark.parametrize(
+    ("case", "edit", "said"),
+    [
+        ("corrupt metadata.yaml", lambda f: (f / "metadata.yaml").write_text("a: [b\n"), "malformed YAML"),
+        ("not rosbag2", lambda f: (f / "metadata.yaml").write_text("a: 1\n"), "not rosbag2 metadata"),
+        ("another log's", _metadata_count, "does not describe log.mcap (message_count differ"),
+        (
+            "still running",
+            lambda f: _edit(f / "summary.json", lambda d: d.update(status="running")),
+            "status 'running': the run never wrote how it ended",
+        ),
+    ],
+)
+def test_report_warns_of_a_run_folder_that_is_not_as_the_run_left_it(run_folder, tmp_path, case, edit, said):
+    folder = tmp_path / run_folder.name
+    shutil.copytree(run_folder, folder)
+    edit(folder)
+    r = invoke("report", str(folder), "--no-plot")
+    assert r.exit_code == 0, r.output
+    assert "warning:" in r.stderr and said in r.stderr, r.stderr
+    file = "summary.json" if case == "still running" else "metadata.yaml"
+    assert str(folder / file) in r.stderr, r.stderr
+
+
+def test_report_of_an_untouched_run_folder_says_nothing_more(run_folder):
+    r = invoke("report", str(run_folder), "--no-plot")
+    assert r.exit_code == 0 and "warning" not in r.stderr, r.output
