@@ -1249,22 +1249,38 @@ def merge_layers(layers: list[tuple[str, dict[str, Any]]]) -> dict[str, Any]:
     return out
 
 
-def read_scenario_layers(path: Path, _depth: int = 0) -> list[tuple[str, dict[str, Any]]]:
-    """Each file of an ``extends`` chain with its own data (paths resolved), the named file first."""
+#: bases an ``extends`` chain may have behind the scenario file (the shipped ones use one or two): a deeper
+#: chain is a mistake to find, not a preset to read
+MAX_EXTENDS = 5
+
+
+def read_scenario_layers(path: Path, _chain: tuple[Path, ...] = ()) -> list[tuple[str, dict[str, Any]]]:
+    """Each file of an ``extends`` chain with its own data (paths resolved), the named file first.
+
+    At most ``MAX_EXTENDS`` bases; a file that extends itself, directly or through others, is named as a
+    cycle with the files in it.
+    """
     data = _resolve_paths(read_yaml(path), resolved(path).parent)
     parent = data.pop("extends", None)
     if parent is None:
         return [(str(path), data)]
     if not isinstance(parent, str):
         raise ConfigError(f"{path}: extends: expected a file name, got {type(parent).__name__}")
-    if _depth >= 5:
-        raise ConfigError(f"{path}: extends: more than 5 levels (a cycle?)")
+    chain = (*_chain, resolved(path))
     base_path = resolved(resolved(path).parent / parent)
+    if base_path in chain:
+        cycle = " -> ".join(p.name for p in (*chain[chain.index(base_path) :], base_path))
+        raise ConfigError(f"{path}: extends: a cycle ({cycle})")
+    if len(chain) > MAX_EXTENDS:
+        raise ConfigError(
+            f"{path}: extends: more than {MAX_EXTENDS} bases in the chain (at most {MAX_EXTENDS} files may "
+            f"stand behind a scenario): {' -> '.join(p.name for p in (*chain, base_path))}"
+        )
     if base_path.suffix not in (".yaml", ".yml"):
         # Only scenario files are read as a base: never echo what another file (/etc/shadow) holds.
         raise ConfigError(f"{path}: extends: {base_path} is not a scenario file (.yaml or .yml)")
     check_input_file(base_path, f"{path}: extends")
-    return [(str(path), data), *read_scenario_layers(base_path, _depth + 1)]
+    return [(str(path), data), *read_scenario_layers(base_path, chain)]
 
 
 def _holds(data: Any, loc: tuple[Any, ...]) -> bool:
@@ -1551,7 +1567,8 @@ def json_schema() -> dict[str, Any]:
     schema.setdefault("properties", {})["extends"] = {
         "type": "string",
         "title": "Extends",
-        "description": "A scenario file (.yaml, relative to this one) whose sections this file overrides.",
+        "description": "A scenario file (.yaml, relative to this one) whose sections this file overrides; "
+        f"a chain of extends holds at most {MAX_EXTENDS} such bases behind the scenario, and no cycle.",
         "pattern": r"\.ya?ml$",
     }
     return schema

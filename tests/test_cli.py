@@ -227,7 +227,7 @@ def test_extends_merges_a_preset_and_reports_bad_links(tmp_path):
     assert cfg.robot.errors.origin_offset_mm[0] == [2.17, -1.34, 1.10]  # kept from the preset
     loop = write_yaml(tmp_path / "loop.yaml", {"extends": "loop.yaml"})
     r = _invoke("validate", str(loop))
-    assert r.exit_code == 2 and "more than 5 levels" in r.output
+    assert r.exit_code == 2 and "extends: a cycle (loop.yaml -> loop.yaml)" in r.output
     missing = write_yaml(tmp_path / "m.yaml", {"extends": "nope.yaml"})
     r = _invoke("validate", str(missing))
     assert r.exit_code == 2 and "extends: no such file" in r.output

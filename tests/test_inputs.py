@@ -475,3 +475,20 @@ def test_report_warns_of_a_run_folder_that_is_not_as_the_run_left_it(run_folder,
 def test_report_of_an_untouched_run_folder_says_nothing_more(run_folder):
     r = invoke("report", str(run_folder), "--no-plot")
     assert r.exit_code == 0 and "warning" not in r.stderr, r.output
+
+
+# ------------------------------------------------------------------------------------- low items
+def test_extends_says_its_limit_and_names_a_cycle(tmp_path):
+    for i in range(7):
+        write_yaml(tmp_path / f"d{i}.yaml", {"extends": f"d{i + 1}.yaml"} if i < 6 else SHORT)
+    refused(
+        invoke("validate", str(tmp_path / "d0.yaml")), "extends: more than 5 bases in the chain (at most 5"
+    )
+    assert invoke("validate", str(tmp_path / "d1.yaml")).exit_code == 0  # five bases: the limit itself
+    write_yaml(tmp_path / "a.yaml", {"extends": "b.yaml"})
+    write_yaml(tmp_path / "b.yaml", {"extends": "a.yaml"})
+    refused(
+        invoke("validate", str(tmp_path / "a.yaml")), "b.yaml: extends: a cycle (a.yaml -> b.yaml -> a.yaml)"
+    )
+    schema = json.loads(invoke("schema").stdout)
+    assert "at most 5" in schema["properties"]["extends"]["description"]
