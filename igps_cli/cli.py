@@ -51,11 +51,65 @@ class _Group(TyperGroup):
         return _readable(super().get_params(ctx))
 
 
+#: Comma-separated list options: given twice, their lists are one (``--sources a --sources b`` is ``--sources
+#: a,b``, a name in both still refused as listed twice). The parser keeps only the last value of an option,
+#: so the first list was dropped without a word.
+_JOINED_OPTIONS = frozenset({"--strategies", "--sources", "--sensors", "--model"})
+#: tune-kf's sweeps (a list or a ``lo:hi:n`` range): two ranges make no one sweep, so a second is refused
+_ONCE_OPTIONS = frozenset({"--q", "--q-bias", "--q-bias-rate", "--r-encoder", "--r-igps"})
+
+
+def _repeated_list_options(ctx, params: list, args: list[str]) -> list[str]:
+    """``args`` with each repeated list option joined into one (``_JOINED_OPTIONS``), or BadParameter.
+
+    Only options of this command that take a value are read; another option's value (``--set --sources``)
+    and everything after ``--`` are left as they are.
+    """
+    takes_value = {opt for p in params if isinstance(p, TyperOption) and not p.is_flag for opt in p.opts}
+    lists = (_JOINED_OPTIONS | _ONCE_OPTIONS) & takes_value
+    out: list[str] = []
+    first: dict[str, int] = {}  # a list option's place in ``out``
+    i = 0
+    while i < len(args):
+        arg = args[i]
+        if arg == "--":
+            out += args[i:]
+            break
+        name, eq, value = arg.partition("=")
+        if name in lists and (eq or i + 1 < len(args)):
+            value, step = (value, 1) if eq else (args[i + 1], 2)
+            if name not in first:
+                first[name] = len(out)
+                out.append(f"{name}={value}")
+            elif name in _ONCE_OPTIONS:
+                given = out[first[name]].partition("=")[2]
+                raise typer.BadParameter(
+                    f"given twice ({given!r} and {value!r}): give one list a,b,c or one range lo:hi:n",
+                    ctx=ctx,
+                    param_hint=name,
+                )
+            else:
+                out[first[name]] += f",{value}"
+            i += step
+        elif name in takes_value and not eq:
+            out += args[i : i + 2]  # an option and its value, whatever the value looks like
+            i += 2
+        else:
+            out.append(arg)
+            i += 1
+    return out
+
+
 class _Command(TyperCommand):
     """A command whose help reads like a Unix tool's: ``run [OPTIONS] SCENARIO``, ``--out DIR``, flags bare.
 
-    typer prints required arguments as ``{scenario}`` in the usage line.
+    typer prints required arguments as ``{scenario}`` in the usage line. A list option given twice is one
+    list (``_repeated_list_options``).
     """
+
+    def parse_args(self, ctx, args: list[str]) -> list[str]:
+        """The arguments, with repeated list options joined (or refused, for a sweep)."""
+        return super().parse_args(ctx, _repeated_list_options(ctx, self.get_params(ctx), args))
 
     def get_params(self, ctx) -> list:
         """Every parameter, the help option included."""

@@ -492,3 +492,28 @@ def test_extends_says_its_limit_and_names_a_cycle(tmp_path):
     )
     schema = json.loads(invoke("schema").stdout)
     assert "at most 5" in schema["properties"]["extends"]["description"]
+
+
+def test_a_list_option_given_twice_is_one_list(short, tmp_path):
+    out = ["--jobs", "1", "--out", str(tmp_path / "o")]
+    # the first list is read too (the parser kept only the last: this ran the payload alone)
+    refused(
+        invoke("budget", str(short), "--sources", "wind", "--sources", "payload", *out),
+        "unknown source 'wind'",
+    )
+    refused(
+        invoke("compare", str(short), "--strategies", "none", "--strategies=none", *out), "none listed twice"
+    )
+    refused(
+        invoke("compare", str(short), "--sensors", "igps", "--sensors", "rope", *out), "unknown sensor preset"
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_sweep_given_twice_is_refused(tmp_path):
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, "strategy": "joint_loop"})
+    r = invoke("tune-kf", str(path), "--q", "1e-9:1e-3:3", "--q", "1e-2", "--out", str(tmp_path / "o"))
+    assert r.exit_code == 2 and "--q: given twice ('1e-9:1e-3:3' and '1e-2')" in r.output, r.output
+    r = invoke("tune-kf", str(path), "--model", "thesis", "--model", "thesis", "--out", str(tmp_path / "o"))
+    refused(r, "--model: thesis listed twice")
+    assert not (tmp_path / "o").exists()
