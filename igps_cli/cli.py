@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -923,9 +924,11 @@ def calibrate(
     console.print(render.calibration_table(result))
     for line in () if quiet else result.warnings:
         err_console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
+    # quoted for a shell: a folder with a space (or a $) in its name is one argument, as typed
+    hint = shlex.quote(f"robot.controller_urdf={folder / 'calibrated.urdf'}")
     console.print(
         f"calibration folder: {folder}  (calibrated.urdf, calibration.json, calibration.png); "
-        f"use it with --set robot.controller_urdf={folder / 'calibrated.urdf'}",
+        f"use it with --set {hint}",
         highlight=False,
         soft_wrap=True,
     )

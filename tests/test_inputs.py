@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import shlex
 import shutil
 import subprocess
 import time
@@ -492,6 +493,17 @@ def test_extends_says_its_limit_and_names_a_cycle(tmp_path):
     )
     schema = json.loads(invoke("schema").stdout)
     assert "at most 5" in schema["properties"]["extends"]["description"]
+
+
+def test_the_calibrated_model_hint_is_quoted_for_a_shell(tmp_path):
+    out = tmp_path / "with space $HOME"
+    scenario = str(ROOT / "configs" / "ci" / "joint_traj.yaml")
+    fast = ["--poses", "8", "--holdout", "0", "--check-poses", "5", "--settle-s", "0.2"]
+    r = invoke("calibrate", scenario, *fast, "--average-window-s", "0.05", "--out", str(out))
+    assert r.exit_code == 0, r.output
+    (folder,) = out.iterdir()
+    hint = shlex.split(r.stdout.split("use it with ", 1)[1])
+    assert hint == ["--set", f"robot.controller_urdf={folder / 'calibrated.urdf'}"]
 
 
 def test_a_list_option_given_twice_is_one_list(short, tmp_path):
