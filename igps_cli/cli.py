@@ -220,8 +220,17 @@ def escape(text: str) -> str:
     return rich_escape(text)
 
 
+def _in_path(text: str | Path) -> Path:
+    """An input file's name; ``""`` is a slip, not the working folder (``Path("")`` is ``.``): say so."""
+    if isinstance(text, Path):
+        return text
+    if not text.strip():
+        raise typer.BadParameter("an empty file name")
+    return Path(text)
+
+
 ConfigArg = Annotated[
-    Path, typer.Argument(help="Scenario YAML file.", show_default=False, metavar="SCENARIO")
+    Path, typer.Argument(help="Scenario YAML file.", show_default=False, metavar="SCENARIO", parser=_in_path)
 ]
 SetOpt = Annotated[
     list[str] | None,
@@ -844,7 +853,10 @@ def _print_search(result: SearchResult, json_: bool) -> None:
 
 
 KfConfigArg = Annotated[
-    Path, typer.Argument(help="kf-test YAML file, e.g. configs/kf_delayed.yaml.", show_default=False)
+    Path,
+    typer.Argument(
+        help="kf-test YAML file, e.g. configs/kf_delayed.yaml.", show_default=False, parser=_in_path
+    ),
 ]
 
 

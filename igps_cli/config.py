@@ -181,6 +181,11 @@ class RobotConfig(_Model):
     payload_com_m: _bounded_vec3(1.0) = Field(default_factory=lambda: [0.0, 0.0, 0.05])
     errors: ErrorModelConfig = Field(default_factory=ErrorModelConfig)
 
+    @field_validator("urdf", "controller_urdf", mode="before")
+    @classmethod
+    def _file_name(cls, v: Any) -> Any:
+        return check_file_name(v)
+
     @model_validator(mode="wrap")
     @classmethod
     def _model_defaults(cls, data: Any, handler: Any) -> Any:
@@ -312,6 +317,11 @@ class TrajectoryConfig(_Model):
     ik: Literal["analytic", "numeric"] = "analytic"
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
     obstacles: Annotated[list[ObstacleConfig], Field(max_length=100)] = Field(default_factory=list)
+
+    @field_validator("poses_file", mode="before")
+    @classmethod
+    def _file_name(cls, v: Any) -> Any:
+        return check_file_name(v)
 
     @field_validator("waypoints")
     @classmethod
@@ -959,6 +969,14 @@ def _number(value: Any) -> float | None:
         return None
 
 
+def _shown_number(value: Any) -> str:
+    """A number as a message shows it: an integer whole (a seed of 4294967296), a float in 6 digits."""
+    number = _number(value)
+    if isinstance(value, int) or (isinstance(value, str) and value.strip().lstrip("+-").isdigit()):
+        return str(int(value))
+    return f"{number:g}"
+
+
 def validation_message(
     source: str, err: ValidationError, blame: Callable[[tuple[Any, ...], str], str] | None = None
 ) -> str:
@@ -976,7 +994,14 @@ def validation_message(
             msg = "unknown key"
         elif e["type"] in _RANGE_OPS and _number(e.get("input")) is not None:
             op, bound = _RANGE_OPS[e["type"]], e["ctx"][_RANGE_OPS[e["type"]][0]]
-            msg = f"{_number(e['input']):g} is out of range: must be {op[1]} {bound:g}"
+            value = _number(e["input"])
+            if math.isnan(value):  # NaN fails every bound: it is not a value out of range
+                msg = f"nan is not a number: must be a number {op[1]} {_shown_number(bound)}"
+            else:
+                shown, limit = _shown_number(e["input"]), _shown_number(bound)
+                if shown == limit and value != bound:  # 1.0000001 and 1 both read 1 in six digits
+                    shown, limit = repr(value), repr(bound)
+                msg = f"{shown} is out of range: must be {op[1]} {limit}"
         where = blame(e["loc"], msg) if blame is not None else source
         lines.append(f"{where}: {loc}: {msg}")
     more = len(errors) - 8
@@ -986,15 +1011,30 @@ def validation_message(
 
 
 def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
-    """Make config-relative paths absolute, against the YAML's folder (never the working directory)."""
+    """Make config-relative paths absolute, against the YAML's folder (never the working directory).
+
+    An empty (or blank) name is left as it is, for its field's validator to refuse: resolved, it named the
+    folder itself ("not a regular file (a folder)"), which hid the slip.
+    """
     robot = data.get("robot")
     for key in ("urdf", "controller_urdf"):
-        if isinstance(robot, dict) and isinstance(robot.get(key), str):
+        if isinstance(robot, dict) and isinstance(robot.get(key), str) and robot[key].strip():
             robot[key] = str(resolved(base / robot[key]))
     traj = data.get("trajectory")
-    if isinstance(traj, dict) and isinstance(traj.get("poses_file"), str):
+    if isinstance(traj, dict) and isinstance(traj.get("poses_file"), str) and traj["poses_file"].strip():
         traj["poses_file"] = str(resolved(base / traj["poses_file"]))
     return data
+
+
+def check_file_name(value: Any) -> Any:
+    """A file name a scenario gives: not empty or blank, no NUL byte (no file can be called so)."""
+    if isinstance(value, str | Path):
+        text = str(value)
+        if not text.strip():
+            raise ValueError("an empty file name")
+        if "\x00" in text:
+            raise ValueError("a file name cannot hold a NUL byte")
+    return value
 
 
 def override_paths(overrides: Mapping[str, Any], base: Path) -> dict[str, Any]:
@@ -1266,6 +1306,10 @@ def read_scenario_layers(path: Path, _chain: tuple[Path, ...] = ()) -> list[tupl
         return [(str(path), data)]
     if not isinstance(parent, str):
         raise ConfigError(f"{path}: extends: expected a file name, got {type(parent).__name__}")
+    try:
+        check_file_name(parent)
+    except ValueError as e:
+        raise ConfigError(f"{path}: extends: {e}") from None
     chain = (*_chain, resolved(path))
     base_path = resolved(resolved(path).parent / parent)
     if base_path in chain:

@@ -24,7 +24,10 @@ def resolved(path: Path | str) -> Path:
     scenario naming one a bug's exit 3. Here the loop stays in the path, and the file checks that follow
     name it as a loop (``check_file``), with the field that named it.
     """
-    return Path(os.path.realpath(path))
+    try:
+        return Path(os.path.realpath(path))
+    except ValueError:  # a NUL byte in the name: no system call takes it; file_problem names it
+        return Path(os.path.abspath(path))
 
 
 def file_problem(path: Path) -> str | None:

@@ -529,3 +529,37 @@ def test_a_sweep_given_twice_is_refused(tmp_path):
     r = invoke("tune-kf", str(path), "--model", "thesis", "--model", "thesis", "--out", str(tmp_path / "o"))
     refused(r, "--model: thesis listed twice")
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------------------------------ hostile round
+@pytest.mark.parametrize(
+    ("field", "value", "said"),
+    [
+        ("robot.urdf", "a\x00b.urdf", "robot.urdf: a file name cannot hold a NUL byte"),
+        ("trajectory.poses_file", "a\x00b.txt", "trajectory.poses_file: a file name cannot hold a NUL byte"),
+        ("extends", "a\x00b.yaml", "extends: a file name cannot hold a NUL byte"),
+        ("robot.controller_urdf", " ", "robot.controller_urdf: an empty file name"),
+        ("trajectory.poses_file", "", "trajectory.poses_file: an empty file name"),
+        ("extends", "", "extends: an empty file name"),
+    ],
+)
+def test_a_nul_byte_or_an_empty_file_name_is_named_as_such(tmp_path, field, value, said):
+    section, _, key = field.partition(".")
+    data = {"extends": value} if field == "extends" else {section: {**SHORT[section], key: value}}
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, **data})
+    refused(invoke("validate", str(path)), f"{path}: {said}")
+
+
+def test_an_empty_scenario_argument_or_set_path_is_an_empty_file_name(short):
+    for command in ("run", "validate", "kf-test"):
+        r = invoke(command, "")
+        assert r.exit_code == 2 and "an empty file name" in r.output, r.output
+    refused(invoke("validate", str(short), "--set", "robot.urdf="), "robot.urdf: an empty file name")
+
+
+def test_numbers_in_messages_are_the_numbers_given(short):
+    r = invoke("validate", str(short), "--set", "seed=4294967296")
+    refused(r, "seed: 4294967296 is out of range: must be <= 4294967295")
+    refused(invoke("validate", str(short), "--set", "sim.max_duration_s=.nan"), "nan is not a number")
+    kf = str(ROOT / "configs" / "kf_single.yaml")
+    refused(invoke("kf-test", kf, "--set", "duration_s=1e300"), "duration_s: 1e+302 steps is more than")

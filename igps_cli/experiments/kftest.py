@@ -309,7 +309,9 @@ def _first_problem(cfg: KfTestConfig) -> str | None:
         return f"duration_s: {cfg.duration_s:g} s is not a whole number of steps at output_rate_hz = {f_o}"
     steps = round(n_steps)
     if steps > MAX_STEPS:
-        return f"duration_s: {steps} steps is more than {MAX_STEPS} (shorten the run or lower f_o)"
+        # 1e300 s is a 301-digit count of steps: shown in three digits
+        shown = str(steps) if steps < 10**12 else f"{float(steps):.3g}"
+        return f"duration_s: {shown} steps is more than {MAX_STEPS} (shorten the run or lower f_o)"
     if steps * cfg.dim > MAX_VALUES:
         return (
             f"duration_s: {steps} steps of a {cfg.dim}-dimensional state are {steps * cfg.dim} numbers per "
