@@ -54,7 +54,7 @@ class _Group(TyperGroup):
 
 #: Comma-separated list options: given twice, their lists are one (``--sources a --sources b`` is ``--sources
 #: a,b``, a name in both still refused as listed twice). The parser keeps only the last value of an option,
-#: so the first list was dropped without a word.
+#: which would drop the first list without a word.
 _JOINED_OPTIONS = frozenset({"--strategies", "--sources", "--sensors", "--model"})
 #: tune-kf's sweeps (a list or a ``lo:hi:n`` range): two ranges make no one sweep, so a second is refused
 _ONCE_OPTIONS = frozenset({"--q", "--q-bias", "--q-bias-rate", "--r-encoder", "--r-igps"})

@@ -1013,8 +1013,8 @@ def validation_message(
 def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
     """Make config-relative paths absolute, against the YAML's folder (never the working directory).
 
-    An empty (or blank) name is left as it is, for its field's validator to refuse: resolved, it named the
-    folder itself ("not a regular file (a folder)"), which hid the slip.
+    An empty (or blank) name is left as it is, for its field's validator to refuse: resolved, it would name
+    the folder itself ("not a regular file (a folder)"), which hides the slip.
     """
     robot = data.get("robot")
     for key in ("urdf", "controller_urdf"):

@@ -225,11 +225,11 @@ def _origin(el: ET.Element | None) -> np.ndarray:
 
 # ----------------------------------------------------------------------------------- reading a URDF
 # Every number igps or PyBullet reads from a URDF has a bound: a hand-edited file (calibrated.urdf is one
-# a user may edit) with nan, a typo or a value a million times off was read into the kinematics, the
-# gravity model or the simulated robot and ended in a traceback (exit 3), or was simulated as given.
+# a user may edit) with nan, a typo or a value a million times off would otherwise reach the kinematics,
+# the gravity model or the simulated robot, and end in a traceback or be simulated as given.
 
 #: A joint or inertial origin's offset, m: UR arms reach 0.5-1.3 m, the largest industrial arms 4 m; a
-#: link longer than 10 m is a typo (1e300 was printed as a 300-digit distance off the DH model).
+#: link longer than 10 m is a typo (1e300 would reach the messages as a 300-digit distance).
 URDF_MAX_OFFSET_M = 10.0
 #: An origin's roll, pitch or yaw, rad: beyond a full turn it is the same angle written differently.
 URDF_MAX_ANGLE_RAD = 2.0 * math.pi + 1e-9

@@ -327,8 +327,8 @@ def _seconds(s: float) -> str:
 #: Runs one command may make: compare's rows x seeds, budget's runs x seeds, a batch's scenarios x matrix
 #: points, tune-kf's grid points or search trials x seeds. Each is a closed-loop simulation of a second or
 #: more; 10 000 of them are hours to days on this 2-core machine, so a larger count is a slip (a digit too
-#: many), not a plan. Checked before the list of runs (or any folder) is made: ``--seeds 100000000`` filled
-#: the memory at 130-240 MB/s before anything ran.
+#: many), not a plan. Checked before the list of runs (or any folder) is made: ``--seeds 100000000`` would
+#: fill the memory (at 130-240 MB/s on this machine) before anything ran.
 MAX_RUNS = 10_000
 #: Wall time of one physics step inside a run, s: ``run_scenario(configs/joint_traj.yaml)`` takes 0.56-0.64 s
 #: for its 6856 steps on this 2-core machine (README "Speed"), about 90 us a step with the control ticks,

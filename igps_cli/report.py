@@ -323,7 +323,7 @@ def folder_warnings(log: Path, integrity: str, status: str | None, summary_path:
 
     summary.json still saying ``running`` (the process was killed after its motion, or the file was
     edited), and a ``metadata.yaml`` that is not rosbag2 metadata or does not describe ``log.mcap``
-    (``ros2 bag info`` and ``play`` would trust it): each was an exit 0 without a word.
+    (``ros2 bag info`` and ``play`` would trust it): the metrics alone would not show either.
     """
     from igps_cli.io.bag import METADATA, bag_metadata
 

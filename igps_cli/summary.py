@@ -325,8 +325,8 @@ def cached_summary(data: Any, *, need_metrics: bool = True) -> Summary:
     """A summary read back from a sweep's cache file and checked; CacheProblem naming what is wrong.
 
     For what ``budget``, ``batch --resume`` and ``tune-kf`` take from their folders instead of running
-    again: a file edited by hand (``metrics: null``, a string metric, a negative distance) ended in a
-    traceback or was printed as a result. ``need_metrics``: a finished run's summary must have them.
+    again: a file edited by hand (``metrics: null``, a string metric, a negative distance) would end in a
+    traceback or be printed as a result. ``need_metrics``: a finished run's summary must have them.
     """
     if not isinstance(data, Mapping):
         raise CacheProblem(f"the summary is {type(data).__name__}, not a mapping")

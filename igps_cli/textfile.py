@@ -20,9 +20,9 @@ MAX_CONFIG_BYTES = 2_000_000
 def resolved(path: Path | str) -> Path:
     """``path`` absolute, its symbolic links followed as far as they go: ``Path.resolve`` without its error.
 
-    ``Path.resolve`` raises RuntimeError ("Symlink loop") on a link that leads back to itself, which made a
-    scenario naming one a bug's exit 3. Here the loop stays in the path, and the file checks that follow
-    name it as a loop (``check_file``), with the field that named it.
+    ``Path.resolve`` raises RuntimeError ("Symlink loop") on a link that leads back to itself, which is no
+    IgpsError (a bug's exit 3). Here the loop stays in the path, and the file checks that follow name it as
+    a loop (``file_problem``), with the field that named it.
     """
     try:
         return Path(os.path.realpath(path))

@@ -357,8 +357,8 @@ def plan_batch(
         raise InvalidBatch(["no scenario paths given"], 0)
     problems: list[str] = []
     files = expand_paths(paths, problems)
-    # Before any point is made or validated: a matrix of 1e8 points filled the memory, and 10 001 runs
-    # were each validated before the count refused them.
+    # Before any point is made or validated: a matrix of 1e8 points would fill the memory, and a count
+    # found while validating would come after 10 000 validations.
     # a file reached twice with the same matrix is planned once (its runs have the same identities)
     sizes = {(resolved(f), repr(mx := (m or Matrix()).merged(matrix))): mx.size for f, m, _ in files}
     preflight.check_run_count(

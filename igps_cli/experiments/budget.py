@@ -388,7 +388,7 @@ def run_budget(
     ``source``: the scenario's file, which the refusal and each run's error name (else the scenario's name).
     """
     runs, models = _plan(cfg, sources, source, out_dir)
-    # before the seeds or the folder are made: --seeds 100000000 filled the memory first
+    # before the seeds or the folder are made: a list of 1e8 seeds alone would fill the memory
     preflight.check_run_count(
         len(runs) * n_seeds,
         f"{source or cfg.name}: --seeds {n_seeds} x {len(runs)} runs of the budget gives",

@@ -755,8 +755,9 @@ def _geometry_check(
     ``chain`` is the controller's model the calibration started from (the nominal one, or a calibrated
     ``robot.controller_urdf``), ``robot`` the true robot's nominal chain (``robot.urdf``): the truth is
     its joint origins perturbed by the error model (``world.py``'s), with no sag. Perturbing the starting
-    model instead compared a calibrated model with itself plus the errors (7.33 mm "off", against a model
-    really 0.5 mm off). The calibrated model is evaluated without its compliance term.
+    model instead would compare a calibrated model with itself plus the errors (about 7 mm "off" on
+    configs/ci/joint_traj.yaml, for a model 0.5 mm off the true robot). The calibrated model is evaluated
+    without its compliance term.
     """
     true = np.zeros(N_PARAMS)
     true[JOINTS] = np.hstack([errors.offset_m, errors.offset_rad]).ravel()

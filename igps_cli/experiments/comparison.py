@@ -119,7 +119,7 @@ def check_counts(
 ) -> None:
     """Refuse a comparison of more than ``preflight.MAX_RUNS`` runs, or seeds past the largest, up front.
 
-    Before the seeds, the jobs or the folder are made (``--seeds 100000000`` filled the memory first).
+    Before the seeds, the jobs or the folder are made (``--seeds 100000000``'s jobs would fill the memory).
     ``also`` names the other options that multiply the count (``", --sensors,"``).
     """
     preflight.check_run_count(
