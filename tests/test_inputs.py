@@ -563,3 +563,12 @@ def test_numbers_in_messages_are_the_numbers_given(short):
     refused(invoke("validate", str(short), "--set", "sim.max_duration_s=.nan"), "nan is not a number")
     kf = str(ROOT / "configs" / "kf_single.yaml")
     refused(invoke("kf-test", kf, "--set", "duration_s=1e300"), "duration_s: 1e+302 steps is more than")
+
+
+@pytest.mark.parametrize("command", ["compare", "budget", "batch", "tune-kf"])
+def test_a_hundred_million_jobs_are_refused(tmp_path, command):
+    path = write_yaml(tmp_path / "s.yaml", {**SHORT, "strategy": "joint_loop"})
+    extra = ["--q", "1e-9,1e-8"] if command == "tune-kf" else []
+    r = invoke(command, str(path), *extra, "--jobs", "100000000", "--out", str(tmp_path / "o"))
+    refused(r, "--jobs 100000000: more than 1024 worker processes")
+    assert not (tmp_path / "o").exists()

@@ -453,6 +453,11 @@ class DaskExecutor:
                 cluster.close()
 
 
+#: --jobs at most: a worker is a process with its own simulation (about 200 MB resident), and a sweep
+#: starts as many as it has runs in flight; 1024 is beyond any machine's cores, a slip beyond it
+MAX_JOBS = 1024
+
+
 def make_executor(
     kind: Literal["local", "dask"] = "local",
     *,
@@ -477,6 +482,11 @@ def make_executor(
         raise C.ConfigError(f"--executor {kind}: choose from {', '.join(EXECUTORS)}")
     if jobs is not None and jobs < 1:
         raise C.ConfigError(f"--jobs {jobs}: must be at least 1")
+    if jobs is not None and jobs > MAX_JOBS:
+        raise C.ConfigError(
+            f"--jobs {jobs}: more than {MAX_JOBS} worker processes (each holds its own simulation, about "
+            "200 MB; a sweep of as many runs would start them all)"
+        )
     if kind == "local":
         if scheduler:
             raise C.ConfigError("--scheduler needs --executor dask")
