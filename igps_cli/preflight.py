@@ -374,12 +374,12 @@ def check_run_count(
         step_ms = RUN_WALL_S_PER_PHYSICS_STEP * 1e3
         work = (
             f"; at least {per_run:.2g} s a run (its least simulated time at {step_ms:g} ms a physics "
-            f"step), {_duration(n_runs * per_run)} on one core"
+            f"step), {duration_text(n_runs * per_run)} on one core"
         )
     raise ConfigError(f"{what} {n_runs} runs, more than {MAX_RUNS}{work}: {advice}")
 
 
-def _duration(s: float) -> str:
+def duration_text(s: float) -> str:
     """A long wall time as people read it: seconds, minutes, hours, days or years, two digits."""
     for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60)):
         if s >= size:

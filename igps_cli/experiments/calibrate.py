@@ -138,6 +138,18 @@ def _check_range(option: str, value: float, lo: float, hi: float, unit: str) -> 
         raise ConfigError(f"{option} {shown}: more than {hi:g} {unit}")
 
 
+def _check_count(option: str, n: int, most: int, per_pose_s: float) -> None:
+    """A count of measured poses in [0, most]; beyond it, with the simulated time the holds would take."""
+    if n > most and math.isfinite(per_pose_s) and per_pose_s > 0:
+        from igps_cli.preflight import duration_text
+
+        raise ConfigError(
+            f"{option} {n}: more than {most} poses (each held --settle-s + --average-window-s = "
+            f"{per_pose_s:g} s: {duration_text(n * per_pose_s)} of simulated time)"
+        )
+    _check_range(option, n, 0, most, "poses")
+
+
 def check_options(opts: CalibrationOptions, joints_source: Path | str | None = None) -> None:
     """Refuse options out of their bounds (above) before anything is built or simulated.
 
@@ -146,11 +158,12 @@ def check_options(opts: CalibrationOptions, joints_source: Path | str | None = N
     ``joints_source``: the ``--joints`` file the calibration poses come from (``opts.poses`` is then its
     length), so messages name that file instead of a ``--poses`` the user never gave.
     """
+    per_pose = opts.settle_s + opts.average_window_s
     if joints_source is None:
-        _check_range("--poses", opts.poses, 0, MAX_POSES, "poses")
+        _check_count("--poses", opts.poses, MAX_POSES, per_pose)
     elif opts.poses > MAX_POSES:
         raise ConfigError(f"--joints {joints_source}: {opts.poses} poses, more than {MAX_POSES}")
-    _check_range("--holdout", opts.holdout, 0, MAX_HOLDOUT, "poses")
+    _check_count("--holdout", opts.holdout, MAX_HOLDOUT, per_pose)
     _check_range("--check-poses", opts.check_poses, 1, MAX_CHECK_POSES, "poses")
     _check_range("--settle-s", opts.settle_s, 0.0, MAX_SETTLE_S, "s")
     _check_range("--average-window-s", opts.average_window_s, MIN_AVERAGE_WINDOW_S, MAX_AVERAGE_WINDOW_S, "s")
