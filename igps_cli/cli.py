@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import sys
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -51,11 +52,65 @@ class _Group(TyperGroup):
         return _readable(super().get_params(ctx))
 
 
+#: Comma-separated list options: given twice, their lists are one (``--sources a --sources b`` is ``--sources
+#: a,b``, a name in both still refused as listed twice). The parser keeps only the last value of an option,
+#: which would drop the first list without a word.
+_JOINED_OPTIONS = frozenset({"--strategies", "--sources", "--sensors", "--model"})
+#: tune-kf's sweeps (a list or a ``lo:hi:n`` range): two ranges make no one sweep, so a second is refused
+_ONCE_OPTIONS = frozenset({"--q", "--q-bias", "--q-bias-rate", "--r-encoder", "--r-igps"})
+
+
+def _repeated_list_options(ctx, params: list, args: list[str]) -> list[str]:
+    """``args`` with each repeated list option joined into one (``_JOINED_OPTIONS``), or BadParameter.
+
+    Only options of this command that take a value are read; another option's value (``--set --sources``)
+    and everything after ``--`` are left as they are.
+    """
+    takes_value = {opt for p in params if isinstance(p, TyperOption) and not p.is_flag for opt in p.opts}
+    lists = (_JOINED_OPTIONS | _ONCE_OPTIONS) & takes_value
+    out: list[str] = []
+    first: dict[str, int] = {}  # a list option's place in ``out``
+    i = 0
+    while i < len(args):
+        arg = args[i]
+        if arg == "--":
+            out += args[i:]
+            break
+        name, eq, value = arg.partition("=")
+        if name in lists and (eq or i + 1 < len(args)):
+            value, step = (value, 1) if eq else (args[i + 1], 2)
+            if name not in first:
+                first[name] = len(out)
+                out.append(f"{name}={value}")
+            elif name in _ONCE_OPTIONS:
+                given = out[first[name]].partition("=")[2]
+                raise typer.BadParameter(
+                    f"given twice ({given!r} and {value!r}): give one list a,b,c or one range lo:hi:n",
+                    ctx=ctx,
+                    param_hint=name,
+                )
+            else:
+                out[first[name]] += f",{value}"
+            i += step
+        elif name in takes_value and not eq:
+            out += args[i : i + 2]  # an option and its value, whatever the value looks like
+            i += 2
+        else:
+            out.append(arg)
+            i += 1
+    return out
+
+
 class _Command(TyperCommand):
     """A command whose help reads like a Unix tool's: ``run [OPTIONS] SCENARIO``, ``--out DIR``, flags bare.
 
-    typer prints required arguments as ``{scenario}`` in the usage line.
+    typer prints required arguments as ``{scenario}`` in the usage line. A list option given twice is one
+    list (``_repeated_list_options``).
     """
+
+    def parse_args(self, ctx, args: list[str]) -> list[str]:
+        """The arguments, with repeated list options joined (or refused, for a sweep)."""
+        return super().parse_args(ctx, _repeated_list_options(ctx, self.get_params(ctx), args))
 
     def get_params(self, ctx) -> list:
         """Every parameter, the help option included."""
@@ -200,8 +255,17 @@ def escape(text: str) -> str:
     return rich_escape(text)
 
 
+def _in_path(text: str | Path) -> Path:
+    """An input file's name; ``""`` is a slip, not the working folder (``Path("")`` is ``.``): say so."""
+    if isinstance(text, Path):
+        return text
+    if not text.strip():
+        raise typer.BadParameter("an empty file name")
+    return Path(text)
+
+
 ConfigArg = Annotated[
-    Path, typer.Argument(help="Scenario YAML file.", show_default=False, metavar="SCENARIO")
+    Path, typer.Argument(help="Scenario YAML file.", show_default=False, metavar="SCENARIO", parser=_in_path)
 ]
 SetOpt = Annotated[
     list[str] | None,
@@ -603,6 +667,12 @@ def compare(
         raise typer.Exit(1)
 
 
+def _say_warnings(lines: Iterable[str]) -> None:
+    """A sweep's warnings on stderr, each once (a cache file it did not trust and ran again, say)."""
+    for line in dict.fromkeys(lines):
+        err_console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False, soft_wrap=True)
+
+
 def _say_run_errors(row: str, errors: Iterable[str]) -> None:
     """A compare row's failed runs, one message each, on stderr (``executors.error_text``).
 
@@ -720,6 +790,7 @@ def batch(
                 plan, out_dir=out, jobs=jobs, execute=execute, resume=resume, on_result=advance
             )
         B.write_reports(result, junit=junit, markdown=markdown)
+    _say_warnings(result.warnings)
     if json_:
         print(dumps(B.result_to_dict(result)))
         raise typer.Exit(result.exit_code)
@@ -809,6 +880,7 @@ def tune_kf(
             if search:
                 return _print_search(tuning.tune_search(cfg, grid, search, **kwargs), json_)
             result = tuning.tune_grid(cfg, grid, **kwargs)
+    _say_warnings(result.warnings)
     if json_:
         print((result.out_dir / "tune.json").read_text())
     else:
@@ -846,6 +918,7 @@ def _print_measured_r(cfg: C.ScenarioConfig, r: dict[str, list[float]], json_: b
 def _print_search(result: SearchResult, json_: bool) -> None:
     """The search's best trial, then each failed trial's line; exit 1 if any failed, as a grid does."""
     best, folder = result.best, result.out_dir
+    _say_warnings(result.warnings)
     if json_:
         failed = [
             {"trial": t.number, "params": t.params, "error": first_line(t.errors[0])} for t in result.failed
@@ -878,7 +951,10 @@ def _print_search(result: SearchResult, json_: bool) -> None:
 
 
 KfConfigArg = Annotated[
-    Path, typer.Argument(help="kf-test YAML file, e.g. configs/kf_delayed.yaml.", show_default=False)
+    Path,
+    typer.Argument(
+        help="kf-test YAML file, e.g. configs/kf_delayed.yaml.", show_default=False, parser=_in_path
+    ),
 ]
 
 
@@ -896,15 +972,13 @@ def calibrate(
     compliance: Annotated[
         bool, typer.Option("--compliance/--no-compliance", help="Identify joint compliance (gravity sag).")
     ] = True,
-    settle_s: Annotated[
-        float, typer.Option("--settle-s", min=0.0, help="Time at rest before measuring.")
-    ] = 1.5,
+    settle_s: Annotated[float, typer.Option("--settle-s", help="Time at rest before measuring.")] = 1.5,
     average_window_s: Annotated[
         float,
-        typer.Option("--average-window-s", min=0.01, help="Readings averaged per pose, after settling."),
+        typer.Option("--average-window-s", help="Readings averaged per pose, after settling."),
     ] = 0.5,
     spread_rad: Annotated[
-        float, typer.Option("--spread-rad", min=0.0, help="Widen the scenario's joint range by this (rad).")
+        float, typer.Option("--spread-rad", help="Widen the scenario's joint range by this (rad).")
     ] = 0.6,
     check_poses: Annotated[
         int, typer.Option("--check-poses", min=1, help="Poses at which the true geometry is compared.")
@@ -913,8 +987,6 @@ def calibrate(
         float,
         typer.Option(
             "--drive-rad-s",
-            min=0.0,
-            max=3.15,
             help="Drive between poses at this peak joint speed (rad/s); 0 places each pose at rest.",
         ),
     ] = 0.0,
@@ -965,9 +1037,11 @@ def calibrate(
     console.print(render.calibration_table(result))
     for line in () if quiet else result.warnings:
         err_console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
+    # quoted for a shell: a folder with a space (or a $) in its name is one argument, as typed
+    hint = shlex.quote(f"robot.controller_urdf={folder / 'calibrated.urdf'}")
     console.print(
         f"calibration folder: {folder}  (calibrated.urdf, calibration.json, calibration.png); "
-        f"use it with --set robot.controller_urdf={folder / 'calibrated.urdf'}",
+        f"use it with --set {hint}",
         highlight=False,
         soft_wrap=True,
     )
@@ -1016,6 +1090,7 @@ def budget(
                 if not e.bug:
                     raise
                 raise _fail(str(e), EXIT_INTERNAL) from None
+    _say_warnings(result.warnings)
     if json_:
         print(dumps(result.to_dict()))
         return
@@ -1073,6 +1148,7 @@ def report(
             highlight=False,
             soft_wrap=True,
         )
+    _say_warnings(r.warnings)
     if json_:
         print(
             dumps(

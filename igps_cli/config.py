@@ -29,7 +29,7 @@ from igps_cli.planner_names import DEFAULT_BUDGET_CHECKS, DEFAULT_TIME_LIMIT_S
 from igps_cli.schema import N_JOINTS, Finite, InputModel
 from igps_cli.schema import NonNeg as NonNeg  # re-exported: the kf-test file's field types
 from igps_cli.schema import Positive as Positive
-from igps_cli.textfile import read_text_file
+from igps_cli.textfile import check_input_file, read_text_file, resolved
 
 _Model = InputModel
 
@@ -201,6 +201,11 @@ class RobotConfig(_Model):
     payload_com_m: _bounded_vec3(1.0) = Field(default_factory=lambda: [0.0, 0.0, 0.05])
     errors: ErrorModelConfig = Field(default_factory=ErrorModelConfig)
 
+    @field_validator("urdf", "controller_urdf", mode="before")
+    @classmethod
+    def _file_name(cls, v: Any) -> Any:
+        return check_file_name(v)
+
     @model_validator(mode="wrap")
     @classmethod
     def _model_defaults(cls, data: Any, handler: Any) -> Any:
@@ -226,8 +231,8 @@ class RobotConfig(_Model):
 
     @model_validator(mode="after")
     def _urdf_of_the_model(self) -> RobotConfig:
-        shipped = {model_urdf(m).resolve(): m for m in UrModelName.__args__}
-        other = shipped.get(self.urdf.resolve())
+        shipped = {resolved(model_urdf(m)): m for m in UrModelName.__args__}
+        other = shipped.get(resolved(self.urdf))
         if other is not None and other != self.model:
             raise ValueError(
                 f"urdf is robots/{other}.urdf but model is {self.model}: "
@@ -352,6 +357,11 @@ class TrajectoryConfig(_Model):
     ik: Literal["analytic", "numeric"] = "analytic"
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
     obstacles: Annotated[list[ObstacleConfig], Field(max_length=100)] = Field(default_factory=list)
+
+    @field_validator("poses_file", mode="before")
+    @classmethod
+    def _file_name(cls, v: Any) -> Any:
+        return check_file_name(v)
 
     @field_validator("waypoints")
     @classmethod
@@ -1082,6 +1092,14 @@ def _did_you_mean(model: type[BaseModel] | None, loc: tuple[Any, ...]) -> str:
     return f"; did you mean '{close[0]}'?" if close else ""
 
 
+def _shown_number(value: Any) -> str:
+    """A number as a message shows it: an integer whole (a seed of 4294967296), a float in 6 digits."""
+    number = _number(value)
+    if isinstance(value, int) or (isinstance(value, str) and value.strip().lstrip("+-").isdigit()):
+        return str(int(value))
+    return f"{number:g}"
+
+
 def validation_message(
     source: str,
     err: ValidationError,
@@ -1103,7 +1121,14 @@ def validation_message(
             msg = "unknown key" + _did_you_mean(model, e["loc"])
         elif e["type"] in _RANGE_OPS and _number(e.get("input")) is not None:
             op, bound = _RANGE_OPS[e["type"]], e["ctx"][_RANGE_OPS[e["type"]][0]]
-            msg = f"{_number(e['input']):g} is out of range: must be {op[1]} {bound:g}"
+            value = _number(e["input"])
+            if math.isnan(value):  # NaN fails every bound: it is not a value out of range
+                msg = f"nan is not a number: must be a number {op[1]} {_shown_number(bound)}"
+            else:
+                shown, limit = _shown_number(e["input"]), _shown_number(bound)
+                if shown == limit and value != bound:  # 1.0000001 and 1 both read 1 in six digits
+                    shown, limit = repr(value), repr(bound)
+                msg = f"{shown} is out of range: must be {op[1]} {limit}"
         where = blame(e["loc"], msg) if blame is not None else source
         lines.append(f"{where}: {loc}: {msg}")
     more = len(errors) - 8
@@ -1113,15 +1138,30 @@ def validation_message(
 
 
 def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
-    """Make config-relative paths absolute, against the YAML's folder (never the working directory)."""
+    """Make config-relative paths absolute, against the YAML's folder (never the working directory).
+
+    An empty (or blank) name is left as it is, for its field's validator to refuse: resolved, it would name
+    the folder itself ("not a regular file (a folder)"), which hides the slip.
+    """
     robot = data.get("robot")
     for key in ("urdf", "controller_urdf"):
-        if isinstance(robot, dict) and isinstance(robot.get(key), str):
-            robot[key] = str((base / robot[key]).resolve())
+        if isinstance(robot, dict) and isinstance(robot.get(key), str) and robot[key].strip():
+            robot[key] = str(resolved(base / robot[key]))
     traj = data.get("trajectory")
-    if isinstance(traj, dict) and isinstance(traj.get("poses_file"), str):
-        traj["poses_file"] = str((base / traj["poses_file"]).resolve())
+    if isinstance(traj, dict) and isinstance(traj.get("poses_file"), str) and traj["poses_file"].strip():
+        traj["poses_file"] = str(resolved(base / traj["poses_file"]))
     return data
+
+
+def check_file_name(value: Any) -> Any:
+    """A file name a scenario gives: not empty or blank, no NUL byte (no file can be called so)."""
+    if isinstance(value, str | Path):
+        text = str(value)
+        if not text.strip():
+            raise ValueError("an empty file name")
+        if "\x00" in text:
+            raise ValueError("a file name cannot hold a NUL byte")
+    return value
 
 
 def override_paths(overrides: Mapping[str, Any], base: Path) -> dict[str, Any]:
@@ -1403,23 +1443,42 @@ def merge_layers(layers: list[tuple[str, dict[str, Any]]]) -> dict[str, Any]:
     return out
 
 
-def read_scenario_layers(path: Path, _depth: int = 0) -> list[tuple[str, dict[str, Any]]]:
-    """Each file of an ``extends`` chain with its own data (paths resolved), the named file first."""
-    data = _resolve_paths(read_yaml(path), path.resolve().parent)
+#: bases an ``extends`` chain may have behind the scenario file (the shipped ones use one or two): a deeper
+#: chain is a mistake to find, not a preset to read
+MAX_EXTENDS = 5
+
+
+def read_scenario_layers(path: Path, _chain: tuple[Path, ...] = ()) -> list[tuple[str, dict[str, Any]]]:
+    """Each file of an ``extends`` chain with its own data (paths resolved), the named file first.
+
+    At most ``MAX_EXTENDS`` bases; a file that extends itself, directly or through others, is named as a
+    cycle with the files in it.
+    """
+    data = _resolve_paths(read_yaml(path), resolved(path).parent)
     parent = data.pop("extends", None)
     if parent is None:
         return [(str(path), data)]
     if not isinstance(parent, str):
         raise ConfigError(f"{path}: extends: expected a file name, got {type(parent).__name__}")
-    if _depth >= 5:
-        raise ConfigError(f"{path}: extends: more than 5 levels (a cycle?)")
-    base_path = (path.resolve().parent / parent).resolve()
+    try:
+        check_file_name(parent)
+    except ValueError as e:
+        raise ConfigError(f"{path}: extends: {e}") from None
+    chain = (*_chain, resolved(path))
+    base_path = resolved(resolved(path).parent / parent)
+    if base_path in chain:
+        cycle = " -> ".join(p.name for p in (*chain[chain.index(base_path) :], base_path))
+        raise ConfigError(f"{path}: extends: a cycle ({cycle})")
+    if len(chain) > MAX_EXTENDS:
+        raise ConfigError(
+            f"{path}: extends: more than {MAX_EXTENDS} bases in the chain (at most {MAX_EXTENDS} files may "
+            f"stand behind a scenario): {' -> '.join(p.name for p in (*chain, base_path))}"
+        )
     if base_path.suffix not in (".yaml", ".yml"):
         # Only scenario files are read as a base: never echo what another file (/etc/shadow) holds.
         raise ConfigError(f"{path}: extends: {base_path} is not a scenario file (.yaml or .yml)")
-    if not base_path.is_file():
-        raise ConfigError(f"{path}: extends: no such file: {base_path}")
-    return [(str(path), data), *read_scenario_layers(base_path, _depth + 1)]
+    check_input_file(base_path, f"{path}: extends")
+    return [(str(path), data), *read_scenario_layers(base_path, chain)]
 
 
 def _holds(data: Any, loc: tuple[Any, ...]) -> bool:
@@ -1565,15 +1624,13 @@ def check_files(
     line's, one from an ``extends`` base as that file's, like a wrong value.
     """
     where = field_namer(source, layers)
-    if not cfg.robot.urdf.is_file():
-        raise ConfigError(f"{where('robot.urdf')}: no such file: {cfg.robot.urdf}")
+    check_input_file(cfg.robot.urdf, where("robot.urdf"))
     _check_urdf_document(cfg.robot.urdf, where("robot.urdf"))
     if cfg.robot.controller_urdf is not None:
         check_controller_urdf(cfg.robot.controller_urdf, where("robot.controller_urdf"))
     pf = cfg.trajectory.poses_file
     if pf is not None:
-        if not pf.is_file():
-            raise ConfigError(f"{where('trajectory.poses_file')}: no such file: {pf}")
+        check_input_file(pf, where("trajectory.poses_file"))
         try:
             read_poses_file(pf)
         except ConfigError as e:
@@ -1620,26 +1677,24 @@ def read_poses_file(path: Path) -> list[list[float]]:
 
 
 def _check_urdf_document(path: Path, where: str) -> None:
-    """A URDF is XML with a ``<robot>`` root: anything else is named with its field before anything runs.
+    """A URDF whose numbers are all within their bounds (``kinematics.read_urdf``), before anything runs.
 
-    Only the document (a millisecond for a UR's 7 kB): the simulation's own loaders check the rest.
+    The document only, in a millisecond for a UR's 8 kB (the preflight then reads its chain): a hand-edited
+    file is named with its field by ``load_config`` itself, so ``batch``'s pre-validation refuses it too.
     """
-    from xml.etree import ElementTree as ET
+    from igps_cli.kinematics import read_urdf
 
     try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError) as e:
-        raise ConfigError(f"{where}: {path}: not a URDF ({e})") from None
-    if root.tag != "robot":
-        raise ConfigError(f"{where}: {path}: not a URDF (its root element is <{root.tag}>, not <robot>)")
+        read_urdf(path)
+    except ConfigError as e:
+        raise ConfigError(f"{where}: {e}") from None
 
 
 def check_controller_urdf(path: Path, where: str) -> None:
     """A controller model must be a readable URDF with the UR5's six arm joints from base_link to tool0."""
     from igps_cli.kinematics import load_chain
 
-    if not path.is_file():
-        raise ConfigError(f"{where}: no such file: {path}")
+    check_input_file(path, where)
     try:
         chain = load_chain(path)
     except ConfigError as e:
@@ -1710,7 +1765,8 @@ def json_schema() -> dict[str, Any]:
     schema.setdefault("properties", {})["extends"] = {
         "type": "string",
         "title": "Extends",
-        "description": "A scenario file (.yaml, relative to this one) whose sections this file overrides.",
+        "description": "A scenario file (.yaml, relative to this one) whose sections this file overrides; "
+        f"a chain of extends holds at most {MAX_EXTENDS} such bases behind the scenario, and no cycle.",
         "pattern": r"\.ya?ml$",
     }
     return schema

@@ -524,6 +524,14 @@ def budget_table(result: BudgetResult) -> Table:
         f"{result.rss_alone_mm:.3f} mm, against the full {full.path_rms_mm:.3f} mm. With every source "
         f"removed (the controller's floor): {result.all_removed.path_rms_mm:.3f} mm."
     )
+    if result.controller_urdf is not None:
+        # the model was fitted to the robot's errors: each source takes its part of the model along
+        table.caption += (
+            " robot.controller_urdf is the controller's model: kinematic_errors, joint_flexibility and "
+            "payload switch its joint origins (its base and tool frames too, fitted with the sensor's frame "
+            "and tool offset), compliance and payload to robot.urdf's with the true robot's; the floor "
+            "runs the nominal model."
+        )
     for col in (
         "source",
         "removed: RMS (mm)",
@@ -563,7 +571,7 @@ def calibration_table(result) -> Table:
             # zeros here would read as a perfect result; --holdout 0 measured nothing to check against
             t.add_row("held out (0)", "-", "no poses held out", "", "")
             continue
-        for model, r in (("nominal", before), ("calibrated", after)):
+        for model, r in ((result.start_model, before), ("calibrated", after)):
             t.add_row(
                 name,
                 model,
@@ -576,6 +584,6 @@ def calibration_table(result) -> Table:
         f"{len(result.fit.kept)} parameters identified, {len(result.fit.dropped)} dropped as redundant; "
         f"condition number {obs.condition_number:.1f}, observability index {obs.observability_index:.4f}; "
         f"true rigid geometry vs calibrated: RMS {result.geometry_rms_mm:.4f} mm "
-        f"(nominal {result.geometry_nominal_rms_mm:.3f} mm)"
+        f"({result.start_model} {result.geometry_nominal_rms_mm:.3f} mm)"
     )
     return t

@@ -56,7 +56,8 @@ from igps_cli.io.run_folder import (
     write_json,
     write_text,
 )
-from igps_cli.summary import Expectation, Summary
+from igps_cli.summary import CacheProblem, Expectation, Summary, cache_warning, cached_summary
+from igps_cli.textfile import resolved
 
 #: Bump when the meaning of a stored result changes, so old results are not reused by ``--resume``.
 RESULT_FORMAT = "igps-batch-result/1"
@@ -64,7 +65,8 @@ BATCH_FORMAT = "igps-batch/1"
 SCENARIO_SUFFIXES = (".yaml", ".yml")
 BATCH_KEYS = ("scenarios", "matrix")
 MATRIX_KEYS = ("strategy", "seed", "set")
-MAX_RUNS = 10_000
+#: runs in one batch, every command's bound on its runs (``preflight.check_run_count``)
+MAX_RUNS = preflight.MAX_RUNS
 
 Status = Literal["passed", "failed", "error"]
 
@@ -87,6 +89,11 @@ class Matrix:
     """
 
     axes: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+
+    @property
+    def size(self) -> int:
+        """How many points the product has, without making them (1 when empty)."""
+        return math.prod(len(v) for _, v in self.axes)
 
     def points(self) -> list[dict[str, Any]]:
         """Each point of the product as ``{dotted key: value}``, in a stable order; ``[{}]`` when empty."""
@@ -152,11 +159,8 @@ def parse_matrix(data: Any, source: str, base: Path | None = None) -> Matrix:
         if base is not None:
             values = tuple(C.override_paths({key: v}, base)[key] for v in values)
         axes.append((key, values))
-    m = Matrix(tuple(axes))
-    n = math.prod(len(v) for _, v in m.axes) if m.axes else 1
-    if n > MAX_RUNS:
-        raise ConfigError(f"{source}: matrix: {n} points, more than {MAX_RUNS}")
-    return m
+    # Its size is checked with the scenarios it multiplies (plan_batch), before any point is made.
+    return Matrix(tuple(axes))
 
 
 def load_matrix(path: Path) -> Matrix:
@@ -164,7 +168,7 @@ def load_matrix(path: Path) -> Matrix:
     data = C.read_yaml(Path(path))
     if set(data) == {"matrix"}:
         data = data["matrix"]
-    return parse_matrix(data, str(path), Path(path).resolve().parent)
+    return parse_matrix(data, str(path), resolved(path).parent)
 
 
 # --------------------------------------------------------------------------------------------- plan
@@ -192,9 +196,9 @@ class PlannedRun:
 
 def _display(path: Path) -> str:
     try:
-        return str(path.resolve().relative_to(Path.cwd().resolve()))
+        return str(resolved(path).relative_to(Path.cwd().resolve()))
     except ValueError:
-        return str(path.resolve())
+        return str(resolved(path))
 
 
 def _fmt_value(v: Any) -> str:
@@ -309,11 +313,11 @@ def expand_paths(
                 problems.append(f"{f}: scenarios: expected a non-empty list of files, folders or globs")
                 continue
             try:
-                sub_matrix = parse_matrix(data.get("matrix"), str(f), f.resolve().parent)
+                sub_matrix = parse_matrix(data.get("matrix"), str(f), resolved(f).parent)
             except ConfigError as e:
                 problems.append(str(e))
                 continue
-            for sub, m, via in expand_paths(listed, problems, f.resolve().parent, _depth + 1, listed_in=f):
+            for sub, m, via in expand_paths(listed, problems, resolved(f).parent, _depth + 1, listed_in=f):
                 out.append((sub, sub_matrix.merged(m) if m is not None else sub_matrix, (f, *via)))
     return out
 
@@ -324,7 +328,7 @@ def _run_inputs(
     """The files one run is read from (``PlannedRun.inputs``), resolved so that reports compare by path."""
     named = [cfg.robot.urdf, cfg.robot.controller_urdf, cfg.trajectory.poses_file]
     files = [*via, *(Path(name) for name, _ in layers), *(p for p in named if p is not None)]
-    return tuple(dict.fromkeys(Path(p).resolve() for p in files))
+    return tuple(dict.fromkeys(resolved(p) for p in files))
 
 
 def plan_batch(
@@ -351,6 +355,16 @@ def plan_batch(
         raise InvalidBatch(["no scenario paths given"], 0)
     problems: list[str] = []
     files = expand_paths(paths, problems)
+    # Before any point is made or validated: a matrix of 1e8 points would fill the memory, and a count
+    # found while validating would come after 10 000 validations.
+    # a file reached twice with the same matrix is planned once (its runs have the same identities)
+    sizes = {(resolved(f), repr(mx := (m or Matrix()).merged(matrix))): mx.size for f, m, _ in files}
+    preflight.check_run_count(
+        sum(sizes.values()),
+        f"{', '.join(map(str, paths))}: the scenarios x matrix points give up to",
+        "fewer scenarios or matrix values (or several batches)",
+        lambda: _first_run_s(files, matrix, overrides),
+    )
     runs: list[PlannedRun] = []
     seen: set[str] = set()
     n_expanded = 0
@@ -402,13 +416,32 @@ def plan_batch(
                     inputs=_run_inputs(via, layers, cfg),
                 )
             )
-            if len(runs) > MAX_RUNS:
-                raise InvalidBatch([*problems, f"more than {MAX_RUNS} runs"], n_expanded)
     if problems:
         raise InvalidBatch(problems, n_expanded)
     if not runs:
         raise InvalidBatch(["no runs: the paths name no scenario"], n_expanded)
     return runs
+
+
+def _first_run_s(
+    files: Sequence[tuple[Path, Matrix | None, tuple[Path, ...]]],
+    matrix: Matrix | None,
+    overrides: Mapping[str, Any] | None,
+) -> float | None:
+    """The estimated wall time of the batch's first run (``preflight.run_wall_s``), for a refusal's message.
+
+    None when the first scenario or its first matrix point is invalid: the count is refused all the same.
+    """
+    if not files:
+        return None
+    f, file_matrix, _ = files[0]
+    point = (file_matrix or Matrix()).merged(matrix)
+    first = dict(zip((k for k, _ in point.axes), (v[0] for _, v in point.axes), strict=True))
+    try:
+        data = C.apply_overrides(C.merge_layers(C.read_scenario_layers(f)), {**(overrides or {}), **first})
+        return preflight.estimate_run_s(C.validate_dict(data, str(f)), str(f))
+    except ConfigError:
+        return None
 
 
 # ---------------------------------------------------------------------------------------------- run
@@ -447,6 +480,8 @@ class BatchResult:
     reused: int
     wall_s: float
     started_at: str
+    #: the stored results ``--resume`` did not trust and ran again, each naming its file
+    warnings: tuple[str, ...] = ()
 
     @property
     def passed(self) -> int:
@@ -518,27 +553,59 @@ def _record_to_dict(rec: RunRecord) -> dict:
     }
 
 
-def _load_record(path: Path, run: PlannedRun) -> RunRecord | None:
-    """A stored result for ``run``, or None when absent, unreadable, of another run, or lost."""
+def _load_record(path: Path, run: PlannedRun, warnings: list[str] | None = None) -> RunRecord | None:
+    """A stored result for ``run``, or None when absent, unreadable, of another run, or lost.
+
+    A file that is this run's but not a valid result (edited by hand: ``metrics: null`` for a run that
+    passed, a string metric, a negative distance) is run again, with a line in ``warnings`` naming it.
+    """
+    if not path.is_file():
+        return None
     try:
         data = read_json(path)
-    except (OSError, ValueError):
+    except (OSError, ValueError) as e:
+        if warnings is not None:
+            warnings.append(cache_warning(path, e))
         return None
     if not isinstance(data, dict) or data.get("format") != RESULT_FORMAT or data.get("id") != run.id:
-        return None
+        return None  # another version's or another run's: not this run's result, nothing to warn about
     if data.get("lost") or data.get("status") not in ("passed", "failed", "error"):
         return None
     try:
-        summary = Summary.from_dict(data["summary"]) if data.get("summary") else None
-    except (KeyError, TypeError):
-        return None  # not a summary this version can read: run it again
+        return _checked_record(data, run)
+    except CacheProblem as e:
+        if warnings is not None:
+            warnings.append(cache_warning(path, e))
+        return None
+
+
+def _checked_record(data: dict, run: PlannedRun) -> RunRecord:
+    """The record of a stored result whose format and id are this run's; CacheProblem if it is not valid."""
+    status = data["status"]
+    # a run that finished (passed or failed) has its metrics; one that raised has no summary to reuse
+    summary = (
+        cached_summary(data["summary"], need_metrics=status != "error")
+        if data.get("summary") is not None
+        else None
+    )
+    if status != "error" and summary is None:
+        raise CacheProblem(f"status {status} without a summary")
+    error = data.get("error")
+    if (error is not None and not isinstance(error, str)) or (status == "error" and not error):
+        raise CacheProblem(f"error is {error!r}, not a message")
+    wall_s = data.get("wall_s") or 0.0
+    if isinstance(wall_s, bool) or not isinstance(wall_s, int | float) or not math.isfinite(wall_s):
+        raise CacheProblem(f"wall_s is {wall_s!r}, not a number")
+    run_dir = data.get("run_dir")
+    if run_dir is not None and not isinstance(run_dir, str):
+        raise CacheProblem(f"run_dir is {run_dir!r}, not a path")
     return RunRecord(
         run=run,
-        status=data["status"],
+        status=status,
         summary=summary,
-        error=data.get("error"),
-        run_dir=data.get("run_dir"),
-        wall_s=float(data.get("wall_s") or 0.0),
+        error=error,
+        run_dir=run_dir,
+        wall_s=float(wall_s),
         finished_at=str(data.get("finished_at", "")),
         reused=True,
     )
@@ -687,6 +754,7 @@ def run_batch(
     by_id = {p.id: p for p in plan}
     records: dict[str, RunRecord] = {}
     computed = reused = 0
+    warnings: list[str] = []
 
     def save_batch(finished: bool) -> None:
         data = batch_to_dict(
@@ -709,7 +777,7 @@ def run_batch(
                     stale.unlink()
         if resume:
             for p in plan:
-                rec = _load_record(results_dir / f"{p.id}.json", p)
+                rec = _load_record(results_dir / f"{p.id}.json", p, warnings)
                 if rec is not None:
                     records[p.id] = rec
                     reused += 1
@@ -755,6 +823,7 @@ def run_batch(
         reused=reused,
         wall_s=time.perf_counter() - t0,
         started_at=started,
+        warnings=tuple(warnings),
     )
 
 
@@ -1011,17 +1080,17 @@ def check_reports(
     Raises:
         OutputError: naming the option (``--junit``, ``--markdown``) and the path.
     """
-    out = Path(out_dir).resolve()
+    out = resolved(out_dir)
     inputs = {p for run in plan for p in run.inputs}
     if matrix_file is not None:
-        inputs.add(Path(matrix_file).resolve())
+        inputs.add(resolved(matrix_file))
     input_ids = {i for i in map(_file_id, inputs) if i is not None}
     taken: list[tuple[str, Path, tuple[int, int] | None]] = []
     for option, path in _reports(junit, markdown):
         where = f"{option} {path}"
         if str(path) in ("", "."):
             raise OutputError(f"{option}: empty path")
-        target = path.resolve()
+        target = resolved(path)
         fid = _file_id(target)
         if target in inputs or (fid is not None and fid in input_ids):
             raise OutputError(f"{where}: is a file the batch reads; the report would overwrite it")
