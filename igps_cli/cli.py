@@ -466,13 +466,20 @@ def _running(
 
 @contextmanager
 def _stdout_for_json(json_: bool):
-    """With ``--json``, file descriptor 1 is stderr while the work runs: stdout holds the JSON alone.
+    """With ``--json``, file descriptor 1 is stderr from the work on: stdout holds the JSON alone.
 
     A plug-in's print from a thread, its ``os.write(1, ...)`` or a C library's printf would otherwise land
     before the JSON (what a hook prints from this thread goes to stderr anyway, ``strategies.foreign``).
-    Python's and libc's buffers are flushed before stdout is put back, or what they hold would follow.
+    Descriptor 1 stays on stderr until the process ends, since a thread the plug-in left running may write
+    after the work; ``sys.stdout``, which the JSON is printed through, is the real stdout again. Python's
+    and libc's buffers are flushed first, or what they hold would follow. Where ``sys.stdout`` is not the
+    process's descriptor 1 (an in-process test runner's capture) there is nothing to move.
     """
-    if not json_:
+    try:
+        real = json_ and sys.stdout.fileno() == 1
+    except (AttributeError, OSError, ValueError):
+        real = False
+    if not real:
         yield
         return
     try:
@@ -491,8 +498,9 @@ def _stdout_for_json(json_: bool):
             sys.stdout.flush()
         with suppress(OSError, AttributeError):
             ctypes.CDLL(None).fflush(None)
-        os.dup2(saved, 1)
-        os.close(saved)
+        sys.stdout = open(  # noqa: SIM115 -- the process's stdout for the rest of its life
+            saved, "w", encoding=sys.stdout.encoding, errors=sys.stdout.errors, closefd=True
+        )
 
 
 @app.command()
