@@ -28,7 +28,7 @@ from igps_cli.io.readers import (
     read_vector3,
     topic_counts,
 )
-from igps_cli.io.recorder import NullRecorder, Recorder
+from igps_cli.io.recorder import NullRecorder, Recorder, RecorderLike
 
 NAMES = (
     "shoulder_pan_joint",
@@ -375,7 +375,7 @@ def test_writer_writes_the_stock_writers_bytes(stop_at: int | None) -> None:
     """
     from mcap.writer import Writer
 
-    from igps_cli.io.recorder import _McapWriter
+    from igps_cli.io.mcap_writer import McapWriter
 
     rng = np.random.default_rng(3)
     messages = [
@@ -386,7 +386,7 @@ def test_writer_writes_the_stock_writers_bytes(stop_at: int | None) -> None:
     _write_through(
         Writer(stock, chunk_size=2048, compression=CompressionType.ZSTD), messages, stop_at=stop_at
     )
-    _write_through(_McapWriter(lean, chunk_size=2048), messages, stop_at=stop_at)
+    _write_through(McapWriter(lean, chunk_size=2048), messages, stop_at=stop_at)
     with io.BytesIO(stock.getvalue()) as f:
         chunks = make_reader(f).get_summary().statistics.chunk_count
     assert chunks == 0 if stop_at == 0 else chunks > (5 if stop_at is None else 2)
@@ -725,12 +725,19 @@ def test_bad_input_is_rejected(tmp_path: Path) -> None:
     np.testing.assert_array_equal(s.position, [[0.0], [1.0]])
 
 
-def test_null_recorder_mirrors_recorder_api(tmp_path: Path) -> None:
-    public = [n for n, _ in inspect.getmembers(Recorder, callable) if not n.startswith("_")]
-    for name in public:
-        assert inspect.signature(getattr(NullRecorder, name)) == inspect.signature(getattr(Recorder, name)), (
+def test_null_recorder_offers_what_recorder_and_its_protocol_offer(tmp_path: Path) -> None:
+    """The null recorder's methods are one shared no-op: each of Recorder's must be there by name, and the
+    protocol callers type against must declare them with Recorder's own signatures."""
+
+    def public(cls: type) -> set[str]:
+        return {n for n, _ in inspect.getmembers(cls, callable) if not n.startswith("_")}
+
+    assert public(Recorder) == public(NullRecorder) == public(RecorderLike)
+    for name in public(Recorder):
+        assert inspect.signature(getattr(RecorderLike, name)) == inspect.signature(getattr(Recorder, name)), (
             name
         )
+    assert {"path", "finished"} <= set(vars(RecorderLike)) and NullRecorder.finished is False
     with NullRecorder() as rec:
         rec.joint_state("/js", 0, 0, NAMES, np.zeros(6))
         rec.pose("/p", 0, 0, "base", [0, 0, 0], [0, 0, 0, 1])
@@ -817,3 +824,24 @@ def test_recorder_bench_runs() -> None:
     result = bench_recorder(ticks=30, repeats=1)
     assert result["messages"] == 30 * 8 + 10 * 3 + 30 * 2  # per tick, every 3rd, after
     assert result["per_message_us"] > 0
+
+
+def test_the_names_the_recorder_module_held_before_its_split_still_import_from_it() -> None:
+    from igps_cli.io import cdr, mcap_writer, ros2_messages
+    from igps_cli.io.recorder import (
+        _JOINT_STATE,
+        _NS_PER_S,
+        _POSE_STAMPED,
+        _VECTOR3_STAMPED,
+        LATCHED_TOPICS,
+        _McapWriter,
+        offered_qos,
+    )
+
+    assert (_JOINT_STATE, _POSE_STAMPED, _VECTOR3_STAMPED) == (
+        ros2_messages.JOINT_STATE,
+        ros2_messages.POSE_STAMPED,
+        ros2_messages.VECTOR3_STAMPED,
+    )
+    assert _NS_PER_S == cdr.NS_PER_S and _McapWriter is mcap_writer.McapWriter
+    assert LATCHED_TOPICS is ros2_messages.LATCHED_TOPICS and offered_qos is ros2_messages.offered_qos

@@ -22,6 +22,7 @@ from igps_cli.sensors import ENCODER, IGPS, ArrivedPose, EncoderReading, tick_ns
 
 if TYPE_CHECKING:
     from igps_cli.config import ScenarioConfig
+    from igps_cli.io.recorder import RecorderLike
     from igps_cli.kinematics import IkSolver
 
 
@@ -29,7 +30,7 @@ class EstimationStage:
     """Encoders and iGPS-IK angles fused into the arm's joint angles, once per control tick."""
 
     def __init__(
-        self, cfg: ScenarioConfig, ik: IkSolver, physics_hz: int, ticks_per_control: int, log
+        self, cfg: ScenarioConfig, ik: IkSolver, physics_hz: int, ticks_per_control: int, log: RecorderLike
     ) -> None:
         self.ik = ik
         self.log = log

@@ -23,7 +23,8 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
-from igps_cli.io.recorder import _JOINT_STATE, _NS_PER_S, _POSE_STAMPED, _VECTOR3_STAMPED
+from igps_cli.io.cdr import NS_PER_S
+from igps_cli.io.ros2_messages import JOINT_STATE, POSE_STAMPED, VECTOR3_STAMPED
 from igps_cli.io.run_folder import LOG_NAME
 
 __all__ = [
@@ -310,7 +311,7 @@ def _order(log_ns: np.ndarray) -> np.ndarray:
 
 def _times(msgs: list[_Decoded]) -> tuple[np.ndarray, np.ndarray]:
     stamp = np.array(
-        [m.header.stamp.sec * _NS_PER_S + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64
+        [m.header.stamp.sec * NS_PER_S + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64
     )
     log = np.array([message.log_time for message, _ in msgs], dtype=np.int64)
     return stamp, log
@@ -341,7 +342,7 @@ def read_joint_states(path: str | os.PathLike[str], topic: str) -> JointStateSer
         ValueError: if the joint names or array lengths change between messages, or the topic holds
             another message type.
     """
-    msgs = _messages(path, topic, _JOINT_STATE)
+    msgs = _messages(path, topic, JOINT_STATE)
     names = tuple(msgs[0][1].name) if msgs else ()
     for _, m in msgs:
         if tuple(m.name) != names:
@@ -361,7 +362,7 @@ def read_poses(path: str | os.PathLike[str], topic: str) -> PoseSeries:
     Raises:
         ValueError: if the messages use more than one frame_id, or the topic holds another type.
     """
-    msgs = _messages(path, topic, _POSE_STAMPED)
+    msgs = _messages(path, topic, POSE_STAMPED)
     stamp, log = _times(msgs)
     position = np.array(
         [[p.position.x, p.position.y, p.position.z] for p in (m.pose for _, m in msgs)], dtype=np.float64
@@ -383,7 +384,7 @@ def read_vector3(path: str | os.PathLike[str], topic: str) -> Vector3Series:
     Raises:
         ValueError: if the messages use more than one frame_id, or the topic holds another type.
     """
-    msgs = _messages(path, topic, _VECTOR3_STAMPED)
+    msgs = _messages(path, topic, VECTOR3_STAMPED)
     stamp, log = _times(msgs)
     xyz = np.array([[m.vector.x, m.vector.y, m.vector.z] for _, m in msgs], dtype=np.float64)
     idx = _order(log)
