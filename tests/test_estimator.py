@@ -25,11 +25,11 @@ from igps_cli.estimation.filter import (
     Estimator,
     KFModel,
     SensorModel,
-    _lu_solve,
     check_history,
     history_steps_for,
     steady_state_gains,
 )
+from igps_cli.estimation.kernels import lu_solve
 from igps_cli.estimation.models.bias import bias_model
 from igps_cli.estimation.models.bias_rate import bias_rate_model
 from igps_cli.estimation.models.constant_velocity import constant_velocity_model
@@ -642,12 +642,12 @@ def test_bias_rate_matches_filterpy_and_follows_a_drifting_offset_without_lag() 
 @pytest.fixture(params=["private gufunc", "public fallback"])
 def solve_path(request, monkeypatch):
     """Both ways the filter solves: numpy's private gufunc, and the public function it falls back to."""
-    from igps_cli.estimation import filter as kf
+    from igps_cli.estimation import kernels
 
     if request.param == "public fallback":
-        monkeypatch.setattr(kf, "_GESV", None)
+        monkeypatch.setattr(kernels, "_GESV", None)
     else:
-        assert kf._GESV is not None  # this numpy has it, and it passed the import-time check
+        assert kernels._GESV is not None  # this numpy has it, and it passed the import-time check
     return request.param
 
 
@@ -661,7 +661,7 @@ def test_the_filters_lu_solve_gives_np_linalg_solves_bits(solve_path) -> None:
             S = A @ A.T * 10.0 ** rng.integers(-10, 1) + rng.uniform(1e-12, 1e-6) * np.eye(m)
             rhs = rng.normal(size=(m, cols)) * 10.0 ** rng.integers(-9, 2)
             out = np.empty((m, cols))
-            _lu_solve(S, rhs, out)
+            lu_solve(S, rhs, out)
             assert out.tobytes() == np.linalg.solve(S, rhs).tobytes()
 
 
@@ -795,3 +795,13 @@ def test_late_readings_give_the_on_time_filters_state_to_the_bit(make_model) -> 
         if all(p[2] > k for p in pending):  # nothing taken by now is still in flight
             for a, b in zip(late.state(), on_time.state(), strict=True):
                 assert a.tobytes() == b.tobytes()
+
+
+def test_the_names_the_filter_module_held_before_its_split_still_import_from_it() -> None:
+    from igps_cli.estimation import filter as E
+    from igps_cli.estimation import kernels, kf_model
+
+    assert E._lu_solve is kernels.lu_solve
+    for name in ("KFModel", "SensorModel", "check_n_joints", "check_psd", "initial_state", "per_joint"):
+        assert getattr(E, name) is getattr(kf_model, name), name
+    assert E.steady_state_gains is kf_model.steady_state_gains

@@ -15,7 +15,7 @@ from igps_cli.estimation.models.spec import FilterModelSpec
 if TYPE_CHECKING:
     import numpy as np
 
-    from igps_cli.estimation.filter import KFModel
+    from igps_cli.estimation.kf_model import KFModel
 
 FILTER_MODELS: dict[str, FilterModelSpec] = {
     m.SPEC.name: m.SPEC for m in (thesis, constant_velocity, bias, bias_rate)

@@ -12,7 +12,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from igps_cli.config import KfConfig
-    from igps_cli.estimation.filter import KFModel
+    from igps_cli.estimation.kf_model import KFModel
 
 
 def bias_model(
@@ -57,7 +57,7 @@ def bias_model(
     # numpy and the filter (scipy) only when a model is built: config checks the names without them
     import numpy as np
 
-    from igps_cli.estimation.filter import KFModel, SensorModel, check_n_joints, initial_state, per_joint
+    from igps_cli.estimation.kf_model import KFModel, SensorModel, check_n_joints, initial_state, per_joint
 
     n = check_n_joints(n_joints)
     eye, zero = np.eye(n), np.zeros((n, n))

@@ -17,7 +17,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from igps_cli.config import KfConfig
-    from igps_cli.estimation.filter import KFModel
+    from igps_cli.estimation.kf_model import KFModel
 
 #: prior variance of the offset, rad^2: as the bias model's (10 mrad)^2
 P0_BIAS_RAD2 = 1e-4
@@ -61,7 +61,7 @@ def bias_rate_model(
     # numpy and the filter (scipy) only when a model is built: config checks the names without them
     import numpy as np
 
-    from igps_cli.estimation.filter import KFModel, SensorModel, check_n_joints, initial_state, per_joint
+    from igps_cli.estimation.kf_model import KFModel, SensorModel, check_n_joints, initial_state, per_joint
 
     n = check_n_joints(n_joints)
     if not (math.isfinite(dt_s) and dt_s > 0.0):

@@ -10,7 +10,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from igps_cli.config import KfConfig
-    from igps_cli.estimation.filter import KFModel
+    from igps_cli.estimation.kf_model import KFModel
 
 
 @dataclass(frozen=True)
