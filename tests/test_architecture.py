@@ -44,6 +44,12 @@ def test_sensors_and_estimation_do_not_import_the_runner():
         assert "igps_cli.runner" not in imports(path), path
 
 
+def test_the_kf_test_does_not_import_the_runner():
+    # a filter test on made-up data: the run folder's helpers and the versions come from io and versions.py
+    for path in (PKG / "experiments" / "kftest").glob("*.py"):
+        assert not {m for m in imports(path) if m.startswith("igps_cli.runner")}, path
+
+
 def test_a_strategy_context_holds_no_truth():
     # What a strategy is handed: the nominal model, the clock, the trajectory request and a log sink.
     from dataclasses import fields

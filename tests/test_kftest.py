@@ -365,15 +365,15 @@ def test_a_run_scenario_given_to_kf_test_gets_one_line(tmp_path: Path):
 
 
 def test_summary_says_running_until_the_run_ends(tmp_path: Path, monkeypatch):
-    from igps_cli.experiments import kftest
+    from igps_cli.experiments.kftest import run
 
     seen = []
 
-    def interrupted(cfg, model, run_dir, runner):
+    def interrupted(cfg, model, run_dir):
         seen.append(json.loads((run_dir / "summary.json").read_text())["status"])
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(kftest, "_simulate", interrupted)
+    monkeypatch.setattr(run, "_simulate", interrupted)
     with pytest.raises(KeyboardInterrupt):
         run_kf_test(validate_kf_test(GOOD, "good"), out_dir=tmp_path)
     (summary,) = tmp_path.glob("*/summary.json")
@@ -419,3 +419,28 @@ def test_kf_png_says_which_window_it_shows_and_names_its_axis():
     r = run_kf_test(load_kf_test(CONFIGS / "kf_delayed.yaml", {"duration_s": 1, "dim": 2}), write=False)
     result = {f.name: getattr(r, f.name) for f in fields(r)}
     assert kf_figure(result).axes[0].get_ylabel() == "x0, state component 1 of 2 (unitless)"
+
+
+def test_a_kf_test_records_the_versions_a_scenario_run_records_without_importing_the_runner(tmp_path: Path):
+    """kf-test's summary and log name the same libraries as a run's, from igps_cli.versions; the runner (and
+    the world, planning and strategies it imports) stays unloaded."""
+    code = f"""
+import json, sys
+from pathlib import Path
+from igps_cli.experiments.kftest import load_kf_test, run_kf_test
+cfg = load_kf_test({str(CONFIGS / "kf_single.yaml")!r}, {{"duration_s": 1}})
+r = run_kf_test(cfg, out_dir=Path({str(tmp_path)!r}))
+print(json.dumps({{"runner": "igps_cli.runner" in sys.modules, "run_dir": str(r.run_dir)}}))
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    seen = json.loads(proc.stdout)
+    from igps_cli import runner, versions
+
+    assert seen["runner"] is False
+    assert runner.PACKAGES == versions.PACKAGES
+    run_dir = Path(seen["run_dir"])
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["versions"] == runner.package_versions() == versions.package_versions()
+    logged = read_metadata(run_dir / "log.mcap")["igps"]
+    assert logged == {"seed": str(summary["seed"]), **runner.package_versions()}
