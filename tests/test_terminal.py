@@ -1,4 +1,4 @@
-"""Every long command at a real terminal: a pseudo-terminal, as a user types them, with progress bars on.
+"""Every long command at a real terminal (calibrate's bar: tests/test_calibrate.py): a pseudo-terminal, as a user types them, with progress bars on.
 
 Piped output, ``--quiet`` and ``--json`` switch the progress bars off, so tests that capture output never
 see what a person at a terminal sees. These run each command with its stdin, stdout and stderr on a
@@ -127,27 +127,8 @@ def test_report_at_a_terminal(place: Path, run_screen: Screen):
         (["tune-kf", "short.yaml", "--strategy", "joint_traj", "--q", "1e-6,1e-5", "--out", "t"], ["best"]),
         (["batch", "batch", "--out", "b"], ["short"]),
         (["budget", "short.yaml", "--sources", "payload", "--out", "g"], ["payload", "budget folder:"]),
-        (
-            [
-                "calibrate",
-                "short.yaml",
-                "--poses",
-                "7",
-                "--holdout",
-                "1",
-                "--settle-s",
-                "0.1",
-                "--average-window-s",
-                "0.1",
-                "--check-poses",
-                "5",
-                "--out",
-                "k",
-            ],
-            ["calibrated.urdf"],
-        ),
     ],  # fmt: skip
-    ids=["compare", "tune-kf", "batch", "budget", "calibrate"],
+    ids=["compare", "tune-kf", "batch", "budget"],
 )
 def test_sweeps_draw_their_progress_and_print_their_tables(place: Path, args: list[str], expected: list[str]):
     assert_ok(at_terminal(args, place), *expected)
