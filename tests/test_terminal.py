@@ -1,4 +1,6 @@
-"""Every long command at a real terminal (calibrate's bar: tests/test_calibrate.py): a pseudo-terminal, as a user types them, with progress bars on.
+"""Every long command at a real terminal: a pseudo-terminal, as a user types them, with progress bars on.
+
+calibrate's bar at a terminal is tested by ``tests/test_calibrate.py``.
 
 Piped output, ``--quiet`` and ``--json`` switch the progress bars off, so tests that capture output never
 see what a person at a terminal sees. These run each command with its stdin, stdout and stderr on a
