@@ -279,10 +279,13 @@ class _SignalGuard:
         self._old = install(request_stop if self.simulating else raise_interrupted)
         return self
 
-    def __exit__(self, *exc):
-        from igps_cli.signals import restore
+    def __exit__(self, exc_type, exc, tb):
+        from igps_cli.signals import Interrupted, restore, stopping
 
         restore(self._old)
+        if isinstance(exc, Interrupted):
+            stopping(exc.signum)  # a second signal now only waits for this stop's clean-up and message
+            exc.igps_during_work = True  # what ``_command`` says is kept applies: the work had begun
 
 
 def _show(quiet: bool, json_: bool) -> bool:
@@ -307,7 +310,8 @@ def _executor(kind: str, scheduler: str | None, jobs: int | None):
 def _command(interrupted: str = "stopped"):
     """Every command's error handling: an ``IgpsError`` is one message and exit 2, a signal 128 + its number.
 
-    ``interrupted`` says what is kept after SIGINT/SIGTERM (only commands under ``_running`` see one).
+    ``interrupted`` says what is kept after a stop signal in the work (under ``_SignalGuard``); a signal
+    before the work began (while validating, say) is the bare line: no run folder is marked, none is kept.
     """
     from igps_cli.errors import InvalidBatch
     from igps_cli.signals import Interrupted
@@ -315,13 +319,37 @@ def _command(interrupted: str = "stopped"):
     try:
         yield
     except Interrupted as e:
-        raise _fail(f"interrupted ({e}); {interrupted}", 128 + e.signum) from None
-    except InvalidBatch as e:
+        kept = f"; {interrupted}" if interrupted and getattr(e, "igps_during_work", False) else ""
+        raise _fail(f"interrupted ({e}){kept}", 128 + e.signum) from None
+    except Exception as e:
+        stopped = _stopped_anyway()  # an error that a stop signal caused is the stop's line, not an error's
+        if stopped is not None:
+            raise stopped from None
+        if not isinstance(e, IgpsError):
+            raise
+        if not isinstance(e, InvalidBatch):
+            raise _fail(str(e)) from None
         for problem in e.problems:
             err_console.print(f"[bold red]invalid:[/] {escape(problem)}", highlight=False, soft_wrap=True)
         raise _fail(f"{len(e.problems)} problem(s) in the batch; nothing was run") from None
-    except IgpsError as e:
-        raise _fail(str(e)) from None
+
+
+def _stopped_anyway() -> typer.Exit | None:
+    """If this process received a stop signal: its one line printed, and the exit (128 + N) to raise.
+
+    For an error that follows the signal when the signal's own ``Interrupted`` was lost on its way
+    (``signals.stop_signal``): the EOF of a fork server the same signal ended, CPython's ``TypeError`` from
+    an import it cut. None when no signal came: the error is what it says.
+    """
+    import signal
+
+    from igps_cli.signals import stop_signal, stopping
+
+    signum = stop_signal()
+    if signum is None:
+        return None
+    stopping(signum)
+    return _fail(f"interrupted ({signal.Signals(signum).name})", 128 + signum)
 
 
 @contextmanager
@@ -1109,16 +1137,26 @@ def main() -> None:
     # `make same`). Dask sets the same for its workers.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     _quiet_library_warnings()
+    from igps_cli.signals import Interrupted, install, raise_interrupted, stopping
+
+    # ``igps_cli.__main__`` installed these before typer was imported; a caller of this function may not have
+    install(raise_interrupted)
     try:
         if _pool_ahead(sys.argv[1:]):
             from igps_cli.experiments.pool_server import start_worker_server
 
             start_worker_server()
         app()
-    except KeyboardInterrupt:  # Ctrl-C outside a command's guard (while importing, say): nothing to keep
+    except Interrupted as e:  # outside a command's work: parsing, or printing its results (all written)
+        stopping(e.signum)
+        raise SystemExit(_fail(f"interrupted ({e})", 128 + e.signum).exit_code) from None
+    except KeyboardInterrupt:  # Ctrl-C where a library put back Python's own handler: nothing to keep
         err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)
         sys.exit(130)
     except Exception as e:
+        stopped = _stopped_anyway()
+        if stopped is not None:
+            raise SystemExit(stopped.exit_code) from None
         from igps_cli.strategies import culprit
 
         saved = _save_traceback(e)

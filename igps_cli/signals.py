@@ -1,8 +1,8 @@
 """Signals as the tool handles them: a clean stop that finalises logs, marks run folders and keeps results.
 
 SIGINT, SIGTERM, SIGHUP (the terminal closed) and SIGQUIT all stop the same way, with exit code 128 + the
-signal's number. Light on purpose (stdlib only): every command installs these handlers before it imports
-anything heavy.
+signal's number. Light on purpose (stdlib only): ``igps_cli.__main__`` installs these handlers before it
+imports anything else, so every command has them from its first line to its exit.
 """
 
 from __future__ import annotations
@@ -19,8 +19,13 @@ from contextlib import contextmanager
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
 
 
-class Interrupted(Exception):  # noqa: N818 - it is a signal, not an error
-    """A stop signal arrived during a run; the run stops cleanly and the log is finalized."""
+class Interrupted(BaseException):  # noqa: N818 - it is a signal, not an error
+    """A stop signal arrived during a run; the run stops cleanly and the log is finalized.
+
+    A ``BaseException``, as ``KeyboardInterrupt`` is: the handlers raise it wherever the process is, and an
+    ``except Exception`` there (a damaged log's "not an igps log", a plug-in's "broken plug-in", a
+    library's own retry) must not take a stop for an error and carry on.
+    """
 
     def __init__(self, signum: int) -> None:
         super().__init__(signum)  # the only argument, so the exception pickles across processes
@@ -32,14 +37,24 @@ class Interrupted(Exception):  # noqa: N818 - it is a signal, not an error
 
 _STOP_REQUESTED: list[int] = []
 
+#: the signal this process is stopping for, once an ``Interrupted`` has been raised (empty until then)
+_STOPPING: list[int] = []
+
 
 def raise_interrupted(signum: int, frame: object) -> None:
     """Signal handler for processes that only wait (sweep parents): stop now, through the clean-up path.
 
     The signal is noted as well: an exception raised in a handler that lands in a ``__del__`` or a weakref
     callback is printed and swallowed by Python, and the next ``check_stop`` must still see the stop.
+
+    Once the process is stopping, a further signal (Ctrl-C pressed twice, ``timeout`` and the shell both
+    signalling the group) is only noted: raised, it would cut the first stop's clean-up short (the workers
+    stopped and waited for, the logs finalised, the one message printed) and end in a traceback.
     """
     _STOP_REQUESTED.append(int(signum))
+    if _STOPPING:
+        return
+    _STOPPING.append(int(signum))
     raise Interrupted(signum)
 
 
@@ -65,6 +80,31 @@ def simulating_signals():
     finally:
         for sig, handler in swapped.items():
             signal.signal(sig, handler)
+
+
+def stopping(signum: int) -> None:
+    """This process is stopping for ``signum`` (a command's guard saw its work end in ``Interrupted``).
+
+    From here on ``raise_interrupted`` only notes a signal: what remains is clean-up and the one message.
+    """
+    if not _STOPPING:
+        _STOPPING.append(int(signum))
+
+
+def stop_signal() -> int | None:
+    """The stop signal this process received and is stopping for, or has noted and not acted on; else None.
+
+    What an error that follows a signal is, when the signal's own ``Interrupted`` did not arrive: CPython
+    turns an exception raised by a handler inside an import's error path into a ``TypeError`` ("expected a
+    message argument"), and a fork server the same signal ended makes its client fail with an EOF.
+    """
+    # Read in a call of its own: entering a function runs the Python handler of a signal that C has caught
+    # but the interpreter has not yet handled (the fork server's EOF can come first).
+    return _noted()
+
+
+def _noted() -> int | None:
+    return (_STOPPING or _STOP_REQUESTED or [None])[0]
 
 
 def stop_requested() -> bool:
@@ -128,6 +168,13 @@ def install(handler) -> dict[int, object]:
         with contextlib.suppress(ValueError, OSError):  # not the main thread, or not on this platform
             old[sig] = signal.signal(sig, handler)
     return old
+
+
+def ignore_stop_signals() -> None:
+    """From here on, every stop signal is ignored: for a process whose command has ended and said how."""
+    for sig in STOP_SIGNALS:
+        with contextlib.suppress(ValueError, OSError):  # not the main thread, or not on this platform
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def restore(old: dict[int, object]) -> None:

@@ -1,0 +1,175 @@
+"""Stop signals at every moment of a command: one line on stderr, exit 128 + N, nothing left running.
+
+Every test drives the real CLI in its own process group and signals it when an observable sign of the
+moment it aims at is there (never a fixed sleep alone):
+  * start-up: from the moment the process has its stop handlers (``/proc/PID/status`` shows SIGTERM
+    caught), or has imported typer without them, through the imports, validation and set-up of every
+    command (run, compare, budget, tune-kf, batch, calibrate, kf-test, report), SIGTERM, SIGHUP, SIGINT
+    and SIGQUIT, to the parent or to its group;
+  * a second signal while the first one's stop is under way: the first is the one line and exit code.
+The window before any of igps's code runs (the interpreter's own start-up: site and its ``.pth`` files,
+a few tens of milliseconds) is CPython's, and not tested.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from conftest import CONFIGS, IGPS, SHORT, write_yaml
+from test_reliability2 import LONG, _assert_group_gone, _wait_for
+
+#: the signals a start-up test sends in turn, to the parent and to its group in turn
+STOPS = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT, signal.SIGQUIT)
+
+
+class _Cli:
+    """The CLI in its own process group (as a shell pipeline or ``timeout`` starts it), both pipes read as
+    it writes them, so that a test can wait for a line, and so that a child left holding a pipe is seen."""
+
+    def __init__(self, args: list[str], cwd: Path, env: dict[str, str] | None = None) -> None:
+        self.proc = subprocess.Popen(
+            [*IGPS, *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+            cwd=cwd,
+            start_new_session=True,
+        )
+        self.err: list[str] = []
+        self._readers = [
+            threading.Thread(target=self._read, args=(stream, lines), daemon=True)
+            for stream, lines in ((self.proc.stdout, []), (self.proc.stderr, self.err))
+        ]
+        for t in self._readers:
+            t.start()
+
+    @staticmethod
+    def _read(stream, lines: list[str]) -> None:
+        for line in stream:
+            lines.append(line)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def wait_for(self, sign, timeout_s: float = 120.0) -> None:
+        """Until ``sign(self)`` holds, or the process ended (the caller's checks then say what it did)."""
+        assert _wait_for(lambda: sign(self) or self.proc.poll() is not None, timeout_s), f"no sign {sign}"
+
+    def stop(self, sig: int, *, group: bool, timeout_s: float = 90.0) -> str:
+        """Send ``sig``, wait for the exit and both pipes' end; stderr without import-time lines."""
+        try:
+            (os.killpg if group else os.kill)(self.pid, sig)
+        except ProcessLookupError:
+            pass
+        try:
+            self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.pid, signal.SIGKILL)
+            raise AssertionError(f"still running {timeout_s} s after {signal.Signals(sig).name}") from None
+        for t in self._readers:
+            t.join(timeout=30)
+            assert not t.is_alive(), "a pipe was still open after the process ended (a child holds it)"
+        return "".join(line for line in self.err if not line.startswith("import time:"))
+
+
+def _imported(module: str):
+    """A sign: the process has imported ``module`` (``PYTHONPROFILEIMPORTTIME`` prints each import)."""
+    return lambda cli: any(line.rsplit("|", 1)[-1].strip() == module for line in list(cli.err))
+
+
+def _catches_sigterm(cli: _Cli) -> bool:
+    """Whether the process has a handler for SIGTERM (Python installs none of its own: igps's is it)."""
+    try:
+        status = Path(f"/proc/{cli.pid}/status").read_text()
+    except OSError:
+        return False
+    mask = next(int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt:"))
+    return bool(mask & (1 << (signal.SIGTERM - 1)))
+
+
+def _assert_one_line(cli: _Cli, err: str, sig: int, what: str) -> None:
+    name = signal.Signals(sig).name
+    assert cli.proc.returncode == 128 + sig, f"{what}: exit {cli.proc.returncode}, stderr:\n{err}"
+    assert "Traceback" not in err, f"{what}:\n{err}"
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: interrupted ({name})"), f"{what}:\n{err}"
+
+
+@pytest.fixture(scope="module")
+def long_run(tmp_path_factory) -> Path:
+    """A finished run folder whose report takes seconds (20 s of motion, its plot drawn)."""
+    tmp = tmp_path_factory.mktemp("long_run")
+    r = subprocess.run(
+        [*IGPS, "run", str(write_yaml(tmp / "long.yaml", LONG)), "--out", str(tmp / "runs"), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    (d,) = (tmp / "runs").iterdir()
+    return d
+
+
+def _command_line(command: str, tmp_path: Path, long_run: Path, out_dir: Path | None = None) -> list[str]:
+    """A command line of ``command`` that takes many seconds, writing to ``out_dir`` (default: out/)."""
+    scenario = str(write_yaml(tmp_path / "long.yaml", LONG))
+    out = ["--out", str(out_dir or tmp_path / "out")]
+    pool = ["--jobs", "2", "--quiet"]
+    return {
+        "run": ["run", scenario, *out, "--quiet"],
+        "compare": ["compare", scenario, "--strategies", "none,joint_traj", *pool, *out],
+        "budget": ["budget", scenario, "--sources", "payload", *pool, *out],
+        "tune-kf": ["tune-kf", scenario, "--strategy", "joint_loop", "--q", "1e-6,1e-8", *pool, *out],
+        "batch": ["batch", scenario, str(write_yaml(tmp_path / "short.yaml", SHORT)), *pool, *out],
+        "calibrate": ["calibrate", scenario, "--poses", "12", "--quiet", *out],
+        "kf-test": ["kf-test", str(CONFIGS / "kf_single.yaml"), "--set", "duration_s=3000", *out],
+        "report": ["report", str(long_run)],
+    }[command]
+
+
+@pytest.mark.parametrize(
+    "command", ["run", "compare", "budget", "tune-kf", "batch", "calibrate", "kf-test", "report"]
+)
+def test_a_signal_at_start_up_is_one_line_and_its_exit_code(tmp_path, long_run, command):
+    """From the first moment to 0.6 s later: before, SIGTERM killed silently (exit -15), SIGHUP too (-1),
+    and Ctrl-C printed a KeyboardInterrupt traceback or nothing at all.
+
+    The first moment: the handlers are installed, or (if they are not yet) typer, the first heavy module,
+    has been imported: a handler installed only after that is a window where a signal kills.
+    """
+    args = _command_line(command, tmp_path, long_run)
+    for i, delay_s in enumerate((0.0, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6)):
+        sig, group = STOPS[i % len(STOPS)], i % 2 == 1
+        cli = _Cli(args, tmp_path, env={"PYTHONPROFILEIMPORTTIME": "1"})
+        cli.wait_for(lambda cli: _catches_sigterm(cli) or _imported("typer")(cli))
+        time.sleep(delay_s)
+        err = cli.stop(sig, group=group)
+        _assert_one_line(cli, err, sig, f"{command}, {signal.Signals(sig).name} {delay_s} s after start-up")
+        _assert_group_gone(cli.pid)
+
+
+# ------------------------------------------------------------------------------------------ two in a row
+@pytest.mark.parametrize("command", ["run", "compare"])
+def test_a_second_signal_does_not_cut_the_first_ones_stop_short(tmp_path, long_run, command):
+    """Ctrl-C, then SIGTERM (``timeout`` after a user, a supervisor's escalation): the first stop finishes
+    its clean-up and is the one line and exit code. Before: SIGTERM in the exit was -15 instead of 130."""
+    for gap_s in (0.0, 0.3, 1.0):
+        out = tmp_path / f"out-{gap_s}"
+        cli = _Cli(_command_line(command, tmp_path, long_run, out), tmp_path)
+        cli.wait_for(lambda cli, out=out: any(p.stat().st_size > 100_000 for p in out.rglob("log.mcap")))
+        os.killpg(cli.pid, signal.SIGINT)
+        time.sleep(gap_s)
+        err = cli.stop(signal.SIGTERM, group=False)
+        _assert_one_line(cli, err, signal.SIGINT, f"{command}, SIGTERM {gap_s} s after Ctrl-C")
+        statuses = {json.loads(p.read_text())["status"] for p in out.rglob("summary.json")}
+        assert statuses == {"interrupted"}, statuses  # every run finalised its log and said so
+        _assert_group_gone(cli.pid)
