@@ -13,6 +13,7 @@ import select
 import signal
 import threading
 import time
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 #: the signals that stop a command cleanly (log finalised, summary.json written, exit 128 + number)
@@ -89,6 +90,32 @@ def stopping(signum: int) -> None:
     """
     if not _STOPPING:
         _STOPPING.append(int(signum))
+
+
+@contextmanager
+def deferred_stop() -> Iterator[None]:
+    """Within it, a stop signal is noted instead of raised; it is raised (``Interrupted``) as the block ends.
+
+    For a step that must not be cut in two: a pool starting a worker. The parent hands the fork server the
+    worker's queues and then reads the new pid; interrupted in between, it knows of no worker to stop or to
+    wait for, frees the queues (their named semaphores are unlinked) while the new worker is still opening
+    them, and the worker dies with a ``SemLock._rebuild … FileNotFoundError`` traceback on the terminal.
+    """
+    with simulating_signals():
+        try:
+            yield
+        except Exception:
+            # The same signal may have ended the fork server (a group's SIGTERM): its EOF or refused
+            # connection is the stop's doing, and said as the stop.
+            signum = stop_signal()
+            if signum is None:
+                raise
+            _STOP_REQUESTED.clear()
+            stopping(signum)
+            raise Interrupted(signum) from None
+    if _STOP_REQUESTED:
+        stopping(_STOP_REQUESTED[0])  # the clean-up that follows waits for the workers: not to be cut short
+    check_stop()
 
 
 def stop_signal() -> int | None:

@@ -6,6 +6,9 @@ moment it aims at is there (never a fixed sleep alone):
     caught), or has imported typer without them, through the imports, validation and set-up of every
     command (run, compare, budget, tune-kf, batch, calibrate, kf-test, report), SIGTERM, SIGHUP, SIGINT
     and SIGQUIT, to the parent or to its group;
+  * a sweep's process pool starting: its fork server importing, its workers being forked, the first run
+    folders (a Ctrl-C there printed a fork server's KeyboardInterrupt or a worker's
+    ``SemLock._rebuild … FileNotFoundError`` traceback after the right line);
   * a second signal while the first one's stop is under way: the first is the one line and exit code.
 The window before any of igps's code runs (the interpreter's own start-up: site and its ``.pth`` files,
 a few tens of milliseconds) is CPython's, and not tested.
@@ -23,7 +26,7 @@ from pathlib import Path
 
 import pytest
 from conftest import CONFIGS, IGPS, SHORT, write_yaml
-from test_reliability2 import LONG, _assert_group_gone, _wait_for
+from test_reliability2 import LONG, _assert_group_gone, _group, _wait_for
 
 #: the signals a start-up test sends in turn, to the parent and to its group in turn
 STOPS = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT, signal.SIGQUIT)
@@ -155,6 +158,60 @@ def test_a_signal_at_start_up_is_one_line_and_its_exit_code(tmp_path, long_run, 
         err = cli.stop(sig, group=group)
         _assert_one_line(cli, err, sig, f"{command}, {signal.Signals(sig).name} {delay_s} s after start-up")
         _assert_group_gone(cli.pid)
+
+
+# ------------------------------------------------------------------------------------ a sweep's pool starting
+def _fork_server_of(pid: int) -> int | None:
+    """The pid of ``pid``'s multiprocessing fork server, once it exists."""
+    for p in _group(pid):
+        try:
+            if b"forkserver" in Path(f"/proc/{p}/cmdline").read_bytes():
+                return p
+        except OSError:
+            continue
+    return None
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+#: the moments of a pool's start-up, each as a sign to wait for (the igps process, its --out folder)
+POOL_MOMENTS = {
+    "fork server importing": lambda pid, out: _fork_server_of(pid) is not None,
+    "output folder made": lambda pid, out: any(out.glob("*/")),
+    "first worker forked": lambda pid, out: len(_children(_fork_server_of(pid) or 0)) >= 1,
+    "both workers forked": lambda pid, out: len(_children(_fork_server_of(pid) or 0)) >= 2,
+}
+#: and those of a sweep whose runs have folders (compare's; a budget's runs write none)
+RUN_MOMENTS = {
+    "run folders made": lambda pid, out: any(out.rglob("scenario.yaml")),
+    "runs logging": lambda pid, out: any(p.stat().st_size > 0 for p in out.rglob("log.mcap")),
+}
+
+
+@pytest.mark.parametrize(
+    ("command", "group"),
+    [("compare", False), ("compare", True), ("budget", False)],
+    ids=["compare-parent", "compare-group", "budget-parent"],
+)
+def test_ctrl_c_while_the_pool_starts_is_one_line(tmp_path, long_run, command, group):
+    """Before: the right line, then a worker's ``SemLock._rebuild … FileNotFoundError`` traceback (the pool's
+    semaphores unlinked while the fork server's new worker still opened them), or the fork server's own
+    KeyboardInterrupt in its imports when the whole group got the Ctrl-C."""
+    moments = {**POOL_MOMENTS, **(RUN_MOMENTS if command == "compare" else {})}
+    for moment, sign in moments.items():
+        for extra_s in (0.0, 0.15):
+            out = tmp_path / f"out-{len(list(tmp_path.glob('out-*')))}"
+            cli = _Cli(_command_line(command, tmp_path, long_run, out), tmp_path)
+            cli.wait_for(lambda cli, sign=sign, out=out: sign(cli.pid, out))
+            time.sleep(extra_s)
+            err = cli.stop(signal.SIGINT, group=group)
+            _assert_one_line(cli, err, signal.SIGINT, f"{command}, Ctrl-C at {moment} + {extra_s} s")
+            _assert_group_gone(cli.pid)
 
 
 # ------------------------------------------------------------------------------------------ two in a row

@@ -31,7 +31,7 @@ from igps_cli import config as C
 from igps_cli.errors import IgpsError, bug_line, first_line
 from igps_cli.experiments.pool_server import default_jobs, pool_context
 from igps_cli.io.run_folder import save_run_traceback, save_traceback
-from igps_cli.signals import check_stop
+from igps_cli.signals import check_stop, deferred_stop
 from igps_cli.summary import Summary
 
 
@@ -316,7 +316,10 @@ class LocalExecutor:
                         while queue and len(running) < n and not broken:
                             job = queue.pop()
                             try:
-                                running[pool.submit(_pool_job, job)] = job
+                                # A submit may start a worker: whole, so that every worker the fork server
+                                # made is one the clean-up below stops and ``with pool`` waits for.
+                                with deferred_stop():
+                                    running[pool.submit(_pool_job, job)] = job
                             except BrokenProcessPool:
                                 queue.append(job)
                                 broken = True

@@ -1,6 +1,6 @@
 """The process pools' fork server: started as early as a command can, so its imports overlap the command's.
 
-Light on purpose (os and multiprocessing only): ``igps_cli.cli.main`` imports it before typer has parsed
+Light on purpose (os, signal, multiprocessing): ``igps_cli.cli.main`` imports it before typer has parsed
 anything, when the command line already says a pool will run. The pools themselves live in
 ``igps_cli.experiments.executors``.
 """
@@ -8,6 +8,7 @@ anything, when the command line already says a pool will run. The pools themselv
 from __future__ import annotations
 
 import os
+import signal
 from multiprocessing import get_context
 
 #: what the fork server imports once, before it forks any worker (the runner and toppra)
@@ -50,4 +51,29 @@ def start_worker_server() -> None:
     from multiprocessing import forkserver
 
     pool_context()
-    forkserver.ensure_running()
+    start_resource_tracker()  # first: its own start unblocks SIGINT when done (it blocks it for its child)
+    # SIGINT blocked while the server is made: the mask survives its exec, so a Ctrl-C to the process group
+    # during its start-up waits until ``preload`` ignores it (here it is delivered at the unblock).
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker so that no stop signal to the process group ends it.
+
+    The tracker ignores SIGINT and SIGTERM itself, but not SIGHUP or SIGQUIT: killed by one sent to the
+    group, it was started again by the next semaphore made or freed, and the new one, asked to forget
+    semaphores it never knew, printed a ``KeyError`` traceback for each after the command's own line.
+    Blocked while it is spawned, they stay blocked in it (the mask survives the exec; the tracker
+    unblocks only the two it ignores), and here they are delivered as soon as it is made. Idempotent.
+    """
+    from multiprocessing import resource_tracker
+
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGHUP, signal.SIGQUIT})
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
