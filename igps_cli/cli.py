@@ -856,7 +856,7 @@ def calibrate(
 ) -> None:
     """Calibrate the arm offline with the scenario's own sensor: calibrated.urdf for robot.controller_urdf."""
     from igps_cli.experiments import calibrate as K
-    from igps_cli.io.run_folder import check_output_folder, create_unique_folder
+    from igps_cli.io.run_folder import check_output_folder, write_whole_folder
 
     with _command("nothing was written"):
         cfg = _load(scenario, set_, seed)
@@ -884,8 +884,9 @@ def calibrate(
                 joints_source=joints,
                 source=str(scenario),
             )
-        folder = create_unique_folder(parent, f"{cfg.name}-calibrate")
-        K.write_outputs(result, folder)
+            # still under the guard: a signal while the files are written is the one line too, and the
+            # three files appear together or (stopped, a full disk) not at all
+            folder = write_whole_folder(parent, f"{cfg.name}-calibrate", lambda d: K.write_outputs(result, d))
     if json_:
         print(K.result_json(result, folder))
         return

@@ -1486,6 +1486,14 @@ def check_controller_urdf(path: Path, where: str) -> None:
 
     if not path.is_file():
         raise ConfigError(f"{where}: no such file: {path}")
+    from igps_cli.io.run_folder import CALIBRATION_FILES, calibration_folder_problem, is_calibration_folder
+
+    # calibrate's model in its own folder: the folder must be whole (one a stop cut short is refused);
+    # a calibrated.urdf copied elsewhere is a URDF like any other
+    if path.name == CALIBRATION_FILES[0] and is_calibration_folder(path.parent):
+        problem = calibration_folder_problem(path.parent)
+        if problem is not None:
+            raise ConfigError(f"{where}: {path.parent}: {problem}")
     try:
         chain = load_chain(path)
     except ConfigError as e:

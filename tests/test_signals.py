@@ -9,13 +9,17 @@ moment it aims at is there (never a fixed sleep alone):
   * a sweep's process pool starting: its fork server importing, its workers being forked, the first run
     folders (a Ctrl-C there printed a fork server's KeyboardInterrupt or a worker's
     ``SemLock._rebuild … FileNotFoundError`` traceback after the right line);
-  * a second signal while the first one's stop is under way: the first is the one line and exit code.
+  * a second signal while the first one's stop is under way: the first is the one line and exit code;
+  * calibrate stopped while it writes its files (or its disk full then): the one line, and no folder
+    that lacks one of them;
+    ``compare --calibrated`` and ``robot.controller_urdf`` refuse a calibrate folder that lacks one.
 The window before any of igps's code runs (the interpreter's own start-up: site and its ``.pth`` files,
 a few tens of milliseconds) is CPython's, and not tested.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import signal
@@ -25,8 +29,12 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import CONFIGS, IGPS, SHORT, write_yaml
+from conftest import CONFIGS, IGPS, SHORT, URDF, run_cli, write_yaml
 from test_reliability2 import LONG, _assert_group_gone, _group, _wait_for
+
+from igps_cli.errors import OutputError
+from igps_cli.io.run_folder import CALIBRATION_FILES, write_whole_folder
+from igps_cli.signals import Interrupted
 
 #: the signals a start-up test sends in turn, to the parent and to its group in turn
 STOPS = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT, signal.SIGQUIT)
@@ -230,3 +238,101 @@ def test_a_second_signal_does_not_cut_the_first_ones_stop_short(tmp_path, long_r
         statuses = {json.loads(p.read_text())["status"] for p in out.rglob("summary.json")}
         assert statuses == {"interrupted"}, statuses  # every run finalised its log and said so
         _assert_group_gone(cli.pid)
+
+
+# ------------------------------------------------------------------------- calibrate's folder, whole or none
+FAST_CALIBRATE = ["--poses", "7", "--holdout", "1", "--settle-s", "0.1", "--average-window-s", "0.1"]
+
+
+def _folders_left(out: Path) -> list[Path]:
+    return sorted(p for p in out.iterdir() if p.is_dir()) if out.is_dir() else []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+def test_calibrate_stopped_while_writing_is_one_line_and_leaves_no_half_folder(tmp_path, sig):
+    """Before: SIGTERM exited -15 and SIGHUP -1 without a word, leaving a folder with only calibrated.urdf
+    (or that and calibration.json), which ``compare --calibrated`` then took as it was."""
+    scenario = write_yaml(tmp_path / "s.yaml", SHORT)
+    out = tmp_path / "cal"
+    args = ["calibrate", str(scenario), *FAST_CALIBRATE, "--check-poses", "5", "--quiet", "--out", str(out)]
+    cli = _Cli(args, tmp_path)
+    # the first file written, wherever it is written (the plot, last, takes a second more)
+    cli.wait_for(lambda cli: any(out.rglob("calibrated.urdf")), timeout_s=300)
+    err = cli.stop(sig, group=False)
+    _assert_one_line(cli, err, sig, "calibrate stopped while writing")
+    for folder in _folders_left(out):  # none, or (the signal came after the rename) a whole one
+        assert sorted(p.name for p in folder.iterdir()) == sorted(CALIBRATION_FILES), folder
+        assert not folder.name.startswith("."), folder
+    _assert_group_gone(cli.pid)
+
+
+def _calibrate_folder(
+    parent: Path, files: tuple[str, ...], name: str = "short-calibrate-20260101-000000-ab12"
+):
+    """A calibrate folder holding only ``files`` (the URDF a copy of the nominal one)."""
+    folder = parent / name
+    folder.mkdir()
+    for f in files:
+        (folder / f).write_text(
+            {"calibrated.urdf": URDF.read_text(), "calibration.json": "{}", "calibration.png": "png"}[f]
+        )
+    return folder
+
+
+def test_an_incomplete_calibrate_folder_is_refused_naming_what_is_missing(tmp_path):
+    """``compare --calibrated`` and ``--set robot.controller_urdf=`` into such a folder: exit 2, one line."""
+    scenario = str(write_yaml(tmp_path / "s.yaml", SHORT))
+    urdf_only = _calibrate_folder(tmp_path, ("calibrated.urdf",))
+    r = run_cli(
+        "compare", scenario, "--calibrated", str(urdf_only), "--out", str(tmp_path / "o"), cwd=tmp_path
+    )
+    assert r.returncode == 2, r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith(f"error: --calibrated {urdf_only}: an incomplete calibrate folder"), line
+    assert "no calibration.json, calibration.png" in line, line
+    assert not (tmp_path / "o").exists()  # refused before a folder or a run
+    no_plot = _calibrate_folder(
+        tmp_path, ("calibrated.urdf", "calibration.json"), "x-calibrate-20260101-000000-cd34"
+    )
+    partial = _calibrate_folder(tmp_path, CALIBRATION_FILES, ".short-calibrate-0a1b2c3d.partial")
+    for folder, said in ((no_plot, "no calibration.png"), (partial, "still being written")):
+        model = f"robot.controller_urdf={folder / 'calibrated.urdf'}"
+        r = run_cli("validate", scenario, "--set", model, cwd=tmp_path)
+        assert r.returncode == 2, r.stderr
+        (line,) = r.stderr.strip().splitlines()
+        assert "robot.controller_urdf" in line and str(folder) in line and said in line, line
+    # whole, it is taken; and a calibrated.urdf copied out of its folder is a URDF like any other
+    (no_plot / "calibration.png").write_text("png")
+    copied = tmp_path / "models"
+    copied.mkdir()
+    (copied / "calibrated.urdf").write_text(URDF.read_text())
+    for urdf in (no_plot / "calibrated.urdf", copied / "calibrated.urdf"):
+        r = run_cli("validate", scenario, "--set", f"robot.controller_urdf={urdf}", cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize(
+    ("failure", "expected"),
+    [
+        (OSError(errno.ENOSPC, "No space left on device", "x/calibration.png"), OutputError),
+        (Interrupted(signal.SIGTERM), Interrupted),
+    ],
+    ids=["disk-full", "signal"],
+)
+def test_a_folder_written_whole_leaves_nothing_when_its_writing_fails(tmp_path, failure, expected):
+    """A disk that fills while the plot is saved, or a signal then: no folder, hidden or not, is left."""
+
+    def write(folder: Path) -> None:
+        (folder / "calibrated.urdf").write_text("<robot/>")
+        raise failure
+
+    with pytest.raises(expected) as info:
+        write_whole_folder(tmp_path, "short-calibrate", write)
+    assert list(tmp_path.iterdir()) == []
+    if expected is OutputError:  # named by the file, not by the hidden folder that is gone
+        assert (
+            str(info.value)
+            == f"output folder {tmp_path}: calibration.png: cannot write (No space left on device)"
+        )
+    made = write_whole_folder(tmp_path, "short-calibrate", lambda d: (d / "a").write_text("a"))
+    assert [p.name for p in tmp_path.iterdir()] == [made.name] and (made / "a").read_text() == "a"

@@ -48,7 +48,7 @@ from igps_cli.calibration.model import (
     write_calibrated_urdf,
 )
 from igps_cli.errors import ConfigError, naming_errors
-from igps_cli.io.run_folder import write_json, write_text
+from igps_cli.io.run_folder import CALIBRATION_FILES, write_json, write_text
 from igps_cli.kinematics import Chain, fk_batch, load_chain
 
 #: Keep poses this far from the elbow (q3 = 0) and wrist (q5 = 0) singularities, |sin q| >= 0.2: there
@@ -739,11 +739,15 @@ def _geometry_check(chain: Chain, theta: np.ndarray, errors, Q: np.ndarray) -> t
 
 
 def write_outputs(result: CalibrationResult, folder: Path) -> None:
-    """calibrated.urdf, calibration.json and calibration.png into ``folder``."""
+    """calibrated.urdf, calibration.json and calibration.png (``CALIBRATION_FILES``) into ``folder``.
+
+    The command writes them through ``run_folder.write_whole_folder``: a folder holds all three or none.
+    """
     folder.mkdir(parents=True, exist_ok=True)
-    write_text(folder / "calibrated.urdf", result.urdf_text)
-    write_json(folder / "calibration.json", result.to_dict())
-    plot(result, folder / "calibration.png")
+    urdf, record, figure = (folder / name for name in CALIBRATION_FILES)
+    write_text(urdf, result.urdf_text)
+    write_json(record, result.to_dict())
+    plot(result, figure)
 
 
 def plot(result: CalibrationResult, path: Path) -> None:

@@ -13,7 +13,14 @@ from igps_cli import config as C
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
-from igps_cli.io.run_folder import LOG_NAME, MIN_FREE_BYTES, create_unique_folder, write_json
+from igps_cli.io.run_folder import (
+    CALIBRATION_FILES,
+    LOG_NAME,
+    MIN_FREE_BYTES,
+    calibration_folder_problem,
+    create_unique_folder,
+    write_json,
+)
 from igps_cli.strategies import registry
 
 # --------------------------------------------------------------------------------------- compare
@@ -113,8 +120,16 @@ def count_runs(strategies: list[str] | None, n_seeds: int, calibrated: bool = Fa
 
 
 def calibrated_model(path: Path) -> Path:
-    """The URDF ``compare --calibrated`` names: a calibration folder's calibrated.urdf, or the file itself."""
-    urdf = path / "calibrated.urdf" if path.is_dir() else path
+    """The URDF ``compare --calibrated`` names: a calibration folder's calibrated.urdf, or the file itself.
+
+    A folder must be a whole calibrate folder (``run_folder.calibration_folder_problem``), as must the one a
+    calibrated.urdf given alone sits in, when it is one (``check_controller_urdf``).
+    """
+    if path.is_dir():
+        problem = calibration_folder_problem(path)
+        if problem is not None:
+            raise C.ConfigError(f"--calibrated {path}: {problem}")
+    urdf = path / CALIBRATION_FILES[0] if path.is_dir() else path
     C.check_controller_urdf(urdf.resolve(), "--calibrated")
     return urdf.resolve()
 

@@ -24,6 +24,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import secrets
 import shutil
 import tempfile
@@ -173,6 +174,92 @@ def create_unique_folder(parent: Path, stem: str, *, min_free_bytes: int = 0) ->
                 raise
             return d
         raise OutputError(f"output folder {parent}: could not make a unique run folder")
+
+
+def write_whole_folder(parent: Path, stem: str, write: Callable[[Path], None]) -> Path:
+    """A new folder whose files appear all at once: ``write(folder)`` fills a hidden folder beside it first.
+
+    The hidden ``.<stem>-<hex>.partial`` folder is renamed to a ``create_unique_folder`` name when ``write``
+    returns; on any exception (a full disk, a stop signal) it is removed and nothing appears. A process
+    killed outright (SIGKILL) leaves only the hidden folder, never one that looks finished but lacks a file.
+
+    Raises:
+        OutputError: the folder cannot be made or a file cannot be written (what ``write`` raises as an
+            ``OSError`` is said as one too, naming the folder).
+    """
+    parent = Path(parent)
+    ensure_folder(parent)
+    for _ in range(100):
+        partial = parent / f".{stem}-{secrets.token_hex(4)}.partial"
+        try:
+            partial.mkdir()  # exclusive, with the mode a plain folder gets (mkdtemp's would be 0700)
+            break
+        except FileExistsError:
+            continue
+        except OSError as e:
+            raise OutputError(f"output folder {parent}: cannot create a folder ({e.strerror})") from None
+    else:
+        raise OutputError(f"output folder {parent}: could not make a unique folder")
+    final = None
+    try:
+        try:
+            write(partial)
+        except (OSError, OutputError) as e:  # named by the file's name: the hidden folder is gone
+            if isinstance(e, OutputError):
+                why = str(e).removeprefix(f"{partial}{os.sep}")
+            else:
+                why = f"{Path(e.filename).name if e.filename else stem}: cannot write ({e.strerror})"
+            raise OutputError(f"output folder {parent}: {why}") from None
+        final = create_unique_folder(parent, stem)  # the name, taken by exclusive mkdir, an empty folder
+        # rename(2) replaces an empty folder: the files are in place at once, under the name just taken
+        os.replace(partial, final)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        if final is not None:
+            with contextlib.suppress(OSError):
+                final.rmdir()  # still the empty folder taken for the name: the rename did not happen
+        raise
+    return final
+
+
+#: what ``igps calibrate`` writes into its folder: all of them, or (stopped, failed) none
+CALIBRATION_FILES = ("calibrated.urdf", "calibration.json", "calibration.png")
+
+#: the name ``create_unique_folder`` gives a calibrate folder: ``<scenario>-calibrate-<UTC stamp>-<4 hex>``
+_CALIBRATE_FOLDER = re.compile(r"-calibrate-\d{8}-\d{6}-[0-9a-f]{4}$")
+
+
+def is_calibration_folder(folder: Path) -> bool:
+    """Whether ``folder`` is (or was meant to be) one ``igps calibrate`` wrote: by its name or its files."""
+    folder = Path(folder)
+    return (
+        folder.name.endswith(".partial")
+        or bool(_CALIBRATE_FOLDER.search(folder.name))
+        or any((folder / name).exists() for name in CALIBRATION_FILES[1:])
+    )
+
+
+def calibration_folder_problem(folder: Path) -> str | None:
+    """What makes ``folder`` no whole calibrate folder, said for a user (None: it is whole).
+
+    A folder that lacks one of its files was left by a calibrate that was stopped while writing (igps
+    before it wrote folders whole) or edited by hand: the model in it was never checked by its user, and
+    its warnings (a fit that did not converge, say) are in the calibration.json that may be missing.
+    """
+    folder = Path(folder)
+    if folder.name.endswith(".partial"):
+        return "a calibrate folder still being written, or left by a calibrate that was stopped; run it again"
+    missing = [name for name in CALIBRATION_FILES if not (folder / name).is_file()]
+    if missing:
+        return (
+            f"an incomplete calibrate folder (no {', '.join(missing)}: its calibrate was stopped before "
+            "it finished, or the files were removed); run igps calibrate again"
+        )
+    try:
+        read_json(folder / "calibration.json")
+    except (OSError, ValueError) as e:
+        return f"calibration.json cannot be read ({e}); run igps calibrate again"
+    return None
 
 
 def _check_nearest_folder(start: Path, head: str) -> Path:
