@@ -457,9 +457,9 @@ def test_a_server_that_is_no_dask_scheduler_is_named_and_not_waited_on_for_ever(
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
         address = f"tcp://127.0.0.1:{server.server_address[1]}"
-        with pytest.raises(ExecutorError, match="not a Dask scheduler"):
+        with pytest.raises(ExecutorError, match="answers, but not as a Dask scheduler"):
             DaskExecutor(scheduler=address, connect_timeout_s=2.0).check()
-        with pytest.raises(ExecutorError, match="not a Dask scheduler"):
+        with pytest.raises(ExecutorError, match="answers, but not as a Dask scheduler"):
             list(DaskExecutor(scheduler=address, connect_timeout_s=2.0)([Job("one", SHORT, None)], 1))
     finally:
         server.shutdown()
@@ -674,7 +674,7 @@ def test_dask_worker_killed_mid_run_is_retried(dask_cluster, tmp_path):
 
 def test_dask_scheduler_without_workers_is_an_error_not_a_hang(dask_clusters):
     cluster = dask_clusters(0)
-    with pytest.raises(ExecutorError, match="no worker joined"):
+    with pytest.raises(ExecutorError, match="the scheduler has no workers"):
         list(DaskExecutor(scheduler=cluster.address, connect_timeout_s=1.0)([Job("one", SHORT, None)], 1))
 
 

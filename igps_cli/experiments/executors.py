@@ -29,7 +29,7 @@ from typing import Literal
 
 from igps_cli import config as C
 from igps_cli.errors import IgpsError, bug_line, first_line
-from igps_cli.experiments.pool_server import default_jobs, pool_context
+from igps_cli.experiments.pool_server import default_jobs, pool_context, start_resource_tracker
 from igps_cli.io.run_folder import save_run_traceback, save_traceback
 from igps_cli.signals import check_stop, deferred_stop
 from igps_cli.summary import Summary
@@ -378,19 +378,40 @@ class DaskExecutor:
         return False
 
     def check(self) -> None:
-        """Before a command makes its folders: a ``scheduler`` must answer as a Dask scheduler."""
+        """Before a command makes its folders: a ``scheduler`` must answer as a Dask scheduler with workers.
+
+        A scheduler without any is waited on for ``connect_timeout_s`` (workers started with it join a
+        moment later), then refused: a batch sent there would leave batch.json and an empty results/.
+        """
         if self.scheduler:
-            _check_is_scheduler(self.scheduler, self.connect_timeout_s)
+            identity = _check_is_scheduler(self.scheduler, self.connect_timeout_s)
+            if not identity.get("n_workers"):
+                _wait_for_workers(self.scheduler, self.connect_timeout_s)
 
     def __call__(self, jobs: list[Job], workers: int) -> Iterator[JobResult]:
         """Submit every job, yield results as they complete (``as_completed``), close what was opened."""
         try:
-            import dask
-            from distributed import Client, KilledWorker, LocalCluster, as_completed
+            import dask  # noqa: F401 - imported here to say it is missing before anything starts
+            import distributed  # noqa: F401
         except ImportError as e:  # pragma: no cover - dask is a dependency
             raise ExecutorError(f"--executor dask: {e.name} is not installed") from None
         if not jobs:
             return
+        failed = None
+        with _dask_log_to_file() as log:
+            try:
+                yield from self._run(jobs, workers)
+            except ExecutorError as e:  # said once the client is closed: its log is complete by then
+                failed = e
+        if failed is not None:
+            said = f"; distributed's log: {log}" if log.is_file() and log.stat().st_size else ""
+            raise ExecutorError(f"{failed}{said}") from None
+
+    def _run(self, jobs: list[Job], workers: int) -> Iterator[JobResult]:
+        """``__call__``, inside ``_dask_log_to_file``."""
+        import dask
+        from distributed import Client, KilledWorker, LocalCluster, as_completed
+
         cluster = None
         try:
             if self.scheduler:
@@ -407,27 +428,31 @@ class DaskExecutor:
                     "distributed.scheduler.allowed-failures": self.retries,
                     "distributed.worker.profile.enabled": False,
                 }
+                start_resource_tracker()  # the nannies' workers register with it: immune to group signals
                 with dask.config.set(settings):
                     cluster = LocalCluster(
                         n_workers=n,
                         threads_per_worker=1,
                         processes=True,
                         dashboard_address=None,
+                        # no dashboard, but the scheduler's HTTP server still took port 8787, and warned
+                        # on the terminal when another cluster's dashboard had it: any free port instead
+                        scheduler_kwargs={"dashboard_address": ":0"},
                         silence_logs=logging.ERROR,
                     )
                 client = Client(cluster, set_as_default=False)
             try:
-                # A scheduler without workers would leave the batch waiting for ever.
+                # A scheduler without workers would leave the batch waiting for ever (``check`` waited for
+                # one already: this is a cluster whose workers left since).
                 client.wait_for_workers(1, timeout=self.connect_timeout_s)
             except TimeoutError:
                 client.close()
-                raise ExecutorError(
-                    f"--scheduler {self.scheduler}: no worker joined within {self.connect_timeout_s:g} s"
-                ) from None
+                raise ExecutorError(_no_workers(self.scheduler or "", self.connect_timeout_s)) from None
         except BaseException:
             if cluster is not None:
                 cluster.close()
             raise
+        done = 0
         try:
             if cluster is not None:  # our own workers only: a shared cluster's signals are its own
                 client.register_worker_callbacks(setup=_dask_worker_setup)
@@ -441,11 +466,16 @@ class DaskExecutor:
                 for f in as_completed(futures, loop=client.loop):
                     job = futures[f]
                     try:
-                        yield f.result()
+                        result = f.result()
                     except KilledWorker as e:
-                        yield _lost(job, f"worker died while running this run ({e})")
+                        result = _lost(job, f"worker died while running this run ({e})")
                     except Exception as e:  # the task never ran: unpicklable, cancelled, cluster gone
-                        yield _lost(job, f"executor error: {type(e).__name__}: {e}")
+                        if getattr(e, "reason", None) == "scheduler-connection-lost":
+                            # every run not yet finished is lost with it: one message, not one per run
+                            raise ExecutorError(_scheduler_lost(self.scheduler, done, len(jobs))) from None
+                        result = _lost(job, f"executor error: {type(e).__name__}: {e}")
+                    yield result
+                    done += 1
             except BaseException:
                 if cluster is not None:
                     _stop_dask_runs(client, list(futures))
@@ -454,6 +484,53 @@ class DaskExecutor:
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+def _no_workers(address: str, waited_s: float) -> str:
+    """The refusal of a scheduler without workers: what to start."""
+    return (
+        f"--scheduler {address}: the scheduler has no workers (waited {waited_s:g} s for one): "
+        f"start one with `dask worker {address}`"
+    )
+
+
+def _scheduler_lost(address: str | None, done: int, total: int) -> str:
+    """The one line of a scheduler gone mid-sweep: what is kept, and what to do."""
+    where = f"--scheduler {address}: the scheduler" if address else "the Dask scheduler"
+    return (
+        f"{where} went away ({done} of {total} runs had finished and are kept; the same command resumes the "
+        "rest on a scheduler that answers)"
+    )
+
+
+#: the loggers distributed configures with a handler of their own on stderr (``distributed.config``)
+_DASK_LOGGERS = ("distributed", "tornado", "bokeh")
+
+
+@contextlib.contextmanager
+def _dask_log_to_file() -> Iterator[Path]:
+    """While igps's own client runs, distributed's log goes to a file, not under the command's one line.
+
+    A scheduler killed mid-batch had the client log 36 lines of ERROR tracebacks (its reconnection,
+    cancelled) on stderr between the runs' messages. The file (``igps-dask-<pid>-<hex>.log`` in the temp
+    folder) is made only if something is logged; an ``ExecutorError`` that ends the sweep names it then.
+    """
+    import tempfile
+
+    path = Path(tempfile.gettempdir()) / f"igps-dask-{os.getpid()}-{secrets.token_hex(2)}.log"
+    handler = logging.FileHandler(path, delay=True)
+    handler.setFormatter(logging.Formatter("%(asctime)s - %(name)s - %(levelname)s - %(message)s"))
+    swapped = {}
+    for name, logger in list(logging.Logger.manager.loggerDict.items()):
+        if isinstance(logger, logging.Logger) and logger.handlers and name.split(".")[0] in _DASK_LOGGERS:
+            swapped[logger] = logger.handlers[:]
+            logger.handlers[:] = [handler]
+    try:
+        yield path
+    finally:
+        for logger, handlers in swapped.items():
+            logger.handlers[:] = handlers
+        handler.close()
 
 
 def make_executor(
@@ -489,18 +566,30 @@ def make_executor(
     return DaskExecutor(scheduler=scheduler, jobs=jobs, retries=retries)
 
 
-def _check_is_scheduler(address: str, timeout_s: float) -> None:
+def _check_is_scheduler(address: str, timeout_s: float) -> dict:
     """Ask ``address`` who it is (the scheduler's ``identity``), within ``timeout_s``; ExecutorError if not.
 
     ``Client`` itself waits for ever on a server that accepts the connection but does not speak Dask's
-    protocol (an HTTP server on the port, say: a probe hung until it was killed). One short exchange first
-    turns that into a message; a real scheduler answers in milliseconds.
+    protocol (an HTTP server on the port, say: a probe hung until it was killed), and distributed's own
+    reading of an HTTP reply asks for a frame of 3 EiB (a MemoryError). A plain look at what the server
+    says first (``_not_dask``) tells such a server at once; then one exchange in Dask's protocol, which a
+    real scheduler answers in milliseconds. Returns the scheduler's identity (``n_workers`` among it).
     """
     import asyncio
 
     from distributed.comm import connect
 
     _check_listening(address, timeout_s)
+    scheme, host, port = _split_address(address)
+    if scheme == "tcp":
+        try:
+            what = _not_dask(address, host.removeprefix("[").removesuffix("]"), int(port), timeout_s)
+        except OSError as e:  # it stopped listening since: a scheduler going away as it was asked
+            raise ExecutorError(f"--scheduler {address}: cannot connect ({e.strerror or e})") from None
+        if what is not None:
+            raise ExecutorError(
+                f"--scheduler {address}: {host}:{port} answers, but not as a Dask scheduler ({what})"
+            )
 
     async def identity() -> object:
         # connect's own timeout says "cannot connect" where nothing listens; the extra second is for a
@@ -521,12 +610,98 @@ def _check_is_scheduler(address: str, timeout_s: float) -> None:
         ) from None
     except OSError as e:
         raise ExecutorError(f"--scheduler {address}: cannot connect ({e})") from None
-    except Exception as e:  # something answered, not in Dask's protocol
+    except Exception:  # something answered, not in Dask's protocol: what distributed made of it is noise
         raise ExecutorError(
-            f"--scheduler {address}: not a Dask scheduler ({type(e).__name__}: {e})"
+            f"--scheduler {address}: {host}:{port} answers, but not as a Dask scheduler"
         ) from None
     if not (isinstance(answer, dict) and answer.get("type") == "Scheduler"):
-        raise ExecutorError(f"--scheduler {address}: not a Dask scheduler (it says it is {answer!r:.80})")
+        kind = answer.get("type") if isinstance(answer, dict) else None
+        said = f"a Dask {kind}: give its scheduler's address" if kind else f"it says it is {answer!r:.80}"
+        raise ExecutorError(f"--scheduler {address}: not a Dask scheduler ({said})")
+    return answer
+
+
+def _wait_for_workers(address: str, timeout_s: float, poll_s: float = 0.5) -> None:
+    """Ask the scheduler for its workers until one has joined; ExecutorError after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        time.sleep(poll_s)
+        if _check_is_scheduler(address, timeout_s).get("n_workers"):
+            return
+    raise ExecutorError(_no_workers(address, timeout_s))
+
+
+#: how long a server is given to speak first: a Dask scheduler writes its handshake as it accepts
+GREETING_S = 5.0
+
+
+def _first_bytes(host: str, port: int, timeout_s: float, send: bytes = b"", n: int = 16) -> bytes | None:
+    """What a server sends first on a new connection (after ``send``): ``n`` bytes or more, if it sends them.
+
+    None: nothing in time; b"": it closed the connection without a word.
+    """
+    import socket
+
+    with socket.create_connection((host, port), timeout=timeout_s) as sock:
+        if send:
+            sock.sendall(send)
+        sock.settimeout(min(GREETING_S, timeout_s))
+        data = b""
+        try:
+            while len(data) < n:
+                chunk = sock.recv(256)
+                if not chunk:
+                    break
+                data += chunk
+        except TimeoutError:
+            return data or None
+        except OSError:  # reset: as good as closed
+            pass
+        return data
+
+
+def _greets_as_dask(data: bytes) -> bool:
+    """Whether ``data`` starts as Dask's TCP framing does: a small byte count, then a small frame count."""
+    if len(data) < 16:
+        return False
+    total, frames = int.from_bytes(data[:8], "little"), int.from_bytes(data[8:16], "little")
+    return 0 < total < 1 << 24 and 0 < frames < 1 << 10
+
+
+def _not_dask(address: str, host: str, port: int, timeout_s: float) -> str | None:
+    """What answers at ``host:port`` when it does not greet as a Dask server does; None when it does.
+
+    A Dask scheduler (or worker) sends its handshake as soon as it accepts a connection. A server that
+    says nothing waits for its client to speak first, as HTTP does: it is asked as HTTP then, so that the
+    message can say that a dashboard's port (8787) was given for the scheduler's (8786).
+
+    Raises:
+        ExecutorError: the server closed the connection at once and nothing listens there any more (a
+            scheduler that stopped as it was asked).
+    """
+    data = _first_bytes(host, port, timeout_s)
+    if data is None:
+        reply = _first_bytes(host, port, timeout_s, send=b"HEAD / HTTP/1.0\r\n\r\n")
+        if reply and _greets_as_dask(reply):  # a scheduler slower to greet than GREETING_S
+            return None
+        if reply and reply.startswith(b"HTTP/"):
+            return "an HTTP server: a Dask dashboard? a scheduler listens on port 8786 unless told otherwise"
+        return f"it said nothing within {GREETING_S:g} s, where a Dask scheduler greets at once"
+    if _greets_as_dask(data):
+        return None
+    if not data:
+        import socket
+
+        try:  # a scheduler that stopped as it was asked is not "no scheduler": say that it went away
+            socket.create_connection((host, port), timeout=timeout_s).close()
+        except OSError:
+            raise ExecutorError(
+                f"--scheduler {address}: cannot connect (it closed the connection, and nothing listens "
+                "there any more: the scheduler stopped?)"
+            ) from None
+        return "it closed the connection without a word"
+    text = data.decode("ascii", "replace").splitlines()[0] if data.strip() else repr(data)
+    return f"it says {text.strip()!r:.60}"
 
 
 #: how long a refused connection is tried again: a scheduler started just before the command (``dask
