@@ -19,7 +19,7 @@ import numpy as np
 
 from igps_cli.errors import ConfigError, OutputError
 from igps_cli.io.readers import NotMcapError, log_integrity, read_poses, topic_counts
-from igps_cli.io.run_folder import LOG_NAME, read_json
+from igps_cli.io.run_folder import LOG_NAME, read_json, save_figure
 from igps_cli.kinematics import matrix_from_quat
 from igps_cli.metrics import ErrorMetrics, error_metrics, polyline, target_error
 from igps_cli.summary import RUN_STATUSES, Summary
@@ -340,4 +340,4 @@ def plot_report(arrays: dict[str, np.ndarray], metrics: ErrorMetrics, path: Path
     axes[0, 1].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)

@@ -12,7 +12,8 @@ moment it aims at is there (never a fixed sleep alone):
   * a second signal while the first one's stop is under way: the first is the one line and exit code;
   * calibrate stopped while it writes its files (or its disk full then): the one line, and no folder
     that lacks one of them;
-    ``compare --calibrated`` and ``robot.controller_urdf`` refuse a calibrate folder that lacks one.
+    ``compare --calibrated`` and ``robot.controller_urdf`` refuse a calibrate folder that lacks one;
+  * a plot (compare.png, report.png, …) cut short by a signal: the old plot stays, no cut PNG.
 The window before any of igps's code runs (the interpreter's own start-up: site and its ``.pth`` files,
 a few tens of milliseconds) is CPython's, and not tested.
 """
@@ -33,7 +34,7 @@ from conftest import CONFIGS, IGPS, SHORT, URDF, run_cli, write_yaml
 from test_reliability2 import LONG, _assert_group_gone, _group, _wait_for
 
 from igps_cli.errors import OutputError
-from igps_cli.io.run_folder import CALIBRATION_FILES, write_whole_folder
+from igps_cli.io.run_folder import CALIBRATION_FILES, save_figure, write_whole_folder
 from igps_cli.signals import Interrupted
 
 #: the signals a start-up test sends in turn, to the parent and to its group in turn
@@ -336,3 +337,26 @@ def test_a_folder_written_whole_leaves_nothing_when_its_writing_fails(tmp_path, 
         )
     made = write_whole_folder(tmp_path, "short-calibrate", lambda d: (d / "a").write_text("a"))
     assert [p.name for p in tmp_path.iterdir()] == [made.name] and (made / "a").read_text() == "a"
+
+
+def test_a_plot_cut_short_by_a_signal_leaves_the_old_plot(tmp_path):
+    """compare.png, tune.png, report.png: saved straight to their name, a stop while saving left a cut PNG."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    FigureCanvasAgg(fig)
+    fig.subplots().plot([0, 1], [1, 0])
+    path = tmp_path / "compare.png"
+    save_figure(fig, path)
+    old = path.read_bytes()
+    assert old[:4] == b"\x89PNG"
+
+    def cut(fh, **kw) -> None:
+        fh.write(old[:100])
+        raise Interrupted(signal.SIGTERM)
+
+    fig.savefig = cut
+    with pytest.raises(Interrupted):
+        save_figure(fig, path)
+    assert path.read_bytes() == old and [p.name for p in tmp_path.iterdir()] == ["compare.png"]

@@ -32,6 +32,7 @@ from igps_cli.io.run_folder import (
     check_free_space,
     folder_removed_on_refusal,
     read_json,
+    save_figure,
     write_json,
 )
 from igps_cli.summary import Summary
@@ -428,4 +429,4 @@ def plot_budget(result: BudgetResult, path: Path) -> None:
     ax.set_title(f"error budget: {result.scenario}, strategy {result.strategy}")
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)

@@ -48,7 +48,7 @@ from igps_cli.calibration.model import (
     write_calibrated_urdf,
 )
 from igps_cli.errors import ConfigError, naming_errors
-from igps_cli.io.run_folder import CALIBRATION_FILES, write_json, write_text
+from igps_cli.io.run_folder import CALIBRATION_FILES, save_figure, write_json, write_text
 from igps_cli.kinematics import Chain, fk_batch, load_chain
 
 #: Keep poses this far from the elbow (q3 = 0) and wrist (q5 = 0) singularities, |sin q| >= 0.2: there
@@ -778,7 +778,7 @@ def plot(result: CalibrationResult, path: Path) -> None:
         ax.legend(loc="center right", fontsize=8)
     fig.suptitle(f"igps calibrate: {result.scenario}, seed {result.seed}")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
 
 
 def result_json(result: CalibrationResult, folder: Path | None = None) -> str:

@@ -19,6 +19,7 @@ from igps_cli.io.run_folder import (
     MIN_FREE_BYTES,
     calibration_folder_problem,
     create_unique_folder,
+    save_figure,
     write_json,
 )
 from igps_cli.strategies import registry
@@ -296,7 +297,7 @@ def plot_compare(res: CompareResult, path: Path) -> None:
         ax_x.legend(fontsize=8)
     fig.suptitle(f"igps compare: {res.name} (seed {seed})")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
 
 
 # ------------------------------------------------------------------------------- sensor trade-off
@@ -417,4 +418,4 @@ def plot_sensors(res: SensorCompareResult, path: Path) -> None:
         f"{'' if n == 1 else f'..{res.seeds[-1]}'})"
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)

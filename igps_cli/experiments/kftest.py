@@ -59,7 +59,7 @@ from igps_cli.estimation.filter import (
     check_psd,
     history_steps_for,
 )
-from igps_cli.io.run_folder import LOG_NAME, create_unique_folder, write_json, write_text
+from igps_cli.io.run_folder import LOG_NAME, create_unique_folder, save_figure, write_json, write_text
 from igps_cli.metrics import rms
 from igps_cli.signals import Interrupted, check_stop
 
@@ -843,4 +843,4 @@ def plot(result: Mapping[str, Any], path: Path, window_s: float | None = 2.0) ->
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)

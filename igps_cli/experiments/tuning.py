@@ -37,6 +37,7 @@ from igps_cli.io.run_folder import (
     check_free_space,
     folder_removed_on_refusal,
     read_json,
+    save_figure,
     write_json,
     write_text,
 )
@@ -449,7 +450,7 @@ def plot_tune(result: TuneResult, grid: Grid, path: Path) -> None:
     if a3.lines:  # two curves per setting here (response, offset response): unreadable without a key
         a3.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
 
 
 # ------------------------------------------------------------------------------------------ search

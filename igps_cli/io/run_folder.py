@@ -439,6 +439,31 @@ def write_text(path: Path, text: str) -> None:
         raise
 
 
+def save_figure(fig: Any, path: Path, **savefig_kw: Any) -> None:
+    """A matplotlib figure saved as ``write_text`` writes: a temporary file, then ``os.replace``.
+
+    A stop signal or a full disk while the plot is saved leaves the old plot, or none, never a cut PNG.
+
+    Raises:
+        OutputError: the file cannot be written; the temporary file is gone and the old file unchanged.
+    """
+    path = Path(path)
+    tmp: str | None = None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.fchmod(fd, FILE_MODE)
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format=path.suffix.lstrip(".") or None, **savefig_kw)
+        os.replace(tmp, path)
+    except BaseException as e:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise OutputError(f"{path}: cannot write ({e.strerror})") from None
+        raise
+
+
 def write_json(
     path: Path, data: Any, *, indent: int | None = 2, default: Callable[[Any], Any] | None = None
 ) -> None:
