@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
 from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
@@ -136,6 +137,7 @@ class _Console:
             stream = sys.stderr if self._stderr else sys.stdout
             # Piped output (CI logs, files) gets a wide table instead of rich's 80-column default.
             self._console = Console(stderr=self._stderr, width=None if stream.isatty() else 120)
+            self._console.on_broken_pipe = lambda: _closed_pipe_exit(stream)  # rich's own: exit 1
         return self._console
 
     def __getattr__(self, name: str) -> Any:
@@ -341,8 +343,6 @@ def _stopped_anyway() -> typer.Exit | None:
     (``signals.stop_signal``): the EOF of a fork server the same signal ended, CPython's ``TypeError`` from
     an import it cut. None when no signal came: the error is what it says.
     """
-    import signal
-
     from igps_cli.signals import stop_signal, stopping
 
     signum = stop_signal()
@@ -1100,6 +1100,29 @@ def _quiet_library_warnings() -> None:
     warnings.filterwarnings("ignore", category=UserWarning, module="matplotlib")
 
 
+def _closed_pipe_exit(stream) -> NoReturn:
+    """The reader of ``stream`` went away (``igps compare … | head -1``): exit as SIGPIPE would, silently.
+
+    128 + 13, not 1 (igps's exit code of a failed expectation); what is still to be printed goes to
+    /dev/null, so that Python's flush at exit raises no BrokenPipeError of its own.
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, stream.fileno())
+    raise SystemExit(128 + signal.SIGPIPE)
+
+
+def _stdout_reader_gone() -> bool:
+    """Whether stdout is a pipe whose reading end is closed (poll reports POLLERR on its writing end)."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.__stdout__.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):  # no stdout, or not a file descriptor
+        return False
+
+
 #: the commands that run their jobs on a process pool (``_executor``)
 POOL_COMMANDS = frozenset({"compare", "batch", "tune-kf", "budget"})
 
@@ -1151,6 +1174,13 @@ def main() -> None:
     except Interrupted as e:  # outside a command's work: parsing, or printing its results (all written)
         stopping(e.signum)
         raise SystemExit(_fail(f"interrupted ({e})", 128 + e.signum).exit_code) from None
+    except SystemExit as e:
+        # typer answers a write to a closed pipe (``igps compare … | head -1``) with a silent exit 1, which
+        # is igps's exit code of a failed expectation: the reader went away, as SIGPIPE says (Python
+        # ignores the signal itself, so that a closed socket or worker pipe raises instead of killing)
+        if e.code == 1 and _stdout_reader_gone():
+            raise SystemExit(128 + signal.SIGPIPE) from None
+        raise
     except KeyboardInterrupt:  # Ctrl-C where a library put back Python's own handler: nothing to keep
         err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)
         sys.exit(130)

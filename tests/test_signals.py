@@ -13,7 +13,8 @@ moment it aims at is there (never a fixed sleep alone):
   * calibrate stopped while it writes its files (or its disk full then): the one line, and no folder
     that lacks one of them;
     ``compare --calibrated`` and ``robot.controller_urdf`` refuse a calibrate folder that lacks one;
-  * a plot (compare.png, report.png, …) cut short by a signal: the old plot stays, no cut PNG.
+  * a plot (compare.png, report.png, …) cut short by a signal: the old plot stays, no cut PNG;
+  * stdout closed by its reader (``igps compare … | head -1``): 128 + SIGPIPE, not a failed expectation.
 The window before any of igps's code runs (the interpreter's own start-up: site and its ``.pth`` files,
 a few tens of milliseconds) is CPython's, and not tested.
 """
@@ -360,3 +361,25 @@ def test_a_plot_cut_short_by_a_signal_leaves_the_old_plot(tmp_path):
     with pytest.raises(Interrupted):
         save_figure(fig, path)
     assert path.read_bytes() == old and [p.name for p in tmp_path.iterdir()] == ["compare.png"]
+
+
+# ------------------------------------------------------------------------------------------ a closed stdout
+@pytest.mark.parametrize("output", ["table", "json"])
+def test_a_closed_stdout_exits_as_sigpipe_not_as_a_failed_expectation(tmp_path, output):
+    """``igps compare … | head -1``: rich (a table) and typer (``print``) answered the closed pipe with a
+    silent exit 1, igps's exit code of a failed expectation. Now 128 + SIGPIPE, silently, as a Unix tool."""
+    scenario = str(write_yaml(tmp_path / "s.yaml", SHORT))
+    args = ["compare", scenario, "--strategies", "none", "--jobs", "1", "--out", str(tmp_path / "o")]
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before the first line: every write to stdout fails
+    proc = subprocess.Popen(
+        [*IGPS, *args, *(["--json"] if output == "json" else [])],
+        stdout=write_end,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
+    os.close(write_end)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 128 + signal.SIGPIPE, err
+    assert err == "", err  # no BrokenPipeError, no "Exception ignored" at the exit's flush
