@@ -312,6 +312,8 @@ def report(path: Path, *, plot: bool = True) -> Report:
             plot_report(arrays, metrics, out, title=log.parent.name)
         except OSError as e:
             raise OutputError(f"{out}: cannot write ({e.strerror or e}; use --no-plot)") from None
+        except OutputError as e:  # save_figure's own (a full disk): the same way out
+            raise OutputError(f"{e}; use --no-plot") from None
     return Report(log, metrics, status, diff, out, integrity, tuple(disagreeing))
 
 
