@@ -118,6 +118,21 @@ def deferred_stop() -> Iterator[None]:
     check_stop()
 
 
+@contextmanager
+def blocked(signums: set[int]) -> Iterator[None]:
+    """Within it, ``signums`` are blocked in this thread, and so in the threads and processes it starts.
+
+    A blocked signal waits, and is delivered when the block ends. A thread inherits its creator's mask
+    and a process its spawner's, through exec: what a library starts inside (a Dask cluster's event-loop
+    thread, and the worker processes it spawns) keeps them blocked for good.
+    """
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, signums)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def stop_signal() -> int | None:
     """The stop signal this process received and is stopping for, or has noted and not acted on; else None.
 

@@ -9,6 +9,7 @@ moment it aims at is there (never a fixed sleep alone):
   * a sweep's process pool starting: its fork server importing, its workers being forked, the first run
     folders (a Ctrl-C there printed a fork server's KeyboardInterrupt or a worker's
     ``SemLock._rebuild … FileNotFoundError`` traceback after the right line);
+  * the same for a LocalCluster igps starts (``--executor dask``): its workers spawning, the runs;
   * a second signal while the first one's stop is under way: the first is the one line and exit code;
   * calibrate stopped while it writes its files (or its disk full then): the one line, and no folder
     that lacks one of them;
@@ -222,6 +223,35 @@ def test_ctrl_c_while_the_pool_starts_is_one_line(tmp_path, long_run, command, g
             err = cli.stop(signal.SIGINT, group=group)
             _assert_one_line(cli, err, signal.SIGINT, f"{command}, Ctrl-C at {moment} + {extra_s} s")
             _assert_group_gone(cli.pid)
+
+
+def _dask_workers_spawning(pid: int, out: Path) -> bool:
+    """A LocalCluster's nanny has spawned a worker process (multiprocessing's spawn, in the group)."""
+    return any(b"multiprocessing.spawn" in _cmdline(p) for p in _group(pid))
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+DASK_MOMENTS = {"workers spawning": _dask_workers_spawning, **RUN_MOMENTS}
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_group_signal_while_a_local_dask_cluster_starts_is_one_line(tmp_path, long_run, sig):
+    """Before: each spawned worker's KeyboardInterrupt in its imports, the cluster's INFO lines as it was
+    closed half made, a worker's "Failed to communicate with scheduler" ERROR, or asyncio's "Future
+    exception was never retrieved", after the right line."""
+    for moment, sign in DASK_MOMENTS.items():
+        out = tmp_path / f"out-{len(list(tmp_path.glob('out-*')))}"
+        cli = _Cli([*_command_line("compare", tmp_path, long_run, out), "--executor", "dask"], tmp_path)
+        cli.wait_for(lambda cli, sign=sign, out=out: sign(cli.pid, out))
+        err = cli.stop(sig, group=True)
+        _assert_one_line(cli, err, sig, f"compare --executor dask, {signal.Signals(sig).name} at {moment}")
+        _assert_group_gone(cli.pid)
 
 
 # ------------------------------------------------------------------------------------------ two in a row

@@ -13,6 +13,7 @@ other result is kept. Dask is imported only when a Dask executor is made, so the
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import secrets
@@ -31,7 +32,7 @@ from igps_cli import config as C
 from igps_cli.errors import IgpsError, bug_line, first_line
 from igps_cli.experiments.pool_server import default_jobs, pool_context, start_resource_tracker
 from igps_cli.io.run_folder import save_run_traceback, save_traceback
-from igps_cli.signals import check_stop, deferred_stop
+from igps_cli.signals import blocked, check_stop, deferred_stop
 from igps_cli.summary import Summary
 
 
@@ -161,14 +162,19 @@ def _dask_job(job: Job) -> JobResult:
         return run_job_guarded(job)
 
 
-def _dask_worker_setup() -> None:
+def _dask_worker_setup(log: str | None = None) -> None:
     """In each Dask worker process: a stop signal ends the run at a control tick, then the process.
 
     Dask runs tasks in threads and, left alone, a SIGTERM (the nanny closing, ``timeout``, a pipeline's
     group) ends the worker at once, with the run's log unfinalised. Here the signal is noted for the run's
-    loop, the run writes its summary, and only then does the worker exit.
+    loop, the run writes its summary, and only then does the worker exit. ``log``: the file the igps
+    process sends distributed's log to; the worker's goes there too (a worker whose scheduler closes
+    under it logs an ERROR traceback on the terminal otherwise).
     """
     from igps_cli.signals import STOP_SIGNALS, request_stop
+
+    if log is not None:
+        _log_dask_to(Path(log))
 
     def stop(signum: int, frame: object) -> None:
         _ORPHANED.set()  # no queued run starts after this one
@@ -400,15 +406,15 @@ class DaskExecutor:
         failed = None
         with _dask_log_to_file() as log:
             try:
-                yield from self._run(jobs, workers)
+                yield from self._run(jobs, workers, log)
             except ExecutorError as e:  # said once the client is closed: its log is complete by then
                 failed = e
         if failed is not None:
             said = f"; distributed's log: {log}" if log.is_file() and log.stat().st_size else ""
             raise ExecutorError(f"{failed}{said}") from None
 
-    def _run(self, jobs: list[Job], workers: int) -> Iterator[JobResult]:
-        """``__call__``, inside ``_dask_log_to_file``."""
+    def _run(self, jobs: list[Job], workers: int, log: Path) -> Iterator[JobResult]:
+        """``__call__``, inside ``_dask_log_to_file`` (``log``: its file, for our own workers' log too)."""
         import dask
         from distributed import Client, KilledWorker, LocalCluster, as_completed
 
@@ -429,7 +435,11 @@ class DaskExecutor:
                     "distributed.worker.profile.enabled": False,
                 }
                 start_resource_tracker()  # the nannies' workers register with it: immune to group signals
-                with dask.config.set(settings):
+                # Made whole, the signal acted on once it stands (cut in two, its clean-up ran after the
+                # log's redirection ended: INFO lines on the terminal), with SIGINT blocked in the workers
+                # it spawns (a Ctrl-C to the group during their imports was a KeyboardInterrupt traceback
+                # each; the parent stops them).
+                with dask.config.set(settings), deferred_stop(), blocked({signal.SIGINT}):
                     cluster = LocalCluster(
                         n_workers=n,
                         threads_per_worker=1,
@@ -455,7 +465,7 @@ class DaskExecutor:
         done = 0
         try:
             if cluster is not None:  # our own workers only: a shared cluster's signals are its own
-                client.register_worker_callbacks(setup=_dask_worker_setup)
+                client.register_worker_callbacks(setup=functools.partial(_dask_worker_setup, str(log)))
             # Keys unique per call: two batches on one shared scheduler must never share a task.
             token = secrets.token_hex(4)
             futures = {
@@ -518,19 +528,28 @@ def _dask_log_to_file() -> Iterator[Path]:
     import tempfile
 
     path = Path(tempfile.gettempdir()) / f"igps-dask-{os.getpid()}-{secrets.token_hex(2)}.log"
-    handler = logging.FileHandler(path, delay=True)
-    handler.setFormatter(logging.Formatter("%(asctime)s - %(name)s - %(levelname)s - %(message)s"))
-    swapped = {}
-    for name, logger in list(logging.Logger.manager.loggerDict.items()):
-        if isinstance(logger, logging.Logger) and logger.handlers and name.split(".")[0] in _DASK_LOGGERS:
-            swapped[logger] = logger.handlers[:]
-            logger.handlers[:] = [handler]
+    handler, swapped = _log_dask_to(path)
     try:
         yield path
     finally:
         for logger, handlers in swapped.items():
             logger.handlers[:] = handlers
         handler.close()
+
+
+def _log_dask_to(path: Path) -> tuple[logging.Handler, dict[logging.Logger, list[logging.Handler]]]:
+    """Send distributed's loggers to ``path`` (appended, made at its first record); what to restore."""
+    handler = logging.FileHandler(path, delay=True)
+    handler.setFormatter(logging.Formatter("%(asctime)s - %(name)s - %(levelname)s - %(message)s"))
+    # asyncio has no handler of its own: its "Future exception was never retrieved" (a broadcast to
+    # workers that a group's SIGTERM is ending) went to the terminal through logging's last resort
+    swapped = {logging.getLogger("asyncio"): logging.getLogger("asyncio").handlers[:]}
+    for name, logger in list(logging.Logger.manager.loggerDict.items()):
+        if isinstance(logger, logging.Logger) and logger.handlers and name.split(".")[0] in _DASK_LOGGERS:
+            swapped[logger] = logger.handlers[:]
+    for logger in swapped:
+        logger.handlers[:] = [handler]
+    return handler, swapped
 
 
 def make_executor(
