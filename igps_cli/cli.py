@@ -10,10 +10,11 @@ from __future__ import annotations
 import json
 import os
 import shlex
+import signal
 import sys
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
 from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
@@ -226,6 +227,7 @@ class _Console:
             stream = sys.stderr if self._stderr else sys.stdout
             # Piped output (CI logs, files) gets a wide table instead of rich's 80-column default.
             self._console = Console(stderr=self._stderr, width=None if stream.isatty() else 120)
+            self._console.on_broken_pipe = lambda: _closed_pipe_exit(stream)  # rich's own: exit 1
         return self._console
 
     def __getattr__(self, name: str) -> Any:
@@ -378,10 +380,13 @@ class _SignalGuard:
         self._old = install(request_stop_or_force if self.simulating else raise_interrupted)
         return self
 
-    def __exit__(self, *exc):
-        from igps_cli.signals import restore
+    def __exit__(self, exc_type, exc, tb):
+        from igps_cli.signals import Interrupted, restore, stopping
 
         restore(self._old)
+        if isinstance(exc, Interrupted):
+            stopping(exc.signum)  # a second signal now only waits for this stop's clean-up and message
+            exc.igps_during_work = True  # what ``_command`` says is kept applies: the work had begun
 
 
 def _show(quiet: bool, json_: bool) -> bool:
@@ -406,7 +411,8 @@ def _executor(kind: str, scheduler: str | None, jobs: int | None):
 def _command(interrupted: str = "stopped"):
     """Every command's error handling: an ``IgpsError`` is one message and exit 2, a signal 128 + its number.
 
-    ``interrupted`` says what is kept after SIGINT/SIGTERM (only commands under ``_running`` see one).
+    ``interrupted`` says what is kept after a stop signal in the work (under ``_SignalGuard``); a signal
+    before the work began (while validating, say) is the bare line: no run folder is marked, none is kept.
     """
     from igps_cli.errors import InvalidBatch
     from igps_cli.signals import Interrupted
@@ -414,13 +420,19 @@ def _command(interrupted: str = "stopped"):
     try:
         yield
     except Interrupted as e:
-        raise _fail(f"interrupted ({e}); {interrupted}", 128 + e.signum) from None
-    except InvalidBatch as e:
+        kept = f"; {interrupted}" if interrupted and getattr(e, "igps_during_work", False) else ""
+        raise _fail(f"interrupted ({e}){kept}", 128 + e.signum) from None
+    except Exception as e:
+        stopped = _stopped_anyway()  # an error that a stop signal caused is the stop's line, not an error's
+        if stopped is not None:
+            raise stopped from None
+        if not isinstance(e, IgpsError):
+            raise
+        if not isinstance(e, InvalidBatch):
+            raise _fail(str(e)) from None
         for problem in e.problems:
             err_console.print(f"[bold red]invalid:[/] {escape(problem)}", highlight=False, soft_wrap=True)
         raise _fail(f"{len(e.problems)} problem(s) in the batch; nothing was run") from None
-    except IgpsError as e:
-        raise _fail(str(e)) from None
     finally:
         _warn_of_unusable_plugins()
 
@@ -446,6 +458,22 @@ def _warn(message: str) -> None:
     else:
         sys.stderr.write(f"warning: {message}\n")
         sys.stderr.flush()
+
+
+def _stopped_anyway() -> typer.Exit | None:
+    """If this process received a stop signal: its one line printed, and the exit (128 + N) to raise.
+
+    For an error that follows the signal when the signal's own ``Interrupted`` was lost on its way
+    (``signals.stop_signal``): the EOF of a fork server the same signal ended, CPython's ``TypeError`` from
+    an import it cut. None when no signal came: the error is what it says.
+    """
+    from igps_cli.signals import stop_signal, stopping
+
+    signum = stop_signal()
+    if signum is None:
+        return None
+    stopping(signum)
+    return _fail(f"interrupted ({signal.Signals(signum).name})", 128 + signum)
 
 
 @contextmanager
@@ -1006,7 +1034,7 @@ def calibrate(
 ) -> None:
     """Calibrate the arm offline with the scenario's own sensor: calibrated.urdf for robot.controller_urdf."""
     from igps_cli.experiments import calibrate as K
-    from igps_cli.io.run_folder import check_output_folder, create_unique_folder
+    from igps_cli.io.run_folder import check_output_folder, write_whole_folder
 
     with _command("nothing was written"):
         cfg = _load(scenario, set_, seed)
@@ -1037,8 +1065,9 @@ def calibrate(
                 source=str(scenario),
                 on_pose=(lambda: advance(None)) if advance is not None else None,
             )
-        folder = create_unique_folder(parent, f"{cfg.name}-calibrate")
-        K.write_outputs(result, folder)
+            # still under the guard: a signal while the files are written is the one line too, and the
+            # three files appear together or (stopped, a full disk) not at all
+            folder = write_whole_folder(parent, f"{cfg.name}-calibrate", lambda d: K.write_outputs(result, d))
     if json_:
         print(K.result_json(result, folder))
         return
@@ -1256,6 +1285,29 @@ def _quiet_library_warnings() -> None:
     warnings.filterwarnings("ignore", category=UserWarning, module="matplotlib")
 
 
+def _closed_pipe_exit(stream) -> NoReturn:
+    """The reader of ``stream`` went away (``igps compare … | head -1``): exit as SIGPIPE would, silently.
+
+    128 + 13, not 1 (igps's exit code of a failed expectation); what is still to be printed goes to
+    /dev/null, so that Python's flush at exit raises no BrokenPipeError of its own.
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, stream.fileno())
+    raise SystemExit(128 + signal.SIGPIPE)
+
+
+def _stdout_reader_gone() -> bool:
+    """Whether stdout is a pipe whose reading end is closed (poll reports POLLERR on its writing end)."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.__stdout__.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):  # no stdout, or not a file descriptor
+        return False
+
+
 #: the commands that run their jobs on a process pool (``_executor``)
 POOL_COMMANDS = frozenset({"compare", "batch", "tune-kf", "budget"})
 
@@ -1294,6 +1346,10 @@ def main() -> None:
     # `make same`). Dask sets the same for its workers.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     _quiet_library_warnings()
+    from igps_cli.signals import Interrupted, install, raise_interrupted, stopping
+
+    # ``igps_cli.__main__`` installed these before typer was imported; a caller of this function may not have
+    install(raise_interrupted)
     try:
         try:
             if _pool_ahead(sys.argv[1:]):
@@ -1301,10 +1357,23 @@ def main() -> None:
 
                 start_worker_server()
             app()
-        except KeyboardInterrupt:  # Ctrl-C outside a command's guard (while importing, say): nothing to keep
+        except Interrupted as e:  # outside a command's work: parsing, or printing its results (all written)
+            stopping(e.signum)
+            raise SystemExit(_fail(f"interrupted ({e})", 128 + e.signum).exit_code) from None
+        except SystemExit as e:
+            # typer answers a write to a closed pipe (``igps compare … | head -1``) with a silent exit 1,
+            # which is igps's exit code of a failed expectation: the reader went away, as SIGPIPE says
+            # (Python ignores the signal itself, so that a closed socket or worker pipe raises instead)
+            if e.code == 1 and _stdout_reader_gone():
+                raise SystemExit(128 + signal.SIGPIPE) from None
+            raise
+        except KeyboardInterrupt:  # Ctrl-C where a library put back Python's own handler: nothing to keep
             err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)
             sys.exit(130)
         except Exception as e:
+            stopped = _stopped_anyway()
+            if stopped is not None:
+                raise SystemExit(stopped.exit_code) from None
             from igps_cli.strategies import culprit
 
             saved = _save_traceback(e)

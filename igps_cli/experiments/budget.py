@@ -33,6 +33,7 @@ from igps_cli.io.run_folder import (
     check_free_space,
     folder_removed_on_refusal,
     read_json,
+    save_figure,
     write_json,
     write_text,
 )
@@ -483,7 +484,7 @@ def ranked(result: BudgetResult) -> list[SourceResult]:
 
 def plot_budget(result: BudgetResult, path: Path) -> None:
     """budget.png: :func:`budget_figure`."""
-    budget_figure(result).savefig(path, dpi=110)
+    save_figure(budget_figure(result), path, dpi=110)
 
 
 def budget_figure(result: BudgetResult) -> Figure:

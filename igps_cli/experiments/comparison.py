@@ -15,7 +15,15 @@ from igps_cli import preflight
 from igps_cli.experiments.executors import LOCAL, Job, JobResult
 from igps_cli.experiments.plot_imports import import_plotting_meanwhile
 from igps_cli.experiments.pool_server import default_jobs
-from igps_cli.io.run_folder import LOG_NAME, MIN_FREE_BYTES, create_unique_folder, write_json
+from igps_cli.io.run_folder import (
+    CALIBRATION_FILES,
+    LOG_NAME,
+    MIN_FREE_BYTES,
+    calibration_folder_problem,
+    create_unique_folder,
+    save_figure,
+    write_json,
+)
 from igps_cli.strategies import registry, unknown_strategy
 from igps_cli.textfile import resolved
 
@@ -138,8 +146,16 @@ def check_counts(
 
 
 def calibrated_model(path: Path) -> Path:
-    """The URDF ``compare --calibrated`` names: a calibration folder's calibrated.urdf, or the file itself."""
-    urdf = path / "calibrated.urdf" if path.is_dir() else path
+    """The URDF ``compare --calibrated`` names: a calibration folder's calibrated.urdf, or the file itself.
+
+    A folder must be a whole calibrate folder (``run_folder.calibration_folder_problem``), as must the one a
+    calibrated.urdf given alone sits in, when it is one (``check_controller_urdf``).
+    """
+    if path.is_dir():
+        problem = calibration_folder_problem(path)
+        if problem is not None:
+            raise C.ConfigError(f"--calibrated {path}: {problem}")
+    urdf = path / CALIBRATION_FILES[0] if path.is_dir() else path
     C.check_controller_urdf(resolved(urdf), "--calibrated")
     return resolved(urdf)
 
@@ -292,7 +308,7 @@ def _named(name: str, arm: str) -> str:
 
 def plot_compare(res: CompareResult, path: Path) -> None:
     """compare.png: :func:`compare_figure`."""
-    compare_figure(res).savefig(path, dpi=110)
+    save_figure(compare_figure(res), path, dpi=110)
 
 
 def compare_figure(res: CompareResult) -> Figure:
@@ -454,4 +470,4 @@ def plot_sensors(res: SensorCompareResult, path: Path) -> None:
     over = f"seed {res.seeds[0]}" if n == 1 else f"mean ± std over {n} seeds, {seeds_text(res.seeds)}"
     fig.suptitle(f"igps compare --sensors: {_named(res.name, res.arm)} ({over})")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from igps_cli.experiments.kftest.config import KfTestConfig, to_yaml
+from igps_cli.io.run_folder import save_figure
 from igps_cli.versions import package_versions
 
 if TYPE_CHECKING:
@@ -85,7 +86,7 @@ def run_summary(
 
 def plot(result: Mapping[str, Any], path: Path, window_s: float | None = 2.0) -> None:
     """kf.png: :func:`kf_figure`."""
-    kf_figure(result, window_s).savefig(path)
+    save_figure(kf_figure(result, window_s), path)
 
 
 def state_label(dim: int) -> str:
