@@ -526,9 +526,17 @@ def _stdout_for_json(json_: bool):
             sys.stdout.flush()
         with suppress(OSError, AttributeError):
             ctypes.CDLL(None).fflush(None)
+        # Line-buffered, so that a reader gone away is found as the JSON is printed (``_stdout_reader_gone``),
+        # not by the flush at exit.
+        global _JSON_STDOUT_FD
+        _JSON_STDOUT_FD = saved
         sys.stdout = open(  # noqa: SIM115 -- the process's stdout for the rest of its life
-            saved, "w", encoding=sys.stdout.encoding, errors=sys.stdout.errors, closefd=True
+            saved, "w", buffering=1, encoding=sys.stdout.encoding, errors=sys.stdout.errors, closefd=True
         )
+
+
+#: the real stdout's descriptor once ``--json`` moved descriptor 1 to stderr (``_stdout_for_json``)
+_JSON_STDOUT_FD: int | None = None
 
 
 @app.command()
@@ -1302,7 +1310,8 @@ def _stdout_reader_gone() -> bool:
 
     try:
         poller = select.poll()
-        poller.register(sys.__stdout__.fileno(), select.POLLOUT)
+        fd = _JSON_STDOUT_FD if _JSON_STDOUT_FD is not None else sys.__stdout__.fileno()
+        poller.register(fd, select.POLLOUT)
         return any(events & select.POLLERR for _, events in poller.poll(0))
     except (AttributeError, OSError, ValueError):  # no stdout, or not a file descriptor
         return False

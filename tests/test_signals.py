@@ -167,6 +167,11 @@ def test_a_signal_at_start_up_is_one_line_and_its_exit_code(tmp_path, long_run, 
         cli.wait_for(lambda cli: _catches_sigterm(cli) or _imported("typer")(cli))
         time.sleep(delay_s)
         err = cli.stop(sig, group=group)
+        if cli.proc.returncode == 0 and not err.strip():
+            # A quick command (report reads a log in well under a second) may have ended before the signal
+            # came: done, with nothing left to stop, which is no window where a signal kills.
+            _assert_group_gone(cli.pid)
+            continue
         _assert_one_line(cli, err, sig, f"{command}, {signal.Signals(sig).name} {delay_s} s after start-up")
         _assert_group_gone(cli.pid)
 
