@@ -1161,7 +1161,7 @@ def main() -> None:
     # `make same`). Dask sets the same for its workers.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     _quiet_library_warnings()
-    from igps_cli.signals import Interrupted, install, raise_interrupted, stopping
+    from igps_cli.signals import Interrupted, install, raise_interrupted, stop_signal, stopping
 
     # ``igps_cli.__main__`` installed these before typer was imported; a caller of this function may not have
     install(raise_interrupted)
@@ -1180,6 +1180,14 @@ def main() -> None:
         # ignores the signal itself, so that a closed socket or worker pipe raises instead of killing)
         if e.code == 1 and _stdout_reader_gone():
             raise SystemExit(128 + signal.SIGPIPE) from None
+        signum = stop_signal()
+        if signum is not None and e.code != 128 + signum:
+            # The handler raised, and something swallowed its Interrupted on the way (CPython loses an
+            # exception raised inside an import that fails, under a library's `except ImportError`): the
+            # command ran on to its end. It was still told to stop: it says so, and exits as the signal.
+            raise SystemExit(
+                _fail(f"interrupted ({signal.Signals(signum).name})", 128 + signum).exit_code
+            ) from None
         raise
     except KeyboardInterrupt:  # Ctrl-C where a library put back Python's own handler: nothing to keep
         err_console.print("[bold red]error:[/] interrupted (SIGINT)", highlight=False)

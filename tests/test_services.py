@@ -63,7 +63,7 @@ def test_a_scheduler_killed_mid_batch_is_one_line_and_its_log_is_saved(dask_clus
     assert f"--scheduler {cluster.address}: the scheduler went away (0 of 3 runs had finished" in line, line
     assert "distributed's log: " in line, line
     log = Path(line.rsplit("distributed's log: ", 1)[1])
-    assert "Traceback" in log.read_text()  # what distributed said is kept, in the file the line names
+    assert "distributed.client - ERROR" in log.read_text()  # what distributed said, in the file named
     assert (out / "batch.json").is_file()  # the batch's record, for --resume
     log.unlink()
 

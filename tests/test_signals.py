@@ -27,6 +27,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -171,6 +172,31 @@ def test_a_signal_at_start_up_is_one_line_and_its_exit_code(tmp_path, long_run, 
         _assert_group_gone(cli.pid)
 
 
+SWALLOWED = """
+import os, signal, sys
+from igps_cli import signals
+signals.install(signals.raise_interrupted)
+try:  # where CPython loses the handler's exception: an import that fails, under `except ImportError`
+    os.kill(os.getpid(), signal.SIGTERM)
+    sum(range(1000))
+except BaseException:
+    pass
+from igps_cli.__main__ import main
+sys.argv = ["igps", "validate", sys.argv[1]]
+main()
+"""
+
+
+def test_a_signal_whose_interrupted_was_swallowed_still_ends_the_command_as_itself(tmp_path):
+    """The command ran on to its end (exit 0, nothing said) when a library swallowed the handler's raise."""
+    scenario = str(write_yaml(tmp_path / "s.yaml", SHORT))
+    r = subprocess.run(
+        [sys.executable, "-c", SWALLOWED, scenario], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert r.returncode == 128 + signal.SIGTERM, r.stdout + r.stderr
+    assert r.stderr == "error: interrupted (SIGTERM)\n", r.stderr
+
+
 # ------------------------------------------------------------------------------------ a sweep's pool starting
 def _fork_server_of(pid: int) -> int | None:
     """The pid of ``pid``'s multiprocessing fork server, once it exists."""
@@ -266,7 +292,10 @@ def test_a_second_signal_does_not_cut_the_first_ones_stop_short(tmp_path, long_r
         os.killpg(cli.pid, signal.SIGINT)
         time.sleep(gap_s)
         err = cli.stop(signal.SIGTERM, group=False)
-        _assert_one_line(cli, err, signal.SIGINT, f"{command}, SIGTERM {gap_s} s after Ctrl-C")
+        # sent at once, the two race to the interpreter (another thread's C handler may take the Ctrl-C):
+        # either may be first, and then it alone is the line and the exit code
+        first = signal.SIGTERM if gap_s == 0.0 and "(SIGTERM)" in err else signal.SIGINT
+        _assert_one_line(cli, err, first, f"{command}, SIGTERM {gap_s} s after Ctrl-C")
         statuses = {json.loads(p.read_text())["status"] for p in out.rglob("summary.json")}
         assert statuses == {"interrupted"}, statuses  # every run finalised its log and said so
         _assert_group_gone(cli.pid)
