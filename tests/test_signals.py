@@ -271,13 +271,17 @@ def test_a_group_signal_while_a_local_dask_cluster_starts_is_one_line(tmp_path, 
     """Before: each spawned worker's KeyboardInterrupt in its imports, the cluster's INFO lines as it was
     closed half made, a worker's "Failed to communicate with scheduler" ERROR, or asyncio's "Future
     exception was never retrieved", after the right line."""
+    temp = tmp_path / "temp"  # where distributed's log goes while igps's client runs
+    temp.mkdir()
     for moment, sign in DASK_MOMENTS.items():
         out = tmp_path / f"out-{len(list(tmp_path.glob('out-*')))}"
-        cli = _Cli([*_command_line("compare", tmp_path, long_run, out), "--executor", "dask"], tmp_path)
+        args = [*_command_line("compare", tmp_path, long_run, out), "--executor", "dask"]
+        cli = _Cli(args, tmp_path, env={"TMPDIR": str(temp)})
         cli.wait_for(lambda cli, sign=sign, out=out: sign(cli.pid, out))
         err = cli.stop(sig, group=True)
         _assert_one_line(cli, err, sig, f"compare --executor dask, {signal.Signals(sig).name} at {moment}")
         _assert_group_gone(cli.pid)
+        assert not list(temp.glob("igps-dask-*.log")), "a log no message names was left in the temp folder"
 
 
 # ------------------------------------------------------------------------------------------ two in a row

@@ -403,15 +403,19 @@ class DaskExecutor:
             raise ExecutorError(f"--executor dask: {e.name} is not installed") from None
         if not jobs:
             return
-        failed = None
-        with _dask_log_to_file() as log:
-            try:
-                yield from self._run(jobs, workers, log)
-            except ExecutorError as e:  # said once the client is closed: its log is complete by then
-                failed = e
+        failed, named, log = None, False, None
+        try:
+            with _dask_log_to_file() as log:
+                try:
+                    yield from self._run(jobs, workers, log)
+                except ExecutorError as e:  # said once the client is closed: its log is complete by then
+                    failed = e
+            named = failed is not None and log.is_file() and log.stat().st_size > 0
+        finally:
+            if log is not None and not named:  # a log no message names is litter in the temp folder
+                log.unlink(missing_ok=True)
         if failed is not None:
-            said = f"; distributed's log: {log}" if log.is_file() and log.stat().st_size else ""
-            raise ExecutorError(f"{failed}{said}") from None
+            raise ExecutorError(f"{failed}; distributed's log: {log}" if named else str(failed)) from None
 
     def _run(self, jobs: list[Job], workers: int, log: Path) -> Iterator[JobResult]:
         """``__call__``, inside ``_dask_log_to_file`` (``log``: its file, for our own workers' log too)."""
