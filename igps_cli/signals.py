@@ -52,6 +52,14 @@ def raise_interrupted(signum: int, frame: object) -> None:
     signalling the group) is only noted: raised, it would cut the first stop's clean-up short (the workers
     stopped and waited for, the logs finalised, the one message printed) and end in a traceback.
     """
+    code = getattr(frame, "f_code", None)
+    if code is not None and code.co_filename.startswith("<frozen importlib") and code.co_name == "cb":
+        # importlib's module-lock weakref callback: an exception raised there is printed ("Exception
+        # ignored in ... cb", a traceback) and lost. The same signal again in a moment lands elsewhere.
+        import threading
+
+        threading.Timer(0.01, os.kill, (os.getpid(), int(signum))).start()
+        return
     _STOP_REQUESTED.append(int(signum))
     if _STOPPING:
         return
