@@ -174,7 +174,10 @@ def _dask_worker_setup(log: str | None = None) -> None:
     from igps_cli.signals import STOP_SIGNALS, request_stop
 
     if log is not None:
-        _log_dask_to(Path(log))
+        # errors only: a worker outlives the igps process's own use of the file by a moment, and its
+        # INFO lines as it closes made the file again after igps had removed it, named by nothing
+        handler, _ = _log_dask_to(Path(log))
+        handler.setLevel(logging.ERROR)
 
     def stop(signum: int, frame: object) -> None:
         _ORPHANED.set()  # no queued run starts after this one
