@@ -8,14 +8,11 @@ readings become available after their latency. The true world is touched only he
 from __future__ import annotations
 
 import contextlib
-import functools
 import math
 import os
-import platform
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -64,8 +61,8 @@ from igps_cli.trajectory import (
     retime,
     unreachable_line,
 )
-
-PACKAGES = ("pybullet", "ompl", "toppra", "filterpy", "mcap", "mcap-ros2-support", "ur-analytic-ik", "numpy")
+from igps_cli.versions import PACKAGES as PACKAGES  # re-exported: the library list summary.json records
+from igps_cli.versions import package_versions
 
 
 @dataclass(frozen=True)
@@ -89,23 +86,6 @@ class _Trace:
     ns: list = field(default_factory=list)  # the tick of each sample, ns
     #: external-sensor positions (base frame, as the controller has them) that arrived while scored
     p_sensor: list = field(default_factory=list)
-
-
-def package_versions() -> dict[str, str]:
-    """Versions of the libraries that make the numbers, for summary.json (a fresh copy)."""
-    return dict(_package_versions())
-
-
-@functools.cache
-def _package_versions() -> dict[str, str]:
-    # Read once per process: a sweep's every run would otherwise scan the installed distributions anew.
-    out = {"python": platform.python_version()}
-    for name in ("igps", *PACKAGES):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
 
 
 #: a file path in this variable: each run appends the wall-clock time (``time.time()``) of its first physics

@@ -1,8 +1,7 @@
 """The versions of the libraries that make a run's numbers, as summary.json and a log's metadata record them.
 
 Its own module so that a command that is no scenario run (``igps kf-test``) can record them without
-importing the runner and what the runner imports. ``igps_cli.runner`` still holds the same list and
-function; ``tests/test_kftest.py`` checks that the two agree.
+importing the runner and what the runner imports; the runner re-exports both.
 """
 
 from __future__ import annotations
